@@ -1,0 +1,114 @@
+# kiro_hydraulic configuration, ROS 2 params-file format (every node reads the same file:
+#   ros2 run kiro_hydraulic kiro_plant --ros-args --params-file config/kiro.yaml).
+# One schema (kiro_hydraulic/config.py) validates it: names, types, lengths, ranges.
+# Units are in the parameter names. Each value says where it comes from:
+#   "paper, Table N / eq. N / sec. N"   or   "assumed: why".
+# A scenario file in config/scenarios/ is layered on top of this one (scenario.* and task.*).
+/**:
+  ros__parameters:
+    robot:
+      dh_alpha_deg: [0.0, -90.0, 0.0, 0.0, 90.0, 90.0]      # paper, Table A1 (alpha_{i-1})
+      dh_a_mm: [0.0, 200.0, 765.0, 582.0, 340.0, 0.0]       # paper, Table A1 (a_{i-1})
+      dh_d_mm: [0.0, 0.0, 0.0, 0.0, 0.0, 400.0]             # paper, Table A1 (d_i)
+      dh_theta_offset_deg: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # paper, Table A1 (theta_i = q_i)
+      tool_d_mm: 300.0                                      # paper, Table A1 tool row, read as d = 300 (EQUATIONS.md sec. 1)
+      gravity_m_s2: [0.0, 0.0, -9.81]                       # assumed: base z axis vertical, up
+      link_mass_kg: [60.0, 45.0, 30.0, 15.0, 10.0, 8.0]      # assumed: not in paper; a ~170 kg, 2.6 m hydraulic arm (KIRO class)
+      # assumed: COM at mid-link along the DH link direction (x_i for links 1-4, -y_5 for link 5, z_6 for link 6 + tool)
+      link_com_m: [0.10, 0.0, 0.0,   0.3825, 0.0, 0.0,   0.291, 0.0, 0.0,   0.17, 0.0, 0.0,   0.0, -0.20, 0.0,   0.0, 0.0, 0.15]
+      # assumed: slender-rod inertias about the COM (Ixx Iyy Izz Ixy Ixz Iyz per link, link axes)
+      link_inertia_kgm2: [1.0, 1.0, 1.2, 0.0, 0.0, 0.0,
+                          0.144, 2.19, 2.19, 0.0, 0.0, 0.0,
+                          0.08, 0.85, 0.85, 0.0, 0.0, 0.0,
+                          0.03, 0.145, 0.145, 0.0, 0.0, 0.0,
+                          0.133, 0.02, 0.133, 0.0, 0.0, 0.0,
+                          0.06, 0.06, 0.01, 0.0, 0.0, 0.0]
+      armature_kgm2: [0.2, 0.2, 0.1, 0.1, 0.1, 0.3]          # assumed: reflected piston/rod and rotary-vane inertia
+      # assumed: joint ranges = actuator ranges (cylinder fully retracted/extended at the limits);
+      # chosen to cover the paper's task (tool from 2000 to beyond 2530 mm, z 150 to 440 mm)
+      joint_lower_deg: [-30.0, -75.0, 0.0, -70.0, 60.0, -140.0]
+      joint_upper_deg: [30.0, -5.0, 125.0, 25.0, 120.0, 140.0]  # joint 6: paper, Table 2 (280 deg range)
+      q_initial_guess_deg: [0.0, -55.6, 111.3, -55.7, 90.0, -90.0]  # assumed: elbow-up seed for the x_initial IK
+
+    hydraulics:
+      bulk_modulus_pa: 1.5e9                # paper, Table 1
+      discharge_coefficient: 0.62           # paper, Table 1
+      oil_density_kg_m3: 861.0              # paper, Table 1
+      supply_pressure_pa: 200.0e5           # paper, Table 1
+      tank_pressure_pa: 3.0e5               # paper, Table 1
+      orifice_area_gradient_m: 0.0024       # paper, Table 1 (omega)
+      valve_gain_m_per_v: [0.333e-3, 0.333e-3, 0.333e-3, 0.333e-3, 0.333e-3, 0.333e-3]  # paper, Table 1 (K_v)
+      valve_voltage_limit_v: 10.0           # assumed: standard +-10 V proportional-valve amplifier input
+      cylinder_bore_mm: [70.0, 80.0, 80.0, 70.0, 63.0]      # paper, Table 2
+      cylinder_rod_mm: [45.0, 50.0, 50.0, 45.0, 40.0]       # paper, Table 2
+      cylinder_stroke_mm: [192.0, 180.0, 200.0, 175.0, 100.0]  # paper, Table 2
+      rotary_displacement_m3_per_rad: 1.023e-4              # paper, Table 2 (A_r)
+      # assumed: triangle mounting L = sqrt(a^2 + b^2 - 2ab cos(q + phi)), b = 3a, sized so that the
+      # full stroke spans the joint range above (docs/model.md)
+      mount_a_mm: [200.0, 162.9, 114.2, 121.8, 104.2]
+      mount_b_mm: [600.1, 488.6, 342.6, 365.5, 312.6]
+      mount_phi_deg: [90.0, 130.0, 27.5, 112.5, 0.0]
+      dead_volume_a_m3: [1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4]  # assumed: ~1.5 m of 1/2" hose + valve ports
+      dead_volume_b_m3: [1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4]  # assumed: same on the rod side
+      leakage_m3_per_s_pa: [2.0e-13, 2.0e-13, 2.0e-13, 2.0e-13, 2.0e-13, 2.0e-13]  # assumed: ~0.12 L/min at 100 bar (worn seals)
+      # assumed: seal/viscous friction, N*s/m for cylinders 1-5, N*m*s/rad for the rotary actuator;
+      # part of the lumped uncertainty Delta the controller does not model
+      viscous_friction: [2000.0, 2000.0, 2000.0, 2000.0, 2000.0, 5.0]
+      end_stop_stiffness: 5.0e6             # assumed: N/m (N*m/rad for joint 6), penalty spring beyond the stroke
+      end_stop_damping: 2.0e4               # assumed: N*s/m (N*m*s/rad), penalty damper beyond the stroke
+
+    environment:
+      wall_stiffness_n_per_m: 2000.0        # paper, Table 3 (K_e)
+
+    sensors:
+      encoder_noise_rad: 0.0                # assumed: 0 so runs are deterministic like the paper's; try 1.0e-5
+      pressure_noise_pa: 0.0                # assumed: 0 (see above); try 2.0e4
+      force_noise_n: 0.0                    # assumed: 0 (see above); try 0.5
+      seed: 0                               # assumed: RNG seed of the sensor noise
+
+    plant:
+      dt_s: 0.001                           # paper, sec. 4.1 (sample time)
+      substeps: 8                           # assumed: RK4 sub-steps per period (bench/bench_plant.py shows the accuracy)
+
+    estimator:
+      lipschitz_rad_s3: [200.0, 200.0, 200.0, 200.0, 200.0, 200.0]  # assumed: bound on |q'''| for the SOED gains
+
+    inner:
+      K1: [100.0, 100.0, 100.0, 100.0, 100.0, 100.0]        # paper, sec. 4.1
+      lambda1: [10.0, 10.0, 10.0, 10.0, 10.0, 20.0]         # paper, sec. 4.1
+      eta1: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]                  # paper, sec. 4.1
+      sigma1: 1.0e-3                                        # paper, sec. 4.1
+      K2: [100.0, 100.0, 100.0, 100.0, 100.0, 100.0]        # paper, sec. 4.1
+      eta2: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]                  # paper, sec. 4.1
+      sigma2: 1.0e-3                                        # paper, sec. 4.1
+      K_delta: [50.0, 50.0, 50.0, 50.0, 50.0, 50.0]         # assumed: not given (eq. 19)
+      eta_delta: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]             # assumed: not given (eq. 19)
+      K_cleak: [1.0e-24, 1.0e-24, 1.0e-24, 1.0e-24, 1.0e-24, 1.0e-24]  # assumed: not given (eq. 27), scaled to Psi*e3 units
+      eta_cleak: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]             # assumed: not given (eq. 27)
+      y3d_derivative_cutoff_hz: 50.0                        # assumed: filtered derivative of y3d (EQUATIONS.md sec. 3, open)
+
+    impedance:
+      # units N, mm, s inside the impedance law (EQUATIONS.md sec. 8)
+      D_m: [1.0e-3, 1.0e-3, 1.0e-3]         # paper, Table 3 (N*s^2/mm)
+      B_m: [0.1, 0.1, 0.1]                  # paper, Table 3 (N*s/mm)
+      K_m: [0.2, 0.2, 0.2]                  # paper, Table 3 (N/mm)
+      K_pf: [2.0, 2.0, 2.0]                 # paper, Table 3
+      K_if: [3.0, 3.0, 3.0]                 # paper, Table 3 (1/s)
+      eta_f: [0.0, 0.0, 0.0]                # assumed: not given; 0 keeps the law continuous
+      ik_gain: 200.0                        # assumed: 1/s, closed-loop inverse kinematics gain
+
+    tank:
+      T_u_j: 32.0                           # paper, Table 3
+      T_l_j: 0.1                            # paper, Table 3
+      detection_margin_j: 0.05              # assumed: docs/decisions/0003-energy-tank.md
+      latch: true                           # assumed: a detected contact loss latches (protective stop)
+
+    shaping:
+      d_max_mm: 0.1                         # paper, Table 3
+      dx_s_mm: 0.01                         # paper, Table 3
+      eps_set_mm: 1.0                       # assumed: back-off of the faded set point from x_contact
+      fade_time_s: 0.2                      # assumed: C1 blend time to the faded set point
+      delay_s: 0.01                         # assumed: time delay of the position comparison (Fig. 4)
+
+    controller:
+      variant: tank                         # tank | conventional (paper, sec. 4.2 baseline)

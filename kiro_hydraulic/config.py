@@ -1,0 +1,369 @@
+"""The one parameter schema: loads ROS 2 params-files and validates every value.
+
+``config/kiro.yaml`` holds robot, hydraulics and gains; a scenario file from
+``config/scenarios/`` is layered on top; ``overrides`` (``name=value`` from the command line or
+``-p name:=value`` in a node) come last. Every parameter is declared once in :data:`SCHEMA` with its
+type, array length, allowed range and a one-line description; the engine and the ROS nodes (which
+declare their parameters with descriptors built from the same entries) therefore refuse exactly
+the same bad values, with the same message::
+
+    parameter 'hydraulics.bulk_modulus_pa' = -1.5e9 is out of range: allowed (0, inf)
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import re
+
+import yaml
+
+INF = math.inf
+
+
+class _Loader(yaml.SafeLoader):
+    """YAML 1.1 loader that also reads ``1.5e9`` as a float, as ROS 2's params parser does."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+SCENARIOS = ("step_wall", "rippled_wall", "friction")
+VARIANTS = ("tank", "conventional")
+
+
+class ConfigError(ValueError):
+    """A parameter is missing, unknown, of the wrong type or length, or out of range."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter: ``kind`` in (float, int, bool, str); ``length`` None for a scalar.
+
+    Range ``lo``/``hi`` applies to every element; ``open_lo``/``open_hi`` exclude the bound.
+    """
+
+    name: str
+    kind: type
+    description: str
+    length: int | None = None
+    lo: float = -INF
+    hi: float = INF
+    open_lo: bool = False
+    open_hi: bool = False
+    choices: tuple[str, ...] | None = None
+
+    def range_text(self) -> str:
+        if self.choices:
+            return "one of " + ", ".join(self.choices)
+        if self.kind is bool:
+            return "true or false"
+        left = "(" if self.open_lo or self.lo == -INF else "["
+        right = ")" if self.open_hi or self.hi == INF else "]"
+        return f"{left}{_fmt(self.lo)}, {_fmt(self.hi)}{right}"
+
+
+def _fmt(x: float) -> str:
+    return "inf" if x == INF else "-inf" if x == -INF else f"{x:g}"
+
+
+def _p(name, kind, description, length=None, lo=-INF, hi=INF, open_lo=False, open_hi=False, choices=None):
+    return Param(name, kind, description, length, lo, hi, open_lo, open_hi, choices)
+
+
+def _pos(name, description, length=None):
+    """A strictly positive float (scalar or array)."""
+    return _p(name, float, description, length, lo=0.0, open_lo=True)
+
+
+def _nonneg(name, description, length=None):
+    return _p(name, float, description, length, lo=0.0)
+
+
+F = float
+SCHEMA: tuple[Param, ...] = (
+    # robot (paper Table A1 + assumed inertia)
+    _p("robot.dh_alpha_deg", F, "modified-DH alpha_{i-1} [deg]", 6, -180, 180),
+    _nonneg("robot.dh_a_mm", "modified-DH a_{i-1} [mm]", 6),
+    _p("robot.dh_d_mm", F, "modified-DH d_i [mm]", 6, -5000, 5000),
+    _p("robot.dh_theta_offset_deg", F, "constant offset added to q_i in theta_i [deg]", 6, -180, 180),
+    _nonneg("robot.tool_d_mm", "tool offset along z6 [mm]"),
+    _p("robot.gravity_m_s2", F, "gravity in the base frame [m/s^2]", 3, -20, 20),
+    _pos("robot.link_mass_kg", "link masses [kg]", 6),
+    _p("robot.link_com_m", F, "link COM in link frame, xyz per link [m]", 18, -3, 3),
+    _p("robot.link_inertia_kgm2", F, "inertia about COM, Ixx Iyy Izz Ixy Ixz Iyz per link [kg m^2]", 36, -100, 100),
+    _nonneg("robot.armature_kgm2", "reflected actuator inertia per joint [kg m^2]", 6),
+    _p("robot.joint_lower_deg", F, "lower joint limit = actuator retracted [deg]", 6, -180, 180),
+    _p("robot.joint_upper_deg", F, "upper joint limit = actuator extended [deg]", 6, -180, 180),
+    _p("robot.q_initial_guess_deg", F, "IK seed for the initial configuration [deg]", 6, -180, 180),
+    # hydraulics (paper Tables 1-2 + assumed)
+    _pos("hydraulics.bulk_modulus_pa", "effective bulk modulus beta [Pa]"),
+    _p("hydraulics.discharge_coefficient", F, "orifice discharge coefficient C_d", None, 0, 1, open_lo=True),
+    _pos("hydraulics.oil_density_kg_m3", "oil density rho [kg/m^3]"),
+    _pos("hydraulics.supply_pressure_pa", "supply pressure P_s [Pa]"),
+    _nonneg("hydraulics.tank_pressure_pa", "tank (return) pressure P_t [Pa], < P_s"),
+    _pos("hydraulics.orifice_area_gradient_m", "valve orifice area gradient omega [m]"),
+    _pos("hydraulics.valve_gain_m_per_v", "spool displacement per volt K_v [m/V]", 6),
+    _pos("hydraulics.valve_voltage_limit_v", "valve command saturation [V]"),
+    _pos("hydraulics.cylinder_bore_mm", "cylinder bore diameters [mm]", 5),
+    _pos("hydraulics.cylinder_rod_mm", "cylinder rod diameters [mm], < bore", 5),
+    _pos("hydraulics.cylinder_stroke_mm", "cylinder strokes [mm]", 5),
+    _pos("hydraulics.rotary_displacement_m3_per_rad", "rotary actuator displacement A_r [m^3/rad]"),
+    _pos("hydraulics.mount_a_mm", "cylinder mount: pivot distance a from the joint axis [mm]", 5),
+    _pos("hydraulics.mount_b_mm", "cylinder mount: pivot distance b from the joint axis [mm]", 5),
+    _p("hydraulics.mount_phi_deg", F, "cylinder mount angle offset phi, L = f(q + phi) [deg]", 5, -360, 360),
+    _pos("hydraulics.dead_volume_a_m3", "dead volume of chamber 1 (cap side) [m^3]", 6),
+    _pos("hydraulics.dead_volume_b_m3", "dead volume of chamber 2 (rod side) [m^3]", 6),
+    _nonneg("hydraulics.leakage_m3_per_s_pa", "internal leakage coefficient C_leak [m^3/(s Pa)]", 6),
+    _nonneg("hydraulics.viscous_friction", "actuator viscous friction [N s/m | N m s/rad]", 6),
+    _pos("hydraulics.end_stop_stiffness", "stroke end-stop penalty stiffness [N/m]"),
+    _nonneg("hydraulics.end_stop_damping", "stroke end-stop penalty damping [N s/m]"),
+    _pos("environment.wall_stiffness_n_per_m", "wall stiffness K_e [N/m]"),
+    # sensors
+    _nonneg("sensors.encoder_noise_rad", "joint encoder noise std [rad]"),
+    _nonneg("sensors.pressure_noise_pa", "pressure transducer noise std [Pa]"),
+    _nonneg("sensors.force_noise_n", "F/T sensor force noise std [N]"),
+    _p("sensors.seed", int, "sensor noise RNG seed", None, 0, 2**31 - 1),
+    # plant and estimator
+    _p("plant.dt_s", F, "control/plant period [s]", None, 1e-5, 0.01),
+    _p("plant.substeps", int, "RK4 sub-steps per period", None, 1, 1000),
+    _pos("estimator.lipschitz_rad_s3", "SOED Lipschitz bound L on |q'''| [rad/s^3]", 6),
+    # inner loop (paper sec. 4.1 + assumed)
+    _pos("inner.K1", "step-1 gain K1", 6),
+    _pos("inner.lambda1", "sliding-surface slope lambda1 [1/s]", 6),
+    _nonneg("inner.eta1", "step-1 robust gain eta1", 6),
+    _pos("inner.sigma1", "tanh boundary width sigma1"),
+    _pos("inner.K2", "step-2 gain K2 [1/s]", 6),
+    _nonneg("inner.eta2", "step-2 robust gain eta2", 6),
+    _pos("inner.sigma2", "tanh boundary width sigma2"),
+    _nonneg("inner.K_delta", "lumped-uncertainty adaptation gain K_Delta", 6),
+    _nonneg("inner.eta_delta", "lumped-uncertainty adaptation sign gain eta_Delta", 6),
+    _nonneg("inner.K_cleak", "leakage adaptation gain K_Cleak", 6),
+    _nonneg("inner.eta_cleak", "leakage adaptation sign gain eta_Cleak", 6),
+    _pos("inner.y3d_derivative_cutoff_hz", "cut-off of the filtered derivative of y3d [Hz]"),
+    # outer loop (paper Table 3 + assumed), N-mm-s units
+    _pos("impedance.D_m", "impedance mass D_m [N s^2/mm]", 3),
+    _pos("impedance.B_m", "impedance damping B_m [N s/mm]", 3),
+    _pos("impedance.K_m", "impedance stiffness K_m [N/mm]", 3),
+    _nonneg("impedance.K_pf", "force proportional gain K_pf", 3),
+    _nonneg("impedance.K_if", "force integral gain K_if [1/s]", 3),
+    _nonneg("impedance.eta_f", "force sign-term gain eta_f [N]", 3),
+    _pos("impedance.ik_gain", "closed-loop inverse kinematics gain [1/s]"),
+    _pos("tank.T_u_j", "tank upper bound T_u [J] (detection)"),
+    _pos("tank.T_l_j", "tank lower bound T_l [J], < T_u"),
+    _p("tank.detection_margin_j", F, "tank invariant margin above T_u [J]", None, 0, 1e3, open_lo=True),
+    _p("tank.latch", bool, "latch the contact-loss detection until reset"),
+    _pos("shaping.d_max_mm", "shaping width d_max [mm]"),
+    _nonneg("shaping.dx_s_mm", "shaping robust region dx_s [mm]"),
+    _nonneg("shaping.eps_set_mm", "back-off of the faded set point from x_contact [mm]"),
+    _pos("shaping.fade_time_s", "fade blend time [s]"),
+    _pos("shaping.delay_s", "time delay of the position comparison [s]"),
+    _p("controller.variant", str, "outer-loop variant", choices=VARIANTS),
+    # scenario and task (config/scenarios/*.yaml)
+    _p("scenario.name", str, "scenario", choices=SCENARIOS),
+    _pos("scenario.duration_s", "run length [s]"),
+    _p("scenario.wall_x_mm", F, "wall position along x before the loss [mm]", None, 0, 5000),
+    _nonneg("scenario.loss_time_s", "time of the contact loss [s]"),
+    _p("scenario.wall_x_after_mm", F, "wall position after the loss [mm]", None, 0, 5000),
+    _nonneg("scenario.ripple_amplitude_mm", "wall ripple amplitude [mm]"),
+    _pos("scenario.ripple_period_s", "wall ripple period [s]"),
+    _nonneg("scenario.ripple_end_s", "ripple ends at this time [s]"),
+    _nonneg("scenario.friction_ratio", "friction along z: mu in F_fr = mu F_ext,x"),
+    _p("task.x_initial_mm", F, "initial tool position [mm]", 3, -5000, 5000),
+    _p("task.x_desired_start_mm", F, "desired trajectory at t = 0 [mm]", 3, -5000, 5000),
+    _p("task.x_desired_velocity_mm_s", F, "desired trajectory velocity [mm/s]", 3, -1000, 1000),
+    _p("task.force_desired_n", F, "desired contact force F_d [N]", 3, -1000, 1000),
+    _p("task.tool_rpy_deg", F, "held tool orientation, roll-pitch-yaw in the base frame [deg]", 3, -180, 180),
+)
+BY_NAME: dict[str, Param] = {p.name: p for p in SCHEMA}
+
+
+def package_config_dir() -> Path:
+    """``config/`` of the source tree, else ``<prefix>/share/kiro_hydraulic/config``."""
+    import sys
+
+    here = Path(__file__).resolve().parent.parent / "config"
+    if (here / "kiro.yaml").is_file():
+        return here
+    return Path(sys.prefix) / "share" / "kiro_hydraulic" / "config"
+
+
+def scenario_path(name: str) -> Path:
+    if name not in SCENARIOS:
+        raise ConfigError(f"unknown scenario '{name}': allowed one of {', '.join(SCENARIOS)}")
+    return package_config_dir() / "scenarios" / f"{name}.yaml"
+
+
+def read_params_file(path: str | Path) -> dict[str, Any]:
+    """Flattened ``ros__parameters`` of every node section of a ROS 2 params-file."""
+    path = Path(path)
+    try:
+        doc = yaml.load(path.read_text(), Loader=_Loader)
+    except FileNotFoundError:
+        raise ConfigError(f"params file not found: {path}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"params file {path} is not valid YAML: {exc}".replace("\n", " ")) from None
+    if not isinstance(doc, dict):
+        raise ConfigError(f"params file {path}: expected a mapping of node names to 'ros__parameters'")
+    flat: dict[str, Any] = {}
+    for node, section in doc.items():
+        if not isinstance(section, dict) or "ros__parameters" not in section:
+            raise ConfigError(f"params file {path}: section '{node}' has no 'ros__parameters'")
+        _flatten(section["ros__parameters"], "", flat)
+    return flat
+
+
+def _flatten(tree: Mapping, prefix: str, out: dict[str, Any]) -> None:
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            _flatten(value, name + ".", out)
+        else:
+            out[name] = value
+
+
+def check_value(param: Param, value: Any) -> Any:
+    """Return ``value`` normalised (tuple for arrays) or raise :class:`ConfigError`."""
+    shown = repr(value) if not isinstance(value, float) else f"{value:g}"
+    if param.length is None:
+        return _check_scalar(param, value, shown)
+    if not isinstance(value, list | tuple):
+        raise ConfigError(f"parameter '{param.name}' = {shown} has the wrong type: expected a list of "
+                          f"{param.length} {param.kind.__name__}")
+    if len(value) != param.length:
+        raise ConfigError(f"parameter '{param.name}' has length {len(value)}: expected {param.length}")
+    return tuple(_check_scalar(param, v, repr(v), index=i) for i, v in enumerate(value))
+
+
+def _check_scalar(param: Param, value: Any, shown: str, index: int | None = None) -> Any:
+    where = f"'{param.name}'" if index is None else f"'{param.name}'[{index}]"
+    kind = param.kind
+    ok = (
+        (kind is bool and isinstance(value, bool))
+        or (kind is str and isinstance(value, str))
+        or (kind is int and isinstance(value, int) and not isinstance(value, bool))
+        or (kind is float and isinstance(value, int | float) and not isinstance(value, bool))
+    )
+    if not ok:
+        raise ConfigError(f"parameter {where} = {shown} has the wrong type: expected {kind.__name__}")
+    if kind is float:
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"parameter {where} = {shown} is not finite: allowed {param.range_text()}")
+    if param.choices and value not in param.choices:
+        raise ConfigError(f"parameter {where} = {shown} is not allowed: allowed {param.range_text()}")
+    if kind in (int, float):
+        below = value < param.lo or (param.open_lo and value == param.lo)
+        above = value > param.hi or (param.open_hi and value == param.hi)
+        if below or above:
+            raise ConfigError(f"parameter {where} = {value:g} is out of range: allowed {param.range_text()}")
+    return value
+
+
+def _cross_checks(v: Mapping[str, Any]) -> None:
+    """Relations between parameters (each message names the parameter that must change)."""
+
+    def fail(name, msg):
+        raise ConfigError(f"parameter '{name}' = {_show(v[name])} {msg}")
+
+    if v["hydraulics.tank_pressure_pa"] >= v["hydraulics.supply_pressure_pa"]:
+        fail("hydraulics.tank_pressure_pa", f"must be < hydraulics.supply_pressure_pa = "
+             f"{v['hydraulics.supply_pressure_pa']:g}")
+    if v["tank.T_l_j"] >= v["tank.T_u_j"]:
+        fail("tank.T_l_j", f"must be < tank.T_u_j = {v['tank.T_u_j']:g}")
+    for i, (rod, bore) in enumerate(zip(v["hydraulics.cylinder_rod_mm"], v["hydraulics.cylinder_bore_mm"],
+                                        strict=True)):
+        if rod >= bore:
+            fail("hydraulics.cylinder_rod_mm", f"element {i} must be < the bore ({bore:g} mm)")
+    for i, (lo, hi) in enumerate(zip(v["robot.joint_lower_deg"], v["robot.joint_upper_deg"], strict=True)):
+        if lo >= hi:
+            fail("robot.joint_lower_deg", f"element {i} must be < robot.joint_upper_deg[{i}] = {hi:g}")
+    for i, (a, b) in enumerate(zip(v["hydraulics.mount_a_mm"], v["hydraulics.mount_b_mm"], strict=True)):
+        if a == b:
+            fail("hydraulics.mount_a_mm", f"element {i} must differ from mount_b_mm (zero-length cylinder)")
+
+
+def _show(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else repr(value)
+
+
+class Config(Mapping):
+    """Validated, immutable parameter set; ``cfg['hydraulics.bulk_modulus_pa']``."""
+
+    def __init__(self, values: Mapping[str, Any], sources: Iterable[str] = ()):
+        self._values = dict(values)
+        self.sources = tuple(sources)
+
+    def __getitem__(self, name: str) -> Any:
+        return self._values[name]
+
+    def __iter__(self):
+        return iter(self._values)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> Config:
+        """A new validated config with some values replaced."""
+        return validate({**self._values, **overrides}, self.sources + ("overrides",))
+
+    def as_params_tree(self) -> dict[str, Any]:
+        """Nested dict in ROS params-file layout (for writing a run's effective config)."""
+        tree: dict[str, Any] = {}
+        for name, value in self._values.items():
+            node = tree
+            *parents, leaf = name.split(".")
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[leaf] = list(value) if isinstance(value, tuple) else value
+        return {"/**": {"ros__parameters": tree}}
+
+
+def validate(values: Mapping[str, Any], sources: Iterable[str] = ()) -> Config:
+    """Check every name is known, every schema parameter present and valid, and the relations."""
+    unknown = [n for n in values if n not in BY_NAME]
+    if unknown:
+        name = unknown[0]
+        close = difflib.get_close_matches(name, BY_NAME, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        raise ConfigError(f"unknown parameter '{name}'{hint}")
+    missing = [p.name for p in SCHEMA if p.name not in values]
+    if missing:
+        raise ConfigError(f"parameter '{missing[0]}' is missing: {BY_NAME[missing[0]].description}")
+    checked = {p.name: check_value(p, values[p.name]) for p in SCHEMA}
+    _cross_checks(checked)
+    return Config(checked, sources)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``name=value`` (value in YAML syntax, e.g. ``inner.K1=[50,50,50,50,50,50]``)."""
+    name, sep, raw = text.partition("=")
+    if not sep or not name:
+        raise ConfigError(f"override '{text}' is not of the form name=value")
+    try:
+        return name.strip(), yaml.load(raw, Loader=_Loader)
+    except yaml.YAMLError:
+        raise ConfigError(f"override '{text}': value is not valid YAML") from None
+
+
+def load_config(
+    scenario: str | None = "step_wall",
+    base: str | Path | None = None,
+    extra_files: Iterable[str | Path] = (),
+    overrides: Mapping[str, Any] | None = None,
+) -> Config:
+    """Base file, then the scenario file, then extra params-files, then overrides; validated."""
+    base = Path(base) if base else package_config_dir() / "kiro.yaml"
+    files = [base] + ([scenario_path(scenario)] if scenario else []) + [Path(f) for f in extra_files]
+    values: dict[str, Any] = {}
+    for f in files:
+        values.update(read_params_file(f))
+    values.update(overrides or {})
+    return validate(values, [str(f) for f in files] + (["overrides"] if overrides else []))

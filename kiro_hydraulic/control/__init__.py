@@ -1,0 +1,1 @@
+"""Pure control laws: SOED, backstepping SMC, impedance, energy tank, shaping. No rclpy."""

@@ -1,0 +1,1 @@
+"""Pure models: arm rigid-body dynamics, hydraulic actuators, environment, plant. No rclpy."""
