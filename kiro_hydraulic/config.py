@@ -216,6 +216,9 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
     for node, section in doc.items():
         if not isinstance(section, dict) or "ros__parameters" not in section:
             raise ConfigError(f"params file {path}: section '{node}' has no 'ros__parameters'")
+        if not isinstance(section["ros__parameters"], dict):
+            raise ConfigError(f"params file {path}: 'ros__parameters' of section '{node}' must be a mapping "
+                              "of parameter names to values")
         _flatten(section["ros__parameters"], "", flat)
     return flat
 
