@@ -68,7 +68,7 @@
 
     plant:
       dt_s: 0.001                           # paper, sec. 4.1 (sample time)
-      substeps: 8                           # assumed: RK4 sub-steps per period (bench/bench_plant.py shows the accuracy)
+      substeps: 4                           # assumed: RK4 sub-steps per period (test_plant.py: 2 already meets 1e-4 rad / 0.5 bar vs Radau)
 
     estimator:
       lipschitz_rad_s3: [200.0, 200.0, 200.0, 200.0, 200.0, 200.0]  # assumed: bound on |q'''| for the SOED gains
