@@ -1,0 +1,35 @@
+"""Reading MCAP bags back (tests, summaries): messages decoded by ``mcap_ros2``."""
+
+from collections.abc import Iterable, Iterator
+from os import PathLike
+from typing import Any
+
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+
+def read_messages(path: str | PathLike, topics: Iterable[str] | None = None
+                  ) -> Iterator[tuple[str, str, int, int, Any]]:
+    """Yield ``(topic, schema_name, log_time_ns, publish_time_ns, decoded_msg)`` in log-time order.
+
+    ``topics`` restricts the output to those topics. Decoded messages are ``mcap_ros2`` dynamic
+    objects with the ROS field names as attributes.
+    """
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, decoded in reader.iter_decoded_messages(topics=topics):
+            yield channel.topic, schema.name, message.log_time, message.publish_time, decoded
+
+
+def topic_counts(path: str | PathLike) -> dict[str, int]:
+    """Messages per topic, from the bag's summary statistics (topics without messages count 0).
+
+    Raises:
+        ValueError: the bag has no summary statistics (e.g. its writer was never closed).
+    """
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    if summary is None or summary.statistics is None:
+        raise ValueError(f"{path}: no summary statistics (was the bag closed?)")
+    counts = summary.statistics.channel_message_counts
+    return {channel.topic: counts.get(channel_id, 0) for channel_id, channel in summary.channels.items()}
