@@ -6,20 +6,21 @@ message: little-endian plain CDR with the encapsulation header ``00 01 00 00``; 
 aligned to its size (8 for float64) relative to the start of the payload after that header;
 strings are a uint32 length that counts the NUL terminator, the bytes, then the NUL.
 
-Two Fast CDR details are reproduced:
+Two Fast CDR quirks matter:
 
-* a message's length is Fast CDR's *estimated* serialized size. The estimate aligns to 8 after the
-  length of every ``float64[]`` even when the sequence is empty, the actual serialization does not,
-  so a message whose trailing ``float64[]`` fields are empty ends in bytes nothing was written to;
-* those bytes and all alignment padding are zeros here. Fast CDR leaves them uninitialised, so the
-  bytes of ``serialize_message`` differ from these only there (no decoder reads them).
+* the length of a message is Fast CDR's *estimated* serialized size. The estimate aligns to 8
+  after the length of every ``float64[]``, even an empty one, and the serialization does not, so
+  a message whose trailing ``float64[]`` fields are empty ends in bytes nothing is written to.
+  That length is reproduced here;
+* Fast CDR leaves those bytes and all alignment padding uninitialised; here they are zeros, so
+  the bytes of ``serialize_message`` differ from these only where no decoder looks.
 
 Stamps are integer nanoseconds (``builtin_interfaces/Time`` is split with floor division, like
 ``rclpy.time.Time.to_msg``). The per-shape ``struct.Struct`` of the hot encoders (everything but
 the constant strings) is cached, so one call costs one ``Struct.pack``.
 """
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from functools import lru_cache
 from struct import Struct
 
@@ -33,8 +34,11 @@ _U32 = Struct("<I")
 _HEADER_STAMP = Struct("<4siI")  # encapsulation, builtin_interfaces/Time {int32 sec, uint32 nanosec}
 _FLOAT64 = Struct("<4sd")
 
+Floats = Sequence[float] | np.ndarray
+"""float64 values: a list, tuple or 1-D numpy array."""
 
-def _floats(values):
+
+def _floats(values: Floats) -> Sequence[float]:
     """``values`` as something ``*``-unpacking fast: numpy arrays become lists of Python floats."""
     return values.tolist() if isinstance(values, np.ndarray) else values
 
@@ -52,9 +56,14 @@ def _put_string(buf: bytearray, text: str) -> None:
     buf += b"\x00"
 
 
-def _put_strings(buf: bytearray, texts: Sequence[str]) -> None:
+def _put_length(buf: bytearray, length: int) -> None:
+    """The uint32 element count that starts a sequence."""
     _put_pad(buf, 4)
-    buf += _U32.pack(len(texts))
+    buf += _U32.pack(length)
+
+
+def _put_strings(buf: bytearray, texts: Sequence[str]) -> None:
+    _put_length(buf, len(texts))
     for text in texts:
         _put_string(buf, text)
 
@@ -83,30 +92,21 @@ def _float64_seq_format(offset: int, estimate: int, count: int) -> tuple[str, in
     return fmt, offset, estimate
 
 
-def _float64_seqs_struct(fixed: bytes, counts: Iterable[int]) -> Struct:
-    """Struct packing (encapsulation, sec, nanosec, ``fixed``, then for each count: n, *values).
-
-    ``fixed`` holds the constant bytes after the stamp; the format ends with the zero bytes up to
-    Fast CDR's size estimate.
-    """
-    fmt = f"<4siI{len(fixed)}s"
-    offset = estimate = _HEADER_STAMP.size - 4 + len(fixed)
+@lru_cache(maxsize=256)
+def _joint_state_layout(frame_id: str, names: tuple[str, ...], counts: tuple[int, int, int]):
+    """Struct and constant bytes (frame_id, names) of one JointState shape."""
+    buf = _header_tail(frame_id)
+    _put_strings(buf, names)
+    fmt = f"<4siI{len(buf) - _HEADER_STAMP.size}s"
+    offset = estimate = len(buf) - 4
     for count in counts:
         part, offset, estimate = _float64_seq_format(offset, estimate, count)
         fmt += part
-    return Struct(fmt + f"{estimate - offset}x")
+    return Struct(fmt + f"{estimate - offset}x"), bytes(buf[_HEADER_STAMP.size:])
 
 
-@lru_cache(maxsize=256)
-def _joint_state_layout(frame_id: str, names: tuple[str, ...], counts: tuple[int, int, int]):
-    buf = _header_tail(frame_id)
-    _put_strings(buf, names)
-    fixed = bytes(buf[_HEADER_STAMP.size:])
-    return _float64_seqs_struct(fixed, counts), fixed
-
-
-def encode_joint_state(stamp_ns: int, frame_id: str, names: Sequence[str], position: Sequence[float],
-                       velocity: Sequence[float], effort: Sequence[float]) -> bytes:
+def encode_joint_state(stamp_ns: int, frame_id: str, names: Sequence[str], position: Floats,
+                       velocity: Floats, effort: Floats) -> bytes:
     """``sensor_msgs/msg/JointState``; any of the float arrays may be empty."""
     counts = (len(position), len(velocity), len(effort))
     layout, fixed = _joint_state_layout(frame_id, tuple(names), counts)
@@ -124,16 +124,14 @@ def _stamped_doubles_layout(frame_id: str, count: int):
     return Struct(f"<4siI{len(fixed)}s{count}d"), fixed
 
 
-def encode_wrench_stamped(stamp_ns: int, frame_id: str, force3: Sequence[float],
-                          torque3: Sequence[float]) -> bytes:
+def encode_wrench_stamped(stamp_ns: int, frame_id: str, force3: Floats, torque3: Floats) -> bytes:
     """``geometry_msgs/msg/WrenchStamped``: force [N] and torque [N m], 3 values each."""
     layout, fixed = _stamped_doubles_layout(frame_id, 6)
     sec, nanosec = divmod(stamp_ns, _NS_PER_S)
     return layout.pack(ENCAPSULATION, sec, nanosec, fixed, *_floats(force3), *_floats(torque3))
 
 
-def encode_pose_stamped(stamp_ns: int, frame_id: str, pos3: Sequence[float],
-                        quat_xyzw: Sequence[float]) -> bytes:
+def encode_pose_stamped(stamp_ns: int, frame_id: str, pos3: Floats, quat_xyzw: Floats) -> bytes:
     """``geometry_msgs/msg/PoseStamped``: position [m] (x, y, z), orientation quaternion (x, y, z, w)."""
     layout, fixed = _stamped_doubles_layout(frame_id, 7)
     sec, nanosec = divmod(stamp_ns, _NS_PER_S)
@@ -142,11 +140,12 @@ def encode_pose_stamped(stamp_ns: int, frame_id: str, pos3: Sequence[float],
 
 @lru_cache(maxsize=64)
 def _multi_array_layout(label: str | None, count: int):
+    """Struct and constant bytes (the MultiArrayLayout) of one Float64MultiArray shape."""
     buf = bytearray(ENCAPSULATION)
     if label is None:
-        buf += _U32.pack(0)
+        _put_length(buf, 0)
     else:
-        buf += _U32.pack(1)
+        _put_length(buf, 1)
         _put_string(buf, label)
         _put_pad(buf, 4)
         buf += _U32.pack(count) + _U32.pack(count)  # size, stride
@@ -156,7 +155,7 @@ def _multi_array_layout(label: str | None, count: int):
     return Struct(f"<4s{len(fixed)}s{fmt}{estimate - offset}x"), fixed
 
 
-def encode_float64_multi_array(data: Sequence[float], labels: str | Sequence[str] | None = None) -> bytes:
+def encode_float64_multi_array(data: Floats, labels: str | Sequence[str] | None = None) -> bytes:
     """``std_msgs/msg/Float64MultiArray`` with data_offset 0.
 
     Without ``labels`` the layout has no dimension. With ``labels`` it has one dimension of size
@@ -196,15 +195,13 @@ def encode_diagnostic_array(stamp_ns: int, statuses: Sequence[Status]) -> bytes:
     """
     buf = _header_tail("")
     _HEADER_STAMP.pack_into(buf, 0, ENCAPSULATION, *divmod(stamp_ns, _NS_PER_S))
-    _put_pad(buf, 4)
-    buf += _U32.pack(len(statuses))
+    _put_length(buf, len(statuses))
     for level, name, message, hardware_id, values in statuses:
         buf.append(level)
         _put_string(buf, name)
         _put_string(buf, message)
         _put_string(buf, hardware_id)
-        _put_pad(buf, 4)
-        buf += _U32.pack(len(values))
+        _put_length(buf, len(values))
         for key, value in values:
             _put_string(buf, key)
             _put_string(buf, value)

@@ -4,6 +4,7 @@ from collections.abc import Iterable, Iterator
 from os import PathLike
 from typing import Any
 
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
@@ -28,8 +29,11 @@ def topic_counts(path: str | PathLike) -> dict[str, int]:
         ValueError: the bag has no summary statistics (e.g. its writer was never closed).
     """
     with open(path, "rb") as f:
-        summary = make_reader(f).get_summary()
+        try:
+            summary = make_reader(f).get_summary()
+        except McapError as err:  # no footer: the writer never finished the file
+            raise ValueError(f"{path}: no summary ({err}); was the bag closed?") from err
     if summary is None or summary.statistics is None:
-        raise ValueError(f"{path}: no summary statistics (was the bag closed?)")
+        raise ValueError(f"{path}: no summary statistics")
     counts = summary.statistics.channel_message_counts
     return {channel.topic: counts.get(channel_id, 0) for channel_id, channel in summary.channels.items()}

@@ -19,7 +19,7 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 from . import msgdefs
 
 DEFAULT_CHUNK_SIZE = 256 * 1024
-"""Uncompressed bytes per chunk: ~0.25 s of data at 10 000 messages/s of ~100 bytes."""
+"""Uncompressed bytes per chunk: ~0.2 s of data at 10 000 messages/s of ~100 bytes."""
 
 LIBRARY = f"kiro_hydraulic.bag ({LIBRARY_IDENTIFIER})"
 
@@ -113,7 +113,8 @@ class BagWriter:
         self._sequence[channel_id] = 0
         return channel_id
 
-    def write(self, channel_id: int, log_time_ns: int, data: bytes, publish_time_ns: int | None = None) -> None:
+    def write(self, channel_id: int, log_time_ns: int, data: bytes,
+              publish_time_ns: int | None = None) -> None:
         """Append one CDR message (see :mod:`.cdr`) to a channel returned by :meth:`add_topic`.
 
         Times are integer nanoseconds; ``publish_time_ns`` defaults to ``log_time_ns``. Messages get
