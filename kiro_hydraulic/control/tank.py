@@ -1,0 +1,184 @@
+"""Energy tank on the impedance force port, used as contact-loss detector (paper eq. 31–40, 43–47).
+
+Power-balanced form (EQUATIONS.md §4; derivation and decisions in docs/decisions/0003-energy-tank.md).
+With P_u = Δẋᵀu_imp/1000 and P_B = Δẋᵀ B_m Δẋ/1000 [W] (Δẋ in mm/s, u in N)::
+
+    γ = 1 if P_u ≤ 0 else 0,   α = 1 if T > T_l else 0,   β = 0 if T ≥ T_u else 1 (latched)
+    Ṫ    = β (P_B − γ P_u) − α (1 − γ) P_u^φ,        P_u^φ = Σ_i φ_i Δẋ_i u_imp,i / 1000
+    u_cl = β γ u_imp + β α (1 − γ) φ ⊙ u_imp
+
+i.e. x_t ẋ_t of (31) with u_t = κ_ρᵀΔẋ, u_f = −κ_ρ x_t, κ_ρ = φ κ, κ = −α(1−γ) u_imp / x_t, T = ½x_t².
+With β = 1 the sum T + H (H = ½ΔẋᵀD_mΔẋ/1000 + ½ΔxᵀK_mΔx/1000, the impedance's stored energy) is
+invariant whatever α, γ, φ: the tank gains exactly what the impedance releases.
+
+``kinetic=False`` (the deployment setting, see the decision record) leaves the virtual mass's
+kinetic energy out of the balance: the tank is also credited with β ΔKE, so that T + ½ΔxᵀK_mΔx/1000
+is the invariant and the tank rises when the impedance *spring* unloads, as at a contact loss.
+
+Discretisation: α, β, γ, u_imp and φ are sampled at t_k and held over the step, like u_cl (ZOH).
+The energy of the step uses the exact integrals of the ZOH impedance step (``StepEnergy``):
+∫P_u dt = u_imp·ΔΔx/1000 exactly (input constant, ∫Δẋ dt = ΔΔx) and ∫P_B dt from Van Loan's
+formula, so the discrete ledger closes to round-off. Because α is sampled, T may undershoot T_l by
+one step's outflow; T is not clipped (that would break the ledger).
+
+Latch (deployment decision): once β = 0 it stays 0 until :meth:`EnergyTank.reset`/``arm`` — a
+contact-loss trip behaves like a protective stop; ``latch=False`` gives the paper's memoryless β.
+Arming: a disarmed tank is transparent (α = β = φ = 1, u_cl = u_imp, no detection; it still
+integrates). :class:`ContactArming` decides when steady contact is established.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from kiro_hydraulic.control.impedance import MM_TO_J, StepEnergy
+
+
+class TankSwitch(NamedTuple):
+    alpha: int
+    beta: int
+    gamma: int
+
+
+def initial_tank_energy(T_u: float, margin: float, dx0, dxdot0, D_m, K_m, T_l: float = 0.1) -> float:
+    """T0 = T_u + margin − H(Δx0, Δẋ0) [J]: trip iff the stored impedance energy falls below ``margin``.
+
+    dx0 [mm], dxdot0 [mm/s], D_m [N·s²/mm], K_m [N/mm] (scalars or 3-vectors). Pass D_m = 0 for a
+    tank with ``kinetic=False``. Raises ValueError if T0 ≤ T_l (the start is too far from the
+    set point: the impedance holds more energy than the tank may pay for) or if T0 ≥ T_u (the state
+    holds less than ``margin``: the tank would trip at once)."""
+    dx0, dxdot0 = np.asarray(dx0, float), np.asarray(dxdot0, float)
+    H0 = 0.5 * float(np.sum(np.asarray(D_m, float) * dxdot0**2 + np.asarray(K_m, float) * dx0**2)) * MM_TO_J
+    T0 = T_u + margin - H0
+    dist = float(np.linalg.norm(dx0))
+    if T0 <= T_l:
+        raise ValueError(
+            f"start distance |x_d - x_ref| = {dist:.1f} mm stores H = {H0:.3f} J: initial tank energy "
+            f"{T0:.3f} J <= T_l = {T_l} J (start closer to the contact or raise T_u)"
+        )
+    if T0 >= T_u:
+        raise ValueError(f"|x_d - x_ref| = {dist:.1f} mm stores only H = {H0:.3f} J <= margin: "
+                         "immediate trip")
+    return T0
+
+
+class EnergyTank:
+    """Tank state T [J], switching state and cumulative energy ledger [J]."""
+
+    def __init__(self, T_u: float, T_l: float, T0: float, latch: bool = True, *, kinetic: bool = True,
+                 armed: bool = True) -> None:
+        if not T_l < T_u:
+            raise ValueError("need T_l < T_u")
+        self.T_u, self.T_l = float(T_u), float(T_l)
+        self.latch = bool(latch)
+        self.kinetic = bool(kinetic)
+        self.reset(T0, armed=armed)
+
+    def reset(self, T0: float, armed: bool = True) -> None:
+        """Set T = T0 [J], clear the latch, the detection and the ledger."""
+        self.T = float(T0)
+        self.armed = bool(armed)
+        self.arm_time: float | None = None
+        self.detected = False
+        self.detection_time: float | None = None
+        self._beta = 1
+        self.switches = TankSwitch(1, 1, 1)
+        self._pending: tuple | None = None
+        self.supplied = 0.0  # Σ ∫Δẋᵀu_cl dt/1000: energy the force port injected into the impedance
+        self.dissipated = 0.0  # Σ ∫P_B dt: energy dissipated in B_m
+        self.lost = 0.0  # energy that left tank+impedance (only while β = 0)
+
+    def arm(self, T0: float, t: float | None = None) -> None:
+        """Reset to T0 and enable detection (call when steady contact is established)."""
+        self.reset(T0, armed=True)
+        self.arm_time = t
+
+    @property
+    def energy(self) -> float:
+        """Tank energy T [J]."""
+        return self.T
+
+    @property
+    def beta(self) -> int:
+        """β that the next :meth:`modulate` will return (0 once tripped), e.g. for the fading set point."""
+        return 0 if self.armed and (self.T >= self.T_u or (self.latch and self._beta == 0)) else 1
+
+    def stored(self, impedance) -> float:
+        """T + impedance energy counted by this tank (H, or its potential part if kinetic=False) [J]."""
+        return self.T + (impedance.energy if self.kinetic else impedance.potential_energy)
+
+    def modulate(self, dxdot, u_imp, phi=1.0, t: float | None = None) -> tuple[np.ndarray, TankSwitch]:
+        """Sample the switches at t_k and return (u_cl [N], TankSwitch) for this step.
+
+        dxdot: Δẋ(t_k) [mm/s]; u_imp: eq. (30) [N]; phi: shaping (3,) or scalar; t: time [s] (stored as
+        detection_time at the first β = 0)."""
+        u_imp = np.asarray(u_imp, dtype=float)
+        phi = np.broadcast_to(np.asarray(phi, dtype=float), u_imp.shape)
+        gamma = 1 if float(np.dot(dxdot, u_imp)) <= 0.0 else 0
+        beta = self.beta
+        if self.armed:
+            alpha = 1 if self.T > self.T_l else 0
+        else:
+            alpha, phi = 1, np.ones_like(u_imp)
+        if beta == 0 and not self.detected:
+            self.detected, self.detection_time = True, t
+        self._beta = beta
+        self.switches = TankSwitch(alpha, beta, gamma)
+        self._pending = (alpha, beta, gamma, u_imp.copy(), phi.copy())
+        u_cl = beta * gamma * u_imp + beta * alpha * (1 - gamma) * phi * u_imp
+        return u_cl, self.switches
+
+    def absorb(self, step: StepEnergy) -> float:
+        """Book the energy of the impedance step taken with the last :meth:`modulate` output; return T."""
+        if self._pending is None:
+            raise RuntimeError("absorb() needs a preceding modulate()")
+        alpha, beta, gamma, u_imp, phi = self._pending
+        self._pending = None
+        e_u = float(np.dot(u_imp, step.disp)) * MM_TO_J  # ∫P_u dt
+        e_u_phi = float(np.dot(phi * u_imp, step.disp)) * MM_TO_J
+        e_b = step.dissipated
+        d_kin = 0.0 if self.kinetic else step.kinetic_change
+        self.T += beta * (e_b - gamma * e_u) - alpha * (1 - gamma) * e_u_phi + beta * d_kin
+        self.lost += (1 - beta) * (e_b + alpha * (1 - gamma) * e_u_phi + d_kin)
+        self.supplied += step.supplied
+        self.dissipated += e_b
+        return self.T
+
+    def step(self, impedance, u_imp, phi=1.0, t: float | None = None) -> tuple[np.ndarray, TankSwitch]:
+        """modulate → impedance.integrate(u_cl) → absorb, for a :class:`ForceImpedance`."""
+        u_cl, sw = self.modulate(impedance.dxdot, u_imp, phi, t)
+        impedance.integrate(u_cl)
+        self.absorb(impedance.last_step)
+        return u_cl, sw
+
+
+class ContactArming:
+    """Latches True once steady contact is established: on every axis with F_d,i ≠ 0 the contact force
+    F_ext,i·sign(F_d,i) [N] has stayed within band·|F_d,i| for ``dwell_s`` seconds without a break."""
+
+    def __init__(self, F_d, dwell_s: float = 1.0, band: tuple[float, float] = (0.5, 1.5)) -> None:
+        self.F_d = np.asarray(F_d, dtype=float)
+        self.dwell_s, self.band = float(dwell_s), band
+        self.reset()
+
+    def reset(self) -> None:
+        self.armed = False
+        self.arm_time: float | None = None
+        self._since: float | None = None
+
+    def update(self, F_ext, t: float) -> bool:
+        if self.armed:
+            return True
+        axes = self.F_d != 0.0
+        if not axes.any():
+            return False
+        ratio = np.asarray(F_ext, float)[axes] * np.sign(self.F_d[axes]) / np.abs(self.F_d[axes])
+        if np.all((ratio >= self.band[0]) & (ratio <= self.band[1])):
+            self._since = t if self._since is None else self._since
+            if t - self._since >= self.dwell_s:
+                self.armed, self.arm_time = True, t
+        else:
+            self._since = None
+        return self.armed
