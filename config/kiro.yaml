@@ -83,7 +83,7 @@
       sigma2: 1.0e-3                                        # paper, sec. 4.1
       K_delta: [50.0, 50.0, 50.0, 50.0, 50.0, 50.0]         # assumed: not given (eq. 19)
       eta_delta: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]             # assumed: not given (eq. 19)
-      K_cleak: [1.0e-24, 1.0e-24, 1.0e-24, 1.0e-24, 1.0e-24, 1.0e-24]  # assumed: not given (eq. 27), scaled to Psi*e3 units
+      K_cleak: [4.0e-33, 4.0e-33, 4.0e-33, 4.0e-33, 4.0e-33, 4.0e-33]  # assumed: not given (eq. 27); Psi*e3 ~ 1e19-1e20, so C_hat moves ~1e-13 m^3/(s Pa) per s
       eta_cleak: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]             # assumed: not given (eq. 27)
       y3d_derivative_cutoff_hz: 50.0                        # assumed: filtered derivative of y3d (EQUATIONS.md sec. 3, open)
 
@@ -96,12 +96,18 @@
       K_if: [3.0, 3.0, 3.0]                 # paper, Table 3 (1/s)
       eta_f: [0.0, 0.0, 0.0]                # assumed: not given; 0 keeps the law continuous
       ik_gain: 200.0                        # assumed: 1/s, closed-loop inverse kinematics gain
+      # assumed: ~80 % of the valve-flow-limited joint speeds (45-55 L/min at 10 V, docs/model.md)
+      joint_speed_limit_rad_s: [1.2, 1.2, 1.6, 1.8, 2.4, 6.0]
+      workspace_min_mm: [1500.0, -300.0, -200.0]   # assumed: box x_ref is kept in (free-space wind-up guard)
+      workspace_max_mm: [2560.0, 300.0, 700.0]     # assumed: x max just inside the reach with the held orientation
 
     tank:
       T_u_j: 32.0                           # paper, Table 3
       T_l_j: 0.1                            # paper, Table 3
       detection_margin_j: 0.05              # assumed: docs/decisions/0003-energy-tank.md
       latch: true                           # assumed: a detected contact loss latches (protective stop)
+      arm_dwell_s: 1.0                      # assumed: detector armed after 1 s of steady contact (docs/decisions/0003)
+      arm_band: [0.5, 1.5]                  # assumed: steady contact = F_ext within 50-150 % of F_d
 
     shaping:
       d_max_mm: 0.1                         # paper, Table 3

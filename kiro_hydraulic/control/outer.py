@@ -1,0 +1,146 @@
+"""Outer loop: force-tracking impedance, energy tank, contact-loss detection and fade (eq. 29–49).
+
+One period, at time t_k, from the measured wrench and joint angles:
+
+1. x = f(q) (tool position, mm); F_ext from the F/T sensor (N, base frame);
+2. u_imp = K_pf e + K_if ∫e + η_f sign(e), e = F_ext − F_d (eq. 30);
+3. tank variant: the tank samples α, β, γ and the shaping φ and gives the applied input u_cl
+   (eq. 40); conventional variant: u_cl = u_imp;
+4. the impedance D_m Δẍ + B_m Δẋ + K_m Δx = u_cl is advanced by one period (exact ZOH);
+5. before a detection x_ref = x_d − Δx; once β has switched (contact loss), the set point fades
+   (C²) from the last commanded x_ref to x_fade = x_contact − ε_set, and x_ref follows the fade
+   (the force port is cut, so the impedance no longer moves the reference — docs/control.md);
+6. closed-loop IK turns x_ref (orientation held) into (q_d, q̇_d, q̈_d) for the inner loop.
+
+The impedance works in mm and N (EQUATIONS.md §8); everything crossing this class's boundary is SI.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from kiro_hydraulic.control.ik import ClosedLoopIK
+from kiro_hydraulic.control.impedance import ForceImpedance
+from kiro_hydraulic.control.shaping import FadingSetpoint, shaping_phi
+from kiro_hydraulic.control.tank import ContactArming, EnergyTank, initial_tank_energy
+from kiro_hydraulic.model.arm import KiroArm
+
+
+@dataclass
+class OuterState:
+    """What the outer loop publishes each period (SI except where noted)."""
+
+    x_desired: np.ndarray  # task trajectory x_d [m]
+    x_commanded: np.ndarray  # reference x_ref handed to IK [m]
+    x_measured: np.ndarray  # tool position from the encoders [m]
+    tank_energy: float  # T [J] (nan for the conventional variant)
+    alpha: int
+    beta: int
+    gamma: int
+    phi: float  # shaping φ on the force axis
+    detected: bool
+
+
+class OuterLoop:
+    """Impedance + tank + fade + CLIK. ``variant`` is 'tank' or 'conventional'."""
+
+    def __init__(self, cfg, arm: KiroArm, q0: np.ndarray, variant: str | None = None):
+        self.arm = arm
+        self.variant = variant or cfg["controller.variant"]
+        self.dt = float(cfg["plant.dt_s"])
+        self.F_d = np.asarray(cfg["task.force_desired_n"], dtype=float)
+        self.x_d0 = np.asarray(cfg["task.x_desired_start_mm"], dtype=float)
+        self.v_d = np.asarray(cfg["task.x_desired_velocity_mm_s"], dtype=float)
+        self.imp = ForceImpedance(cfg["impedance.D_m"], cfg["impedance.B_m"], cfg["impedance.K_m"],
+                                  cfg["impedance.K_pf"], cfg["impedance.K_if"], cfg["impedance.eta_f"], self.dt)
+        self.tank_params = (float(cfg["tank.T_u_j"]), float(cfg["tank.T_l_j"]),
+                            float(cfg["tank.detection_margin_j"]), bool(cfg["tank.latch"]))
+        self.arming = ContactArming(self.F_d, float(cfg["tank.arm_dwell_s"]), tuple(cfg["tank.arm_band"]))
+        self.ws_min = np.asarray(cfg["impedance.workspace_min_mm"], dtype=float)
+        self.ws_max = np.asarray(cfg["impedance.workspace_max_mm"], dtype=float)
+        self.shaping = (float(cfg["shaping.dx_s_mm"]), float(cfg["shaping.d_max_mm"]))
+        self.fade = FadingSetpoint(self.F_d, float(cfg["shaping.eps_set_mm"]), float(cfg["shaping.fade_time_s"]),
+                                   self.dt, float(cfg["shaping.delay_s"]))
+        self.ik = ClosedLoopIK(arm, float(cfg["impedance.ik_gain"]), self.dt, cfg["impedance.joint_speed_limit_rad_s"])
+        self.reset(q0)
+
+    def reset(self, q0: np.ndarray) -> None:
+        p0, R0 = self.arm.tool_pose(q0)
+        x0 = p0 * 1e3
+        self.imp.reset(self.x_d0 - x0)  # Δx(0) = x_d(0) − x_ref(0), x_ref(0) = x_initial
+        T_u, T_l, margin, latch = self.tank_params
+        # disarmed (transparent) until steady contact: the free approach would look like a loss
+        T0 = T_u + margin - self.imp.potential_energy
+        self.tank = EnergyTank(T_u, T_l, T0, latch, kinetic=False, armed=False) if self.variant == "tank" else None
+        self.arming.reset()
+        self.fade.reset()
+        self.ik.reset(q0, R0)
+        self.x_ref = x0.copy()
+        self._x_ref_at_detection: np.ndarray | None = None
+        self.state = OuterState(self.x_d0 * 1e-3, p0, p0, T0 if self.tank else float("nan"), 1, 1, 1, 1.0, False)
+
+    def desired(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Task trajectory x_d(t) [mm] and ẋ_d [mm/s] (paper sec. 4.2: linear in t)."""
+        return self.x_d0 + self.v_d * t, self.v_d.copy()
+
+    def step(self, t: float, wrench, q_meas) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint reference (q_d, q̇_d, q̈_d) from the wrench [N] and encoder angles [rad] at time t [s]."""
+        x_meas = self.arm.tool_pose(q_meas)[0] * 1e3
+        F_ext = np.asarray(wrench, dtype=float)[:3]
+        x_d, v_d = self.desired(t)
+        integral = self.imp.integral.copy()
+        u_imp = self.imp.force_law(F_ext, self.F_d)
+        alpha = beta = gamma = 1
+        phi = np.ones(3)
+        if self.tank is not None and not self.tank.armed and self.arming.update(F_ext, t):
+            T_u, T_l, margin, _ = self.tank_params
+            self.tank.arm(initial_tank_energy(T_u, margin, self.imp.dx, self.imp.dxdot, 0.0, self.imp.K_m, T_l), t)
+        if self.tank is None:
+            self.imp.integrate(u_imp)
+        else:
+            phi = shaping_phi(self.x_ref - x_meas, self.F_d, *self.shaping) if self.tank.detected else phi
+            _, (alpha, beta, gamma) = self.tank.step(self.imp, u_imp, phi, t)
+        clamped = self._workspace_guard(x_d, v_d)
+        self.imp.integral = np.where(clamped, integral, self.imp.integral)  # anti-windup
+        x_imp, v_imp, _ = self.imp.reference(x_d, v_d, np.zeros(3))
+        detected = bool(self.tank is not None and self.tank.detected)
+        if detected and self._x_ref_at_detection is None:
+            self._x_ref_at_detection = self.x_ref.copy()  # last commanded reference, the fade's start
+        if detected:
+            x_hold, v_hold = self._x_ref_at_detection, np.zeros(3)
+        else:
+            x_hold, v_hold = x_imp, v_imp
+        # the fade is updated every period: its delay line needs every measured position
+        x_ref, v_ref, _ = self.fade.update(t, 0 if detected else 1, x_hold, v_hold, np.zeros(3), x_meas)
+        self.x_ref = x_ref
+        q_d, qd_d, qdd_d = self.ik.step(x_ref * 1e-3, v_ref * 1e-3)
+        self.state = OuterState(
+            x_desired=x_d * 1e-3, x_commanded=x_ref * 1e-3, x_measured=x_meas * 1e-3,
+            tank_energy=self.tank.energy if self.tank else float("nan"),
+            alpha=alpha, beta=beta, gamma=gamma, phi=float(phi[0]),
+            detected=detected,
+        )
+        return q_d, qd_d, qdd_d
+
+    def _workspace_guard(self, x_d, v_d) -> np.ndarray:
+        """Keep x_ref = x_d − Δx inside the workspace box; returns the clamped axes.
+
+        In free space the force integral drives x_ref away at up to ~2.6 m/s, far beyond what the
+        valve-limited arm follows and, within a second, beyond its reach. The box is a virtual
+        wall on the impedance state (Δx clamped, Δẋ set so x_ref rests on it) and the force
+        integral is frozen on a clamped axis (conditional integration). It never acts in contact.
+        """
+        x_ref = x_d - self.imp.dx
+        clamped = (x_ref < self.ws_min) | (x_ref > self.ws_max)
+        if clamped.any():
+            self.imp.dx = np.where(clamped, x_d - np.clip(x_ref, self.ws_min, self.ws_max), self.imp.dx)
+            self.imp.dxdot = np.where(clamped, v_d, self.imp.dxdot)
+        return clamped
+
+    @property
+    def orientation(self) -> np.ndarray:
+        """Held tool orientation as a quaternion (x, y, z, w)."""
+        return pin.Quaternion(self.ik.R_ref).coeffs().copy()

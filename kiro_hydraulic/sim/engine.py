@@ -1,0 +1,121 @@
+"""In-process engine: plant → estimator → inner loop, and the outer loop beside them, in one loop.
+
+The data flow and delays are exactly those of the node graph in lockstep mode (docs/architecture.md):
+
+    period k (t_k = k dt):
+      plant        publishes measurement m_k (state after holding u_{k−1} over [t_{k−1}, t_k])
+      estimator    z_k = SOED(q_k)
+      impedance    r_k = outer(t_k, wrench_k, q_k)           (joint reference)
+      controller   u_k = inner(q_k, z_k, P_k, wrench_k, r_{k−1})
+      plant        holds u_k over [t_k, t_{k+1}]
+
+The controller uses the reference of the previous period because in the node graph the outer
+loop runs beside the inner loop, not in front of it (it is off the 1 kHz critical path); r_{−1} is
+the initial configuration at rest. A lockstep ROS run therefore reproduces this engine number for
+number, and both write the same topics (``sink``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from kiro_hydraulic.control.backstepping import BacksteppingController
+from kiro_hydraulic.control.outer import OuterLoop
+from kiro_hydraulic.control.soed import LevantDifferentiator
+from kiro_hydraulic.model.plant import Measurement, Plant
+
+
+@dataclass
+class Trace:
+    """Every period's signals as arrays (row k = time t_k); SI units, base frame."""
+
+    n: int
+    t: np.ndarray = field(init=False)
+    q: np.ndarray = field(init=False)  # measured joint angles [rad]
+    q_est: np.ndarray = field(init=False)  # SOED z0, z1, z2
+    qd_est: np.ndarray = field(init=False)
+    qdd_est: np.ndarray = field(init=False)
+    q_ref: np.ndarray = field(init=False)  # joint reference used by the controller at t_k
+    qd_ref: np.ndarray = field(init=False)
+    qdd_ref: np.ndarray = field(init=False)
+    p1: np.ndarray = field(init=False)
+    p2: np.ndarray = field(init=False)
+    actuator_force: np.ndarray = field(init=False)
+    valve: np.ndarray = field(init=False)  # command u_k [V]
+    wrench: np.ndarray = field(init=False)  # [N, N·m]
+    x: np.ndarray = field(init=False)  # tool position (true) [m]
+    quat: np.ndarray = field(init=False)
+    x_desired: np.ndarray = field(init=False)
+    x_commanded: np.ndarray = field(init=False)
+    wall_x: np.ndarray = field(init=False)
+    tank_energy: np.ndarray = field(init=False)
+    switches: np.ndarray = field(init=False)  # alpha, beta, gamma, phi
+
+    def __post_init__(self):
+        n = self.n
+        self.t = np.zeros(n)
+        for name in ("q", "q_est", "qd_est", "qdd_est", "q_ref", "qd_ref", "qdd_ref", "p1", "p2",
+                     "actuator_force", "valve", "wrench"):
+            setattr(self, name, np.zeros((n, 6)))
+        for name in ("x", "x_desired", "x_commanded"):
+            setattr(self, name, np.zeros((n, 3)))
+        self.quat = np.zeros((n, 4))
+        self.wall_x = np.zeros(n)
+        self.tank_energy = np.zeros(n)
+        self.switches = np.zeros((n, 4))
+
+
+class Engine:
+    """Steps plant, SOED, inner and outer loop for ``scenario.duration_s``; optional ``sink`` records."""
+
+    def __init__(self, cfg, variant: str | None = None):
+        self.cfg = cfg
+        self.variant = variant or cfg["controller.variant"]
+        self.plant = Plant(cfg)
+        self.arm = self.plant.arm
+        self.dt = self.plant.dt
+        self.soed = LevantDifferentiator(6, np.asarray(cfg["estimator.lipschitz_rad_s3"]), self.dt)
+        self.inner = BacksteppingController(cfg, self.arm, self.plant.hp)
+        self.outer = OuterLoop(cfg, self.arm, self.plant.q0, self.variant)
+        self.n_steps = int(round(float(cfg["scenario.duration_s"]) / self.dt)) + 1
+
+    def run(self, sink=None, progress=None) -> tuple[Trace, dict]:
+        """Run the scenario; return the trace and timing info (wall time, real-time factor)."""
+        m: Measurement = self.plant.reset()
+        self.soed.reset(m.q)
+        self.inner.reset()
+        self.outer.reset(self.plant.q0)
+        ref = (self.plant.q0.copy(), np.zeros(6), np.zeros(6))  # r_{-1}
+        tr = Trace(self.n_steps)
+        wall0 = time.perf_counter()
+        for k in range(self.n_steps):
+            t = k * self.dt
+            z0, z1, z2 = self.soed.step(m.q)
+            u = self.inner.step(m.q, z1, m.p1, m.p2, m.wrench, *ref)
+            new_ref = self.outer.step(t, m.wrench, m.q)
+            self._record(tr, k, t, m, (z0, z1, z2), ref, u)
+            if sink is not None:
+                sink.record(k, tr)
+            if progress is not None and k % 1000 == 0:
+                progress(k, self.n_steps)
+            ref = new_ref
+            if k + 1 < self.n_steps:
+                m = self.plant.step(u)
+        wall = time.perf_counter() - wall0
+        sim_time = (self.n_steps - 1) * self.dt
+        return tr, {"sim_time_s": sim_time, "wall_time_s": wall, "realtime_factor": sim_time / wall}
+
+    def _record(self, tr: Trace, k, t, m: Measurement, z, ref, u) -> None:
+        s = self.outer.state
+        tr.t[k] = t
+        tr.q[k], tr.p1[k], tr.p2[k], tr.actuator_force[k], tr.wrench[k] = m.q, m.p1, m.p2, m.actuator_force, m.wrench
+        tr.x[k], tr.quat[k], tr.wall_x[k] = m.tool_position, m.tool_quaternion, m.wall_x
+        tr.q_est[k], tr.qd_est[k], tr.qdd_est[k] = z
+        tr.q_ref[k], tr.qd_ref[k], tr.qdd_ref[k] = ref
+        tr.valve[k] = u
+        tr.x_desired[k], tr.x_commanded[k] = s.x_desired, s.x_commanded
+        tr.tank_energy[k] = s.tank_energy
+        tr.switches[k] = (s.alpha, s.beta, s.gamma, s.phi)
