@@ -29,7 +29,7 @@ from .msgdefs import (
     STRING,
     WRENCH_STAMPED,
 )
-from .reader import read_messages, topic_counts
+from .reader import read_messages, read_metadata, topic_counts
 from .writer import BagWriter, qos_yaml
 
 __all__ = [
@@ -53,5 +53,6 @@ __all__ = [
     "encode_wrench_stamped",
     "qos_yaml",
     "read_messages",
+    "read_metadata",
     "topic_counts",
 ]

@@ -37,3 +37,12 @@ def topic_counts(path: str | PathLike) -> dict[str, int]:
         raise ValueError(f"{path}: no summary statistics")
     counts = summary.statistics.channel_message_counts
     return {channel.topic: counts.get(channel_id, 0) for channel_id, channel in summary.channels.items()}
+
+
+def read_metadata(path: str | PathLike, name: str) -> dict[str, str] | None:
+    """The first MCAP Metadata record called ``name`` (None if the bag has none)."""
+    with open(path, "rb") as f:
+        for record in make_reader(f).iter_metadata():
+            if record.name == name:
+                return dict(record.metadata)
+    return None

@@ -113,6 +113,10 @@ class BagWriter:
         self._sequence[channel_id] = 0
         return channel_id
 
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Write an MCAP Metadata record (string key/values), e.g. the run's scenario and config."""
+        self._mcap.add_metadata(name, {str(k): str(v) for k, v in data.items()})
+
     def write(self, channel_id: int, log_time_ns: int, data: bytes,
               publish_time_ns: int | None = None) -> None:
         """Append one CDR message (see :mod:`.cdr`) to a channel returned by :meth:`add_topic`.

@@ -53,6 +53,7 @@ class Trace:
     wall_x: np.ndarray = field(init=False)
     tank_energy: np.ndarray = field(init=False)
     switches: np.ndarray = field(init=False)  # alpha, beta, gamma, phi
+    tank_flags: np.ndarray = field(init=False)  # detected, armed
 
     def __post_init__(self):
         n = self.n
@@ -66,6 +67,7 @@ class Trace:
         self.wall_x = np.zeros(n)
         self.tank_energy = np.zeros(n)
         self.switches = np.zeros((n, 4))
+        self.tank_flags = np.zeros((n, 2))
 
 
 class Engine:
@@ -119,3 +121,5 @@ class Engine:
         tr.x_desired[k], tr.x_commanded[k] = s.x_desired, s.x_commanded
         tr.tank_energy[k] = s.tank_energy
         tr.switches[k] = (s.alpha, s.beta, s.gamma, s.phi)
+        tank = self.outer.tank
+        tr.tank_flags[k] = (s.detected, bool(tank is not None and tank.armed))

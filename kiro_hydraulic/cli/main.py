@@ -1,0 +1,161 @@
+"""The ``kiro`` command.
+
+    kiro sim --scenario step_wall --controller tank --out run.mcap --summary-json run.json
+    kiro summary run.mcap
+    kiro demo
+
+Exit status: 0 on success, 2 for bad input (unknown scenario, invalid parameter, unreadable bag)
+with one line on stderr naming the problem, 1 for an unexpected failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from kiro_hydraulic.config import SCENARIOS, VARIANTS, ConfigError, load_config, parse_override
+
+
+def _gain_overrides(args) -> dict:
+    ov = dict(parse_override(p) for p in args.param or [])
+    if args.kpf is not None:
+        ov["impedance.K_pf"] = [args.kpf] * 3
+    if args.kif is not None:
+        ov["impedance.K_if"] = [args.kif] * 3
+    if args.duration is not None:
+        ov["scenario.duration_s"] = args.duration
+    return ov
+
+
+def simulate(scenario: str, controller: str, overrides: dict | None = None, out: str | None = None,
+             config: str | None = None, progress: bool = False) -> dict:
+    """Run the in-process engine; write the bag if ``out``; return the summary with timing."""
+    from kiro_hydraulic.sim.engine import Engine
+    from kiro_hydraulic.sim.recording import BagSink, run_metadata
+    from kiro_hydraulic.sim.summary import signals_from_trace, summarize
+
+    cfg = load_config(scenario, base=config, overrides=overrides)
+    engine = Engine(cfg, controller)
+    sink = BagSink(out, cfg, controller) if out else None
+
+    def report(k, n):
+        print(f"\r  {scenario}/{controller}: {100 * k / n:5.1f} %", end="", file=sys.stderr, flush=True)
+
+    try:
+        tr, timing = engine.run(sink=sink, progress=report if progress else None)
+    finally:
+        if sink is not None:
+            sink.close()
+    if progress:
+        print(file=sys.stderr)
+    summary = summarize(signals_from_trace(tr), run_metadata(cfg, controller))
+    summary.update({k: round(v, 4) for k, v in timing.items()})
+    if out:
+        summary["bag"] = str(out)
+    return summary
+
+
+def cmd_sim(args) -> int:
+    t0 = time.perf_counter()
+    summary = simulate(args.scenario, args.controller, _gain_overrides(args), args.out, args.config,
+                       progress=not args.quiet)
+    summary["wall_time_total_s"] = round(time.perf_counter() - t0, 3)
+    _emit(summary, args.summary_json)
+    return 0
+
+
+def cmd_summary(args) -> int:
+    from kiro_hydraulic.sim.recording import load_signals
+    from kiro_hydraulic.sim.summary import summarize
+
+    path = Path(args.bag)
+    if not path.is_file():
+        raise ConfigError(f"bag not found: {path}")
+    try:
+        sig, meta = load_signals(path)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    except Exception as err:  # mcap raises several types for a non-MCAP or truncated file
+        raise ConfigError(f"{path}: not a readable MCAP bag ({type(err).__name__}: {err})") from None
+    _emit(summarize(sig, meta), args.summary_json)
+    return 0
+
+
+def cmd_demo(args) -> int:
+    """Case 1 with the energy tank and with conventional impedance, bags in ``runs/``."""
+    out = Path(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for controller in VARIANTS:
+        bag = out / f"step_wall_{controller}.mcap"
+        print(f"kiro sim --scenario step_wall --controller {controller} --out {bag}", file=sys.stderr)
+        s = simulate("step_wall", controller, out=str(bag), progress=True)
+        (out / f"step_wall_{controller}.json").write_text(json.dumps(s, indent=2) + "\n")
+        rows.append(s)
+    print("\nCase 1 (step wall, contact lost at 7.62 s) -- paper sec. 4.2:")
+    print(f"{'controller':14s} {'detect [s]':>10s} {'re-contact [s]':>14s} {'shift [mm]':>10s} "
+          f"{'F rms [N]':>9s} {'max F [N]':>9s} {'RTF':>6s}")
+    for s in rows:
+        print(f"{s['controller']:14s} {_f(s['detection_time_s']):>10s} {_f(s['recontact_time_s']):>14s} "
+              f"{_f(s['max_shift_after_detection_mm'], 1):>10s} {_f(s['force_rmse_contact_N'], 2):>9s} "
+              f"{_f(s['max_force_N'], 0):>9s} {s['realtime_factor']:6.2f}")
+    print(f"\nbags and JSON summaries in {out}/ (open the .mcap files in Foxglove; `kiro summary BAG`)")
+    return 0
+
+
+def _f(v, nd=3) -> str:
+    return "-" if v is None else f"{v:.{nd}f}"
+
+
+def _emit(summary: dict, path: str | None) -> None:
+    text = json.dumps(summary, indent=2)
+    print(text)
+    if path:
+        Path(path).write_text(text + "\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="kiro", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("sim", help="run the in-process engine (no DDS) and print the JSON summary")
+    p.add_argument("--scenario", choices=SCENARIOS, default="step_wall")
+    p.add_argument("--controller", choices=VARIANTS, default="tank")
+    p.add_argument("--kpf", type=float, help="force proportional gain K_pf (all axes)")
+    p.add_argument("--kif", type=float, help="force integral gain K_if (all axes)")
+    p.add_argument("--duration", type=float, help="run length [s] (default: the scenario's 12 s)")
+    p.add_argument("--out", help="write the run to this MCAP bag")
+    p.add_argument("--summary-json", help="also write the summary to this file")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a parameter (repeatable)")
+    p.add_argument("--config", help="base params file instead of the package's config/kiro.yaml")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=cmd_sim)
+
+    p = sub.add_parser("summary", help="compute the run summary from a bag")
+    p.add_argument("bag")
+    p.add_argument("--summary-json", help="also write the summary to this file")
+    p.set_defaults(func=cmd_summary)
+
+    p = sub.add_parser("demo", help="case 1 with tank and conventional impedance, bags in runs/")
+    p.add_argument("--out-dir", default="runs")
+    p.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as err:
+        print(f"kiro {args.command}: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"kiro {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,126 @@
+"""Write an engine run as a rosbag2-layout MCAP file, and read the signals back from any bag.
+
+Topics, types and frames are those of :mod:`kiro_hydraulic.topics`, so a ``kiro sim`` bag and a
+``kiro run`` bag hold the same channels. Each message's log time is its sim time (as rosbag2
+records with ``--use-sim-time``); stamped messages carry the same time in their header. The
+run's scenario, variant and effective configuration are in a ``kiro_run`` Metadata record.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag import BagWriter, cdr, qos_yaml, read_messages, read_metadata
+from kiro_hydraulic.model.arm import JOINT_NAMES
+
+METADATA_NAME = "kiro_run"
+
+
+def run_metadata(cfg, variant: str) -> dict[str, str]:
+    """What a summary needs besides the messages (strings, as MCAP metadata requires)."""
+    return {
+        "scenario": cfg["scenario.name"],
+        "controller": variant,
+        "contact_loss_time_s": repr(float(cfg["scenario.loss_time_s"])),
+        "force_desired_n": json.dumps(list(cfg["task.force_desired_n"])),
+        "dt_s": repr(float(cfg["plant.dt_s"])),
+        "config_yaml": yaml.safe_dump(cfg.as_params_tree(), sort_keys=False),
+    }
+
+
+class BagSink:
+    """Streams every engine period to an MCAP bag (``record`` is called once per period)."""
+
+    def __init__(self, path: str | Path, cfg, variant: str):
+        self.writer = BagWriter(path)
+        self.writer.add_metadata(METADATA_NAME, run_metadata(cfg, variant))
+        self.ch = {t.name: self.writer.add_topic(t.name, t.schema, _qos(t)) for t in T.TOPICS}
+        self._last_diag = None
+
+    def record(self, k: int, tr) -> None:
+        ns = int(round(tr.t[k] * 1e9))
+        w, ch = self.writer.write, self.ch
+        quat, held = tr.quat[k], tr.quat[0]  # desired/commanded poses carry the held orientation
+        w(ch[T.CLOCK], ns, cdr.encode_clock(ns))
+        w(ch[T.JOINT_STATES], ns, cdr.encode_joint_state(ns, "", JOINT_NAMES, tr.q[k], (), tr.actuator_force[k]))
+        w(ch[T.CHAMBER_PRESSURES], ns, cdr.encode_float64_multi_array(
+            np.concatenate([tr.p1[k], tr.p2[k]]), T.PRESSURE_LABELS))
+        w(ch[T.WRENCH], ns, cdr.encode_wrench_stamped(ns, T.BASE_FRAME, tr.wrench[k, :3], tr.wrench[k, 3:]))
+        w(ch[T.EE_POSE], ns, cdr.encode_pose_stamped(ns, T.BASE_FRAME, tr.x[k], quat))
+        w(ch[T.WALL_POSITION], ns, cdr.encode_float64(tr.wall_x[k]))
+        w(ch[T.ESTIMATED], ns, cdr.encode_joint_state(ns, "", JOINT_NAMES, tr.q_est[k], tr.qd_est[k], tr.qdd_est[k]))
+        w(ch[T.VALVE_COMMAND], ns, cdr.encode_float64_multi_array(tr.valve[k]))
+        w(ch[T.JOINT_REFERENCE], ns, cdr.encode_joint_state(ns, "", JOINT_NAMES, tr.q_ref[k], tr.qd_ref[k],
+                                                             tr.qdd_ref[k]))
+        w(ch[T.EE_POSE_DESIRED], ns, cdr.encode_pose_stamped(ns, T.BASE_FRAME, tr.x_desired[k], held))
+        w(ch[T.EE_POSE_COMMANDED], ns, cdr.encode_pose_stamped(ns, T.BASE_FRAME, tr.x_commanded[k], held))
+        w(ch[T.TANK_STATE], ns, cdr.encode_float64_multi_array(tank_row(tr, k), T.TANK_STATE_LABELS))
+        diag = (int(tr.tank_flags[k, 0]), int(tr.tank_flags[k, 1]))
+        if diag != self._last_diag or k % 1000 == 0:
+            w(ch[T.DIAGNOSTICS], ns, cdr.encode_diagnostic_array(ns, [contact_loss_status(*diag)]))
+            self._last_diag = diag
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+def tank_row(tr, k: int) -> np.ndarray:
+    return np.array([tr.tank_energy[k], *tr.switches[k], *tr.tank_flags[k]])
+
+
+def contact_loss_status(detected: int, armed: int):
+    """DiagnosticStatus tuple for the contact-loss detector (level ERROR once a loss is detected)."""
+    if detected:
+        return (2, "kiro_impedance: contact loss", "contact loss detected: force regulation cut, set point faded",
+                "kiro", [("detected", "true"), ("armed", str(bool(armed)).lower())])
+    return (0, "kiro_impedance: contact loss", "armed" if armed else "not armed (no steady contact yet)",
+            "kiro", [("detected", "false"), ("armed", str(bool(armed)).lower())])
+
+
+def _qos(topic: T.Topic) -> str:
+    if topic.name == T.CLOCK:
+        return qos_yaml(reliability="best_effort", depth=1)
+    return qos_yaml()
+
+
+# --- reading ------------------------------------------------------------------------------------
+def load_signals(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """Arrays needed by the summary and the reports, from any kiro bag (sim or node graph).
+
+    Returns ``(signals, metadata)``; signals: t_* time vectors [s] and values per topic.
+    """
+    meta = read_metadata(path, METADATA_NAME)
+    if meta is None:
+        raise ValueError(f"{path}: no '{METADATA_NAME}' metadata record; not a kiro run bag")
+    wanted = {T.WRENCH, T.EE_POSE, T.EE_POSE_DESIRED, T.EE_POSE_COMMANDED, T.TANK_STATE, T.WALL_POSITION}
+    rows: dict[str, list] = {name: [] for name in wanted}
+    times: dict[str, list] = {name: [] for name in wanted}
+    for topic, _, log_ns, _, msg in read_messages(path, topics=sorted(wanted)):
+        if hasattr(msg, "header"):
+            stamp = msg.header.stamp
+            times[topic].append(stamp.sec + stamp.nanosec * 1e-9)
+        else:
+            times[topic].append(log_ns * 1e-9)
+        rows[topic].append(_values(topic, msg))
+    sig = {}
+    for name in wanted:
+        sig["t_" + name] = np.asarray(times[name])
+        sig[name] = np.asarray(rows[name], dtype=float)
+    return sig, meta
+
+
+def _values(topic: str, msg) -> list[float] | float:
+    if topic == T.WRENCH:
+        f, m = msg.wrench.force, msg.wrench.torque
+        return [f.x, f.y, f.z, m.x, m.y, m.z]
+    if topic in (T.EE_POSE, T.EE_POSE_DESIRED, T.EE_POSE_COMMANDED):
+        p = msg.pose.position
+        return [p.x, p.y, p.z]
+    if topic == T.WALL_POSITION:
+        return msg.data
+    return list(msg.data)
