@@ -21,6 +21,11 @@ PACKAGE = "kiro_hydraulic"
 # executable name -> "module:function"; one list feeds console scripts and ros2-run launchers.
 EXECUTABLES = {
     "kiro": "kiro_hydraulic.cli.main:main",
+    "kiro_plant": "kiro_hydraulic.nodes.plant_node:main",
+    "kiro_estimator": "kiro_hydraulic.nodes.estimator_node:main",
+    "kiro_controller": "kiro_hydraulic.nodes.controller_node:main",
+    "kiro_impedance": "kiro_hydraulic.nodes.impedance_node:main",
+    "kiro_recorder": "kiro_hydraulic.nodes.recorder_node:main",
 }
 
 data_files = [
