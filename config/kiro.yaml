@@ -71,14 +71,23 @@
       substeps: 4                           # assumed: RK4 sub-steps per period (test_plant.py: 2 already meets 1e-4 rad / 0.5 bar vs Radau)
 
     estimator:
-      lipschitz_rad_s3: [200.0, 200.0, 200.0, 200.0, 200.0, 200.0]  # assumed: bound on |q'''| for the SOED gains
+      # assumed: bound on |q'''| for the SOED gains. Was 200: the differentiator then lags a 25 rad/s joint loop
+      # by tens of ms (measured: 8 Hz joint oscillation after a 10 mm step); 1000 keeps its discrete limit cycle
+      # (~3.8 L dt^2 = 4 mrad/s) small against K1 (docs/control.md)
+      lipschitz_rad_s3: [1000.0, 1000.0, 1000.0, 1000.0, 1000.0, 1000.0]
 
     inner:
-      K1: [100.0, 100.0, 100.0, 100.0, 100.0, 100.0]        # paper, sec. 4.1
-      lambda1: [10.0, 10.0, 10.0, 10.0, 10.0, 20.0]         # paper, sec. 4.1
+      # paper value 100 I6; changed because with our (assumed) inertias (M_ii = 126, 104, 40, 10, 3.1, 0.31 kg m^2 in
+      # contact) it is a 1 s s1 time constant and the 40 rad/s force loop limit-cycles. K1 = ~48 M_ii (docs/control.md)
+      K1: [5000.0, 5000.0, 2000.0, 500.0, 150.0, 15.0]
+      # paper value 10 diag(1,1,1,1,1,2); changed to 25 (same 1:2 pattern): the tool must follow x_ref well above the
+      # impedance force-loop crossover K_pf K_e / B_m = 40 rad/s (docs/control.md)
+      lambda1: [25.0, 25.0, 25.0, 25.0, 25.0, 50.0]
       eta1: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]                  # paper, sec. 4.1
       sigma1: 1.0e-3                                        # paper, sec. 4.1
-      K2: [100.0, 100.0, 100.0, 100.0, 100.0, 100.0]        # paper, sec. 4.1
+      # paper value 100 I6; changed: the actuator-force loop must be faster than the joint loop (K1/M ~ 48 rad/s),
+      # and the leakage-induced e3 offset is ~ Psi C_leak / K2 (docs/control.md)
+      K2: [300.0, 300.0, 300.0, 300.0, 300.0, 300.0]
       eta2: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]                  # paper, sec. 4.1
       sigma2: 1.0e-3                                        # paper, sec. 4.1
       K_delta: [50.0, 50.0, 50.0, 50.0, 50.0, 50.0]         # assumed: not given (eq. 19)
