@@ -34,12 +34,12 @@ def simulate(scenario: str, controller: str, overrides: dict | None = None, out:
              config: str | None = None, progress: bool = False) -> dict:
     """Run the in-process engine; write the bag if ``out``; return the summary with timing."""
     from kiro_hydraulic.sim.engine import Engine
-    from kiro_hydraulic.sim.recording import BagSink, run_metadata
+    from kiro_hydraulic.sim.recording import BackgroundBagSink, run_metadata
     from kiro_hydraulic.sim.summary import signals_from_trace, summarize
 
     cfg = load_config(scenario, base=config, overrides=overrides)
     engine = Engine(cfg, controller)
-    sink = BagSink(out, cfg, controller) if out else None
+    sink = BackgroundBagSink(out, run_metadata(cfg, controller)) if out else None
 
     def report(k, n):
         print(f"\r  {scenario}/{controller}: {100 * k / n:5.1f} %", end="", file=sys.stderr, flush=True)
@@ -48,7 +48,7 @@ def simulate(scenario: str, controller: str, overrides: dict | None = None, out:
         tr, timing = engine.run(sink=sink, progress=report if progress else None)
     finally:
         if sink is not None:
-            sink.close()
+            sink.close(engine.trace, engine.steps_done)
     if progress:
         print(file=sys.stderr)
     summary = summarize(signals_from_trace(tr), run_metadata(cfg, controller))

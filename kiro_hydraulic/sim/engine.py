@@ -91,7 +91,8 @@ class Engine:
         self.inner.reset()
         self.outer.reset(self.plant.q0)
         ref = (self.plant.q0.copy(), np.zeros(6), np.zeros(6))  # r_{-1}
-        tr = Trace(self.n_steps)
+        tr = self.trace = Trace(self.n_steps)
+        self.steps_done = 0
         wall0 = time.perf_counter()
         for k in range(self.n_steps):
             t = k * self.dt
@@ -99,6 +100,7 @@ class Engine:
             u = self.inner.step(m.q, z1, m.p1, m.p2, m.wrench, *ref)
             new_ref = self.outer.step(t, m.wrench, m.q)
             self._record(tr, k, t, m, (z0, z1, z2), ref, u)
+            self.steps_done = k + 1
             if sink is not None:
                 sink.record(k, tr)
             if progress is not None and k % 1000 == 0:

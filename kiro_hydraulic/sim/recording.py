@@ -9,6 +9,7 @@ run's scenario, variant and effective configuration are in a ``kiro_run`` Metada
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
 from pathlib import Path
 
 import numpy as np
@@ -36,16 +37,18 @@ def run_metadata(cfg, variant: str) -> dict[str, str]:
 class BagSink:
     """Streams every engine period to an MCAP bag (``record`` is called once per period)."""
 
-    def __init__(self, path: str | Path, cfg, variant: str):
+    def __init__(self, path: str | Path, metadata: dict[str, str]):
         self.writer = BagWriter(path)
-        self.writer.add_metadata(METADATA_NAME, run_metadata(cfg, variant))
+        self.writer.add_metadata(METADATA_NAME, metadata)
         self.ch = {t.name: self.writer.add_topic(t.name, t.schema, _qos(t)) for t in T.TOPICS}
         self._last_diag = None
 
     def record(self, k: int, tr) -> None:
         ns = int(round(tr.t[k] * 1e9))
         w, ch = self.writer.write, self.ch
-        quat, held = tr.quat[k], tr.quat[0]  # desired/commanded poses carry the held orientation
+        quat = tr.quat[k]
+        held = getattr(tr, "held_quat", None)
+        held = tr.quat[0] if held is None else held  # desired/commanded poses carry the held orientation
         w(ch[T.CLOCK], ns, cdr.encode_clock(ns))
         w(ch[T.JOINT_STATES], ns, cdr.encode_joint_state(ns, "", JOINT_NAMES, tr.q[k], (), tr.actuator_force[k]))
         w(ch[T.CHAMBER_PRESSURES], ns, cdr.encode_float64_multi_array(
@@ -61,12 +64,77 @@ class BagSink:
         w(ch[T.EE_POSE_COMMANDED], ns, cdr.encode_pose_stamped(ns, T.BASE_FRAME, tr.x_commanded[k], held))
         w(ch[T.TANK_STATE], ns, cdr.encode_float64_multi_array(tank_row(tr, k), T.TANK_STATE_LABELS))
         diag = (int(tr.tank_flags[k, 0]), int(tr.tank_flags[k, 1]))
-        if diag != self._last_diag or k % 1000 == 0:
+        if diag != self._last_diag or ns % 1_000_000_000 == 0:
             w(ch[T.DIAGNOSTICS], ns, cdr.encode_diagnostic_array(ns, [contact_loss_status(*diag)]))
             self._last_diag = diag
 
     def close(self) -> None:
         self.writer.close()
+
+
+class BackgroundBagSink:
+    """Same bag as :class:`BagSink`, encoded and written by a separate process.
+
+    On a 2-core machine the MCAP writer (pure Python, ~5 µs per message, 12 messages per period)
+    would cost the engine about a third of its time; here the engine only hands slices of its
+    trace to a pipe every ``batch`` periods and the writer process does the rest on the other
+    core. If the engine dies, the writer sees the pipe close and still finishes the bag.
+    """
+
+    def __init__(self, path: str | Path, metadata: dict[str, str], batch: int = 250):
+        ctx = mp.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_writer_process, args=(child, str(path), metadata), daemon=True)
+        self._proc.start()
+        child.close()
+        self.batch = batch
+        self._k0 = 0
+
+    def record(self, k: int, tr) -> None:
+        if k + 1 - self._k0 >= self.batch:
+            self._send(tr, k + 1)
+
+    def close(self, tr=None, n: int | None = None) -> None:
+        """Send the rest of ``tr`` (rows up to ``n``), then wait for the writer to finish the bag."""
+        if tr is not None and n is not None and n > self._k0:
+            self._send(tr, n)
+        self._conn.send(None)
+        self._conn.close()
+        self._proc.join(timeout=60)
+
+    def _send(self, tr, k1: int) -> None:
+        self._conn.send({name: getattr(tr, name)[self._k0:k1] for name in ROW_FIELDS})
+        self._k0 = k1
+
+
+ROW_FIELDS = ("t", "q", "q_est", "qd_est", "qdd_est", "q_ref", "qd_ref", "qdd_ref", "p1", "p2", "actuator_force",
+              "valve", "wrench", "x", "quat", "x_desired", "x_commanded", "wall_x", "tank_energy", "switches",
+              "tank_flags")
+
+
+class _Rows:
+    def __init__(self, fields: dict, held_quat):
+        self.__dict__.update(fields)
+        self.held_quat = held_quat
+
+
+def _writer_process(conn, path: str, metadata: dict[str, str]) -> None:
+    sink = BagSink(path, metadata)
+    held = None
+    try:
+        while True:
+            try:
+                batch = conn.recv()
+            except EOFError:
+                break
+            if batch is None:
+                break
+            held = batch["quat"][0] if held is None else held
+            rows = _Rows(batch, held)
+            for k in range(len(rows.t)):
+                sink.record(k, rows)
+    finally:
+        sink.close()
 
 
 def tank_row(tr, k: int) -> np.ndarray:
