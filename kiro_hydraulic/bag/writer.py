@@ -129,6 +129,13 @@ class BagWriter:
         self._mcap.add_message(channel_id, log_time_ns, data,
                                log_time_ns if publish_time_ns is None else publish_time_ns, sequence)
 
+    def flush(self) -> None:
+        """Close the chunk in progress now (if it has messages) and hand it to the OS.
+
+        Bounds what a crash can lose at low message rates; costs compression ratio if called often.
+        """
+        self._mcap.flush()
+
     def close(self) -> None:
         """Write the last chunk, indexes, statistics and summary, and close the file (idempotent)."""
         if self._closed:

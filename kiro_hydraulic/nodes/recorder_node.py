@@ -1,0 +1,325 @@
+"""``kiro_recorder``: record graph topics to one MCAP bag (rosbag2 MCAP layout), never deserialising.
+
+Parameters:
+
+* ``bag_path`` (string, required): output ``.mcap`` file (overwritten);
+* ``topics`` (string array): topics to record; empty (default) = every topic of
+  :data:`kiro_hydraulic.topics.TOPICS`. A topic not in that table is recorded too if its type is
+  discovered on the graph within ``discovery_timeout_s``;
+* ``run_metadata_json`` (string): a JSON object written as the ``kiro_run`` Metadata record
+  (``scenario``, ``controller``, ``contact_loss_time_s``, ``force_desired_n``, ``dt_s``,
+  ``config_yaml`` -- see :func:`kiro_hydraulic.sim.recording.run_metadata`); string values are
+  stored as they are, other values as JSON text. Empty (default) = no record;
+* ``diagnostics_period_s`` (double, 1.0): period of the recorder's own /diagnostics status
+  (received counts); 0 disables it;
+* ``flush_period_s`` (double, 0.5): a chunk is closed at least this often, so a crash (SIGKILL)
+  loses at most this much data even at low message rates;
+* ``discovery_timeout_s`` (double, 5.0).
+
+Times: the log time is the node clock at reception [ns] (sim time with ``use_sim_time:=true``, as
+``ros2 bag record --use-sim-time``); the publish time is the header stamp of stamped types and
+``rosgraph_msgs/Clock`` (read from the CDR bytes at offset 4), else the log time.
+
+The node runs its own wait-set/take loop (:class:`Recorder`) instead of an executor: a
+SingleThreadedExecutor costs far more per message (see docs/recording.md for the numbers).
+SIGINT/SIGTERM stop the loop and close the bag properly (summary, indexes, statistics).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import signal
+import struct
+import sys
+import time
+
+import rclpy
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag import BagWriter, msgdefs, qos_yaml
+
+METADATA_NAME = "kiro_run"
+ROBOT_DESCRIPTION_QOS = "reliable, transient_local, keep_last 1"
+RECORD_DEPTH = 1000
+"""Subscription history depth: a reliable writer is never made to overwrite what we have not taken."""
+
+WAIT_TIMEOUT_NS = 50_000_000
+"""Longest blocking wait [ns]; bounds the reaction time to SIGINT/SIGTERM."""
+
+_STAMP = struct.Struct("<iI")
+_STAMPED = frozenset({msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED,
+                      msgdefs.DIAGNOSTIC_ARRAY, msgdefs.CLOCK, "std_msgs/msg/Header"})
+
+
+def parse_qos(text: str) -> tuple[QoSProfile, str]:
+    """``"reliable, volatile, keep_last 10"`` (the topic table's form) -> (profile, offered-QoS YAML)."""
+    parts = [p.strip() for p in text.split(",")]
+    reliability, durability, history = parts[0], parts[1], parts[2].split()
+    depth = int(history[1]) if len(history) > 1 else 10
+    profile = QoSProfile(
+        reliability=ReliabilityPolicy.RELIABLE if reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if durability == "transient_local"
+                    else DurabilityPolicy.VOLATILE),
+        history=HistoryPolicy.KEEP_LAST if history[0] == "keep_last" else HistoryPolicy.KEEP_ALL,
+        depth=depth)
+    return profile, qos_yaml(reliability, durability, history[0], depth)
+
+
+def message_class(schema_name: str):
+    """``pkg/msg/Type`` -> the rclpy message class."""
+    package, _, type_name = schema_name.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), type_name)
+
+
+def table_entries() -> dict[str, tuple[str, str]]:
+    """Topic name -> (schema name, QoS text) for every topic the graph knows."""
+    entries = {t.name: (t.schema, t.qos) for t in T.TOPICS}
+    entries[T.ROBOT_DESCRIPTION] = (msgdefs.STRING, ROBOT_DESCRIPTION_QOS)
+    return entries
+
+
+def metadata_record(text: str) -> dict[str, str] | None:
+    """``run_metadata_json`` -> string key/values (None when empty).
+
+    Raises:
+        ValueError: not a JSON object.
+    """
+    if not text.strip():
+        return None
+    data = json.loads(text)
+    if not isinstance(data, dict):
+        raise ValueError("run_metadata_json must be a JSON object")
+    return {str(k): v if isinstance(v, str) else json.dumps(v) for k, v in data.items()}
+
+
+class _Channel:
+    __slots__ = ("topic", "schema", "sub", "channel_id", "count", "stamped", "last_seq", "gaps")
+
+    def __init__(self, topic: str, schema: str, sub, channel_id: int):
+        self.topic, self.schema, self.sub, self.channel_id = topic, schema, sub, channel_id
+        self.count = 0
+        self.stamped = schema in _STAMPED
+        self.last_seq = None
+        self.gaps = 0
+
+
+class Recorder:
+    """Raw subscriptions + BagWriter + a wait-set/take loop on one node.
+
+    Args:
+        node: the node the subscriptions are created on (its clock gives log times).
+        bag_path: output file.
+        topics: names to record ([] = the whole topic table).
+        metadata: the ``kiro_run`` record, or None.
+        discovery_timeout_s: how long to wait for the type of a topic not in the table [s].
+    """
+
+    def __init__(self, node: Node, bag_path: str, topics: list[str], metadata: dict[str, str] | None = None,
+                 discovery_timeout_s: float = 5.0, flush_period_s: float = 0.5):
+        self.node = node
+        table = table_entries()
+        wanted = list(topics) or [t.name for t in T.TOPICS]
+        unknown = [t for t in wanted if t not in table and t.lstrip("/") not in table]
+        discovered = self._discover(unknown, discovery_timeout_s) if unknown else {}
+        self.writer = BagWriter(bag_path)
+        if metadata:
+            self.writer.add_metadata(METADATA_NAME, metadata)
+        self.channels: list[_Channel] = []
+        for name in wanted:
+            schema, qos_text = table.get(name) or table.get(name.lstrip("/")) or discovered[name]
+            profile, offered = parse_qos(qos_text)
+            profile.depth = max(profile.depth, RECORD_DEPTH)
+            if profile.history == HistoryPolicy.KEEP_LAST and profile.reliability == ReliabilityPolicy.BEST_EFFORT:
+                profile.depth = RECORD_DEPTH
+            sub = node.create_subscription(message_class(schema), name, lambda _msg: None, profile, raw=True)
+            channel_id = self.writer.add_topic(sub.topic_name, schema, offered)
+            self.channels.append(_Channel(sub.topic_name, schema, sub, channel_id))
+        raw = {id(c.sub) for c in self.channels}
+        self._others = [s for s in node.subscriptions if id(s) not in raw]  # e.g. the /clock time source
+        self._by_handle = {c.sub.handle.pointer: c for c in self.channels}
+        self._other_by_handle = {s.handle.pointer: s for s in self._others}
+        self._wait_set = _rclpy.WaitSet(len(self.channels) + len(self._others), 0, 0, 0, 0, 0,
+                                        node.context.handle)
+        self._sim_time = node.get_parameter("use_sim_time").value
+        self._clock = node.get_clock()
+        self.flush_period_s = flush_period_s
+        self._last_flush = time.monotonic()
+        self.closed = False
+
+    def _discover(self, names: list[str], timeout_s: float) -> dict[str, tuple[str, str]]:
+        """Types of topics not in the table, from the ROS graph (waits up to ``timeout_s``)."""
+        found: dict[str, tuple[str, str]] = {}
+        deadline = time.monotonic() + timeout_s
+        resolved = {n: self.node.resolve_topic_name(n) for n in names}
+        while True:
+            graph = dict(self.node.get_topic_names_and_types())
+            for name, full in resolved.items():
+                if name not in found and graph.get(full):
+                    found[name] = (graph[full][0], "reliable, volatile, keep_last 10")
+            if len(found) == len(names) or time.monotonic() > deadline:
+                break
+            time.sleep(0.05)
+        missing = [n for n in names if n not in found]
+        if missing:
+            raise ValueError(f"no type known for topic(s) {missing}: not in the topic table and not discovered "
+                             f"within {timeout_s} s")
+        return found
+
+    def _now_ns(self) -> int:
+        return self._clock.now().nanoseconds if self._sim_time else time.time_ns()
+
+    def spin_once(self, timeout_ns: int = WAIT_TIMEOUT_NS) -> int:
+        """Wait up to ``timeout_ns`` for data, then take everything ready; return messages written."""
+        ws = self._wait_set
+        ws.clear_entities()
+        for s in self._others:
+            ws.add_subscription(s.handle)
+        for c in self.channels:
+            ws.add_subscription(c.sub.handle)
+        ws.wait(timeout_ns)
+        ready = ws.get_ready_entities("subscription")
+        for pointer in ready:  # the time source first, so log times see the newest /clock
+            other = self._other_by_handle.get(pointer)
+            if other is not None:
+                taken = other.handle.take_message(other.msg_type, other.raw)
+                while taken is not None:
+                    other.callback(taken[0])
+                    taken = other.handle.take_message(other.msg_type, other.raw)
+        written = 0
+        write = self.writer.write
+        sim_time = self._sim_time
+        now = self._now_ns() if sim_time else 0
+        for pointer in ready:
+            c = self._by_handle.get(pointer)
+            if c is None:
+                continue
+            handle, msg_type = c.sub.handle, c.sub.msg_type
+            taken = handle.take_message(msg_type, True)
+            while taken is not None:
+                data, info = taken
+                log_ns = now if sim_time else time.time_ns()
+                if c.stamped and len(data) >= 12:
+                    sec, nsec = _STAMP.unpack_from(data, 4)
+                    pub_ns = sec * 1_000_000_000 + nsec
+                else:
+                    pub_ns = log_ns
+                write(c.channel_id, log_ns, data, pub_ns)
+                seq = info.get("publication_sequence_number")
+                if seq is not None:
+                    if c.last_seq is not None and seq > c.last_seq + 1:
+                        c.gaps += seq - c.last_seq - 1
+                    c.last_seq = seq
+                c.count += 1
+                written += 1
+                taken = handle.take_message(msg_type, True)
+        if time.monotonic() - self._last_flush >= self.flush_period_s:
+            self.writer.flush()
+            self._last_flush = time.monotonic()
+        return written
+
+    def counts(self) -> dict[str, int]:
+        """Messages received (= written) per recorded topic."""
+        return {c.topic: c.count for c in self.channels}
+
+    def gaps(self) -> dict[str, int]:
+        """Publisher sequence-number gaps per topic: messages lost before reaching us (exact with one
+        publisher per topic; several publishers on one topic interleave sequences and can inflate it)."""
+        return {c.topic: c.gaps for c in self.channels}
+
+    def close(self) -> None:
+        """Take what is still queued, then close the bag (idempotent)."""
+        if self.closed:
+            return
+        try:
+            while self.spin_once(0):
+                pass
+        finally:
+            self.closed = True
+            self.writer.close()
+
+
+class _Stop:
+    """SIGINT/SIGTERM flag (checked by the loop at least every WAIT_TIMEOUT_NS)."""
+
+    def __init__(self):
+        self.requested = False
+        self.signal = None
+
+    def __call__(self, signum, _frame):
+        self.requested = True
+        self.signal = signum
+
+
+def _diagnostics(node: Node, recorder: Recorder):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    msg = DiagnosticArray()
+    msg.header.stamp = node.get_clock().now().to_msg()
+    counts, gaps = recorder.counts(), recorder.gaps()
+    status = DiagnosticStatus(level=DiagnosticStatus.OK if not any(gaps.values()) else DiagnosticStatus.WARN,
+                              name=f"{node.get_name()}: recording", hardware_id="kiro",
+                              message=f"{sum(counts.values())} messages recorded")
+    status.values = [KeyValue(key=t, value=str(n)) for t, n in counts.items()]
+    status.values += [KeyValue(key=f"gaps {t}", value=str(n)) for t, n in gaps.items() if n]
+    msg.status = [status]
+    return msg
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = _Stop()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    node = Node("kiro_recorder")
+    log = node.get_logger()
+    node.declare_parameter("bag_path", "")
+    node.declare_parameter("topics", [""])
+    node.declare_parameter("run_metadata_json", "")
+    node.declare_parameter("diagnostics_period_s", 1.0)
+    node.declare_parameter("flush_period_s", 0.5)
+    node.declare_parameter("discovery_timeout_s", 5.0)
+    p = {name: node.get_parameter(name).value for name in
+         ("bag_path", "topics", "run_metadata_json", "diagnostics_period_s", "flush_period_s", "discovery_timeout_s")}
+    try:
+        if not p["bag_path"]:
+            raise ValueError("parameter 'bag_path' is required (-p bag_path:=run.mcap)")
+        topics = [t for t in p["topics"] if t]
+        recorder = Recorder(node, p["bag_path"], topics, metadata_record(p["run_metadata_json"]),
+                            p["discovery_timeout_s"], p["flush_period_s"])
+    except (ValueError, OSError) as err:
+        print(f"kiro_recorder: {err}", file=sys.stderr)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        return 2
+    diag_pub = node.create_publisher(_diag_type(), T.DIAGNOSTICS, 10) if p["diagnostics_period_s"] > 0 else None
+    log.info(f"recording {len(recorder.channels)} topics to {p['bag_path']}")
+    next_diag = time.monotonic() + p["diagnostics_period_s"]
+    try:
+        while not stop.requested and rclpy.ok():
+            recorder.spin_once()
+            if diag_pub is not None and time.monotonic() >= next_diag:
+                diag_pub.publish(_diagnostics(node, recorder))
+                next_diag += p["diagnostics_period_s"]
+    finally:
+        recorder.close()
+        counts = recorder.counts()
+        log.info(f"closed {p['bag_path']}: {sum(counts.values())} messages; "
+                 + ", ".join(f"{t}={n}" for t, n in counts.items()))
+        print("kiro_recorder counts " + json.dumps({"counts": counts, "gaps": recorder.gaps()}), flush=True)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _diag_type():
+    from diagnostic_msgs.msg import DiagnosticArray
+    return DiagnosticArray
+
+
+if __name__ == "__main__":
+    sys.exit(main())
