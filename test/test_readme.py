@@ -1,0 +1,15 @@
+"""The README's tables are generated from the code; this fails when they are stale."""
+
+from kiro_hydraulic import readme_tables
+
+
+def test_readme_topic_and_parameter_tables_match_the_code():
+    text = readme_tables.README.read_text()
+    assert readme_tables.render(text) == text, "run: python -m kiro_hydraulic.readme_tables"
+
+
+def test_readme_names_exactly_the_two_setup_commands():
+    text = readme_tables.README.read_text()
+    block = text.split("## The two commands", 1)[1].split("```sh", 1)[1].split("```", 1)[0]
+    commands = [line.split("#")[0].strip() for line in block.strip().splitlines()]
+    assert commands == ["make demo", "make test"]
