@@ -8,8 +8,9 @@ One period, at time t_k, from the measured wrench and joint angles:
    (eq. 40); conventional variant: u_cl = u_imp;
 4. the impedance D_m Δẍ + B_m Δẋ + K_m Δx = u_cl is advanced by one period (exact ZOH);
 5. before a detection x_ref = x_d − Δx; once β has switched (contact loss), the set point fades
-   (C²) from the last commanded x_ref to x_fade = x_contact − ε_set, and x_ref follows the fade
-   (the force port is cut, so the impedance no longer moves the reference — docs/control.md);
+   (C²) from the measured tool position at detection (force axes; the last x_ref on the others) to
+   x_fade = x_contact − ε_set, and x_ref follows the fade (the force port is cut, so the impedance
+   no longer moves the reference — docs/control.md);
 6. closed-loop IK turns x_ref (orientation held) into (q_d, q̇_d, q̈_d) for the inner loop.
 
 The impedance works in mm and N (EQUATIONS.md §8); everything crossing this class's boundary is SI.
@@ -108,7 +109,10 @@ class OuterLoop:
         x_imp, v_imp, _ = self.imp.reference(x_d, v_d, np.zeros(3))
         detected = bool(self.tank is not None and self.tank.detected)
         if detected and self._x_ref_at_detection is None:
-            self._x_ref_at_detection = self.x_ref.copy()  # last commanded reference, the fade's start
+            # the fade starts where the tool *is* on the force axes: after the loss the force integral has
+            # driven x_ref ahead of the tool (by ~20 mm at detection); starting there would command the
+            # tool on into free space. Axes without desired force keep their last reference (docs/control.md).
+            self._x_ref_at_detection = np.where(self.F_d != 0.0, x_meas, self.x_ref)
         if detected:
             x_hold, v_hold = self._x_ref_at_detection, np.zeros(3)
         else:
