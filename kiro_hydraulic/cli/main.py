@@ -142,6 +142,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="case 1 with tank and conventional impedance, bags in runs/")
     p.add_argument("--out-dir", default="runs")
     p.set_defaults(func=cmd_demo)
+
+    from kiro_hydraulic.cli import bagtools  # bag check / bag recover / replay
+
+    bagtools.add_parsers(sub)
     return parser
 
 
