@@ -66,7 +66,7 @@ def test_paper_values_are_read_as_numbers_in_si():
     assert cfg["hydraulics.tank_pressure_pa"] == 3e5
     assert cfg["tank.T_u_j"] == 32.0 and cfg["tank.T_l_j"] == 0.1
     assert cfg["sensors.seed"] == 0 and type(cfg["sensors.seed"]) is int
-    assert cfg["inner.K1"] == (100.0,) * 6
+    assert cfg["impedance.K_m"] == (0.2,) * 3 and cfg["impedance.K_pf"] == (2.0,) * 3  # Table 3, N/mm units
 
 
 # --- bad values: one table --------------------------------------------------------------------
