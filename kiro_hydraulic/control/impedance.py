@@ -98,12 +98,12 @@ class ForceImpedance:
     @property
     def kinetic_energy(self) -> float:
         """½ ΔẋᵀD_mΔẋ / 1000 [J]."""
-        return 0.5 * float(np.sum(self.D_m * self.dxdot**2)) * MM_TO_J
+        return 0.5 * float(self.D_m @ (self.dxdot * self.dxdot)) * MM_TO_J
 
     @property
     def potential_energy(self) -> float:
         """½ ΔxᵀK_mΔx / 1000 [J]."""
-        return 0.5 * float(np.sum(self.K_m * self.dx**2)) * MM_TO_J
+        return 0.5 * float(self.K_m @ (self.dx * self.dx)) * MM_TO_J
 
     @property
     def energy(self) -> float:
@@ -125,18 +125,23 @@ class ForceImpedance:
 
         Returns copies of (Δx [mm], Δẋ [mm/s], Δẍ [mm/s²]) at t_{k+1}; Δẍ = D_m⁻¹(u_cl − B_mΔẋ − K_mΔx)
         is evaluated at the new state with the held input. Records :attr:`last_step`."""
-        u = _vec(u_cl, "u_cl")
-        w0 = np.stack([self.dx, self.dxdot, u], axis=1)  # (3 axes, 3)
-        w1 = np.einsum("ijk,ik->ij", self._phi, w0)
-        vel_sq = np.einsum("ij,ijk,ik->i", w0, self._gram, w0)  # ∫Δẋ² dt [mm²/s]
+        u = np.asarray(u_cl, dtype=float)
+        if u.shape != (N_AXES,):
+            u = _vec(u, "u_cl")
+        elif not np.isfinite(u).all():
+            raise ValueError("u_cl must be finite")
+        w0 = np.empty((N_AXES, 3))
+        w0[:, 0], w0[:, 1], w0[:, 2] = self.dx, self.dxdot, u
+        w1 = np.matmul(self._phi, w0[:, :, None])[:, :, 0]
+        vel_sq = (w0 * np.matmul(self._gram, w0[:, :, None])[:, :, 0]).sum(axis=1)  # ∫Δẋ² dt [mm²/s]
         disp = w1[:, 0] - w0[:, 0]
         ke0, pe0 = self.kinetic_energy, self.potential_energy
         self.dx, self.dxdot = w1[:, 0].copy(), w1[:, 1].copy()
         self.dxddot = (u - self.B_m * self.dxdot - self.K_m * self.dx) / self.D_m
         self.last_step = StepEnergy(
             disp=disp,
-            supplied=float(np.sum(u * disp)) * MM_TO_J,
-            dissipated=float(np.sum(self.B_m * vel_sq)) * MM_TO_J,
+            supplied=float(u @ disp) * MM_TO_J,
+            dissipated=float(self.B_m @ vel_sq) * MM_TO_J,
             kinetic_change=self.kinetic_energy - ke0,
             potential_change=self.potential_energy - pe0,
         )
