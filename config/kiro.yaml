@@ -127,3 +127,8 @@
 
     controller:
       variant: tank                         # tank | conventional (paper, sec. 4.2 baseline)
+
+    graph:
+      mode: lockstep                        # assumed: lockstep (reproducible) unless realtime is asked for
+      cmd_timeout_s: 0.005                  # assumed: 5 control periods without a fresh command centre the valves
+      extra_subscribers: 0                  # assumed: kiro run sets 1 when the recorder runs

@@ -185,6 +185,13 @@ SCHEMA: tuple[Param, ...] = (
     _p("task.x_desired_velocity_mm_s", F, "desired trajectory velocity [mm/s]", 3, -1000, 1000),
     _p("task.force_desired_n", F, "desired contact force F_d [N]", 3, -1000, 1000),
     _p("task.tool_rpy_deg", F, "held tool orientation, roll-pitch-yaw in the base frame [deg]", 3, -180, 180),
+    # node graph (kiro run / the nodes; the in-process engine ignores these)
+    _p("graph.mode", str, "clock of the node graph: lockstep (sim time, plant waits for each command) or realtime",
+       choices=("lockstep", "realtime")),
+    _p("graph.cmd_timeout_s", F, "realtime valve watchdog: valves centred when the newest command is older [s]",
+       None, 0, 1, open_lo=True),
+    _p("graph.extra_subscribers", int, "subscribers besides the graph's own (recorder, tools) every node waits for "
+       "before the first step", None, 0, 16),
 )
 BY_NAME: dict[str, Param] = {p.name: p for p in SCHEMA}
 

@@ -143,6 +143,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out-dir", default="runs")
     p.set_defaults(func=cmd_demo)
 
+    from kiro_hydraulic.cli import run as run_cmd  # kiro run: the node graph
+
+    run_cmd.add_parser(sub)
+
     from kiro_hydraulic.cli import bagtools  # bag check / bag recover / replay
 
     bagtools.add_parsers(sub)

@@ -1,0 +1,225 @@
+"""``kiro run``: the node graph as separate processes, on a fresh ROS domain, with the recorder.
+
+    kiro run --scenario step_wall --controller tank --mode lockstep --bag run.mcap [--summary-json s.json]
+             [--param name=value ...] [--duration S]
+
+1. the configuration is loaded and validated here first (a bad ``--param`` exits 2 before any
+   process starts) and written as one params-file every node reads (``--ros-args --params-file``);
+2. a ROS_DOMAIN_ID no other ``kiro run`` on this machine holds is claimed (a lock file per id),
+   discovery is kept on localhost;
+3. the recorder (``kiro_hydraulic.nodes.recorder_node``, when installed) and the four nodes start,
+   each its own process group, each killed with the parent if ``kiro run`` dies (PR_SET_PDEATHSIG);
+4. the run ends when the plant exits (after ``scenario.duration_s`` of sim time); the rest get
+   SIGINT, then SIGTERM, then SIGKILL (also on Ctrl-C);
+5. the summary is that of ``kiro sim`` computed from the bag (sim/summary.py), plus each node's
+   timing figures (the ``KIRO_TIMING`` line each node prints when it stops).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import fcntl
+import importlib.util
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+from kiro_hydraulic.config import ConfigError, load_config, parse_override
+
+NODES = ("kiro_impedance", "kiro_controller", "kiro_estimator", "kiro_plant")
+MODULES = {n: f"kiro_hydraulic.nodes.{n.removeprefix('kiro_')}_node" for n in NODES}
+RECORDER_MODULE = "kiro_hydraulic.nodes.recorder_node"
+TIMING_LINE = "KIRO_TIMING "
+DOMAIN_RANGE = range(1, 101)
+
+
+def recorder_available() -> bool:
+    return importlib.util.find_spec(RECORDER_MODULE) is not None
+
+
+@contextlib.contextmanager
+def claim_domain():
+    """A ROS_DOMAIN_ID in 1..100 that no other holder of this lock uses; released on exit."""
+    ids = list(DOMAIN_RANGE)
+    random.shuffle(ids)
+    for i in ids:
+        f = open(Path(tempfile.gettempdir()) / f"kiro_ros_domain_{i}.lock", "w")  # noqa: SIM115
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        try:
+            yield i
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+            f.close()
+        return
+    raise ConfigError("no free ROS_DOMAIN_ID in 1..100 (every kiro domain lock is held)")
+
+
+def graph_env(domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", OPENBLAS_NUM_THREADS="1",
+               OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    root = str(Path(__file__).resolve().parents[2])  # where this kiro_hydraulic was imported from
+    env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    return env
+
+
+def _die_with_parent() -> None:
+    with contextlib.suppress(Exception):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+def start(module: str, ros_args: list[str], env: dict, log: Path) -> subprocess.Popen:
+    out = open(log, "w")  # noqa: SIM115 - closed by the child's exit / stop()
+    return subprocess.Popen([sys.executable, "-m", module, "--ros-args", *ros_args], env=env, stdout=out,
+                            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
+                            preexec_fn=_die_with_parent)
+
+
+def stop(procs: dict[str, subprocess.Popen], grace_s: float = 5.0) -> None:
+    """SIGINT every live process, then SIGTERM after ``grace_s``, then SIGKILL; reap all."""
+    for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+        alive = [p for p in procs.values() if p.poll() is None]
+        if not alive:
+            return
+        for p in alive:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, sig)
+        deadline = time.monotonic() + wait
+        while time.monotonic() < deadline and any(p.poll() is None for p in alive):
+            time.sleep(0.02)
+
+
+def timing_lines(log: Path) -> dict | None:
+    found = None
+    for line in log.read_text(errors="replace").splitlines():
+        if line.startswith(TIMING_LINE):
+            found = json.loads(line[len(TIMING_LINE):])
+    return found
+
+
+def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = None) -> dict:
+    """Start the graph for ``cfg``; return {'timing': ..., 'returncodes': ..., 'wall_time_total_s': ...}."""
+    params = log_dir / "params.yaml"
+    params.write_text(yaml.safe_dump(cfg.as_params_tree(), sort_keys=False))
+    recorder = bag is not None and recorder_available()
+    timeout_s = timeout_s or 60.0 + 30.0 * float(cfg["scenario.duration_s"])
+    procs: dict[str, subprocess.Popen] = {}
+    t0 = time.perf_counter()
+    with claim_domain() as domain:
+        env = graph_env(domain)
+        try:
+            if recorder:
+                procs["kiro_recorder"] = start(RECORDER_MODULE, ["--params-file", str(params), "-p",
+                                                                 f"bag_path:={Path(bag).resolve()}",
+                                                                 "-p", "use_sim_time:=true"],
+                                               env, log_dir / "kiro_recorder.log")
+            for name in NODES:
+                procs[name] = start(MODULES[name], ["--params-file", str(params)], env, log_dir / f"{name}.log")
+            plant = procs["kiro_plant"]
+            while plant.poll() is None:
+                dead = [n for n, p in procs.items() if n != "kiro_plant" and p.poll() is not None]
+                if dead:
+                    raise RuntimeError(f"{dead[0]} exited early (code {procs[dead[0]].returncode}):\n"
+                                       + _tail(log_dir / f"{dead[0]}.log"))
+                if time.perf_counter() - t0 > timeout_s:
+                    raise RuntimeError(f"run did not end within {timeout_s:.0f} s")
+                time.sleep(0.05)
+            if plant.returncode != 0:
+                raise RuntimeError(f"kiro_plant exited with code {plant.returncode}:\n"
+                                   + _tail(log_dir / "kiro_plant.log"))
+            time.sleep(0.5 if recorder else 0.1)  # let the recorder drain its queues
+        finally:
+            stop(procs)
+    timing = {n: timing_lines(log_dir / f"{n}.log") for n in NODES}
+    return {"timing": timing, "returncodes": {n: p.returncode for n, p in procs.items()},
+            "recorder": recorder, "wall_time_total_s": round(time.perf_counter() - t0, 3)}
+
+
+def _tail(log: Path, n: int = 15) -> str:
+    try:
+        return "\n".join(log.read_text(errors="replace").splitlines()[-n:])
+    except OSError:
+        return ""
+
+
+def summary_from_bag(bag: Path) -> dict:
+    from kiro_hydraulic.sim.recording import load_signals
+    from kiro_hydraulic.sim.summary import summarize
+
+    sig, meta = load_signals(bag)
+    return summarize(sig, meta)
+
+
+def cmd_run(args) -> int:
+    overrides = dict(parse_override(p) for p in args.param or [])
+    overrides.update({"controller.variant": args.controller, "graph.mode": args.mode})
+    if args.duration is not None:
+        overrides["scenario.duration_s"] = args.duration
+    bag = Path(args.bag) if args.bag else None
+    if bag is not None and recorder_available():
+        overrides["graph.extra_subscribers"] = int(overrides.get("graph.extra_subscribers", 0)) + 1
+    cfg = load_config(args.scenario, base=args.config, overrides=overrides)
+    if bag is not None:
+        bag.parent.mkdir(parents=True, exist_ok=True)
+        bag.unlink(missing_ok=True)
+    with tempfile.TemporaryDirectory(prefix="kiro_run_") as tmp:
+        log_dir = Path(args.log_dir) if args.log_dir else Path(tmp)
+        log_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            result = run_graph(cfg, str(bag) if bag else None, log_dir)
+        except RuntimeError as err:
+            print(f"kiro run: {err}", file=sys.stderr)
+            return 1
+    summary: dict = {}
+    if bag is not None and bag.is_file():
+        try:
+            summary = summary_from_bag(bag)
+        except ValueError as err:  # no kiro_run metadata
+            summary = {"summary_error": str(err)}
+        summary["bag"] = str(bag)
+    elif bag is not None:
+        summary["bag"] = None
+        summary["summary_error"] = "no bag written (recorder node not installed)"
+    plant = result["timing"].get("kiro_plant") or {}
+    summary.update({"mode": args.mode, "sim_time_s": plant.get("sim_time_s"), "wall_time_s": plant.get("wall_time_s"),
+                    "realtime_factor": plant.get("realtime_factor"), "timing": result["timing"],
+                    "wall_time_total_s": result["wall_time_total_s"]})
+    text = json.dumps(summary, indent=2)
+    print(text)
+    if args.summary_json:
+        Path(args.summary_json).write_text(text + "\n")
+    bad = {n: rc for n, rc in result["returncodes"].items() if rc not in (0, -signal.SIGINT)}
+    if bad:
+        print(f"kiro run: unclean exit codes {bad}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def add_parser(sub) -> None:
+    from kiro_hydraulic.config import SCENARIOS, VARIANTS
+
+    p = sub.add_parser("run", help="run the ROS 2 node graph (separate processes) and print the JSON summary")
+    p.add_argument("--scenario", choices=SCENARIOS, default="step_wall")
+    p.add_argument("--controller", choices=VARIANTS, default="tank")
+    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--bag", help="record the run to this MCAP bag (needs the recorder node)")
+    p.add_argument("--summary-json", help="also write the summary to this file")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a parameter (repeatable)")
+    p.add_argument("--duration", type=float, help="run length [s] (default: the scenario's)")
+    p.add_argument("--config", help="base params file instead of the package's config/kiro.yaml")
+    p.add_argument("--log-dir", help="keep each node's log here (default: a temporary directory)")
+    p.set_defaults(func=cmd_run)

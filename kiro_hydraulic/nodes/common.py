@@ -1,0 +1,279 @@
+"""What the four nodes share: the node shell, a wait-set loop, timing statistics, the start-up handshake.
+
+Executor choice (docs/architecture.md): rclpy's SingleThreadedExecutor spends most of a 1 ms period
+on its own bookkeeping, so every node runs :class:`WaitLoop`, a hand-rolled wait-set/take loop over
+the node's subscriptions and services (the parameter services included, so ``ros2 param get``
+works). Subscriptions of the data topics are raw (bytes in, bytes out with the ``bag.cdr``
+encoders); only rclpy's own ``/clock`` subscription (use_sim_time) and the services are deserialised.
+
+Start-up: a node is *ready* when each of its publishers has matched the graph's subscribers of that
+topic (+ ``graph.extra_subscribers``, e.g. the recorder) and each of its subscriptions has a
+publisher. Until the first measurement arrives it says so on /diagnostics every 0.1 s; the plant
+starts stepping only after it has heard "ready" from the other three, so no message of step 0 is
+published before its readers exist (reliable, volatile QoS would drop it otherwise).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import time
+from contextlib import ExitStack
+
+import numpy as np
+import rclpy
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag import cdr, msgdefs
+from kiro_hydraulic.config import ConfigError
+from kiro_hydraulic.nodes.params import declare_config
+
+DEPTH = 10
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# who reads what inside the graph (the handshake waits for these matches)
+READERS: dict[str, tuple[str, ...]] = {
+    T.JOINT_STATES: ("kiro_estimator", "kiro_controller", "kiro_impedance"),
+    T.CHAMBER_PRESSURES: ("kiro_controller",),
+    T.WRENCH: ("kiro_controller", "kiro_impedance"),
+    T.ESTIMATED: ("kiro_controller",),
+    T.VALVE_COMMAND: ("kiro_plant",),
+    T.JOINT_REFERENCE: ("kiro_controller", "kiro_plant"),
+}
+PEERS = ("kiro_estimator", "kiro_controller", "kiro_impedance")
+READY = "graph: ready"
+TIMING_LINE = "KIRO_TIMING "
+
+
+def _msg_class(schema: str):
+    pkg, _, name = schema.split("/")
+    module = __import__(f"{pkg}.msg", fromlist=[name])
+    return getattr(module, name)
+
+
+class TimingStats:
+    """Loop periods [s] (start to start, wall clock) and optional latencies [s] of one node."""
+
+    def __init__(self, period_s: float):
+        self.period = period_s
+        self.periods: list[float] = []
+        self.latencies: list[float] = []
+        self.missed = 0
+        self._last: float | None = None
+
+    def tick(self, now: float) -> None:
+        if self._last is not None:
+            self.periods.append(now - self._last)
+        self._last = now
+
+    def summary(self) -> dict:
+        out = {"cycles": len(self.periods) + (self._last is not None), "missed_deadlines": self.missed}
+        out.update(_pcts("period", self.periods))
+        if self.latencies:
+            out.update(_pcts("latency", self.latencies))
+        return out
+
+
+def _pcts(prefix: str, values: list[float]) -> dict:
+    if not values:
+        return {}
+    a = np.asarray(values) * 1e3
+    return {f"{prefix}_p50_ms": round(float(np.percentile(a, 50)), 4),
+            f"{prefix}_p99_ms": round(float(np.percentile(a, 99)), 4),
+            f"{prefix}_max_ms": round(float(a.max()), 4)}
+
+
+class WaitLoop:
+    """One wait-set over a node's subscriptions and services; handlers get ``(bytes, info)``."""
+
+    def __init__(self, node: Node):
+        self.node = node
+        self.raw_handlers: dict = {}
+        self._stack = ExitStack()
+        self._ws = None
+
+    def subscribe(self, topic: str, schema: str, handler, qos: QoSProfile = RELIABLE):
+        sub = self.node.create_subscription(_msg_class(schema), topic, lambda _m: None, qos, raw=True)
+        self.raw_handlers[sub.handle] = handler
+        self._ws = None
+        return sub
+
+    def _build(self):
+        self._stack.close()
+        self._stack = ExitStack()
+        self.subs = list(self.node.subscriptions)
+        self.srvs = list(self.node.services)
+        for e in self.subs + self.srvs:
+            self._stack.enter_context(e.handle)
+        self._stack.enter_context(self.node.context.handle)
+        self._ws = _rclpy.WaitSet(len(self.subs), 0, 0, 0, len(self.srvs), 0, self.node.context.handle)
+        self._sub_by_ptr = {s.handle.pointer: s for s in self.subs}
+        self._srv_by_ptr = {s.handle.pointer: s for s in self.srvs}
+
+    def spin_once(self, timeout_s: float) -> None:
+        """Wait up to ``timeout_s`` and run everything that is ready (all queued messages)."""
+        if self._ws is None or len(list(self.node.subscriptions)) != len(self.subs):
+            self._build()
+        ws = self._ws
+        ws.clear_entities()
+        for s in self.subs:
+            ws.add_subscription(s.handle)
+        for s in self.srvs:
+            ws.add_service(s.handle)
+        ws.wait(max(0, int(timeout_s * 1e9)))
+        for ptr in ws.get_ready_entities("subscription"):
+            sub = self._sub_by_ptr[ptr]
+            handler = self.raw_handlers.get(sub.handle)
+            while True:
+                got = sub.handle.take_message(sub.msg_type, sub.raw)
+                if got is None:
+                    break
+                if handler is not None:
+                    handler(got[0], got[1])
+                else:
+                    sub.callback(got[0])
+        for ptr in ws.get_ready_entities("service"):
+            srv = self._srv_by_ptr[ptr]
+            got = srv.handle.service_take_request(srv.srv_type.Request)
+            if got is not None and got[1] is not None:
+                srv.send_response(srv.callback(got[0], srv.srv_type.Response()), got[1])
+
+    def raw_subscriptions(self) -> list:
+        return [s for s in self.node.subscriptions if s.handle in self.raw_handlers]
+
+    def close(self) -> None:
+        self._stack.close()
+
+
+class GraphNode:
+    """An rclpy node with the schema parameters, raw publishers, a :class:`WaitLoop` and timing stats."""
+
+    name = "kiro_node"
+    publishes: tuple[str, ...] = ()
+
+    def __init__(self, args: list[str] | None):
+        self.node = Node(self.name, cli_args=args, automatically_declare_parameters_from_overrides=False,
+                         parameter_overrides=[])
+        if "use_sim_time" not in self.node._parameter_overrides:  # every node runs on /clock
+            self.node.set_parameters([rclpy.parameter.Parameter("use_sim_time", value=True)])
+        self.cfg = declare_config(self.node)
+        self.mode = self.cfg["graph.mode"]
+        self.dt = float(self.cfg["plant.dt_s"])
+        self.dt_ns = int(round(self.dt * 1e9))
+        self.n_steps = int(round(float(self.cfg["scenario.duration_s"]) / self.dt)) + 1
+        self.loop = WaitLoop(self.node)
+        self.pub: dict = {}
+        schemas = {t.name: t.schema for t in T.TOPICS}
+        schemas[T.ROBOT_DESCRIPTION] = msgdefs.STRING
+        for topic in self.publishes:
+            qos = CLOCK_QOS if topic == T.CLOCK else LATCHED if topic == T.ROBOT_DESCRIPTION else RELIABLE
+            self.pub[topic] = self.node.create_publisher(_msg_class(schemas[topic]), topic, qos)
+        self.diag_pub = self.node.create_publisher(_msg_class(msgdefs.DIAGNOSTIC_ARRAY), T.DIAGNOSTICS, RELIABLE)
+        self.stats = TimingStats(self.dt)
+        self.t_ns = 0  # newest sim time this node has seen [ns]
+        self.started = False
+        self.running = True
+        self._next_diag = time.monotonic() + 1.0
+
+    # --- start-up handshake ---------------------------------------------------------------------
+    def ready(self) -> bool:
+        extra = int(self.cfg["graph.extra_subscribers"])
+        for topic, pub in self.pub.items():
+            if topic in (T.CLOCK, T.ROBOT_DESCRIPTION):
+                continue
+            want = sum(1 for r in READERS.get(topic, ()) if r != self.name) + extra
+            if pub.get_subscription_count() < want:
+                return False
+        return all(s.get_publisher_count() >= 1 for s in self.loop.raw_subscriptions())
+
+    def publish_diag(self, statuses) -> None:
+        self.diag_pub.publish(cdr.encode_diagnostic_array(self.t_ns, statuses))
+
+    def timing_status(self):
+        s = self.stats.summary()
+        level = 1 if self.mode == "realtime" and s["missed_deadlines"] else 0
+        return (level, f"{self.name}: timing", f"{self.mode} loop", "kiro", [(k, str(v)) for k, v in s.items()])
+
+    def housekeeping(self) -> None:
+        """1 Hz (wall): before the start, the ready status; afterwards, the timing status."""
+        now = time.monotonic()
+        if not self.started:
+            if now >= self._next_diag - 0.9 and self.ready():
+                self._next_diag = now + 1.0
+                self.publish_diag([(0, f"{self.name}: graph", READY, "kiro", [])])
+            return
+        if now >= self._next_diag:
+            self._next_diag = now + 1.0
+            self.publish_diag([self.timing_status()])
+
+    # --- main loop ------------------------------------------------------------------------------
+    def spin(self) -> int:
+        while self.running:
+            self.loop.spin_once(self.timeout())
+            self.housekeeping()
+        return 0
+
+    def timeout(self) -> float:
+        """Longest wait of one loop pass [s] (subclasses with deadlines return less)."""
+        return 0.1
+
+    def extra_stats(self) -> dict:
+        """Node-specific figures added to the timing line (the plant's real-time factor, ...)."""
+        return {}
+
+    def finish(self) -> None:
+        """Print the timing line ``kiro run`` collects, tell /diagnostics, release the handles."""
+        summary = {**self.stats.summary(), **self.extra_stats()}
+        print(TIMING_LINE + json.dumps({"node": self.name, "mode": self.mode, **summary}), flush=True)
+        try:
+            self.publish_diag([self.timing_status()])
+        except Exception:  # noqa: BLE001 - the context may already be gone
+            pass
+        self.loop.close()
+
+
+def run_main(cls, argv: list[str] | None = None) -> int:
+    """Entry point of one node process: exit 0 on a clean stop, 2 on a parameter error."""
+    argv = sys.argv if argv is None else argv
+    if any(a in ("-h", "--help") for a in rclpy.utilities.remove_ros_args(argv)[1:]):
+        print(f"usage: {cls.name} [--ros-args --params-file FILE -p name:=value ...]\n\n{cls.__doc__}\n"
+              "Parameters: the schema of kiro_hydraulic/config.py (see config/kiro.yaml).")
+        return 0
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    holder: dict = {}
+
+    def stop(signum, _frame):
+        node = holder.get("node")
+        if node is not None:
+            node.running = False
+        else:
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        try:
+            node = cls(None)
+        except ConfigError as err:
+            print(f"{cls.name}: {err}", file=sys.stderr, flush=True)
+            return 2
+        holder["node"] = node
+        try:
+            rc = node.spin()
+        finally:
+            node.finish()
+        return rc
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        if rclpy.ok():
+            rclpy.shutdown()

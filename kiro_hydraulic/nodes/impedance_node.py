@@ -1,0 +1,96 @@
+"""kiro_impedance: the outer loop (:class:`kiro_hydraulic.control.outer.OuterLoop`): impedance, energy tank,
+contact-loss detection, fade and CLIK.
+
+Subscribes to joint_states (angles [rad]) and wrench [N]; for each period t_k (both stamped t_k) it
+runs one outer step and publishes, stamped t_k: ee_pose_desired and ee_pose_commanded [m, held
+orientation], tank_state [J, switches, flags], the contact-loss status on /diagnostics (on change and
+every 1000 periods, ERROR once a loss is detected); then joint_reference (q_d [rad], q̇_d [rad/s],
+``effort`` = q̈_d [rad/s²]) stamped t_{k+1}: the stamp is the control period the reference is for
+(the outer loop runs beside the inner loop, one period ahead; r_{−1} = (q0, 0, 0) is sent stamped 0).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag import cdr, msgdefs
+from kiro_hydraulic.control.outer import OuterLoop
+from kiro_hydraulic.model.arm import JOINT_NAMES, KiroArm
+from kiro_hydraulic.model.plant import initial_configuration
+from kiro_hydraulic.nodes import wire
+from kiro_hydraulic.nodes.common import GraphNode, run_main
+from kiro_hydraulic.sim.recording import contact_loss_status
+
+
+class ImpedanceNode(GraphNode):
+    """The outer-loop node (see the module docstring)."""
+
+    name = "kiro_impedance"
+    publishes = (T.EE_POSE_DESIRED, T.EE_POSE_COMMANDED, T.TANK_STATE, T.JOINT_REFERENCE)
+
+    def __init__(self, args):
+        super().__init__(args)
+        arm = KiroArm.from_config(self.cfg)
+        self.q0 = initial_configuration(self.cfg, arm)
+        self.held = pin.Quaternion(arm.tool_pose(self.q0)[1]).coeffs().copy()  # = the plant's m_0 orientation
+        self.outer = OuterLoop(self.cfg, arm, self.q0, self.cfg["controller.variant"])
+        self.q: dict[int, np.ndarray] = {}
+        self.w: dict[int, np.ndarray] = {}
+        self.last_ns = -1
+        self.last_diag = None
+        self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states)
+        self.loop.subscribe(T.WRENCH, msgdefs.WRENCH_STAMPED, self.on_wrench)
+
+    def on_joint_states(self, buf: bytes, _info) -> None:
+        ns, q, _, _ = wire.joint_state(buf)
+        self.q[ns] = q
+        self.try_step(ns)
+
+    def on_wrench(self, buf: bytes, _info) -> None:
+        ns, w = wire.wrench_stamped(buf)
+        self.w[ns] = w
+        self.try_step(ns)
+
+    def try_step(self, ns: int) -> None:
+        if ns not in self.q or ns not in self.w:
+            return
+        q, w = self.q.pop(ns), self.w.pop(ns)
+        if ns <= self.last_ns:
+            return
+        for old in [s for s in self.q if s < ns] + [s for s in self.w if s < ns]:  # realtime: drop stale halves
+            self.q.pop(old, None)
+            self.w.pop(old, None)
+        self.stats.tick(time.perf_counter())
+        k = int(round(ns / self.dt_ns))
+        p = self.pub
+        if self.last_ns < 0:
+            self.outer.reset(self.q0)
+            self.started = True
+            p[T.JOINT_REFERENCE].publish(cdr.encode_joint_state(0, "", JOINT_NAMES, self.q0, np.zeros(6),
+                                                                np.zeros(6)))
+        self.last_ns = self.t_ns = ns
+        q_d, qd_d, qdd_d = self.outer.step(k * self.dt, w, q)
+        s = self.outer.state
+        armed = bool(self.outer.tank is not None and self.outer.tank.armed)
+        p[T.EE_POSE_DESIRED].publish(cdr.encode_pose_stamped(ns, T.BASE_FRAME, s.x_desired, self.held))
+        p[T.EE_POSE_COMMANDED].publish(cdr.encode_pose_stamped(ns, T.BASE_FRAME, s.x_commanded, self.held))
+        row = np.array([s.tank_energy, s.alpha, s.beta, s.gamma, s.phi, float(s.detected), float(armed)])
+        p[T.TANK_STATE].publish(cdr.encode_float64_multi_array(row, T.TANK_STATE_LABELS))
+        diag = (int(s.detected), int(armed))
+        if diag != self.last_diag or k % 1000 == 0:
+            self.publish_diag([contact_loss_status(*diag)])
+            self.last_diag = diag
+        if self.mode == "realtime" or k + 1 < self.n_steps:
+            p[T.JOINT_REFERENCE].publish(cdr.encode_joint_state(ns + self.dt_ns, "", JOINT_NAMES, q_d, qd_d, qdd_d))
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_main(ImpedanceNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

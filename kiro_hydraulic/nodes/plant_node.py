@@ -1,0 +1,177 @@
+"""kiro_plant: arm + valves + wall (:class:`kiro_hydraulic.model.plant.Plant`) behind ROS topics.
+
+Publishes per period t_k (``/clock`` first): joint_states (encoder angles [rad], actuator force
+[N | N·m]), chamber_pressures [Pa], wrench [N, N·m], ee_pose [m], wall_position [m]; once,
+transient local: robot_description (URDF). Subscribes to valve_command [V] and, in lockstep, to
+joint_reference (only to know the outer loop has finished period k before sim time moves on).
+
+* lockstep: after publishing m_k it waits for the command u_k (and the reference of period k+1),
+  then holds u_k over [t_k, t_{k+1}]; the run ends after ``scenario.duration_s``, when u_{N−1} is in.
+* realtime: m_k is published at wall time t0 + k·dt; the newest command at that instant is held
+  over the next period unless it is older than ``graph.cmd_timeout_s`` (watchdog: valves centred,
+  WARN on /diagnostics). Command ages are measured from the DDS source timestamp.
+
+Exits 0 at the end of the run (``kiro run`` waits for that), 2 on a parameter error.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag import cdr, msgdefs
+from kiro_hydraulic.model.arm import JOINT_NAMES, urdf_from_dh
+from kiro_hydraulic.model.plant import Measurement, Plant
+from kiro_hydraulic.nodes import wire
+from kiro_hydraulic.nodes.common import PEERS, READY, GraphNode, run_main
+
+
+class PlantNode(GraphNode):
+    """The plant node (see the module docstring)."""
+
+    name = "kiro_plant"
+    publishes = (T.CLOCK, T.JOINT_STATES, T.CHAMBER_PRESSURES, T.WRENCH, T.EE_POSE, T.WALL_POSITION,
+                 T.ROBOT_DESCRIPTION)
+
+    def __init__(self, args):
+        super().__init__(args)
+        self.plant = Plant(self.cfg)
+        self.pub[T.ROBOT_DESCRIPTION].publish(cdr.encode_string(urdf_from_dh(self.plant.arm.params)))
+        self.u = np.zeros(6)
+        self.cmd: tuple[np.ndarray, int] | None = None  # newest command, its source time [ns, system clock]
+        self.ref_ns = -1  # stamp of the newest joint reference
+        self.heard: set[str] = set()
+        self.k = -1
+        self.ages: list[float] = []
+        self.watchdog_trips = 0
+        self.loop.subscribe(T.VALVE_COMMAND, msgdefs.FLOAT64_MULTI_ARRAY, self.on_command)
+        if self.mode == "lockstep":
+            self.loop.subscribe(T.JOINT_REFERENCE, msgdefs.JOINT_STATE, self.on_reference)
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self._diag_sub = self.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self.on_diag, 50)
+
+    # --- inputs ------------------------------------------------------------------------------------
+    def on_command(self, buf: bytes, info: dict) -> None:
+        self.cmd = (wire.float64_multi_array(buf), info["source_timestamp"])
+
+    def on_reference(self, buf: bytes, _info) -> None:
+        self.ref_ns = wire.stamp_ns(buf)
+
+    def on_diag(self, msg) -> None:
+        for st in msg.status:
+            if st.message == READY:
+                self.heard.add(st.name.split(":")[0])
+
+    # --- outputs -----------------------------------------------------------------------------------
+    def publish(self, m: Measurement) -> None:
+        ns = self.k * self.dt_ns
+        self.t_ns = ns
+        p = self.pub
+        p[T.CLOCK].publish(cdr.encode_clock(ns))
+        p[T.JOINT_STATES].publish(cdr.encode_joint_state(ns, "", JOINT_NAMES, m.q, (), m.actuator_force))
+        p[T.CHAMBER_PRESSURES].publish(cdr.encode_float64_multi_array(np.concatenate([m.p1, m.p2]),
+                                                                      T.PRESSURE_LABELS))
+        p[T.WRENCH].publish(cdr.encode_wrench_stamped(ns, T.BASE_FRAME, m.wrench[:3], m.wrench[3:]))
+        p[T.EE_POSE].publish(cdr.encode_pose_stamped(ns, T.BASE_FRAME, m.tool_position, m.tool_quaternion))
+        p[T.WALL_POSITION].publish(cdr.encode_float64(m.wall_x))
+
+    # --- loop ----------------------------------------------------------------------------------------
+    def graph_ready(self) -> bool:
+        return self.ready() and set(PEERS) <= self.heard
+
+    def spin(self) -> int:
+        while self.running and not self.graph_ready():
+            self.loop.spin_once(0.05)
+        if not self.running:
+            return 0
+        self.node.destroy_subscription(self._diag_sub)
+        self.started = True
+        self.node.get_logger().info(f"graph ready, {self.mode} run of {self.n_steps - 1} periods")
+        if self.mode == "lockstep":
+            self.run_lockstep()
+        else:
+            self.run_realtime()
+        return 0
+
+    def run_lockstep(self) -> None:
+        self.k = 0
+        m = self.plant.reset()
+        while self.running:
+            self.cmd = None
+            self.stats.tick(time.perf_counter())
+            self.publish(m)
+            want_ref = (self.k + 1) * self.dt_ns if self.k + 1 < self.n_steps else -1
+            while self.running and (self.cmd is None or self.ref_ns < want_ref):
+                self.loop.spin_once(0.1)
+                self.housekeeping()
+            if not self.running or self.k + 1 >= self.n_steps:
+                break
+            m = self.plant.step(self.cmd[0])
+            self.k += 1
+        self.wall_s = sum(self.stats.periods)
+
+    def run_realtime(self) -> None:
+        timeout = float(self.cfg["graph.cmd_timeout_s"])
+        self.k = 0
+        m = self.plant.reset()
+        t0 = time.perf_counter()
+        tripped = False
+        while self.running:
+            deadline = t0 + self.k * self.dt
+            while self.running and (now := time.perf_counter()) < deadline:
+                self.loop.spin_once(deadline - now)
+            if now - deadline > self.dt:
+                self.stats.missed += 1
+            self.stats.tick(now)
+            self.publish(m)
+            if self.k + 1 >= self.n_steps:
+                break
+            self.loop.spin_once(0.0)  # the newest command, then ZOH over [t_k, t_k+1]
+            age = (time.time_ns() - self.cmd[1]) * 1e-9 if self.cmd is not None else np.inf
+            self.ages.append(age)
+            fresh = age <= timeout
+            if not fresh:
+                self.watchdog_trips += 1
+            if fresh != (not tripped):
+                tripped = not fresh
+                self.publish_diag([self.watchdog_status(tripped, age)])
+            u = self.cmd[0] if fresh else np.zeros(6)
+            m = self.plant.step(u)
+            self.k += 1
+            self.housekeeping()
+        self.wall_s = time.perf_counter() - t0
+
+    def watchdog_status(self, tripped: bool, age: float):
+        if tripped:
+            return (1, "kiro_plant: valve watchdog", f"command older than cmd_timeout ({age * 1e3:.2f} ms): "
+                    "valves centred", "kiro", [("trips", str(self.watchdog_trips))])
+        return (0, "kiro_plant: valve watchdog", "commands fresh", "kiro", [("trips", str(self.watchdog_trips))])
+
+    def timing_status(self):
+        level, name, msg, hw, values = super().timing_status()
+        return level, name, msg, hw, values + [(k, str(v)) for k, v in self.extra_stats().items()]
+
+    def extra_stats(self) -> dict:
+        out = {"steps": self.k + 1, "sim_time_s": round(max(self.k, 0) * self.dt, 6)}
+        wall = getattr(self, "wall_s", None)
+        if wall:
+            out["wall_time_s"] = round(wall, 4)
+            out["realtime_factor"] = round(max(self.k, 0) * self.dt / wall, 4)
+        if self.mode == "realtime" and self.ages:
+            a = np.asarray(self.ages)
+            out.update({"watchdog_trips": self.watchdog_trips,
+                        "cmd_age_p50_ms": round(float(np.median(a[np.isfinite(a)])) * 1e3, 4)
+                        if np.isfinite(a).any() else None,
+                        "cmd_older_than_2ms_fraction": round(float(np.mean(a > 0.002)), 5)})
+        return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_main(PlantNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,76 @@
+"""Decoders for the raw CDR messages the nodes take (the inverse of :mod:`kiro_hydraulic.bag.cdr`).
+
+The nodes publish with the hand encoders of ``bag.cdr`` and subscribe with ``raw=True``; these
+functions read the few fields each node needs straight from the bytes with ``struct`` (a few µs,
+against ≈ 23 µs for ``rclpy.serialization.deserialize_message`` of a JointState, see
+docs/architecture.md). float64 values are copied bit for bit, so nothing is lost at the boundary.
+Offsets are relative to the payload after the 4-byte encapsulation header (plain CDR, little endian).
+"""
+
+from __future__ import annotations
+
+from struct import Struct
+
+import numpy as np
+
+_U32 = Struct("<I")
+_STAMP = Struct("<iI")
+_NS = 1_000_000_000
+
+
+def stamp_ns(buf: bytes) -> int:
+    """Header stamp [ns] of any message that starts with a std_msgs/Header (or a Clock)."""
+    sec, nanosec = _STAMP.unpack_from(buf, 4)
+    return sec * _NS + nanosec
+
+
+def _align(off: int, n: int) -> int:
+    return off + (-(off - 4) % n)
+
+
+def _skip_string(buf: bytes, off: int) -> int:
+    off = _align(off, 4)
+    return off + 4 + _U32.unpack_from(buf, off)[0]
+
+
+def _f64_seq(buf: bytes, off: int) -> tuple[np.ndarray, int]:
+    off = _align(off, 4)
+    n = _U32.unpack_from(buf, off)[0]
+    off += 4
+    if not n:
+        return np.zeros(0), off
+    off = _align(off, 8)
+    return np.array(Struct(f"<{n}d").unpack_from(buf, off)), off + 8 * n
+
+
+def joint_state(buf: bytes) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """sensor_msgs/JointState -> (stamp [ns], position, velocity, effort)."""
+    off = _skip_string(buf, 12)  # frame_id
+    off = _align(off, 4)
+    n_names = _U32.unpack_from(buf, off)[0]
+    off += 4
+    for _ in range(n_names):
+        off = _skip_string(buf, off)
+    pos, off = _f64_seq(buf, off)
+    vel, off = _f64_seq(buf, off)
+    eff, off = _f64_seq(buf, off)
+    return stamp_ns(buf), pos, vel, eff
+
+
+def float64_multi_array(buf: bytes) -> np.ndarray:
+    """std_msgs/Float64MultiArray -> data (the layout is skipped)."""
+    off = 4
+    n_dims = _U32.unpack_from(buf, off)[0]
+    off += 4
+    for _ in range(n_dims):
+        off = _skip_string(buf, off)
+        off = _align(off, 4) + 8  # size, stride
+    off = _align(off, 4) + 4  # data_offset
+    data, _ = _f64_seq(buf, off)
+    return data
+
+
+def wrench_stamped(buf: bytes) -> tuple[int, np.ndarray]:
+    """geometry_msgs/WrenchStamped -> (stamp [ns], [Fx, Fy, Fz, Mx, My, Mz])."""
+    off = _align(_skip_string(buf, 12), 8)
+    return stamp_ns(buf), np.array(Struct("<6d").unpack_from(buf, off))
