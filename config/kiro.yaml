@@ -90,7 +90,10 @@
       K2: [300.0, 300.0, 300.0, 300.0, 300.0, 300.0]
       eta2: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]                  # paper, sec. 4.1
       sigma2: 1.0e-3                                        # paper, sec. 4.1
-      K_delta: [50.0, 50.0, 50.0, 50.0, 50.0, 50.0]         # assumed: not given (eq. 19)
+      # assumed: not given (eq. 19). K_Delta = 2 K1: with M s1' = -K1 s1 + Delta_hat - Delta the estimate is an integral
+      # action on s1 with its pole at K_Delta/K1 = 2 rad/s, far below K1/M ~ 48 rad/s (was 50: pole at 0.01 rad/s,
+      # i.e. no adaptation at all; steady y/z error 0.4/0.5 mm -> 0.1/0.1 mm, docs/control.md)
+      K_delta: [10000.0, 10000.0, 4000.0, 1000.0, 300.0, 30.0]
       eta_delta: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]             # assumed: not given (eq. 19)
       K_cleak: [4.0e-33, 4.0e-33, 4.0e-33, 4.0e-33, 4.0e-33, 4.0e-33]  # assumed: not given (eq. 27); Psi*e3 ~ 1e19-1e20, so C_hat moves ~1e-13 m^3/(s Pa) per s
       eta_cleak: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]             # assumed: not given (eq. 27)
