@@ -1,0 +1,109 @@
+"""kiro_recorder as a process: every published message in the bag, rosbag2 layout, clean close on
+SIGINT/SIGTERM, recoverable after SIGKILL, readable by independent readers."""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+
+import pytest
+import yaml
+from bag_independent import independent_counts
+from mcap.reader import make_reader
+from ros_procs import ROOT, node_args, ros_env, start, stop
+
+from kiro_hydraulic.bag import read_metadata, topic_counts
+from kiro_hydraulic.bag.check import OK, TRUNCATED, check, recover
+from kiro_hydraulic.nodes.recorder_node import metadata_record, parse_qos
+
+TOPICS = "[joint_states, wrench, tank_state, /diagnostics, robot_description]"
+RUN_META = json.dumps({"scenario": "step_wall", "controller": "tank", "contact_loss_time_s": 7.62})
+
+
+def _record(tmp_path, n, sig, extra=None):
+    env = ros_env()
+    bag = tmp_path / "rec.mcap"
+    params = {"bag_path": str(bag), "topics": TOPICS, "diagnostics_period_s": "0.0",
+              "run_metadata_json": f"'{RUN_META}'",  # quoted: a YAML string, else rcl parses a mapping
+              **(extra or {})}
+    rec = start(node_args("kiro_hydraulic.nodes.recorder_node", params), env)
+    time.sleep(1.0)  # let the recorder's subscriptions exist so robot_description is matched late-joiner-free
+    pub = start([str(ROOT / "test" / "publish_known.py"), str(n), "1000"], env)
+    out, err = pub.communicate(timeout=120)
+    assert pub.returncode == 0, err
+    published = json.loads(out.strip().splitlines()[-1])["published"]
+    time.sleep(0.5)
+    if sig == signal.SIGKILL:
+        time.sleep(1.0)  # > flush_period_s: the last chunk is closed
+        rec.kill()
+        rec.communicate(timeout=20)
+        return bag, published, None
+    rc, rout, rerr = stop(rec, sig)
+    assert rc == 0, rerr
+    line = [ln for ln in rout.splitlines() if ln.startswith("kiro_recorder counts ")][-1]
+    return bag, published, json.loads(line.split(" ", 2)[2])
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_every_message_recorded_and_bag_closed(tmp_path, sig):
+    n = 400
+    bag, published, report = _record(tmp_path, n, sig)
+    expected = {"/" + t.lstrip("/"): c for t, c in published.items()}
+    assert report["counts"] == expected
+    assert not any(report["gaps"].values())
+    assert check(bag).status == OK
+    assert topic_counts(bag) == expected
+    with open(bag, "rb") as f:
+        reader = make_reader(f)
+        assert reader.get_header().profile == "ros2"
+        summary = reader.get_summary()
+        assert summary.statistics.message_count == sum(expected.values())
+        assert all(c.message_encoding == "cdr" for c in summary.channels.values())
+        assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
+        names = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+        assert names["/joint_states"] == "sensor_msgs/msg/JointState"
+        assert b"MSG: std_msgs/Header" in next(s.data for s in summary.schemas.values()
+                                               if s.name == "sensor_msgs/msg/JointState")
+        qos = {c.topic: yaml.safe_load(c.metadata["offered_qos_profiles"])[0] for c in summary.channels.values()}
+        assert qos["/robot_description"]["durability"] == "transient_local"
+        assert qos["/wrench"]["reliability"] == "reliable"
+        assert summary.chunk_indexes and all(ci.compression == "zstd" for ci in summary.chunk_indexes)
+        assert all(ci.message_index_offsets for ci in summary.chunk_indexes)
+        stamps = [m.publish_time for _, c, m in reader.iter_messages(topics=["/wrench"])]
+    assert stamps == [k * 1_000_000 for k in range(n)]  # publish time = header stamp
+    meta = read_metadata(bag, "kiro_run")
+    assert meta["scenario"] == "step_wall" and json.loads(meta["contact_loss_time_s"]) == 7.62
+    seen = independent_counts(bag)
+    assert dict(seen["rosbags"]) == expected
+    assert dict(seen["mcap_ros2"]) == expected
+
+
+def test_sigkill_leaves_a_recoverable_bag(tmp_path):
+    n = 1500
+    bag, published, _ = _record(tmp_path, n, signal.SIGKILL, {"flush_period_s": "0.2"})
+    report = check(bag)
+    assert report.status == TRUNCATED
+    total = sum(published.values())
+    assert report.scan.messages == total  # every chunk closed by the flush timer before the kill
+    fixed = tmp_path / "fixed.mcap"
+    recover(bag, fixed)
+    assert check(fixed).status == OK
+    assert sum(topic_counts(fixed).values()) == total
+    assert read_metadata(fixed, "kiro_run")["controller"] == "tank"
+
+
+def test_missing_bag_path_is_refused(tmp_path):
+    proc = start(node_args("kiro_hydraulic.nodes.recorder_node", {}), ros_env())
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2
+    assert "bag_path" in err and "Traceback" not in err
+
+
+def test_param_helpers():
+    profile, text = parse_qos("best_effort, volatile, keep_last 1")
+    assert profile.depth == 1 and yaml.safe_load(text)[0]["reliability"] == "best_effort"
+    assert metadata_record("") is None
+    assert metadata_record('{"a": "x", "b": [1, 2]}') == {"a": "x", "b": "[1, 2]"}
+    with pytest.raises(ValueError):
+        metadata_record("[1]")
