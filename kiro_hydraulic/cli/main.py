@@ -150,6 +150,11 @@ def build_parser() -> argparse.ArgumentParser:
     from kiro_hydraulic.cli import bagtools  # bag check / bag recover / replay
 
     bagtools.add_parsers(sub)
+
+    from kiro_hydraulic.cli import report, sweep  # kiro report / kiro sweep
+
+    report.add_parser(sub)
+    sweep.add_parser(sub)
     return parser
 
 
