@@ -31,7 +31,7 @@ def _gain_overrides(args) -> dict:
 
 
 def simulate(scenario: str, controller: str, overrides: dict | None = None, out: str | None = None,
-             config: str | None = None, progress: bool = False) -> dict:
+             config: str | None = None, progress: bool = False, record_window=None) -> dict:
     """Run the in-process engine; write the bag if ``out``; return the summary with timing."""
     from kiro_hydraulic.sim.engine import Engine
     from kiro_hydraulic.sim.recording import BackgroundBagSink, run_metadata
@@ -39,7 +39,8 @@ def simulate(scenario: str, controller: str, overrides: dict | None = None, out:
 
     cfg = load_config(scenario, base=config, overrides=overrides)
     engine = Engine(cfg, controller)
-    sink = BackgroundBagSink(out, run_metadata(cfg, controller)) if out else None
+    window = tuple(record_window) if record_window else None  # (t0, t1) [s]: write only that span
+    sink = BackgroundBagSink(out, run_metadata(cfg, controller), window=window) if out else None
 
     def report(k, n):
         print(f"\r  {scenario}/{controller}: {100 * k / n:5.1f} %", end="", file=sys.stderr, flush=True)
@@ -61,7 +62,7 @@ def simulate(scenario: str, controller: str, overrides: dict | None = None, out:
 def cmd_sim(args) -> int:
     t0 = time.perf_counter()
     summary = simulate(args.scenario, args.controller, _gain_overrides(args), args.out, args.config,
-                       progress=not args.quiet)
+                       progress=not args.quiet, record_window=args.record_window)
     summary["wall_time_total_s"] = round(time.perf_counter() - t0, 3)
     _emit(summary, args.summary_json)
     return 0
@@ -128,6 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kif", type=float, help="force integral gain K_if (all axes)")
     p.add_argument("--duration", type=float, help="run length [s] (default: the scenario's 12 s)")
     p.add_argument("--out", help="write the run to this MCAP bag")
+    p.add_argument("--record-window", nargs=2, type=float, metavar=("T0", "T1"),
+                   help="write only sim time T0 <= t <= T1 [s] to the bag (golden bags)")
     p.add_argument("--summary-json", help="also write the summary to this file")
     p.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a parameter (repeatable)")
     p.add_argument("--config", help="base params file instead of the package's config/kiro.yaml")

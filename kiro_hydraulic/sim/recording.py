@@ -37,13 +37,17 @@ def run_metadata(cfg, variant: str) -> dict[str, str]:
 class BagSink:
     """Streams every engine period to an MCAP bag (``record`` is called once per period)."""
 
-    def __init__(self, path: str | Path, metadata: dict[str, str]):
+    def __init__(self, path: str | Path, metadata: dict[str, str], window: tuple[float, float] | None = None):
+        """``window`` = (t0, t1) [s]: record only periods with t0 <= t <= t1 (golden bags); None = all."""
+        self.window = window
         self.writer = BagWriter(path)
         self.writer.add_metadata(METADATA_NAME, metadata)
         self.ch = {t.name: self.writer.add_topic(t.name, t.schema, _qos(t)) for t in T.TOPICS}
         self._last_diag = None
 
     def record(self, k: int, tr) -> None:
+        if self.window is not None and not (self.window[0] - 1e-9 <= tr.t[k] <= self.window[1] + 1e-9):
+            return
         ns = int(round(tr.t[k] * 1e9))
         w, ch = self.writer.write, self.ch
         quat = tr.quat[k]
@@ -81,10 +85,11 @@ class BackgroundBagSink:
     core. If the engine dies, the writer sees the pipe close and still finishes the bag.
     """
 
-    def __init__(self, path: str | Path, metadata: dict[str, str], batch: int = 250):
+    def __init__(self, path: str | Path, metadata: dict[str, str], batch: int = 250,
+                 window: tuple[float, float] | None = None):
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_writer_process, args=(child, str(path), metadata), daemon=True)
+        self._proc = ctx.Process(target=_writer_process, args=(child, str(path), metadata, window), daemon=True)
         self._proc.start()
         child.close()
         self.batch = batch
@@ -118,8 +123,8 @@ class _Rows:
         self.held_quat = held_quat
 
 
-def _writer_process(conn, path: str, metadata: dict[str, str]) -> None:
-    sink = BagSink(path, metadata)
+def _writer_process(conn, path: str, metadata: dict[str, str], window=None) -> None:
+    sink = BagSink(path, metadata, window)
     held = None
     try:
         while True:
