@@ -24,7 +24,7 @@ class Topic:
     publisher: str  # node
     rate: str
     content: str
-    qos: str = "reliable, volatile, keep_last 10"
+    qos: str = "reliable, volatile, keep_last 1000"
 
 
 JOINT_STATES = "joint_states"

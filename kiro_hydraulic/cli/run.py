@@ -34,6 +34,7 @@ from pathlib import Path
 import yaml
 
 from kiro_hydraulic.config import ConfigError, load_config, parse_override
+from kiro_hydraulic.sim.recording import run_metadata
 
 NODES = ("kiro_impedance", "kiro_controller", "kiro_estimator", "kiro_plant")
 MODULES = {n: f"kiro_hydraulic.nodes.{n.removeprefix('kiro_')}_node" for n in NODES}
@@ -111,22 +112,27 @@ def timing_lines(log: Path) -> dict | None:
     return found
 
 
-def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = None) -> dict:
-    """Start the graph for ``cfg``; return {'timing': ..., 'returncodes': ..., 'wall_time_total_s': ...}."""
+def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = None, domain: int | None = None) -> dict:
+    """Start the graph for ``cfg``; return {'timing': ..., 'returncodes': ..., 'wall_time_total_s': ...}.
+
+    ``domain``: use this ROS_DOMAIN_ID (already claimed by the caller) instead of claiming one.
+    """
     params = log_dir / "params.yaml"
     params.write_text(yaml.safe_dump(cfg.as_params_tree(), sort_keys=False))
     recorder = bag is not None and recorder_available()
     timeout_s = timeout_s or 60.0 + 30.0 * float(cfg["scenario.duration_s"])
     procs: dict[str, subprocess.Popen] = {}
     t0 = time.perf_counter()
-    with claim_domain() as domain:
-        env = graph_env(domain)
+    with contextlib.nullcontext(domain) if domain is not None else claim_domain() as domain_id:
+        env = graph_env(domain_id)
         try:
             if recorder:
-                procs["kiro_recorder"] = start(RECORDER_MODULE, ["--params-file", str(params), "-p",
-                                                                 f"bag_path:={Path(bag).resolve()}",
-                                                                 "-p", "use_sim_time:=true"],
-                                               env, log_dir / "kiro_recorder.log")
+                meta = log_dir / "recorder.yaml"
+                meta.write_text(yaml.safe_dump({"kiro_recorder": {"ros__parameters": {
+                    "bag_path": str(Path(bag).resolve()), "use_sim_time": True,
+                    "run_metadata_json": json.dumps(run_metadata(cfg, cfg["controller.variant"]))}}}))
+                procs["kiro_recorder"] = start(RECORDER_MODULE, ["--params-file", str(meta)], env,
+                                               log_dir / "kiro_recorder.log")
             for name in NODES:
                 procs[name] = start(MODULES[name], ["--params-file", str(params)], env, log_dir / f"{name}.log")
             plant = procs["kiro_plant"]

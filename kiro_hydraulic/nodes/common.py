@@ -33,7 +33,7 @@ from kiro_hydraulic.bag import cdr, msgdefs
 from kiro_hydraulic.config import ConfigError
 from kiro_hydraulic.nodes.params import declare_config
 
-DEPTH = 10
+DEPTH = 1000  # 1 s of 1 kHz samples: a reader (recorder, probe) may stall that long without a loss
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)

@@ -1,0 +1,124 @@
+"""Lockstep node graph (real processes) against the in-process engine: same numbers, same summary.
+
+The graph runs as `kiro run` starts it (run_graph), observed by an external rclpy probe. When the
+recorder node is installed, its bag is checked the same way and its summary compared too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from rclpy.serialization import deserialize_message
+
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag import BagWriter, qos_yaml
+from kiro_hydraulic.cli.main import simulate
+from kiro_hydraulic.cli.run import claim_domain, recorder_available, run_graph
+from kiro_hydraulic.config import load_config
+from kiro_hydraulic.nodes import wire
+from kiro_hydraulic.nodes.common import _msg_class
+from kiro_hydraulic.nodes.probe import Probe
+from kiro_hydraulic.sim.recording import load_signals, run_metadata
+from kiro_hydraulic.sim.summary import summarize
+
+DURATION = 0.6
+RTOL, ATOL = 1e-9, 1e-12
+CONTACT_LOSS = "kiro_impedance: contact loss"
+SCHEMAS = {t.name: t.schema for t in T.TOPICS}
+TIMING_KEYS = ("sim_time_s", "wall_time_s", "realtime_factor", "wall_time_total_s", "bag")
+
+
+def flat(v) -> list:
+    if hasattr(v, "get_fields_and_field_types"):
+        return [x for f in v.get_fields_and_field_types() for x in flat(getattr(v, f))]
+    if isinstance(v, list | tuple) or hasattr(v, "tolist") or type(v).__name__ == "array":
+        return [x for e in v for x in flat(e)]
+    return [v]
+
+
+def decode(topic: str, buf: bytes):
+    return deserialize_message(buf, _msg_class(SCHEMAS[topic]))
+
+
+def bag_messages(path) -> dict[str, list[bytes]]:
+    out: dict[str, list[bytes]] = {}
+    with open(path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=True):
+            topic = channel.topic if channel.topic in (T.CLOCK, T.DIAGNOSTICS) else channel.topic.lstrip("/")
+            out.setdefault(topic, []).append(bytes(message.data))
+    return out
+
+
+def contact_loss(bufs: list[bytes]) -> list[list]:
+    rows = []
+    for buf in bufs:
+        msg = decode(T.DIAGNOSTICS, buf)
+        for st in msg.status:
+            if st.name == CONTACT_LOSS:
+                rows.append([msg.header.stamp.sec, msg.header.stamp.nanosec] + flat(st))
+    return rows
+
+
+def assert_same(expected: dict[str, list[bytes]], got: dict[str, list[bytes]], where: str) -> float:
+    """Every documented topic: same count, every field equal (floats within RTOL); returns the max rel. error."""
+    worst = 0.0
+    for topic in SCHEMAS:
+        if topic == T.CLOCK:
+            exp = {wire.stamp_ns(b) for b in expected[topic]}
+            seen = [wire.stamp_ns(b) for b in got.get(topic, [])]
+            assert seen and set(seen) <= exp, f"{where}: /clock stamps not those of the engine"
+            continue
+        if topic == T.DIAGNOSTICS:
+            assert contact_loss(got.get(topic, [])) == contact_loss(expected[topic]), f"{where}: contact-loss status"
+            continue
+        e, g = expected[topic], got.get(topic, [])
+        assert len(g) == len(e), f"{where}: {topic}: {len(g)} messages, engine {len(e)}"
+        for i, (be, bg) in enumerate(zip(e, g, strict=True)):
+            fe, fg = flat(decode(topic, be)), flat(decode(topic, bg))
+            assert len(fe) == len(fg), f"{where}: {topic}[{i}] shape"
+            for a, b in zip(fe, fg, strict=True):
+                if isinstance(a, float):
+                    assert np.isclose(b, a, rtol=RTOL, atol=ATOL) or (np.isnan(a) and np.isnan(b)), \
+                        f"{where}: {topic}[{i}]: {b!r} != engine {a!r}"
+                    if a != b and np.isfinite(a):
+                        worst = max(worst, abs(a - b) / max(abs(a), 1e-300))
+                else:
+                    assert a == b, f"{where}: {topic}[{i}]: {b!r} != engine {a!r}"
+    return worst
+
+
+def probe_bag(path, cfg, variant, msgs: dict[str, list[bytes]]) -> None:
+    """The probe's messages as a kiro bag (log time = header stamp, or k·dt for unstamped topics)."""
+    dt_ns = int(round(float(cfg["plant.dt_s"]) * 1e9))
+    with BagWriter(path) as w:
+        w.add_metadata("kiro_run", run_metadata(cfg, variant))
+        for t in T.TOPICS:
+            ch = w.add_topic(t.name, t.schema, qos_yaml())
+            for k, buf in enumerate(msgs.get(t.name, [])):
+                stamped = t.schema not in ("std_msgs/msg/Float64MultiArray", "std_msgs/msg/Float64")
+                w.write(ch, wire.stamp_ns(buf) if stamped else k * dt_ns, buf)
+
+
+@pytest.mark.parametrize("variant", ["tank"])
+def test_lockstep_graph_reproduces_the_engine(tmp_path, variant):
+    recorder = recorder_available()
+    overrides = {"scenario.duration_s": DURATION, "controller.variant": variant,
+                 "graph.extra_subscribers": 1 + int(recorder)}
+    cfg = load_config("step_wall", overrides=overrides)
+    sim_bag = tmp_path / "sim.mcap"
+    sim_summary = simulate("step_wall", variant, overrides, out=str(sim_bag))
+    expected = bag_messages(sim_bag)
+    run_bag = tmp_path / "run.mcap"
+    with claim_domain() as domain, Probe(domain) as probe:
+        result = run_graph(cfg, str(run_bag) if recorder else None, tmp_path, domain=domain)
+    assert result["returncodes"]["kiro_plant"] == 0
+    got = {t: [b for b, _ in v] for t, v in probe.messages.items()}
+    worst = assert_same(expected, got, "probe")
+    print(f"lockstep vs engine ({DURATION} s): max relative difference {worst:g}")
+    probe_bag(tmp_path / "probe.mcap", cfg, variant, got)
+    want = {k: v for k, v in sim_summary.items() if k not in TIMING_KEYS}
+    assert summarize(*load_signals(tmp_path / "probe.mcap")) == want
+    if recorder:  # the recorder's bag: same messages, same summary (log time = its sim-time clock)
+        assert_same(expected, bag_messages(run_bag), "recorder bag")
+        assert summarize(*load_signals(run_bag)) == want
