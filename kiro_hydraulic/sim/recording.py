@@ -173,7 +173,9 @@ def load_signals(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, str
     wanted = {T.WRENCH, T.EE_POSE, T.EE_POSE_DESIRED, T.EE_POSE_COMMANDED, T.TANK_STATE, T.WALL_POSITION}
     rows: dict[str, list] = {name: [] for name in wanted}
     times: dict[str, list] = {name: [] for name in wanted}
-    for topic, _, log_ns, _, msg in read_messages(path, topics=sorted(wanted)):
+    # a kiro_recorder bag names topics fully qualified ("/wrench", as rosbag2 does), a kiro sim bag relative
+    for topic, _, log_ns, _, msg in read_messages(path, topics=sorted(wanted | {"/" + n for n in wanted})):
+        topic = topic.lstrip("/")
         if hasattr(msg, "header"):
             stamp = msg.header.stamp
             times[topic].append(stamp.sec + stamp.nanosec * 1e-9)
