@@ -14,17 +14,12 @@ from kiro_hydraulic.config import ConfigError
 
 
 def cmd_report(args) -> int:
-    from kiro_hydraulic.report.build import build_report
+    from kiro_hydraulic.report.build import BagReadError, build_report
 
-    for bag in args.bags:
-        if not Path(bag).is_file():
-            raise ConfigError(f"bag not found: {bag}")
     try:
         result = build_report(args.bags, args.out)
-    except ValueError as err:
+    except BagReadError as err:
         raise ConfigError(str(err)) from None
-    except (KeyError, EOFError, OSError) as err:
-        raise ConfigError(f"not a readable kiro bag ({type(err).__name__}: {err})") from None
     for fig in result["figures"]:
         print(fig)
     print(Path(args.out) / "metrics.json")

@@ -32,12 +32,31 @@ def label_runs(runs: list[Run], paths: list[Path]) -> None:
         r.label = CONTROLLER_LABEL.get(r.controller, r.controller) if unique else f"{r.controller} ({p.stem})"
 
 
+class BagReadError(ValueError):
+    """A bag that is missing, not MCAP, truncated past reading, or not a kiro run."""
+
+
+def load_runs(paths: list[Path]) -> list[Run]:
+    """Every bag as a :class:`Run`; :class:`BagReadError` naming the first bag that cannot be read."""
+    runs = []
+    for p in paths:
+        if not p.is_file():
+            raise BagReadError(f"bag not found: {p}")
+        try:
+            runs.append(run_from_bag(p))
+        except ValueError as err:
+            raise BagReadError(str(err)) from None
+        except Exception as err:  # mcap raises several types for a non-MCAP or truncated file
+            raise BagReadError(f"{p}: not a readable MCAP bag ({type(err).__name__}: {err})") from None
+    return runs
+
+
 def build_report(bags: list[str | Path], out_dir: str | Path) -> dict:
-    """Write the figures and tables for ``bags``; return ``{"figures": [...], "metrics": {bag: summary}}``."""
+    """Write the figures and tables for ``bags``; return ``{"figures", "metrics": {bag: summary}, "runs"}``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = [Path(b) for b in bags]
-    runs = [run_from_bag(p) for p in paths]
+    runs = load_runs(paths)
     label_runs(runs, paths)
     groups: dict[str, list[int]] = {}
     for i, r in enumerate(runs):
@@ -62,7 +81,7 @@ def build_report(bags: list[str | Path], out_dir: str | Path) -> dict:
                                                                                                    strict=True)]
     header, body = tables.rows(rows, lead)
     tables.write_atomic(out / "metrics.md", "# Run summaries\n\n" + tables.markdown(header, body))
-    return {"figures": [str(p) for p in written], "metrics": metrics}
+    return {"figures": [str(p) for p in written], "metrics": metrics, "runs": runs}
 
 
 def sweep_lead(param_names: list[str]) -> list[tuple[str, object]]:

@@ -71,7 +71,8 @@ def _mark_loss(axs_row, runs: list[Run], styles: list[dict], series=None) -> Non
                 if td is not None:
                     ax.plot([td], [np.interp(td, r.t, series(r))], marker="o", markersize=5,
                             color=st["color"], markerfacecolor="white", zorder=5)
-    axs_row[1].set_xlim(t_loss + ZOOM_S[0], t_loss + ZOOM_S[1])
+    t_end = max(float(r.t[-1]) for r in runs)
+    axs_row[1].set_xlim(t_loss + ZOOM_S[0], min(t_loss + ZOOM_S[1], t_end))
 
 
 def _zoom_ylim(ax, runs: list[Run], series_list) -> None:
