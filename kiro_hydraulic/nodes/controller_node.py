@@ -22,8 +22,12 @@ from kiro_hydraulic.bag import cdr, msgdefs
 from kiro_hydraulic.control.backstepping import BacksteppingController
 from kiro_hydraulic.model.arm import KiroArm
 from kiro_hydraulic.model.hydraulics import HydraulicParams
+from kiro_hydraulic.model.plant import Plant
 from kiro_hydraulic.nodes import wire
-from kiro_hydraulic.nodes.common import GraphNode, run_main
+from kiro_hydraulic.nodes.common import LATEST, RELIABLE, GraphNode, run_main
+
+STALE_S = 0.1
+"""Realtime: newest joint_states older than this [s] means the plant has stopped; the timer idles."""
 
 
 class ControllerNode(GraphNode):
@@ -36,6 +40,9 @@ class ControllerNode(GraphNode):
         super().__init__(args)
         arm = KiroArm.from_config(self.cfg)
         self.inner = BacksteppingController(self.cfg, arm, HydraulicParams.from_config(self.cfg))
+        q0, p1, p2 = Plant(self.cfg, arm).initial_state().reshape(4, 6)[[0, 2, 3]]
+        self.inner.step(q0, np.zeros(6), p1, p2, np.zeros(6), q0, np.zeros(6), np.zeros(6))  # warm-up
+        self.inner.reset()
         self.q: dict[int, tuple[np.ndarray, int]] = {}
         self.w: dict[int, np.ndarray] = {}
         self.z: dict[int, np.ndarray] = {}
@@ -43,11 +50,12 @@ class ControllerNode(GraphNode):
         self.p: deque[np.ndarray] = deque()
         self.k = 0
         self.next_tick: float | None = None
-        self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states)
-        self.loop.subscribe(T.CHAMBER_PRESSURES, msgdefs.FLOAT64_MULTI_ARRAY, self.on_pressures)
-        self.loop.subscribe(T.WRENCH, msgdefs.WRENCH_STAMPED, self.on_wrench)
-        self.loop.subscribe(T.ESTIMATED, msgdefs.JOINT_STATE, self.on_estimate)
-        self.loop.subscribe(T.JOINT_REFERENCE, msgdefs.JOINT_STATE, self.on_reference)
+        qos = LATEST if self.mode == "realtime" else RELIABLE
+        self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states, qos)
+        self.loop.subscribe(T.CHAMBER_PRESSURES, msgdefs.FLOAT64_MULTI_ARRAY, self.on_pressures, qos)
+        self.loop.subscribe(T.WRENCH, msgdefs.WRENCH_STAMPED, self.on_wrench, qos)
+        self.loop.subscribe(T.ESTIMATED, msgdefs.JOINT_STATE, self.on_estimate, qos)
+        self.loop.subscribe(T.JOINT_REFERENCE, msgdefs.JOINT_STATE, self.on_reference, qos)
 
     # --- inputs (keyed by stamp; realtime keeps only the newest) --------------------------------------
     def _put(self, store: dict, ns: int, value) -> None:
@@ -118,10 +126,13 @@ class ControllerNode(GraphNode):
                     continue
             if now >= self.next_tick:
                 late = int((now - self.next_tick) / self.dt)
-                self.stats.missed += late
                 self.next_tick += (late + 1) * self.dt
-                self.stats.tick(now)
                 (q, src), = self.q.values()
+                if (time.time_ns() - src) * 1e-9 > STALE_S:  # the plant has stopped (end of run): idle
+                    self.housekeeping()
+                    continue
+                self.stats.missed += late
+                self.stats.tick(now)
                 (w,), (z1,), (r,) = self.w.values(), self.z.values(), self.r.values()
                 self.t_ns = next(iter(self.q))
                 self.compute(q, src, self.p[-1], w, z1, r)

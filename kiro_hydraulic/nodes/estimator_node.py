@@ -28,6 +28,7 @@ class EstimatorNode(GraphNode):
     def __init__(self, args):
         super().__init__(args)
         self.soed = LevantDifferentiator(6, np.asarray(self.cfg["estimator.lipschitz_rad_s3"]), self.dt)
+        self.soed.step(np.zeros(6))  # warm-up; reset at the first measurement
         self.last_ns = -1
         self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states)
 

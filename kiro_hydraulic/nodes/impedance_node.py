@@ -38,6 +38,7 @@ class ImpedanceNode(GraphNode):
         self.q0 = initial_configuration(self.cfg, arm)
         self.held = pin.Quaternion(arm.tool_pose(self.q0)[1]).coeffs().copy()  # = the plant's m_0 orientation
         self.outer = OuterLoop(self.cfg, arm, self.q0, self.cfg["controller.variant"])
+        self.outer.step(0.0, np.zeros(6), self.q0)  # warm-up (first calls are slow); reset at the first period
         self.q: dict[int, np.ndarray] = {}
         self.w: dict[int, np.ndarray] = {}
         self.last_ns = -1

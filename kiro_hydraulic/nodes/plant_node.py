@@ -25,7 +25,7 @@ from kiro_hydraulic.bag import cdr, msgdefs
 from kiro_hydraulic.model.arm import JOINT_NAMES, urdf_from_dh
 from kiro_hydraulic.model.plant import Measurement, Plant
 from kiro_hydraulic.nodes import wire
-from kiro_hydraulic.nodes.common import PEERS, READY, GraphNode, run_main
+from kiro_hydraulic.nodes.common import LATEST, PEERS, READY, RELIABLE, GraphNode, run_main
 
 
 class PlantNode(GraphNode):
@@ -38,6 +38,8 @@ class PlantNode(GraphNode):
     def __init__(self, args):
         super().__init__(args)
         self.plant = Plant(self.cfg)
+        self.plant.step(np.zeros(6))  # warm-up (first calls are slow), then back to t = 0
+        self.plant.reset()
         self.pub[T.ROBOT_DESCRIPTION].publish(cdr.encode_string(urdf_from_dh(self.plant.arm.params)))
         self.u = np.zeros(6)
         self.cmd: tuple[np.ndarray, int] | None = None  # newest command, its source time [ns, system clock]
@@ -46,9 +48,10 @@ class PlantNode(GraphNode):
         self.k = -1
         self.ages: list[float] = []
         self.watchdog_trips = 0
-        self.loop.subscribe(T.VALVE_COMMAND, msgdefs.FLOAT64_MULTI_ARRAY, self.on_command)
-        if self.mode == "lockstep":
-            self.loop.subscribe(T.JOINT_REFERENCE, msgdefs.JOINT_STATE, self.on_reference)
+        self.loop.subscribe(T.VALVE_COMMAND, msgdefs.FLOAT64_MULTI_ARRAY, self.on_command,
+                            LATEST if self.mode == "realtime" else RELIABLE)
+        # lockstep: the barrier on the outer loop; realtime: only read (keeps the handshake mode-independent)
+        self.loop.subscribe(T.JOINT_REFERENCE, msgdefs.JOINT_STATE, self.on_reference)
         from diagnostic_msgs.msg import DiagnosticArray
 
         self._diag_sub = self.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self.on_diag, 50)
@@ -123,6 +126,7 @@ class PlantNode(GraphNode):
             deadline = t0 + self.k * self.dt
             while self.running and (now := time.perf_counter()) < deadline:
                 self.loop.spin_once(deadline - now)
+            now = time.perf_counter()
             if now - deadline > self.dt:
                 self.stats.missed += 1
             self.stats.tick(now)

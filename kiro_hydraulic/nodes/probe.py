@@ -18,7 +18,7 @@ from rclpy.node import Node
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import msgdefs
-from kiro_hydraulic.nodes.common import CLOCK_QOS, LATCHED, RELIABLE, WaitLoop, _msg_class
+from kiro_hydraulic.nodes.common import CLOCK_QOS, LATCHED, RELIABLE, WaitLoop
 
 
 def topic_schemas() -> dict[str, str]:
