@@ -171,12 +171,15 @@ class Player:
             self.clock_pub = node.create_publisher(cls, remaps.get(CLOCK_TOPIC, CLOCK_TOPIC),
                                                    QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
 
-    def wait_for_subscribers(self, timeout_s: float) -> bool:
-        """Wait until every publisher has at least one matched subscription (True) or ``timeout_s`` passes."""
+    def wait_for_subscribers(self, timeout_s: float, total: int | None = None) -> bool:
+        """Wait until every publisher has a matched subscription and, if ``total`` is given, the
+        data topics (not /clock) have at least ``total`` subscriptions together. False on timeout."""
         deadline = time.monotonic() + timeout_s
-        pubs = list(self.publishers.values()) + ([self.clock_pub] if self.clock_pub else [])
+        pubs = list(self.publishers.values())
+        every = pubs + ([self.clock_pub] if self.clock_pub else [])
         while time.monotonic() < deadline:
-            if all(p.get_subscription_count() > 0 for p in pubs):
+            if all(p.get_subscription_count() > 0 for p in every) and \
+                    sum(p.get_subscription_count() for p in pubs) >= (total or 0):
                 return True
             time.sleep(0.02)
         return False

@@ -72,7 +72,8 @@ def cmd_replay(args) -> int:
     node = rclpy.create_node("kiro_replay")
     try:
         player = Player(node, info, topics, remaps, clock=args.clock)
-        if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(args.wait_for_subscribers):
+        if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
+                args.wait_for_subscribers, args.subscribers):
             print(f"kiro replay: not every topic matched a subscriber within {args.wait_for_subscribers} s; "
                   "playing anyway", file=sys.stderr)
         elif args.delay > 0:
@@ -127,4 +128,6 @@ def add_parsers(sub) -> None:
                    help="wait S seconds for discovery before playing")
     p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
                    help="instead of --delay, wait up to S seconds until every topic has a subscriber")
+    p.add_argument("--subscribers", type=int, default=None, metavar="N",
+                   help="with --wait-for-subscribers: also wait for N subscriptions summed over the topics")
     p.set_defaults(func=cmd_replay)

@@ -1,0 +1,155 @@
+"""kiro replay: the sensor topics of a golden bag, replayed with --clock into fresh kiro_estimator and
+kiro_impedance processes, reproduce the outputs recorded in the bag.
+
+Tolerances: the nodes run the same code on the same inputs as the engine that wrote the bag, so the
+outputs agree to floating-point noise; the test allows 1e-9 rad on estimates and 1e-6 m / 1e-6 J on
+poses and tank energy (JSON/YAML round trip of parameters), and the detection time must be equal to
+the millisecond. Also: bad input gives one line and exit 2; --topics/--exclude/--remap/--rate.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from ros_procs import ROOT, node_args, ros_env, start, stop
+
+from kiro_hydraulic.bag import read_messages, topic_counts
+from kiro_hydraulic.bag.replay import open_bag, parse_remaps, qos_from_yaml, select_topics
+from kiro_hydraulic.sim.recording import METADATA_NAME, read_metadata
+
+GOLDEN = ROOT / "bags" / "step_wall_tank_replay.mcap"
+OUTPUTS = ["joint_states_estimated", "tank_state", "ee_pose_commanded", "joint_reference"]
+
+
+def _by_stamp(bag, topic):
+    """{header stamp or log time [ns]: values} for one topic (either name form)."""
+    out = {}
+    for _t, _s, log_ns, _p, m in read_messages(bag, topics=[topic, "/" + topic]):
+        if hasattr(m, "header"):
+            ns = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+        else:
+            ns = log_ns
+        if hasattr(m, "position") and hasattr(m, "velocity"):
+            v = np.concatenate([m.position, m.velocity, m.effort])
+        elif hasattr(m, "pose"):
+            v = np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z])
+        else:
+            v = np.array(m.data, dtype=float)
+        out[ns] = v
+    return out
+
+
+def _detection_ns(tank: dict) -> int | None:
+    det = [ns for ns, row in sorted(tank.items()) if row[2] < 0.5]  # beta
+    return det[0] if det else None
+
+
+def kiro(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", *args], capture_output=True, text=True,
+                          timeout=timeout, env=ros_env())
+
+
+@pytest.mark.timeout(300)
+def test_replayed_sensors_reproduce_estimator_and_impedance_outputs(tmp_path):
+    env = ros_env()
+    params = tmp_path / "params.yaml"
+    params.write_text(read_metadata(GOLDEN, METADATA_NAME)["config_yaml"])
+    out_bag = tmp_path / "out.mcap"
+    procs = {
+        "rec": start(node_args("kiro_hydraulic.nodes.recorder_node", {
+            "bag_path": str(out_bag), "topics": "[" + ", ".join(OUTPUTS) + "]", "diagnostics_period_s": "0.0"}), env),
+        "est": start(["-m", "kiro_hydraulic.nodes.estimator_node", "--ros-args", "--params-file", str(params)], env),
+        "imp": start(["-m", "kiro_hydraulic.nodes.impedance_node", "--ros-args", "--params-file", str(params)], env),
+    }
+    try:
+        time.sleep(2.0)
+        for name, p in procs.items():
+            assert p.poll() is None, f"{name} exited early: {p.communicate()[1][-2000:]}"
+        r = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "replay", str(GOLDEN),
+                            "--topics", "joint_states", "wrench", "--clock", "--rate", "0.25",
+                            "--wait-for-subscribers", "60", "--subscribers", "3"],
+                           capture_output=True, text=True, timeout=250, env=env)
+        assert r.returncode == 0, r.stderr
+        assert "not every topic matched" not in r.stderr
+        time.sleep(1.0)
+    finally:
+        results = {name: stop(p) for name, p in procs.items()}
+    assert results["rec"][0] == 0, results["rec"][2]
+
+    n = topic_counts(GOLDEN)["joint_states"]
+    got_counts = topic_counts(out_bag)
+    for topic in ("joint_states_estimated", "tank_state", "ee_pose_commanded"):
+        stamps = sorted(_by_stamp(out_bag, topic))
+        gaps = int(np.sum(np.diff(stamps) > 1_000_000)) if stamps else None
+        assert got_counts["/" + topic] == n, (topic, got_counts, stamps[:1], stamps[-1:], gaps)
+    est_ref, est = _by_stamp(GOLDEN, "joint_states_estimated"), _by_stamp(out_bag, "joint_states_estimated")
+    assert est.keys() == est_ref.keys()
+    err = max(np.max(np.abs(est[k][:12] - est_ref[k][:12])) for k in est_ref)  # position, velocity
+    assert err <= 1e-9, err
+    # tank_state has no header: pair by order (the recorder's log times are wall-clock); map to the golden stamps
+    tank_ref = _by_stamp(GOLDEN, "tank_state")
+    rows = [v for _, v in sorted(_by_stamp(out_bag, "tank_state").items())]
+    tank = dict(zip(sorted(tank_ref), rows, strict=True))
+    det_ref, det = _detection_ns(tank_ref), _detection_ns(tank)
+    assert det_ref is not None, "the golden replay bag has no detection"
+    assert det // 1_000_000 == det_ref // 1_000_000, (det, det_ref)
+    e_err = max(abs(tank[k][0] - tank_ref[k][0]) for k in tank_ref if np.isfinite(tank_ref[k][0]))
+    assert e_err <= 1e-6, e_err
+    assert all(np.array_equal(tank[k][1:], tank_ref[k][1:]) for k in tank_ref)  # switches, flags exactly
+    pose_ref, pose = _by_stamp(GOLDEN, "ee_pose_commanded"), _by_stamp(out_bag, "ee_pose_commanded")
+    p_err = max(np.max(np.abs(pose[k] - pose_ref[k])) for k in pose_ref)
+    assert p_err <= 1e-6, p_err
+
+
+def test_replay_topic_selection_and_errors(tmp_path):
+    info = open_bag(GOLDEN)
+    assert select_topics(info, ["/wrench", "joint_states"], None) == ["joint_states", "wrench"]
+    assert "wrench" not in select_topics(info, None, ["wrench"])
+    assert parse_remaps(["wrench:=ft"]) == {"/wrench": "ft"}
+    assert qos_from_yaml(info.topics["/clock"][1]).depth == 1
+    for args, needle in ((["replay", str(GOLDEN), "--topics", "nope"], "unknown topic 'nope'"),
+                         (["replay", str(GOLDEN), "--exclude", "nope"], "unknown excluded topic"),
+                         (["replay", str(GOLDEN), "--remap", "bad"], "bad remap"),
+                         (["replay", str(GOLDEN), "--rate", "0"], "--rate must be > 0"),
+                         (["replay", str(tmp_path / "missing.mcap")], "no such file")):
+        r = kiro(*args)
+        assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(GOLDEN.read_bytes()[:len(GOLDEN.read_bytes()) // 2])
+    r = kiro("replay", str(cut))
+    assert r.returncode == 2 and "truncated" in r.stderr and "kiro bag recover" in r.stderr
+
+
+def test_replay_rate_offset_remap_into_recorder(tmp_path):
+    env = ros_env()
+    out_bag = tmp_path / "o.mcap"
+    # ft_pose is not in the topic table: the recorder discovers its type from the replay's publisher
+    rec = start(node_args("kiro_hydraulic.nodes.recorder_node", {
+        "bag_path": str(out_bag), "topics": "[ft_pose, wall_position]", "discovery_timeout_s": "30.0",
+        "diagnostics_period_s": "0.0"}), env)
+    try:
+        t0 = time.monotonic()
+        r = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "replay", str(GOLDEN),
+                            "--topics", "ee_pose", "--remap", "ee_pose:=ft_pose", "--start-offset", "4.0",
+                            "--rate", "2", "--wait-for-subscribers", "30"],
+                           capture_output=True, text=True, timeout=90, env=env)
+        wall = time.monotonic() - t0
+        assert r.returncode == 0, r.stderr
+        assert "published 1001 messages" in r.stderr, r.stderr  # t in [4.0, 5.0] s
+        r = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "replay", str(GOLDEN),
+                            "--topics", "wall_position", "--start-offset", "4.5", "--wait-for-subscribers", "20"],
+                           capture_output=True, text=True, timeout=60, env=env)
+        assert r.returncode == 0, r.stderr
+        time.sleep(0.5)
+    finally:
+        rc, out, err = stop(rec)
+    assert rc == 0, err
+    assert wall < 40
+    counts = json.loads(out.splitlines()[-1].split(" ", 2)[2])["counts"]
+    assert counts == {"/ft_pose": 1001, "/wall_position": 501}
