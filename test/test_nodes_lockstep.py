@@ -18,7 +18,7 @@ from kiro_hydraulic.cli.run import claim_domain, recorder_available, run_graph
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.nodes import wire
 from kiro_hydraulic.nodes.common import _msg_class
-from kiro_hydraulic.nodes.probe import Probe
+from kiro_hydraulic.nodes.probe import Probe, topic_schemas
 from kiro_hydraulic.sim.recording import load_signals, run_metadata
 from kiro_hydraulic.sim.summary import summarize
 
@@ -100,25 +100,54 @@ def probe_bag(path, cfg, variant, msgs: dict[str, list[bytes]]) -> None:
                 w.write(ch, wire.stamp_ns(buf) if stamped else k * dt_ns, buf)
 
 
-@pytest.mark.parametrize("variant", ["tank"])
-def test_lockstep_graph_reproduces_the_engine(tmp_path, variant):
+@pytest.fixture(scope="module")
+def lockstep_run(tmp_path_factory):
+    """One lockstep graph run (case 1, DURATION s) observed by a probe, and the engine's bag of the same."""
+    tmp = tmp_path_factory.mktemp("lockstep")
+    variant = "tank"
     recorder = recorder_available()
     overrides = {"scenario.duration_s": DURATION, "controller.variant": variant,
                  "graph.extra_subscribers": 1 + int(recorder)}
     cfg = load_config("step_wall", overrides=overrides)
-    sim_bag = tmp_path / "sim.mcap"
+    sim_bag = tmp / "sim.mcap"
     sim_summary = simulate("step_wall", variant, overrides, out=str(sim_bag))
-    expected = bag_messages(sim_bag)
-    run_bag = tmp_path / "run.mcap"
+    run_bag = tmp / "run.mcap"
     with claim_domain() as domain, Probe(domain) as probe:
-        result = run_graph(cfg, str(run_bag) if recorder else None, tmp_path, domain=domain)
-    assert result["returncodes"]["kiro_plant"] == 0
+        result = run_graph(cfg, str(run_bag) if recorder else None, tmp, domain=domain)
     got = {t: [b for b, _ in v] for t, v in probe.messages.items()}
-    worst = assert_same(expected, got, "probe")
+    return dict(tmp=tmp, cfg=cfg, variant=variant, recorder=recorder, result=result, got=got,
+                expected=bag_messages(sim_bag), sim_summary=sim_summary, run_bag=run_bag)
+
+
+def test_lockstep_graph_reproduces_the_engine(lockstep_run):
+    r = lockstep_run
+    assert r["result"]["returncodes"]["kiro_plant"] == 0
+    worst = assert_same(r["expected"], r["got"], "probe")
     print(f"lockstep vs engine ({DURATION} s): max relative difference {worst:g}")
-    probe_bag(tmp_path / "probe.mcap", cfg, variant, got)
-    want = {k: v for k, v in sim_summary.items() if k not in TIMING_KEYS}
-    assert summarize(*load_signals(tmp_path / "probe.mcap")) == want
-    if recorder:  # the recorder's bag: same messages, same summary (log time = its sim-time clock)
-        assert_same(expected, bag_messages(run_bag), "recorder bag")
-        assert summarize(*load_signals(run_bag)) == want
+    probe_bag(r["tmp"] / "probe.mcap", r["cfg"], r["variant"], r["got"])
+    want = {k: v for k, v in r["sim_summary"].items() if k not in TIMING_KEYS}
+    assert summarize(*load_signals(r["tmp"] / "probe.mcap")) == want
+    if r["recorder"]:  # the recorder's bag: same messages, same summary (log time = its sim-time clock)
+        assert_same(r["expected"], bag_messages(r["run_bag"]), "recorder bag")
+        assert summarize(*load_signals(r["run_bag"])) == want
+
+
+def test_every_documented_topic_is_seen_with_its_type_and_rate(lockstep_run):
+    """The probe subscribed with the documented types: a message only arrives if the types match."""
+    got, n = lockstep_run["got"], int(round(DURATION / 0.001)) + 1
+    for topic, schema in topic_schemas().items():
+        assert got.get(topic), f"no message on {topic}"
+        for buf in got[topic][:3]:
+            deserialize_message(buf, _msg_class(schema))  # decodes as the documented type
+        if topic == T.ROBOT_DESCRIPTION:
+            assert "<robot" in deserialize_message(got[topic][0], _msg_class(schema)).data
+        elif topic == T.DIAGNOSTICS:
+            assert len(got[topic]) >= DURATION  # at least 1 Hz (sim time)
+        elif topic == T.CLOCK:
+            assert len(got[topic]) >= 0.5 * n  # best effort, keep_last 1: may drop when the reader lags
+        else:
+            assert len(got[topic]) == n, f"{topic}: {len(got[topic])} messages in {DURATION} s, want 1 kHz"
+    timing = lockstep_run["result"]["timing"]
+    for node, figures in timing.items():
+        assert figures["cycles"] == n and figures["period_p50_ms"] > 0, node
+    assert timing["kiro_controller"]["latency_p99_ms"] > 0

@@ -40,7 +40,8 @@ NODES = ("kiro_impedance", "kiro_controller", "kiro_estimator", "kiro_plant")
 MODULES = {n: f"kiro_hydraulic.nodes.{n.removeprefix('kiro_')}_node" for n in NODES}
 RECORDER_MODULE = "kiro_hydraulic.nodes.recorder_node"
 TIMING_LINE = "KIRO_TIMING "
-DOMAIN_RANGE = range(1, 101)
+DOMAIN_RANGE = range(1, 30)
+"""1..29: other tools here pick ids in 30..229 at random without a lock (test/ros_procs.py, bench_recorder)."""
 
 
 def recorder_available() -> bool:
@@ -49,7 +50,7 @@ def recorder_available() -> bool:
 
 @contextlib.contextmanager
 def claim_domain():
-    """A ROS_DOMAIN_ID in 1..100 that no other holder of this lock uses; released on exit."""
+    """A ROS_DOMAIN_ID of DOMAIN_RANGE that no other holder of this lock uses; released on exit."""
     ids = list(DOMAIN_RANGE)
     random.shuffle(ids)
     for i in ids:
@@ -65,7 +66,7 @@ def claim_domain():
             fcntl.flock(f, fcntl.LOCK_UN)
             f.close()
         return
-    raise ConfigError("no free ROS_DOMAIN_ID in 1..100 (every kiro domain lock is held)")
+    raise ConfigError("no free ROS_DOMAIN_ID in 1..29 (every kiro domain lock is held)")
 
 
 def graph_env(domain: int) -> dict[str, str]:
