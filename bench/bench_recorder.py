@@ -1,0 +1,150 @@
+"""Recorder CPU share and drops at 12 topics x 1 kHz (publisher in a separate process).
+
+    python bench/bench_recorder.py [--seconds 12] [--topics 12] [--rate 1000] [--executor]
+
+Prints the recorder's CPU share of one core over the publishing window (utime+stime from /proc),
+messages published / recorded / dropped. ``--executor`` measures the alternative: a plain rclpy
+SingleThreadedExecutor with raw-subscription callbacks writing to the same BagWriter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICK
+
+
+def publisher(topics: int, rate: float, seconds: float) -> None:
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from kiro_hydraulic.bag import cdr
+
+    rclpy.init(args=[])
+    node = rclpy.create_node("bench_publisher")
+    pubs = [node.create_publisher(JointState, f"bench_{i}", 10) for i in range(topics)]
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not all(p.get_subscription_count() for p in pubs):
+        time.sleep(0.02)
+    time.sleep(0.5)
+    print("START", flush=True)
+    n = int(seconds * rate)
+    t0 = time.perf_counter()
+    names = [f"joint_{i}" for i in range(1, 7)]
+    for k in range(n):
+        data = cdr.encode_joint_state(k * 1_000_000, "", names, [0.1 * k] * 6, [0.0] * 6, [1.0] * 6)
+        for p in pubs:
+            p.publish(data)
+        delay = t0 + (k + 1) / rate - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+    print("END " + json.dumps({"published": n * topics, "wall_s": time.perf_counter() - t0}), flush=True)
+    time.sleep(1.0)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def executor_recorder(bag: str, topics: int) -> None:
+    """The SingleThreadedExecutor alternative (for comparison only)."""
+    import signal
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import JointState
+
+    from kiro_hydraulic.bag import BagWriter, msgdefs
+
+    rclpy.init(args=[])
+    node = rclpy.create_node("bench_ste_recorder")
+    writer = BagWriter(bag)
+    counts = [0] * topics
+    for i in range(topics):
+        ch = writer.add_topic(f"/bench_{i}", msgdefs.JOINT_STATE)
+
+        def cb(data, ch=ch, i=i):
+            writer.write(ch, time.time_ns(), data)
+            counts[i] += 1
+        node.create_subscription(JointState, f"bench_{i}", cb, QoSProfile(depth=1000), raw=True)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    while not stop:
+        ex.spin_once(timeout_sec=0.05)
+    writer.close()
+    print("kiro_recorder counts " + json.dumps({"counts": {str(i): c for i, c in enumerate(counts)}}), flush=True)
+
+
+def run(seconds: float, topics: int, rate: float, executor: bool) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(200 + os.getpid() % 30), PYTHONUNBUFFERED="1")
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = f"{tmp}/bench.mcap"
+        if executor:
+            cmd = [sys.executable, __file__, "--_ste", bag, "--topics", str(topics)]
+        else:
+            names = "[" + ", ".join(f"bench_{i}" for i in range(topics)) + "]"
+            cmd = [sys.executable, "-m", "kiro_hydraulic.nodes.recorder_node", "--ros-args", "-p", f"bag_path:={bag}",
+                   "-p", f"topics:={names}", "-p", "diagnostics_period_s:=0.0", "-p", "discovery_timeout_s:=20.0"]
+        rec = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        pub = subprocess.Popen([sys.executable, __file__, "--_publish", "--topics", str(topics), "--rate", str(rate),
+                                "--seconds", str(seconds)], env=env, stdout=subprocess.PIPE, text=True)
+        assert pub.stdout.readline().strip() == "START"
+        c0, t0 = cpu_s(rec.pid), time.monotonic()
+        end = json.loads(pub.stdout.readline().split(" ", 1)[1])
+        time.sleep(0.3)
+        c1, t1 = cpu_s(rec.pid), time.monotonic()
+        pub.wait(timeout=30)
+        rec.send_signal(2)
+        out, _ = rec.communicate(timeout=60)
+        counts = json.loads([ln for ln in out.splitlines() if ln.startswith("kiro_recorder counts")][-1]
+                            .split(" ", 2)[2])["counts"]
+        recorded = sum(counts.values())
+        size = Path(bag).stat().st_size
+    return {"mode": "SingleThreadedExecutor" if executor else "wait-set/take loop",
+            "published": end["published"], "recorded": recorded, "dropped": end["published"] - recorded,
+            "cpu_share_of_one_core": round((c1 - c0) / (t1 - t0), 3), "publish_wall_s": round(end["wall_s"], 2),
+            "bag_mb": round(size / 1e6, 2), "load_avg_1min": os.getloadavg()[0]}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seconds", type=float, default=12.0)
+    ap.add_argument("--topics", type=int, default=12)
+    ap.add_argument("--rate", type=float, default=1000.0)
+    ap.add_argument("--executor", action="store_true", help="also measure a SingleThreadedExecutor recorder")
+    ap.add_argument("--_publish", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--_ste", metavar="BAG", help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a._publish:
+        publisher(a.topics, a.rate, a.seconds)
+        return 0
+    if a._ste:
+        executor_recorder(a._ste, a.topics)
+        return 0
+    for executor in ([False, True] if a.executor else [False]):
+        r = run(a.seconds, a.topics, a.rate, executor)
+        print(f"recorder ({r['mode']}): {a.topics} topics x {a.rate:.0f} Hz for {a.seconds:.0f} s: "
+              f"published {r['published']}, recorded {r['recorded']}, dropped {r['dropped']}, "
+              f"CPU {100 * r['cpu_share_of_one_core']:.1f} % of one core, bag {r['bag_mb']} MB "
+              f"(load avg {r['load_avg_1min']:.1f})")
+        print(json.dumps(r))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
