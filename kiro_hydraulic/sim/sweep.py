@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 BACKENDS = ("local", "dask")
-TIMING_KEYS = ("sim_time_s", "wall_time_s", "realtime_factor", "point_wall_time_s", "bag", "worker")
+TIMING_KEYS = ("sim_time_s", "wall_time_s", "realtime_factor", "point_wall_time_s", "point_cpu_s", "bag", "worker")
 
 
 # --- grid -----------------------------------------------------------------------------------------
@@ -87,7 +87,7 @@ def run_point(spec: dict, out_dir: str | None = None, ship: bool = False) -> dic
     from kiro_hydraulic.sim.recording import run_metadata
     from kiro_hydraulic.sim.summary import signals_from_trace, summarize
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     cfg = load_config(spec["scenario"], overrides=point_overrides(spec))
     engine = Engine(cfg, spec["controller"])
     tr, timing = engine.run()
@@ -102,6 +102,7 @@ def run_point(spec: dict, out_dir: str | None = None, ship: bool = False) -> dic
     summary["bag"] = key + ".mcap"
     summary["point"] = spec
     summary["point_wall_time_s"] = round(time.perf_counter() - t0, 3)
+    summary["point_cpu_s"] = round(time.process_time() - c0, 3)  # CPU time of this point's process [s]
     summary["worker"] = f"{os.uname().nodename}:{os.getpid()}"
     files[".json"] = (json.dumps(summary, indent=2) + "\n").encode()
     if ship:
