@@ -108,8 +108,10 @@
       K_if: [3.0, 3.0, 3.0]                 # paper, Table 3 (1/s)
       eta_f: [0.0, 0.0, 0.0]                # assumed: not given; 0 keeps the law continuous
       ik_gain: 200.0                        # assumed: 1/s, closed-loop inverse kinematics gain
-      # assumed: ~80 % of the valve-flow-limited joint speeds (45-55 L/min at 10 V, docs/model.md)
-      joint_speed_limit_rad_s: [1.2, 1.2, 1.6, 1.8, 2.4, 6.0]
+      # assumed: ~70 % of the valve-flow-limited joint speeds (45-55 L/min at 10 V, docs/model.md); was ~80 %:
+      # the stiff inner loop needs valve headroom for feedback (sat 3.4 -> 1.6 % of case 1; conventional re-contact
+      # 8.46 -> 8.41 s because the tool tracks instead of saturating; docs/control.md)
+      joint_speed_limit_rad_s: [1.05, 1.05, 1.4, 1.6, 2.1, 5.3]
       workspace_min_mm: [1500.0, -300.0, -200.0]   # assumed: box x_ref is kept in (free-space wind-up guard)
       workspace_max_mm: [2560.0, 300.0, 700.0]     # assumed: x max just inside the reach with the held orientation
 
