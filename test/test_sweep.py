@@ -153,3 +153,34 @@ def test_bad_parameter_is_refused_before_any_point_runs(tmp_path, capsys):
     assert "unknown parameter 'tank.T_uu_j'" in capsys.readouterr().err
     assert main(["sweep", "--kpf", "1,x", "--out", str(tmp_path)]) == 2
     assert not list(tmp_path.iterdir())
+
+
+def test_lockstep_points_in_parallel_each_have_their_own_domain_and_no_cross_talk(tmp_path):
+    """Two node-graph points at once (different K_pf): each bag is its own engine run, number for number.
+
+    Were the two graphs on one ROS domain, each plant would also take the other's valve commands and
+    each recorder would record both graphs: the counts would double and the trajectories would differ
+    from the engine's.
+    """
+    from kiro_hydraulic.cli import run as graph
+
+    if not graph.recorder_available():
+        pytest.skip("no recorder node")
+    from kiro_hydraulic.config import load_config
+    from kiro_hydraulic.sim.engine import Engine
+    from kiro_hydraulic.sim.recording import load_signals
+    from kiro_hydraulic.sim.sweep import point_overrides
+    from kiro_hydraulic.topics import EE_POSE, WRENCH
+
+    points = grid_points("step_wall", [1.0, 2.0], [3.0], overrides={"scenario.duration_s": 0.6}, mode="lockstep")
+    res = run_sweep(points, tmp_path, jobs=2, progress=False)
+    assert len({s["ros_domain_id"] for s in res.summaries}) == 2, res.summaries
+    forces = []
+    for spec, s in zip(points, res.summaries, strict=True):
+        sig, _ = load_signals(tmp_path / s["bag"])
+        tr, _ = Engine(load_config("step_wall", overrides=point_overrides(spec)), "tank").run()
+        assert len(sig["t_" + WRENCH]) == len(tr.t) == 601
+        assert sig[EE_POSE] == pytest.approx(tr.x, abs=1e-9)
+        assert sig[WRENCH] == pytest.approx(tr.wrench, abs=1e-6)
+        forces.append(sig[WRENCH][:, 0])
+    assert abs(forces[0] - forces[1]).max() > 1.0  # the two points really differ (in contact by 0.6 s)

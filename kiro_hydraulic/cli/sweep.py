@@ -56,15 +56,13 @@ def cmd_sweep(args) -> int:
     from kiro_hydraulic.report.build import sweep_figures, sweep_table
     from kiro_hydraulic.sim.sweep import grid_points, point_overrides, run_sweep
 
-    if args.mode != "engine":
-        raise ConfigError("--mode lockstep (node-graph sweeps) is not available yet: it needs `kiro run`")
     params = parse_params(args.param)
     fixed = {k: v[0] for k, v in params.items() if len(v) == 1}
     swept = {k: v for k, v in params.items() if len(v) > 1}
     if args.duration is not None:
         fixed["scenario.duration_s"] = args.duration
     points = grid_points(args.scenario, _floats(args.kpf, "kpf"), _floats(args.kif, "kif"), args.controller,
-                         fixed, swept)
+                         fixed, swept, mode=args.mode)
     for spec in points:  # validate every point before starting anything (names, ranges)
         load_config(spec["scenario"], overrides=point_overrides(spec))
     print(f"kiro sweep: {len(points)} points ({args.scenario}/{args.controller}), backend {args.backend}"
@@ -101,7 +99,8 @@ def add_parser(sub) -> None:
     p.add_argument("--backend", choices=BACKENDS, default="local")
     p.add_argument("--address", help="dask scheduler address, e.g. tcp://127.0.0.1:8786")
     p.add_argument("--mode", choices=("engine", "lockstep"), default="engine",
-                   help="engine: in-process engine (default); lockstep: the node graph (needs kiro run)")
+                   help="engine: in-process engine (default); lockstep: each point through the node graph "
+                   "(kiro run, its own ROS_DOMAIN_ID; ~5 processes per point: use --jobs 1 on 2 cores)")
     p.add_argument("--out", required=True, help="output directory (created; re-use it to resume)")
     p.add_argument("--no-figures", action="store_true", help="table only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -35,23 +35,31 @@ from pathlib import Path
 import numpy as np
 
 BACKENDS = ("local", "dask")
-TIMING_KEYS = ("sim_time_s", "wall_time_s", "realtime_factor", "point_wall_time_s", "point_cpu_s", "bag", "worker")
+MODES = ("engine", "lockstep")
+TIMING_KEYS = ("sim_time_s", "wall_time_s", "realtime_factor", "point_wall_time_s", "point_cpu_s", "bag", "worker",
+               "ros_domain_id")
 
 
 # --- grid -----------------------------------------------------------------------------------------
 def grid_points(scenario: str, kpf: list[float], kif: list[float], controller: str = "tank",
-                overrides: dict | None = None, params: dict[str, list] | None = None) -> list[dict]:
+                overrides: dict | None = None, params: dict[str, list] | None = None,
+                mode: str = "engine") -> list[dict]:
     """Point specs, K_pf major, then K_if, then each ``params`` name in order (its values inner).
 
     A spec is ``{"scenario", "controller", "K_pf", "K_if", "params": {name: value}, "overrides": {...}}``;
     ``overrides`` holds the fixed overrides shared by every point (e.g. ``scenario.duration_s``).
+    ``mode`` ``"lockstep"`` (spec key ``mode``) runs the point through the node graph (``kiro run``).
     """
+    if mode not in MODES:
+        raise ValueError(f"unknown mode '{mode}' (one of {', '.join(MODES)})")
     params = params or {}
     names = list(params)
     points = []
     for p, i, *vals in itertools.product(kpf, kif, *(params[n] for n in names)):
         points.append({"scenario": scenario, "controller": controller, "K_pf": float(p), "K_if": float(i),
                        "params": dict(zip(names, vals, strict=True)), "overrides": dict(overrides or {})})
+        if mode != "engine":
+            points[-1]["mode"] = mode
     return points
 
 
@@ -88,17 +96,22 @@ def run_point(spec: dict, out_dir: str | None = None, ship: bool = False) -> dic
     from kiro_hydraulic.sim.summary import signals_from_trace, summarize
 
     t0, c0 = time.perf_counter(), time.process_time()
-    cfg = load_config(spec["scenario"], overrides=point_overrides(spec))
-    engine = Engine(cfg, spec["controller"])
-    tr, timing = engine.run()
-    meta = run_metadata(cfg, spec["controller"])
-    summary = summarize(signals_from_trace(tr), meta)
-    summary.update({k: round(v, 4) for k, v in timing.items()})
+    if spec.get("mode", "engine") == "lockstep":
+        summary, files = _lockstep_point(spec)
+    else:
+        cfg = load_config(spec["scenario"], overrides=point_overrides(spec))
+        engine = Engine(cfg, spec["controller"])
+        tr, timing = engine.run()
+        meta = run_metadata(cfg, spec["controller"])
+        summary = summarize(signals_from_trace(tr), meta)
+        summary.update({k: round(v, 4) for k, v in timing.items()})
+        files = None
     summary.update({"K_pf": spec["K_pf"], "K_if": spec["K_if"], **spec["params"]})
     if out_dir is None and not ship:
         return summary
     key = point_key(spec)
-    files = {".mcap": _bag_bytes(tr, meta), ".npz": _overlay_bytes(tr, cfg)}
+    if files is None:
+        files = {".mcap": _bag_bytes(tr, meta), ".npz": _overlay_bytes(tr, cfg)}
     summary["bag"] = key + ".mcap"
     summary["point"] = spec
     summary["point_wall_time_s"] = round(time.perf_counter() - t0, 3)
@@ -134,15 +147,54 @@ def _bag_bytes(tr, meta) -> bytes:
 
 
 def _overlay_bytes(tr, cfg) -> bytes:
+    return _npz(cfg, t=tr.t, x=tr.x, x_desired=tr.x_desired, wall_x=tr.wall_x, tank_energy=tr.tank_energy,
+                beta=tr.switches[:, 1], phi=tr.switches[:, 3], force_x=tr.wrench[:, 0])
+
+
+def _npz(cfg, **arrays) -> bytes:
     import io
 
     buf = io.BytesIO()
-    np.savez_compressed(buf, t=tr.t, x=tr.x, x_desired=tr.x_desired, wall_x=tr.wall_x, tank_energy=tr.tank_energy,
-                        beta=tr.switches[:, 1], phi=tr.switches[:, 3], force_x=tr.wrench[:, 0],
-                        force_desired_n=float(cfg["task.force_desired_n"][0]),
+    np.savez_compressed(buf, **arrays, force_desired_n=float(cfg["task.force_desired_n"][0]),
                         T_u_j=float(cfg["tank.T_u_j"]), T_l_j=float(cfg["tank.T_l_j"]),
                         loss_time_s=float(cfg["scenario.loss_time_s"]))
     return buf.getvalue()
+
+
+def _lockstep_point(spec: dict) -> tuple[dict, dict[str, bytes]]:
+    """One point through the node graph (``kiro run --mode lockstep``) in a ROS_DOMAIN_ID of its own.
+
+    The domain is claimed with ``kiro run``'s lock, so parallel points (and other ``kiro run`` processes
+    on this machine) never share one. Returns the summary (from the recorded bag) and the point's files.
+    """
+    import tempfile
+
+    from kiro_hydraulic import topics as T
+    from kiro_hydraulic.cli import run as graph
+    from kiro_hydraulic.config import load_config
+    from kiro_hydraulic.sim.recording import load_signals
+    from kiro_hydraulic.sim.summary import summarize
+
+    if not graph.recorder_available():
+        raise RuntimeError("--mode lockstep needs the recorder node (kiro_hydraulic.nodes.recorder_node)")
+    overrides = {**point_overrides(spec), "controller.variant": spec["controller"], "graph.mode": "lockstep"}
+    overrides["graph.extra_subscribers"] = int(overrides.get("graph.extra_subscribers", 0)) + 1  # the recorder
+    cfg = load_config(spec["scenario"], overrides=overrides)
+    with tempfile.TemporaryDirectory(prefix="kiro_sweep_graph_") as tmp, graph.claim_domain() as domain:
+        bag = Path(tmp) / "run.mcap"
+        result = graph.run_graph(cfg, str(bag), Path(tmp), domain=domain)
+        sig, meta = load_signals(bag)
+        bag_bytes = bag.read_bytes()
+    summary = summarize(sig, meta)
+    plant = (result.get("timing") or {}).get("kiro_plant") or {}
+    summary.update({"sim_time_s": plant.get("sim_time_s"), "wall_time_s": result.get("wall_time_total_s"),
+                    "realtime_factor": plant.get("realtime_factor"), "ros_domain_id": domain})
+    tank = sig[T.TANK_STATE]
+    col = T.TANK_STATE_LABELS.index
+    npz = _npz(cfg, t=sig["t_" + T.EE_POSE], x=sig[T.EE_POSE], x_desired=sig[T.EE_POSE_DESIRED],
+               wall_x=sig[T.WALL_POSITION], tank_energy=tank[:, col("energy_J")], beta=tank[:, col("beta")],
+               phi=tank[:, col("phi")], force_x=sig[T.WRENCH][:, 0])
+    return summary, {".mcap": bag_bytes, ".npz": npz}
 
 
 def _grid_point(args) -> dict:
