@@ -39,10 +39,10 @@ def main() -> int:
         cpu = statistics.mean(r["point_cpu_s"] for r in rows)
         print(f"--jobs {jobs}: 9 points x {sim_s:g} s sim in {wall:6.1f} s wall  ({wall / 9:5.2f} s per point); "
               f"per point: engine {engine:5.2f} s (RTF {sim_s / engine:4.1f}), bag+files {point - engine:4.2f} s, "
-              f"CPU {cpu:5.2f} s")
+              f"CPU {cpu:5.2f} s; cores used (sum CPU / wall) {9 * cpu / wall:4.2f}")
     print(f"speed-up --jobs 2 vs --jobs 1: {t1 / t2:.2f} (target >= 1.7 on 2 cores; cpus here: {os.cpu_count()})")
-    # the speed-up is only meaningful on an otherwise idle machine: a 1-minute load average above ~2.2
-    # during the --jobs 2 run means other processes took part of the two cores
+    # the speed-up is only meaningful on an otherwise idle machine: "cores used" well below 2 with
+    # --jobs 2 (or a 1-minute load average above ~2.2) means other processes took part of the cores
     print(f"1-min load average before/after: {load0:.1f} / {load1:.1f} (this bench alone: ~1 then ~2)")
     return 0
 
