@@ -23,11 +23,15 @@ SIGMA_MIN = 0.05  # smallest singular value below which damping starts
 LAMBDA_MAX = 0.05  # maximal damping factor
 
 
-def damped_pinv(J: np.ndarray) -> np.ndarray:
-    """J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ with λ = 0 away from singularities (Nakamura–Hanafusa)."""
-    s_min = np.linalg.svd(J, compute_uv=False)[-1]
+def damped_solve(J: np.ndarray, twist: np.ndarray) -> np.ndarray:
+    """J⁺ twist with J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹, λ = 0 away from singularities (Nakamura–Hanafusa).
+
+    Evaluated from one SVD, J = U S Vᵀ: J⁺ = V diag(s / (s² + λ²)) Uᵀ.
+    """
+    U, s, Vt = np.linalg.svd(J)
+    s_min = s[-1]
     lam2 = 0.0 if s_min >= SIGMA_MIN else LAMBDA_MAX**2 * (1.0 - (s_min / SIGMA_MIN) ** 2)
-    return J.T @ np.linalg.inv(J @ J.T + lam2 * np.eye(J.shape[0]))
+    return Vt.T @ ((s / (s * s + lam2)) * (U.T @ twist))
 
 
 class ClosedLoopIK:
@@ -51,7 +55,7 @@ class ClosedLoopIK:
         p, R = self.arm.tool_pose(self.q_d)
         err = np.concatenate([np.asarray(x_ref) - p, pin.log3(self.R_ref @ R.T)])
         twist = np.concatenate([np.asarray(xd_ref), np.zeros(3)]) + self.gain * err
-        qd_new = damped_pinv(self.arm.jacobian(self.q_d)) @ twist
+        qd_new = damped_solve(self.arm.jacobian(self.q_d), twist)
         if self.speed_limit is not None:  # common scaling keeps the Cartesian direction of motion
             qd_new *= min(1.0, float(np.min(self.speed_limit / np.maximum(np.abs(qd_new), 1e-12))))
         q_new = np.clip(self.q_d + self.dt * qd_new, self.lower, self.upper)

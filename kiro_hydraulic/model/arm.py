@@ -21,6 +21,7 @@ N_JOINTS = 6
 JOINT_NAMES = tuple(f"joint_{i}" for i in range(1, N_JOINTS + 1))
 LINK_NAMES = ("base_link",) + tuple(f"link_{i}" for i in range(1, N_JOINTS + 1))
 TOOL_FRAME = "tool0"
+_LOWER = np.tril_indices(N_JOINTS, -1)
 
 
 @dataclass(frozen=True)
@@ -154,8 +155,9 @@ class KiroArm:
     # --- dynamics ---------------------------------------------------------------------------
     def mass_matrix(self, q) -> np.ndarray:
         """Joint-space inertia M(q) [kg·m²] including the armature, symmetric."""
-        M = pin.crba(self.model, self.data, np.asarray(q, dtype=float))
-        return np.triu(M) + np.triu(M, 1).T
+        M = pin.crba(self.model, self.data, np.asarray(q, dtype=float)).copy()
+        M[_LOWER] = M.T[_LOWER]  # crba fills the upper triangle
+        return M
 
     def coriolis(self, q, v) -> np.ndarray:
         """Coriolis/centrifugal matrix C(q, v) with Ṁ − 2C skew (Pinocchio's choice)."""
