@@ -190,6 +190,11 @@ SCHEMA: tuple[Param, ...] = (
        choices=("lockstep", "realtime")),
     _p("graph.cmd_timeout_s", F, "realtime valve watchdog: valves centred when the newest command is older [s]",
        None, 0, 1, open_lo=True),
+    _p("graph.input_timeout_s", F, "realtime: a controller input older than this (sim-time stamp behind the newest "
+       "joint_states; pressures: wall time since received) is stale: zero valve command [s]", None, 0, 10,
+       open_lo=True),
+    _p("graph.fault_report_period_s", F, "minimum interval between two input-fault reports (log + /diagnostics) "
+       "of one node [s]", None, 0, 60, open_lo=True),
     _p("graph.extra_subscribers", int, "subscribers besides the graph's own (recorder, tools) every node waits for "
        "before the first step", None, 0, 16),
 )

@@ -31,6 +31,7 @@ from rclpy.signals import SignalHandlerOptions
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import cdr, msgdefs
 from kiro_hydraulic.config import ConfigError
+from kiro_hydraulic.nodes.inputs import InputGuard
 from kiro_hydraulic.nodes.params import declare_config
 
 DEPTH = 1000  # 1 s of 1 kHz samples: a reader (recorder, probe) may stall that long without a loss
@@ -182,6 +183,7 @@ class GraphNode:
             self.pub[topic] = self.node.create_publisher(_msg_class(schemas[topic]), topic, qos)
         self.diag_pub = self.node.create_publisher(_msg_class(msgdefs.DIAGNOSTIC_ARRAY), T.DIAGNOSTICS, RELIABLE)
         self.stats = TimingStats(self.dt)
+        self.guard = InputGuard(self, float(self.cfg["graph.fault_report_period_s"]))
         self.t_ns = 0  # newest sim time this node has seen [ns]
         self.started = False
         self.running = True
@@ -208,6 +210,7 @@ class GraphNode:
 
     def housekeeping(self) -> None:
         """1 Hz (wall): before the start, the ready status; afterwards, the timing status."""
+        self.guard.report()
         now = time.monotonic()
         if not self.started:
             if now >= self._next_diag - 0.9 and self.ready():
@@ -238,7 +241,7 @@ class GraphNode:
         summary = {**self.stats.summary(), **self.extra_stats()}
         print(TIMING_LINE + json.dumps({"node": self.name, "mode": self.mode, **summary}), flush=True)
         try:
-            self.publish_diag([self.timing_status()])
+            self.publish_diag([self.timing_status()] + ([self.guard.status()] if self.guard.counts else []))
         except Exception:  # noqa: BLE001 - the context may already be gone
             pass
         self.loop.close()

@@ -23,7 +23,7 @@ from kiro_hydraulic.control.backstepping import BacksteppingController
 from kiro_hydraulic.model.arm import KiroArm
 from kiro_hydraulic.model.hydraulics import HydraulicParams
 from kiro_hydraulic.model.plant import Plant
-from kiro_hydraulic.nodes import wire
+from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.common import LATEST, RELIABLE, GraphNode, run_main
 
 STALE_S = 0.1
@@ -48,6 +48,10 @@ class ControllerNode(GraphNode):
         self.z: dict[int, np.ndarray] = {}
         self.r: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.p: deque[np.ndarray] = deque()
+        self.p_wall = 0.0  # monotonic time the newest pressures arrived [s]
+        self.good: dict[str, object] = {}  # last good value per stamped input (lockstep hold)
+        self.input_timeout = float(self.cfg["graph.input_timeout_s"])
+        self.stale: str | None = None  # realtime: the stale input, while the command is held at zero
         self.k = 0
         self.next_tick: float | None = None
         qos = LATEST if self.mode == "realtime" else RELIABLE
@@ -58,35 +62,60 @@ class ControllerNode(GraphNode):
         self.loop.subscribe(T.JOINT_REFERENCE, msgdefs.JOINT_STATE, self.on_reference, qos)
 
     # --- inputs (keyed by stamp; realtime keeps only the newest) --------------------------------------
-    def _put(self, store: dict, ns: int, value) -> None:
+    def _put(self, topic: str, store: dict, ns: int, value) -> None:
         if self.mode == "realtime":
             store.clear()
+        elif ns < self.k * self.dt_ns:  # lockstep: a period already computed (its input was held)
+            return
         store[ns] = value
+        self.good[topic] = value
         if self.mode == "lockstep":
             self.try_step()
 
+    def _bad(self, topic: str, store: dict) -> None:
+        """Lockstep: a malformed input stamped with the awaited period -> that period uses the last good value."""
+        ns = self.guard.bad.stamp_ns
+        if self.mode == "lockstep" and ns == self.k * self.dt_ns and ns not in store and topic in self.good:
+            store[ns] = self.good[topic]
+            self.guard.note(topic, "held")
+            self.try_step()
+
+    def _take(self, topic: str, store: dict, checker, buf: bytes, *args):
+        got = self.guard.check(topic, checker, buf, *args)
+        if got is None:
+            self._bad(topic, store)
+        return got
+
     def on_joint_states(self, buf: bytes, info) -> None:
-        ns, q, _, _ = wire.joint_state(buf)
-        self._put(self.q, ns, (q, info["source_timestamp"]))
+        got = self._take(T.JOINT_STATES, self.q, inputs.joint_state, buf)
+        if got is not None:
+            self._put(T.JOINT_STATES, self.q, got[0], (got[1], info["source_timestamp"]))
 
     def on_pressures(self, buf: bytes, _info) -> None:
+        p = self.guard.check(T.CHAMBER_PRESSURES, inputs.float64_multi_array, buf, 12)
+        if p is None:
+            return
         if self.mode == "realtime":
             self.p.clear()
-        self.p.append(wire.float64_multi_array(buf))
+        self.p.append(p)
+        self.p_wall = time.monotonic()
         if self.mode == "lockstep":
             self.try_step()
 
     def on_wrench(self, buf: bytes, _info) -> None:
-        ns, w = wire.wrench_stamped(buf)
-        self._put(self.w, ns, w)
+        got = self._take(T.WRENCH, self.w, inputs.wrench_stamped, buf)
+        if got is not None:
+            self._put(T.WRENCH, self.w, *got)
 
     def on_estimate(self, buf: bytes, _info) -> None:
-        ns, _, z1, _ = wire.joint_state(buf)
-        self._put(self.z, ns, z1)
+        got = self._take(T.ESTIMATED, self.z, inputs.joint_state, buf, ("position", "velocity", "effort"))
+        if got is not None:
+            self._put(T.ESTIMATED, self.z, got[0], got[2])
 
     def on_reference(self, buf: bytes, _info) -> None:
-        ns, q_d, qd_d, qdd_d = wire.joint_state(buf)
-        self._put(self.r, ns, (q_d, qd_d, qdd_d))
+        got = self._take(T.JOINT_REFERENCE, self.r, inputs.joint_state, buf, ("position", "velocity", "effort"))
+        if got is not None:
+            self._put(T.JOINT_REFERENCE, self.r, got[0], tuple(got[1:]))
 
     # --- the law ---------------------------------------------------------------------------------------
     def compute(self, q, src_ns: int, p, w, z1, r) -> None:
@@ -94,6 +123,13 @@ class ControllerNode(GraphNode):
             self.inner.reset()
             self.started = True
         u = self.inner.step(q, z1, p[:6], p[6:], w, *r)
+        if not np.isfinite(u).all():  # never command a non-finite voltage: centre, restart the law
+            self.guard.note(T.VALVE_COMMAND, "non-finite output")
+            u = np.zeros(6)
+            self.inner.reset()
+        self.publish_u(u, src_ns)
+
+    def publish_u(self, u: np.ndarray, src_ns: int) -> None:
         self.pub[T.VALVE_COMMAND].publish(cdr.encode_float64_multi_array(u))
         self.stats.latencies.append((time.time_ns() - src_ns) * 1e-9)
 
@@ -133,11 +169,36 @@ class ControllerNode(GraphNode):
                     continue
                 self.stats.missed += late
                 self.stats.tick(now)
-                (w,), (z1,), (r,) = self.w.values(), self.z.values(), self.r.values()
                 self.t_ns = next(iter(self.q))
-                self.compute(q, src, self.p[-1], w, z1, r)
+                if self.check_fresh():
+                    (w,), (z1,), (r,) = self.w.values(), self.z.values(), self.r.values()
+                    self.compute(q, src, self.p[-1], w, z1, r)
+                else:
+                    self.publish_u(np.zeros(6), src)
             self.housekeeping()
         return 0
+
+
+    def check_fresh(self) -> bool:
+        """Realtime: all inputs recent? On a change: /diagnostics WARN (stale) / OK, and the law restarts."""
+        q_ns, lim = self.t_ns, int(self.input_timeout * 1e9)
+        stale = None
+        for topic, store in ((T.ESTIMATED, self.z), (T.WRENCH, self.w), (T.JOINT_REFERENCE, self.r)):
+            age = q_ns - next(iter(store))
+            if age > lim:
+                stale = f"{topic} {age * 1e-6:.1f} ms behind joint_states"
+                break
+        if stale is None and time.monotonic() - self.p_wall > self.input_timeout:
+            stale = f"{T.CHAMBER_PRESSURES} {(time.monotonic() - self.p_wall) * 1e3:.1f} ms old"
+        if (stale is None) != (self.stale is None):
+            if stale is not None:
+                self.guard.note(stale.split()[0], "stale")
+                self.publish_diag([(1, f"{self.name}: stale input", f"{stale}: zero valve command", "kiro", [])])
+            else:
+                self.inner.reset()
+                self.publish_diag([(0, f"{self.name}: stale input", "inputs fresh", "kiro", [])])
+        self.stale = stale
+        return stale is None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -7,6 +7,10 @@ orientation], tank_state [J, switches, flags], the contact-loss status on /diagn
 every 1000 periods, ERROR once a loss is detected); then joint_reference (q_d [rad], q̇_d [rad/s],
 ``effort`` = q̈_d [rad/s²]) stamped t_{k+1}: the stamp is the control period the reference is for
 (the outer loop runs beside the inner loop, one period ahead; r_{−1} = (q0, 0, 0) is sent stamped 0).
+
+Faults: a malformed input is dropped and counted (nodes/inputs.py; lockstep: the awaited period
+t_{k+1} uses the last good value). A non-finite outer-loop output is never sent: the reference is
+held (last good q_d, zero velocity and acceleration) and counted.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from kiro_hydraulic.bag import cdr, msgdefs
 from kiro_hydraulic.control.outer import OuterLoop
 from kiro_hydraulic.model.arm import JOINT_NAMES, KiroArm
 from kiro_hydraulic.model.plant import initial_configuration
-from kiro_hydraulic.nodes import wire
+from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.common import GraphNode, run_main
 from kiro_hydraulic.sim.recording import contact_loss_status
 
@@ -43,17 +47,27 @@ class ImpedanceNode(GraphNode):
         self.w: dict[int, np.ndarray] = {}
         self.last_ns = -1
         self.last_diag = None
+        self.good: dict[str, np.ndarray] = {}
+        self.q_d_good = self.q0.copy()
         self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states)
         self.loop.subscribe(T.WRENCH, msgdefs.WRENCH_STAMPED, self.on_wrench)
 
     def on_joint_states(self, buf: bytes, _info) -> None:
-        ns, q, _, _ = wire.joint_state(buf)
-        self.q[ns] = q
-        self.try_step(ns)
+        self._take(T.JOINT_STATES, self.q, self.guard.check(T.JOINT_STATES, inputs.joint_state, buf))
 
     def on_wrench(self, buf: bytes, _info) -> None:
-        ns, w = wire.wrench_stamped(buf)
-        self.w[ns] = w
+        self._take(T.WRENCH, self.w, self.guard.check(T.WRENCH, inputs.wrench_stamped, buf))
+
+    def _take(self, topic: str, store: dict, got) -> None:
+        if got is None:  # malformed: lockstep holds the last good value for the awaited period only
+            ns = self.guard.bad.stamp_ns
+            if self.mode != "lockstep" or topic not in self.good or ns != self.last_ns + self.dt_ns or ns in store:
+                return
+            self.guard.note(topic, "held")
+            store[ns] = self.good[topic]
+        else:
+            ns = got[0]
+            store[ns] = self.good[topic] = got[1]
         self.try_step(ns)
 
     def try_step(self, ns: int) -> None:
@@ -75,6 +89,10 @@ class ImpedanceNode(GraphNode):
                                                                 np.zeros(6)))
         self.last_ns = self.t_ns = ns
         q_d, qd_d, qdd_d = self.outer.step(k * self.dt, w, q)
+        if not (np.isfinite(q_d).all() and np.isfinite(qd_d).all() and np.isfinite(qdd_d).all()):
+            self.guard.note(T.JOINT_REFERENCE, "non-finite output (reference held)")
+            q_d, qd_d, qdd_d = self.q_d_good, np.zeros(6), np.zeros(6)
+        self.q_d_good = np.asarray(q_d, dtype=float).copy()
         s = self.outer.state
         armed = bool(self.outer.tank is not None and self.outer.tank.armed)
         p[T.EE_POSE_DESIRED].publish(cdr.encode_pose_stamped(ns, T.BASE_FRAME, s.x_desired, self.held))

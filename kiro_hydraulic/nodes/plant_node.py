@@ -9,7 +9,13 @@ joint_reference (only to know the outer loop has finished period k before sim ti
   then holds u_k over [t_k, t_{k+1}]; the run ends after ``scenario.duration_s``, when u_{N−1} is in.
 * realtime: m_k is published at wall time t0 + k·dt; the newest command at that instant is held
   over the next period unless it is older than ``graph.cmd_timeout_s`` (watchdog: valves centred,
-  WARN on /diagnostics). Command ages are measured from the DDS source timestamp.
+  ERROR on /diagnostics, until fresh commands resume: OK). Command ages are measured from the DDS
+  source timestamp.
+
+Faults: a malformed valve_command or joint_reference is dropped and counted (nodes/inputs.py): the
+valves keep the last good command until the watchdog centres them (realtime), or the plant waits
+for the good command of the period (lockstep; the controller never sends a malformed one). A
+non-finite plant state ends the run: ERROR on /diagnostics, exit 1.
 
 Exits 0 at the end of the run (``kiro run`` waits for that), 2 on a parameter error.
 """
@@ -24,7 +30,7 @@ from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import cdr, msgdefs
 from kiro_hydraulic.model.arm import JOINT_NAMES, urdf_from_dh
 from kiro_hydraulic.model.plant import Measurement, Plant
-from kiro_hydraulic.nodes import wire
+from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.common import LATEST, PEERS, READY, RELIABLE, GraphNode, run_main
 
 
@@ -46,6 +52,7 @@ class PlantNode(GraphNode):
         self.ref_ns = -1  # stamp of the newest joint reference
         self.heard: set[str] = set()
         self.k = -1
+        self.rc = 0
         self.ages: list[float] = []
         self.watchdog_trips = 0
         self.loop.subscribe(T.VALVE_COMMAND, msgdefs.FLOAT64_MULTI_ARRAY, self.on_command,
@@ -58,10 +65,14 @@ class PlantNode(GraphNode):
 
     # --- inputs ------------------------------------------------------------------------------------
     def on_command(self, buf: bytes, info: dict) -> None:
-        self.cmd = (wire.float64_multi_array(buf), info["source_timestamp"])
+        u = self.guard.check(T.VALVE_COMMAND, inputs.float64_multi_array, buf, 6)
+        if u is not None:
+            self.cmd = (u, info["source_timestamp"])
 
     def on_reference(self, buf: bytes, _info) -> None:
-        self.ref_ns = wire.stamp_ns(buf)
+        got = self.guard.check(T.JOINT_REFERENCE, inputs.joint_state, buf, ("position", "velocity", "effort"))
+        if got is not None:
+            self.ref_ns = max(self.ref_ns, got[0])
 
     def on_diag(self, msg) -> None:
         for st in msg.status:
@@ -69,9 +80,16 @@ class PlantNode(GraphNode):
                 self.heard.add(st.name.split(":")[0])
 
     # --- outputs -----------------------------------------------------------------------------------
-    def publish(self, m: Measurement) -> None:
+    def publish(self, m: Measurement) -> bool:
+        """Publish m_k; False (nothing sent, ERROR on /diagnostics, run over) when the state is not finite."""
         ns = self.k * self.dt_ns
         self.t_ns = ns
+        if not all(np.isfinite(a).all() for a in (m.q, m.p1, m.p2, m.wrench, m.tool_position)):
+            self.publish_diag([(2, "kiro_plant: state", f"non-finite plant state at step {self.k}: run stopped",
+                                "kiro", [])])
+            self.node.get_logger().error(f"non-finite plant state at step {self.k}: run stopped")
+            self.rc = 1
+            return False
         p = self.pub
         p[T.CLOCK].publish(cdr.encode_clock(ns))
         p[T.JOINT_STATES].publish(cdr.encode_joint_state(ns, "", JOINT_NAMES, m.q, (), m.actuator_force))
@@ -80,6 +98,7 @@ class PlantNode(GraphNode):
         p[T.WRENCH].publish(cdr.encode_wrench_stamped(ns, T.BASE_FRAME, m.wrench[:3], m.wrench[3:]))
         p[T.EE_POSE].publish(cdr.encode_pose_stamped(ns, T.BASE_FRAME, m.tool_position, m.tool_quaternion))
         p[T.WALL_POSITION].publish(cdr.encode_float64(m.wall_x))
+        return True
 
     # --- loop ----------------------------------------------------------------------------------------
     def graph_ready(self) -> bool:
@@ -97,7 +116,7 @@ class PlantNode(GraphNode):
             self.run_lockstep()
         else:
             self.run_realtime()
-        return 0
+        return self.rc
 
     def run_lockstep(self) -> None:
         self.k = 0
@@ -105,7 +124,8 @@ class PlantNode(GraphNode):
         while self.running:
             self.cmd = None
             self.stats.tick(time.perf_counter())
-            self.publish(m)
+            if not self.publish(m):
+                break
             want_ref = (self.k + 1) * self.dt_ns if self.k + 1 < self.n_steps else -1
             while self.running and (self.cmd is None or self.ref_ns < want_ref):
                 self.loop.spin_once(0.1)
@@ -130,8 +150,7 @@ class PlantNode(GraphNode):
             if now - deadline > self.dt:
                 self.stats.missed += 1
             self.stats.tick(now)
-            self.publish(m)
-            if self.k + 1 >= self.n_steps:
+            if not self.publish(m) or self.k + 1 >= self.n_steps:
                 break
             self.loop.spin_once(0.0)  # the newest command, then ZOH over [t_k, t_k+1]
             age = (time.time_ns() - self.cmd[1]) * 1e-9 if self.cmd is not None else np.inf
@@ -150,7 +169,7 @@ class PlantNode(GraphNode):
 
     def watchdog_status(self, tripped: bool, age: float):
         if tripped:
-            return (1, "kiro_plant: valve watchdog", f"command older than cmd_timeout ({age * 1e3:.2f} ms): "
+            return (2, "kiro_plant: valve watchdog", f"command older than cmd_timeout ({age * 1e3:.2f} ms): "
                     "valves centred", "kiro", [("trips", str(self.watchdog_trips))])
         return (0, "kiro_plant: valve watchdog", "commands fresh", "kiro", [("trips", str(self.watchdog_trips))])
 

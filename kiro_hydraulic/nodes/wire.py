@@ -45,16 +45,26 @@ def _f64_seq(buf: bytes, off: int) -> tuple[np.ndarray, int]:
 
 def joint_state(buf: bytes) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     """sensor_msgs/JointState -> (stamp [ns], position, velocity, effort)."""
+    ns, _, pos, vel, eff = joint_state_named(buf)
+    return ns, pos, vel, eff
+
+
+def joint_state_named(buf: bytes) -> tuple[int, tuple[bytes, ...], np.ndarray, np.ndarray, np.ndarray]:
+    """sensor_msgs/JointState -> (stamp [ns], names (raw bytes, NUL dropped), position, velocity, effort)."""
     off = _skip_string(buf, 12)  # frame_id
     off = _align(off, 4)
     n_names = _U32.unpack_from(buf, off)[0]
     off += 4
+    names = []
     for _ in range(n_names):
-        off = _skip_string(buf, off)
+        off = _align(off, 4)
+        n = _U32.unpack_from(buf, off)[0]
+        names.append(buf[off + 4:off + 3 + n])
+        off += 4 + n
     pos, off = _f64_seq(buf, off)
     vel, off = _f64_seq(buf, off)
     eff, off = _f64_seq(buf, off)
-    return stamp_ns(buf), pos, vel, eff
+    return stamp_ns(buf), tuple(names), pos, vel, eff
 
 
 def float64_multi_array(buf: bytes) -> np.ndarray:

@@ -1,0 +1,165 @@
+"""Faults of the node graph (issue 7): malformed messages from a foreign process, the lockstep hold.
+
+* A lockstep graph (real processes, as `kiro run` starts them) gets malformed messages on every
+  topic its nodes subscribe to from a separate publisher process (test/publish_bad.py). Every node
+  reports exactly what it dropped on /diagnostics (``<node>: inputs``), the run still ends (no
+  deadlock), and the valve commands and the plant state stay finite and bounded.
+* In-process: a malformed input stamped with the period a lockstep node waits for makes that
+  period use the last good value (the graph must not stall); any other stamp is only dropped.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.serialization import deserialize_message
+from ros_procs import ROOT, ros_env, start
+from test_nodes_lockstep import bag_messages
+
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag import cdr
+from kiro_hydraulic.cli.main import simulate
+from kiro_hydraulic.cli.run import claim_domain, run_graph
+from kiro_hydraulic.config import load_config
+from kiro_hydraulic.model.arm import JOINT_NAMES
+from kiro_hydraulic.model.plant import Plant
+from kiro_hydraulic.nodes import wire
+from kiro_hydraulic.nodes.common import _msg_class
+from kiro_hydraulic.nodes.probe import Probe
+
+ROUNDS = 4
+EXPECTED = {  # node -> malformed messages it subscribes to per round (publish_bad.py)
+    "kiro_estimator": 3,  # joint_states x3
+    "kiro_controller": 3 + 1 + 1 + 1 + 1,  # joint_states x3, wrench, estimate, reference, pressures
+    "kiro_impedance": 3 + 1,  # joint_states x3, wrench
+    "kiro_plant": 2 + 1,  # valve_command x2, reference
+}
+
+
+def _diag_values(bufs) -> dict[str, list[dict]]:
+    out: dict[str, list[dict]] = {}
+    cls = _msg_class("diagnostic_msgs/msg/DiagnosticArray")
+    for buf, _ in bufs:
+        for st in deserialize_message(buf, cls).status:
+            if st.name.endswith(": inputs"):
+                out.setdefault(st.name.split(":")[0], []).append(
+                    {"level": int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level),
+                     **{kv.key: kv.value for kv in st.values}})
+    return out
+
+
+def test_malformed_messages_from_another_process_are_dropped_counted_and_reported(tmp_path):
+    cfg = load_config("step_wall", overrides={"scenario.duration_s": 2.5, "graph.extra_subscribers": 1,
+                                              "graph.fault_report_period_s": 0.2})
+    result: dict = {}
+    with claim_domain() as domain, Probe(domain) as probe:
+        th = threading.Thread(target=lambda: result.update(run_graph(cfg, None, tmp_path, domain=domain)),
+                              daemon=True)
+        th.start()
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and not any(wire.stamp_ns(b) > 50_000_000 for b, _ in
+                                                      probe.messages[T.CLOCK][-5:]):
+            time.sleep(0.1)
+        pub = start([str(ROOT / "test" / "publish_bad.py"), str(ROUNDS), "0.05"], ros_env(domain))
+        out, err = pub.communicate(timeout=90)
+        assert pub.returncode == 0 and '"sent"' in out, err
+        th.join(timeout=120)
+        assert not th.is_alive() and result, "the graph did not finish (deadlock?)"
+        time.sleep(0.3)
+    assert result["returncodes"]["kiro_plant"] == 0
+    # the run reached its end: every period was stepped despite the bad input
+    steps = result["timing"]["kiro_plant"]["steps"]
+    assert steps == int(round(2.5 / cfg["plant.dt_s"])) + 1
+    reports = _diag_values(probe.messages[T.DIAGNOSTICS])
+    for node, per_round in EXPECTED.items():
+        assert node in reports, f"{node}: no inputs status on /diagnostics"
+        dropped = max(int(r["dropped"]) for r in reports[node])
+        assert dropped == per_round * ROUNDS, f"{node}: {dropped} dropped, sent {per_round * ROUNDS}"
+        assert all(r["level"] == 1 for r in reports[node] if int(r["dropped"]))
+    ctl = max(reports["kiro_controller"], key=lambda r: int(r["dropped"]))
+    assert int(ctl["joint_states: wrong joint names"]) == ROUNDS and int(ctl["joint_states: wrong length"]) == ROUNDS
+    assert int(ctl["chamber_pressures: wrong length"]) == ROUNDS and int(ctl["wrench: non-finite"]) == ROUNDS
+    # the probe sees the injected commands too (all NaN, or 5 values): the rest are the controller's
+    cmds = [wire.float64_multi_array(b) for b, _ in probe.messages[T.VALVE_COMMAND]]
+    graph = [c for c in cmds if len(c) == 6 and not np.isnan(c).all()]
+    assert len(cmds) - len(graph) == 2 * ROUNDS and len(graph) == steps
+    u = np.array(graph)
+    assert np.isfinite(u).all() and np.abs(u).max() <= cfg["hydraulics.valve_voltage_limit_v"]
+    good = [wire.joint_state(b) for b, _ in probe.messages[T.JOINT_STATES]]
+    q = np.array([g[1] for g in good if len(g[1]) == 6 and g[0] > 0])  # the plant's (the injected are stamped 0)
+    assert len(q) == steps - 1 and np.isfinite(q).all()
+    lo, hi = np.radians(cfg["robot.joint_lower_deg"]), np.radians(cfg["robot.joint_upper_deg"])
+    assert ((q >= lo - 0.05) & (q <= hi + 0.05)).all()
+    # nothing of the bad input reached the maths: the graph reproduces the engine's run exactly
+    sim = bag_messages(simulate_to(tmp_path / "sim.mcap", cfg))
+    u_sim = np.array([wire.float64_multi_array(b) for b in sim[T.VALVE_COMMAND]])
+    assert u_sim.shape == u.shape and np.allclose(u, u_sim, rtol=1e-9, atol=1e-12)
+    pose = np.array([np.frombuffer(b, "<f8", 3, len(b) - 56) for b, _ in probe.messages[T.EE_POSE]])
+    pose_sim = np.array([np.frombuffer(b, "<f8", 3, len(b) - 56) for b in sim[T.EE_POSE]])
+    assert np.isfinite(pose).all() and np.allclose(pose, pose_sim, rtol=1e-9, atol=1e-12)
+
+
+def simulate_to(path, cfg):
+    overrides = {"scenario.duration_s": cfg["scenario.duration_s"]}
+    simulate("step_wall", cfg["controller.variant"], overrides, out=str(path))
+    return path
+
+
+@pytest.fixture(scope="module")
+def ros_context():
+    ctx_args = ["--ros-args", "-p", "graph.mode:=lockstep"]
+    rclpy.init(args=ctx_args, domain_id=int(ros_env()["ROS_DOMAIN_ID"]))
+    yield
+    rclpy.shutdown()
+
+
+def test_lockstep_controller_holds_the_last_good_input_for_the_awaited_period(ros_context):
+    from kiro_hydraulic.nodes.controller_node import ControllerNode
+
+    node = ControllerNode(None)
+    dt = node.dt_ns
+    q0, p1, p2 = Plant(node.cfg).initial_state().reshape(4, 6)[[0, 2, 3]]
+    p = cdr.encode_float64_multi_array(np.concatenate([p1, p2]))
+
+    def period(k, wrench_force):
+        node.on_joint_states(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, (), np.zeros(6)),
+                             {"source_timestamp": time.time_ns()})
+        node.on_pressures(p, {})
+        node.on_estimate(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, np.zeros(6), np.zeros(6)), {})
+        node.on_reference(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, np.zeros(6), np.zeros(6)), {})
+        node.on_wrench(cdr.encode_wrench_stamped(k * dt, "base_link", wrench_force, np.zeros(3)), {})
+
+    period(0, np.zeros(3))
+    assert node.k == 1
+    period(1, [np.nan, 0, 0])  # the awaited period's wrench is NaN: held, the period is computed
+    assert node.k == 2
+    assert node.guard.counts == {"wrench: non-finite": 1, "wrench: held": 1}
+    node.on_wrench(cdr.encode_wrench_stamped(9 * dt, "base_link", [np.inf, 0, 0], np.zeros(3)), {})
+    node.on_wrench(cdr.encode_wrench_stamped(1 * dt, "base_link", np.zeros(3), np.zeros(3)), {})  # late: ignored
+    assert node.guard.counts == {"wrench: non-finite": 2, "wrench: held": 1} and 9 * dt not in node.w
+    assert 1 * dt not in node.w
+    node.loop.close()
+    node.node.destroy_node()
+
+
+def test_lockstep_estimator_goes_on_with_the_last_good_angles(ros_context):
+    from kiro_hydraulic.nodes.estimator_node import EstimatorNode
+
+    node = EstimatorNode(None)
+    dt = node.dt_ns
+    node.on_joint_states(cdr.encode_joint_state(0, "", JOINT_NAMES, np.zeros(6), (), ()), {})
+    node.on_joint_states(cdr.encode_joint_state(dt, "", ["x"] * 6, np.zeros(6), (), ()), {})
+    assert node.last_ns == dt and node.guard.counts == {"joint_states: wrong joint names": 1, "joint_states: held": 1}
+    node.on_joint_states(cdr.encode_joint_state(7 * dt, "", JOINT_NAMES, [np.nan] * 6, (), ()), {})
+    assert node.last_ns == dt  # not the awaited period: only dropped
+    node.loop.close()
+    node.node.destroy_node()
+
+
+if __name__ == "__main__":
+    sys.exit(pytest.main([__file__, "-v"]))
