@@ -22,7 +22,7 @@ import pytest
 from kiro_hydraulic.cli.main import main
 from kiro_hydraulic.cli.sweep import parse_params, split_values
 from kiro_hydraulic.config import ConfigError
-from kiro_hydraulic.sim.sweep import finished, grid_points, point_key, run_sweep, strip_timing
+from kiro_hydraulic.sim.sweep import config_sha, finished, grid_points, point_key, run_sweep, strip_timing
 
 ROOT = Path(__file__).resolve().parents[1]
 LOSS = 7.62
@@ -131,8 +131,11 @@ def test_point_keys_and_resume_follow_the_whole_spec(tmp_path):
     (tmp_path / f"{point_key(a)}.mcap").write_bytes(b"x")
     (tmp_path / f"{point_key(a)}.json").write_text(json.dumps({"point": {**a, "K_if": 3.0}}))
     assert finished(tmp_path, a) is None  # a JSON for another spec under this name is not "done"
-    (tmp_path / f"{point_key(a)}.json").write_text(json.dumps({"point": a, "detection_time_s": 7.65}))
+    (tmp_path / f"{point_key(a)}.json").write_text(json.dumps({"point": a, "config_sha": config_sha(a),
+                                                               "detection_time_s": 7.65}))
     assert finished(tmp_path, a)["detection_time_s"] == 7.65
+    # done under another base configuration (e.g. config/kiro.yaml retuned since): not done
+    assert finished(tmp_path, a, sha="0" * 16) is None
     (tmp_path / f"{point_key(a)}.mcap").unlink()
     assert finished(tmp_path, a) is None  # no bag: not done
 

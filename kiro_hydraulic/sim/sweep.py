@@ -69,6 +69,18 @@ def point_overrides(spec: dict) -> dict:
             "impedance.K_pf": [spec["K_pf"]] * 3, "impedance.K_if": [spec["K_if"]] * 3}
 
 
+def config_sha(spec: dict) -> str:
+    """Hash of a point's effective configuration (base file + scenario file + overrides).
+
+    Stored with each finished point: a point done under another ``config/kiro.yaml`` (e.g. retuned
+    gains) is not "done" for this one and is recomputed.
+    """
+    from kiro_hydraulic.config import load_config
+
+    tree = load_config(spec["scenario"], overrides=point_overrides(spec)).as_params_tree()
+    return hashlib.sha1(json.dumps(tree, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
 def point_key(spec: dict) -> str:
     """File stem of a point: readable gains and params, plus a hash of the whole spec."""
     digest = hashlib.sha1(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:8]
@@ -114,6 +126,7 @@ def run_point(spec: dict, out_dir: str | None = None, ship: bool = False) -> dic
         files = {".mcap": _bag_bytes(tr, meta), ".npz": _overlay_bytes(tr, cfg)}
     summary["bag"] = key + ".mcap"
     summary["point"] = spec
+    summary["config_sha"] = config_sha(spec)
     summary["point_wall_time_s"] = round(time.perf_counter() - t0, 3)
     summary["point_cpu_s"] = round(time.process_time() - c0, 3)  # CPU time of this point's process [s]
     summary["worker"] = f"{os.uname().nodename}:{os.getpid()}"
@@ -225,8 +238,11 @@ class SweepResult:
     wall_time_s: float = 0.0
 
 
-def finished(out: Path, spec: dict) -> dict | None:
-    """The stored summary of a point if it is done (JSON present, same spec, bag present)."""
+def finished(out: Path, spec: dict, sha: str | None = None) -> dict | None:
+    """The stored summary of a point if it is done (JSON present, same spec and config, bag present).
+
+    ``sha``: the point's :func:`config_sha` (computed here when not given).
+    """
     key = point_key(spec)
     path = out / f"{key}.json"
     if not path.is_file() or not (out / f"{key}.mcap").is_file():
@@ -235,7 +251,9 @@ def finished(out: Path, spec: dict) -> dict | None:
         summary = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    return summary if summary.get("point") == spec else None
+    if summary.get("point") != spec or summary.get("config_sha") != (sha or config_sha(spec)):
+        return None
+    return summary
 
 
 def run_sweep(points: list[dict], out_dir: str | Path, jobs: int = 2, backend: str = "local",
