@@ -13,6 +13,13 @@
    SIGINT, then SIGTERM, then SIGKILL (also on Ctrl-C);
 5. the summary is that of ``kiro sim`` computed from the bag (sim/summary.py), plus each node's
    timing figures (the ``KIRO_TIMING`` line each node prints when it stops).
+
+Fault injection (``--inject``, repeatable or comma-separated): ``kill:NODE@T`` SIGKILLs the node,
+``start:NODE@T`` starts it again (a restart is ``kill:estimator@3,start:estimator@3.5``); NODE is
+plant/estimator/controller/impedance with or without ``kiro_``; T [s] is wall time after the plant
+started stepping (= sim time in realtime while the plant keeps up). Each injection is published as a
+WARN ``kiro run: inject`` on /diagnostics (so the recorder's bag shows it) and listed in the summary.
+A killed node is not an error of the run; SIGTERM or Ctrl-C on ``kiro run`` stops every node first.
 """
 
 from __future__ import annotations
@@ -113,11 +120,75 @@ def timing_lines(log: Path) -> dict | None:
     return found
 
 
-def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = None, domain: int | None = None) -> dict:
+INJECT_KINDS = ("kill", "start")
+
+
+def parse_injections(specs: list[str] | None) -> list[tuple[str, str, float]]:
+    """``["kill:controller@5.0,start:controller@6"]`` -> [("kill", "kiro_controller", 5.0), ...], sorted by time."""
+    out = []
+    for spec in ",".join(specs or []).split(","):
+        if not spec.strip():
+            continue
+        try:
+            kind, rest = spec.strip().split(":", 1)
+            node, at = rest.split("@", 1)
+            t = float(at)
+        except ValueError:
+            raise ConfigError(f"--inject '{spec}' is not of the form kind:node@seconds") from None
+        node = node if node.startswith("kiro_") else f"kiro_{node}"
+        if kind not in INJECT_KINDS or node not in NODES or not t >= 0 or (kind, node) == ("start", "kiro_plant"):
+            raise ConfigError(f"--inject '{spec}': kind one of {', '.join(INJECT_KINDS)}, node one of "
+                              f"{', '.join(n.removeprefix('kiro_') for n in NODES)}, time >= 0")
+        out.append((kind, node, t))
+    return sorted(out, key=lambda x: x[2])
+
+
+class _DiagOut:
+    """kiro run's own /diagnostics publisher (fault injections), on the graph's domain."""
+
+    def __init__(self, domain: int):
+        import rclpy
+        from rclpy.node import Node
+
+        from kiro_hydraulic.bag import msgdefs
+        from kiro_hydraulic.nodes.common import RELIABLE, _msg_class
+
+        self.rclpy = rclpy
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=domain)
+        self.node = Node("kiro_run", context=self.ctx, start_parameter_services=False)
+        self.pub = self.node.create_publisher(_msg_class(msgdefs.DIAGNOSTIC_ARRAY), "/diagnostics", RELIABLE)
+
+    def publish(self, t_s: float, message: str) -> None:
+        from kiro_hydraulic.bag import cdr
+
+        self.pub.publish(cdr.encode_diagnostic_array(int(t_s * 1e9), [
+            (1, "kiro run: inject", message, "kiro", [("t_s", f"{t_s:.3f}")])]))
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.ctx)
+
+
+def _stepping(log: Path) -> bool:
+    try:
+        return "graph ready" in log.read_text(errors="replace")
+    except OSError:
+        return False
+
+
+def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = None, domain: int | None = None,
+              inject: list[tuple[str, str, float]] | None = None) -> dict:
     """Start the graph for ``cfg``; return {'timing': ..., 'returncodes': ..., 'wall_time_total_s': ...}.
 
     ``domain``: use this ROS_DOMAIN_ID (already claimed by the caller) instead of claiming one.
+    ``inject``: fault injections (:func:`parse_injections`), done at their time after the plant starts.
     """
+    pending = list(inject or [])
+    done: list[dict] = []
+    killed: set[str] = set()
+    t_step: float | None = None
+    diag = None
     params = log_dir / "params.yaml"
     params.write_text(yaml.safe_dump(cfg.as_params_tree(), sort_keys=False))
     recorder = bag is not None and recorder_available()
@@ -137,23 +208,45 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
             for name in NODES:
                 procs[name] = start(MODULES[name], ["--params-file", str(params)], env, log_dir / f"{name}.log")
             plant = procs["kiro_plant"]
+            if pending:
+                diag = _DiagOut(domain_id)
             while plant.poll() is None:
-                dead = [n for n, p in procs.items() if n != "kiro_plant" and p.poll() is not None]
+                if pending and t_step is None and _stepping(log_dir / "kiro_plant.log"):
+                    t_step = time.perf_counter()
+                while pending and t_step is not None and time.perf_counter() - t_step >= pending[0][2]:
+                    kind, name, at = pending.pop(0)
+                    if kind == "kill":
+                        with contextlib.suppress(ProcessLookupError):
+                            os.killpg(procs[name].pid, signal.SIGKILL)
+                        procs[name].wait()
+                        killed.add(name)
+                    else:
+                        killed.discard(name)
+                        if procs[name].poll() is None:
+                            continue
+                        procs[name] = start(MODULES[name], ["--params-file", str(params)], env,
+                                            log_dir / f"{name}.{len(done)}.log")
+                    t = round(time.perf_counter() - t_step, 3)
+                    diag.publish(t, f"{kind} {name}")
+                    done.append({"kind": kind, "node": name, "at_s": at, "done_s": t})
+                dead = [n for n, p in procs.items() if n != "kiro_plant" and n not in killed and p.poll() is not None]
                 if dead:
                     raise RuntimeError(f"{dead[0]} exited early (code {procs[dead[0]].returncode}):\n"
                                        + _tail(log_dir / f"{dead[0]}.log"))
                 if time.perf_counter() - t0 > timeout_s:
                     raise RuntimeError(f"run did not end within {timeout_s:.0f} s")
                 time.sleep(0.05)
-            if plant.returncode != 0:
+            if plant.returncode not in (0, -signal.SIGKILL) or (plant.returncode and "kiro_plant" not in killed):
                 raise RuntimeError(f"kiro_plant exited with code {plant.returncode}:\n"
                                    + _tail(log_dir / "kiro_plant.log"))
             time.sleep(0.5 if recorder else 0.1)  # let the recorder drain its queues
         finally:
             stop(procs)
+            if diag is not None:
+                diag.close()
     timing = {n: timing_lines(log_dir / f"{n}.log") for n in NODES}
     return {"timing": timing, "returncodes": {n: p.returncode for n, p in procs.items()},
-            "recorder": recorder, "wall_time_total_s": round(time.perf_counter() - t0, 3)}
+            "recorder": recorder, "injections": done, "wall_time_total_s": round(time.perf_counter() - t0, 3)}
 
 
 def _tail(log: Path, n: int = 15) -> str:
@@ -171,7 +264,16 @@ def summary_from_bag(bag: Path) -> dict:
     return summarize(sig, meta)
 
 
+class Terminated(Exception):
+    """SIGTERM on ``kiro run``: unwind like Ctrl-C (every node stopped, the bag closed), exit 143."""
+
+
+def _on_sigterm(_signum, _frame):
+    raise Terminated
+
+
 def cmd_run(args) -> int:
+    inject = parse_injections(args.inject)
     overrides = dict(parse_override(p) for p in args.param or [])
     overrides.update({"controller.variant": args.controller, "graph.mode": args.mode})
     if args.duration is not None:
@@ -186,11 +288,17 @@ def cmd_run(args) -> int:
     with tempfile.TemporaryDirectory(prefix="kiro_run_") as tmp:
         log_dir = Path(args.log_dir) if args.log_dir else Path(tmp)
         log_dir.mkdir(parents=True, exist_ok=True)
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
         try:
-            result = run_graph(cfg, str(bag) if bag else None, log_dir)
+            result = run_graph(cfg, str(bag) if bag else None, log_dir, inject=inject)
         except RuntimeError as err:
             print(f"kiro run: {err}", file=sys.stderr)
             return 1
+        except Terminated:
+            print("kiro run: terminated", file=sys.stderr)
+            return 143
+        finally:
+            signal.signal(signal.SIGTERM, previous)
     summary: dict = {}
     if bag is not None and bag.is_file():
         try:
@@ -205,11 +313,15 @@ def cmd_run(args) -> int:
     summary.update({"mode": args.mode, "sim_time_s": plant.get("sim_time_s"), "wall_time_s": plant.get("wall_time_s"),
                     "realtime_factor": plant.get("realtime_factor"), "timing": result["timing"],
                     "wall_time_total_s": result["wall_time_total_s"]})
+    if inject:
+        summary["injections"] = result["injections"]
     text = json.dumps(summary, indent=2)
     print(text)
     if args.summary_json:
         Path(args.summary_json).write_text(text + "\n")
-    bad = {n: rc for n, rc in result["returncodes"].items() if rc not in (0, -signal.SIGINT)}
+    last = {n: k for k, n, _ in inject}  # a node whose last injection was a kill is expected dead
+    bad = {n: rc for n, rc in result["returncodes"].items()
+           if rc not in (0, -signal.SIGINT) and not (last.get(n) == "kill" and rc == -signal.SIGKILL)}
     if bad:
         print(f"kiro run: unclean exit codes {bad}", file=sys.stderr)
         return 1
@@ -228,5 +340,7 @@ def add_parser(sub) -> None:
     p.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a parameter (repeatable)")
     p.add_argument("--duration", type=float, help="run length [s] (default: the scenario's)")
     p.add_argument("--config", help="base params file instead of the package's config/kiro.yaml")
+    p.add_argument("--inject", action="append", metavar="KIND:NODE@T",
+                   help="fault injection: kill:NODE@T, start:NODE@T (wall s after the plant starts; repeatable)")
     p.add_argument("--log-dir", help="keep each node's log here (default: a temporary directory)")
     p.set_defaults(func=cmd_run)
