@@ -1,4 +1,5 @@
-"""`kiro run` on Ctrl-C: every node process is stopped, none is left behind, exit 130."""
+"""`kiro run` on Ctrl-C (exit 130) or SIGTERM (exit 143): every node process is stopped, none is left
+behind, and the recorder's bag is closed properly (`kiro bag check` exit 0)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -18,7 +21,8 @@ def _children(pid: int) -> set[int]:
     return kids
 
 
-def test_ctrl_c_stops_every_node(tmp_path):
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["ctrl-c", "sigterm"])
+def test_signal_stops_every_node_and_closes_the_bag(tmp_path, sig, code):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen([sys.executable, "-m", "kiro_hydraulic.cli.main", "run", "--duration", "60",
                              "--bag", str(tmp_path / "run.mcap")], env=env, stdout=subprocess.PIPE,
@@ -30,9 +34,13 @@ def test_ctrl_c_stops_every_node(tmp_path):
         time.sleep(0.2)
     assert len(kids) >= 4, "the nodes did not start"
     time.sleep(4.0)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     _, err = proc.communicate(timeout=30)
-    assert proc.returncode == 130, err
+    assert proc.returncode == code, err
     time.sleep(0.5)
     alive = [k for k in kids if os.path.exists(f"/proc/{k}") and "Z" not in open(f"/proc/{k}/stat").read().split()[2]]
     assert not alive, f"orphan node processes {alive}"
+    bag_check = [sys.executable, "-m", "kiro_hydraulic.cli.main", "bag", "check", str(tmp_path / "run.mcap")]
+    check = subprocess.run(bag_check,
+                           env=env, capture_output=True, text=True, timeout=60)
+    assert check.returncode == 0, check.stdout + check.stderr
