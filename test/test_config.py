@@ -160,6 +160,17 @@ BAD = {
     "nan-in-array": override("inner.lambda1=[10, .nan, 10, 10, 10, 20]", "'inner.lambda1'[1]", "not finite"),
     "T_l-equal-T_u": override("tank.T_l_j=32.0", "'tank.T_l_j'", "must be < tank.T_u_j = 32"),
     "T_l-above-T_u": override("tank.T_l_j=40.0", "'tank.T_l_j'", "must be < tank.T_u_j = 32"),
+    "T_l-zero": override("tank.T_l_j=0.0", "'tank.T_l_j'", "out of range", "allowed (0, inf)"),
+    "T_l-negative": override("tank.T_l_j=-0.1", "'tank.T_l_j'", "out of range", "allowed (0, inf)"),
+    # gains are diagonal vectors: positive definite = every element > 0
+    "K1-zero-element": override("inner.K1=[5000, 5000, 0, 500, 150, 15]", "'inner.K1'[2]", "allowed (0, inf)"),
+    "K1-negative-element": override("inner.K1=[5000, 5000, 2000, 500, 150, -15]", "'inner.K1'[5]",
+                                    "allowed (0, inf)"),
+    "lambda1-zero": override("inner.lambda1=[0, 25, 25, 25, 25, 50]", "'inner.lambda1'[0]", "allowed (0, inf)"),
+    "K2-negative": override("inner.K2=[-1, 1, 1, 1, 1, 1]", "'inner.K2'[0]", "allowed (0, inf)"),
+    "D_m-zero": override("impedance.D_m=[0, 1, 1]", "'impedance.D_m'[0]", "allowed (0, inf)"),
+    "B_m-negative": override("impedance.B_m=[1, -1, 1]", "'impedance.B_m'[1]", "allowed (0, inf)"),
+    "K_m-zero": override("impedance.K_m=[1, 1, 0]", "'impedance.K_m'[2]", "allowed (0, inf)"),
     "T_u-zero": override("tank.T_u_j=0.0", "'tank.T_u_j'", "out of range", "allowed (0, inf)"),
     "T_u-negative": override("tank.T_u_j=-32.0", "'tank.T_u_j'", "out of range", "allowed (0, inf)"),
     "rod-equal-bore": override(

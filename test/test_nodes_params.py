@@ -98,3 +98,13 @@ def test_help_exits_zero():
     proc = subprocess.run([sys.executable, "-m", MODULES["kiro_plant"], "--help"], capture_output=True, text=True,
                           timeout=60, env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 0 and "params-file" in proc.stdout
+
+
+def test_malformed_yaml_params_file_refuses_start_up_with_one_line(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    inner: {K1: [1, 2\n")
+    proc = subprocess.run([sys.executable, "-m", MODULES["kiro_controller"], "--ros-args", "--params-file", str(bad)],
+                          env=graph_env(99), capture_output=True, text=True, timeout=60)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert str(bad) in lines[0] and "not valid YAML" in lines[0]

@@ -247,10 +247,38 @@ class GraphNode:
         self.loop.close()
 
 
+def _bad_params_file(argv: list[str]) -> str | None:
+    """One line naming the first ``--params-file`` that is missing or not valid YAML (rcl would print a traceback)."""
+    import yaml
+
+    for flag, path in zip(argv, argv[1:], strict=False):
+        if flag != "--params-file":
+            continue
+        try:
+            with open(path) as f:
+                yaml.safe_load(f)
+        except OSError as err:
+            return f"params file {path}: {err.strerror}"
+        except yaml.YAMLError as err:
+            mark = getattr(err, "problem_mark", None)
+            where = f" (line {mark.line + 1})" if mark is not None else ""
+            return f"params file {path} is not valid YAML{where}"
+    return None
+
+
 def run_main(cls, argv: list[str] | None = None) -> int:
     """Entry point of one node process: exit 0 on a clean stop, 2 on a parameter error."""
     argv = sys.argv if argv is None else argv
-    if any(a in ("-h", "--help") for a in rclpy.utilities.remove_ros_args(argv)[1:]):
+    bad = _bad_params_file(argv)
+    if bad:
+        print(f"{cls.name}: {bad}", file=sys.stderr, flush=True)
+        return 2
+    try:
+        plain = rclpy.utilities.remove_ros_args(argv)[1:]
+    except Exception as err:  # noqa: BLE001 - rcl's argument parser (RCLInvalidROSArgsError): one line
+        print(f"{cls.name}: invalid ROS arguments: {str(err).splitlines()[0]}", file=sys.stderr, flush=True)
+        return 2
+    if any(a in ("-h", "--help") for a in plain):
         print(f"usage: {cls.name} [--ros-args --params-file FILE -p name:=value ...]\n\n{cls.__doc__}\n"
               "Parameters: the schema of kiro_hydraulic/config.py (see config/kiro.yaml).")
         return 0
