@@ -216,6 +216,10 @@ def gain_overlay(runs: list[Run], quantity: str, path: Path, title: str) -> Path
         for ax in axs[0]:
             ax.set_ylim(-0.15, 1.15)
             ax.set_yticks([0, 1])
+        dets = [r.detection_time_s for r in runs if r.detection_time_s is not None]
+        if dets:  # the switching instants differ by ms: zoom on them (paper Fig. 15)
+            t_loss = runs[0].loss_time_s
+            axs[0, 1].set_xlim(t_loss - 0.02, max(dets) + 0.03)
     axs[0, 0].set_title("whole run", fontsize=10)
     axs[0, 1].set_title("around the contact loss", fontsize=10)
     _legend(fig, axs, runs)
