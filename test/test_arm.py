@@ -39,16 +39,6 @@ TOOL_D_MM = 300.0  # Table A1 tool row, read as d = 300 mm (EQUATIONS.md §1)
 N_RANDOM = 50
 
 
-@pytest.fixture(scope="module")
-def cfg():
-    return load_config()
-
-
-@pytest.fixture(scope="module")
-def arm(cfg):
-    return KiroArm.from_config(cfg)
-
-
 def random_configurations(arm: KiroArm, n: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     return rng.uniform(arm.params.lower, arm.params.upper, size=(n, 6))

@@ -25,7 +25,6 @@ from kiro_hydraulic.config import load_config
 from kiro_hydraulic.model import environment as env_mod
 from kiro_hydraulic.model import hydraulics as hyd
 from kiro_hydraulic.model import rigid_body as rb
-from kiro_hydraulic.model.arm import KiroArm
 from kiro_hydraulic.model.plant import Plant
 
 # --- paper values, typed here ------------------------------------------------------------------
@@ -67,16 +66,6 @@ def assert_close(actual, desired, rtol, what=""):
     scale = max(float(np.abs(desired).max()), 1e-300)
     err = float(np.abs(actual - desired).max())
     assert err <= rtol * scale, f"{what}: max error {err:.3e} > {rtol:.0e} × {scale:.3e}"
-
-
-@pytest.fixture(scope="module")
-def cfg():
-    return load_config()
-
-
-@pytest.fixture(scope="module")
-def arm(cfg):
-    return KiroArm.from_config(cfg)
 
 
 @pytest.fixture(scope="module")
