@@ -86,25 +86,48 @@ def cmd_summary(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    """Case 1 with the energy tank and with conventional impedance, bags in ``runs/``."""
+    """Case 1: the node graph (lockstep, separate processes, recorded) and the in-process engine for
+    both controllers; bags, summaries and the paper's figures in ``runs/``."""
+    import subprocess
+
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
+    graph_bag = out / "graph_step_wall_tank.mcap"
+    cmd = [sys.executable, "-m", "kiro_hydraulic.cli.main", "run", "--scenario", "step_wall", "--controller", "tank",
+           "--mode", "lockstep", "--bag", str(graph_bag), "--summary-json", str(out / "graph_step_wall_tank.json")]
+    print("kiro run --scenario step_wall --controller tank --mode lockstep --bag", graph_bag,
+          "(4 node processes + recorder)", file=sys.stderr, flush=True)
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        print(f"kiro demo: the node graph run failed:\n{done.stderr.strip()}", file=sys.stderr)
+        return 1
+    graph = json.loads(done.stdout)
+    graph["controller"] = "tank (node graph)"
     for controller in VARIANTS:
         bag = out / f"step_wall_{controller}.mcap"
         print(f"kiro sim --scenario step_wall --controller {controller} --out {bag}", file=sys.stderr)
         s = simulate("step_wall", controller, out=str(bag), progress=True)
         (out / f"step_wall_{controller}.json").write_text(json.dumps(s, indent=2) + "\n")
         rows.append(s)
-    print("\nCase 1 (step wall, contact lost at 7.62 s) -- paper sec. 4.2:")
-    print(f"{'controller':14s} {'detect [s]':>10s} {'re-contact [s]':>14s} {'shift [mm]':>10s} "
+    rows.append(graph)
+    from kiro_hydraulic.cli.main import main as kiro
+
+    kiro(["report", str(out / "step_wall_tank.mcap"), str(out / "step_wall_conventional.mcap"),
+          "--out", str(out / "report")])
+    print("\nCase 1 (step wall, contact lost at 7.62 s) -- paper sec. 4.2: detection ~7.63 s, conventional "
+          "re-contact ~8.2 s")
+    print(f"{'controller':20s} {'detect [s]':>10s} {'re-contact [s]':>14s} {'shift [mm]':>10s} "
           f"{'F rms [N]':>9s} {'max F [N]':>9s} {'RTF':>6s}")
     for s in rows:
-        print(f"{s['controller']:14s} {_f(s['detection_time_s']):>10s} {_f(s['recontact_time_s']):>14s} "
+        print(f"{s['controller']:20s} {_f(s['detection_time_s']):>10s} {_f(s['recontact_time_s']):>14s} "
               f"{_f(s['max_shift_after_detection_mm'], 1):>10s} {_f(s['force_rmse_contact_N'], 2):>9s} "
               f"{_f(s['max_force_N'], 0):>9s} {s['realtime_factor']:6.2f}")
-    print(f"\nbags and JSON summaries in {out}/ (open the .mcap files in Foxglove; `kiro summary BAG`)")
-    return 0
+    same = all(graph[k] == rows[0][k] for k in ("detection_time_s", "max_shift_after_detection_mm",
+                                                 "force_rmse_contact_N", "max_force_N"))
+    print(f"\nnode graph reproduces the in-process engine: {'yes' if same else 'NO'}")
+    print(f"bags, JSON summaries and figures in {out}/ (open the .mcap files in Foxglove; `kiro summary BAG`)")
+    return 0 if same else 1
 
 
 def _f(v, nd=3) -> str:
@@ -142,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--summary-json", help="also write the summary to this file")
     p.set_defaults(func=cmd_summary)
 
-    p = sub.add_parser("demo", help="case 1 with tank and conventional impedance, bags in runs/")
+    p = sub.add_parser("demo", help="case 1: node graph + in-process engine, both controllers; bags in runs/")
     p.add_argument("--out-dir", default="runs")
     p.set_defaults(func=cmd_demo)
 
