@@ -68,7 +68,8 @@ TOPICS: tuple[Topic, ...] = (
           "impedance output x_ref (faded after a detection) handed to IK [m]"),
     Topic(TANK_STATE, msgdefs.FLOAT64_MULTI_ARRAY, "kiro_impedance", "1 kHz",
           "[tank energy T (J), α, β, γ, φ, detected, armed]; NaN energy for the conventional variant"),
-    Topic(DIAGNOSTICS, msgdefs.DIAGNOSTIC_ARRAY, "kiro_impedance", "on change + 1 Hz",
-          "contact-loss fault (ERROR once β switches), armed/disarmed state"),
+    Topic(DIAGNOSTICS, msgdefs.DIAGNOSTIC_ARRAY, "every node", "on change + 1 Hz",
+          "contact-loss fault (impedance: ERROR once β switches, armed state); valve watchdog (plant: ERROR); "
+          "dropped inputs (WARN `<node>: inputs`); loop timing (`<node>: timing`)"),
     Topic(CLOCK, msgdefs.CLOCK, "kiro_plant", "1 kHz (lockstep)", "sim time", "best_effort, volatile, keep_last 1"),
 )
