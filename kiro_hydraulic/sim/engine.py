@@ -83,6 +83,7 @@ class Engine:
         self.inner = BacksteppingController(cfg, self.arm, self.plant.hp)
         self.outer = OuterLoop(cfg, self.arm, self.plant.q0, self.variant)
         self.n_steps = int(round(float(cfg["scenario.duration_s"]) / self.dt)) + 1
+        self.plant.step(np.zeros(6))  # compile (or load) the plant kernel before any timing; run() resets
 
     def run(self, sink=None, progress=None) -> tuple[Trace, dict]:
         """Run the scenario; return the trace and timing info (wall time, real-time factor)."""
