@@ -241,6 +241,8 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
                                    + _tail(log_dir / "kiro_plant.log"))
             time.sleep(0.5 if recorder else 0.1)  # let the recorder drain its queues
         finally:
+            # graph nodes first: they wait for the (still running) recorder to acknowledge their last samples
+            stop({n: p for n, p in procs.items() if n != "kiro_recorder"})
             stop(procs)
             if diag is not None:
                 diag.close()

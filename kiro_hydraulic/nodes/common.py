@@ -23,6 +23,7 @@ from contextlib import ExitStack
 
 import numpy as np
 import rclpy
+from rclpy.duration import Duration
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -242,9 +243,20 @@ class GraphNode:
         print(TIMING_LINE + json.dumps({"node": self.name, "mode": self.mode, **summary}), flush=True)
         try:
             self.publish_diag([self.timing_status()] + ([self.guard.status()] if self.guard.counts else []))
+            self.wait_for_readers()
         except Exception:  # noqa: BLE001 - the context may already be gone
             pass
         self.loop.close()
+
+    def wait_for_readers(self, timeout_s: float = 5.0) -> None:
+        """Before the writers go away, let every reliable reader (e.g. a lagging recorder) acknowledge
+        what was published: Fast DDS drops a destroyed writer's unacknowledged samples."""
+        deadline = time.monotonic() + timeout_s
+        for pub in list(self.pub.values()) + [self.diag_pub]:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            pub.wait_for_all_acked(Duration(seconds=left))
 
 
 def _bad_params_file(argv: list[str]) -> str | None:
