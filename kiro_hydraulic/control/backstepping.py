@@ -22,6 +22,7 @@ whatever the excitation.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from kiro_hydraulic.model import hydraulics as hyd
 from kiro_hydraulic.model.arm import KiroArm
@@ -48,6 +49,8 @@ class BacksteppingController:
         self.sigma2 = float(cfg["inner.sigma2"])
         self.w_c = 2.0 * np.pi * float(cfg["inner.y3d_derivative_cutoff_hz"])
         self._geom, self._chamber, self._scal = self.hp.geometry(), self.hp.chamber(), self.hp.scalars()
+        self._gains = np.ascontiguousarray(np.stack([self.K1, self.lam1, self.eta1, self.K2, self.eta2,
+                                                     self.K_delta, self.eta_delta, self.K_c, self.eta_c]))
         self.reset()
 
     def reset(self) -> None:
@@ -57,57 +60,74 @@ class BacksteppingController:
         self.last = {}
 
     def step(self, q, qd, p1, p2, wrench, q_d, qd_d, qdd_d) -> np.ndarray:
-        """Valve voltages [V] for one period (eq. 11–27). Also fills ``self.last`` for logging."""
-        hp = self.hp
+        """Valve voltages [V] for one period (eq. 11–27). Also fills ``self.last`` for logging.
+
+        Pinocchio gives M, C, G, J at the measured q and estimated q̇; the algebra of eq. 11–27 runs in
+        the compiled :func:`backstepping_law` (same formulas, one call instead of ~80 numpy operations).
+        """
         q, qd = np.asarray(q, float), np.asarray(qd, float)
-        # --- step 1: joint level ----------------------------------------------------------
-        e1 = q - q_d
-        e2 = qd - qd_d
-        s1 = e2 + self.lam1 * e1
-        y2s = qd_d - self.lam1 * e1
-        y2s_dot = qdd_d - self.lam1 * e2
         M = self.arm.mass_matrix(q)
         C = self.arm.coriolis(q, qd)
         G = self.arm.gravity(q)
         J = self.arm.jacobian(q)
-        tau_d = (M @ y2s_dot + C @ y2s + G + J.T @ np.asarray(wrench, float) + self.delta_hat
-                 - self.K1 * s1 - self.eta1 * np.tanh(s1 / self.sigma1))
-        xa, ja = hyd.actuator_position(q, self._geom)
-        y3d = tau_d / ja
-        if self._y3d_filt is None:
-            self._y3d_filt = y3d.copy()
-        y3d_dot = self.w_c * (y3d - self._y3d_filt)
-        self._y3d_filt = self._y3d_filt + self.dt * y3d_dot
-        # --- step 2: actuator level -------------------------------------------------------
-        y3 = hyd.actuator_force(p1, p2, self._chamber)
-        e3 = y3 - y3d
-        v1, v2 = hyd.chamber_volumes(xa, self._geom, self._chamber)
-        psi1 = hp.beta * hp.A1 / v1
-        psi2 = hp.beta * hp.A2 / v2
-        f = -(hp.A1 * psi1 + hp.A2 * psi2) * ja * qd
-        Psi = -(psi1 + psi2) * (p1 - p2)
-        num = (-f - Psi * self.cleak_hat + y3d_dot - self.K2 * e3
-               - self.eta2 * np.tanh(e3 / self.sigma2) - ja * s1)
-        g = self._input_gain(num, p1, p2, psi1, psi2)
-        u = num / g
-        u_sat = np.clip(u, -hp.u_max, hp.u_max)
-        # --- adaptation (frozen on saturated joints) --------------------------------------
-        free = np.abs(u) < hp.u_max
-        self.delta_hat = np.clip(
-            self.delta_hat + free * self.dt * (-self.K_delta * s1 - self.eta_delta * np.sign(s1)),
-            -DELTA_MAX, DELTA_MAX)
-        self.cleak_hat = np.clip(
-            self.cleak_hat + free * self.dt * (self.K_c * Psi * e3 + self.eta_c * Psi * np.sign(e3)),
-            0.0, CLEAK_MAX)
+        first = self._y3d_filt is None
+        filt = np.zeros(N) if first else self._y3d_filt
+        u_sat, u, s1, e3, tau_d, y3d, self.delta_hat, self.cleak_hat, self._y3d_filt = backstepping_law(
+            q, qd, np.asarray(p1, float), np.asarray(p2, float), np.asarray(wrench, float),
+            np.asarray(q_d, float), np.asarray(qd_d, float), np.asarray(qdd_d, float), M, C, G, J,
+            self.delta_hat, self.cleak_hat, filt, first, self._gains, self.sigma1, self.sigma2, self.w_c, self.dt,
+            self._geom, self._chamber, self._scal)
         self.last = {"s1": s1, "e3": e3, "tau_d": tau_d, "y3d": y3d, "u_unsat": u}
         return u_sat
 
-    def _input_gain(self, num, p1, p2, psi1, psi2) -> np.ndarray:
-        """g_i of eq. (10) on the branch selected by sign(u) = sign(numerator); always > 0."""
-        hp = self.hp
-        ext = num >= 0.0
-        sq1 = np.sqrt(np.maximum(np.where(ext, hp.P_s - p1, p1 - hp.P_t), 0.0))
-        sq2 = np.sqrt(np.maximum(np.where(ext, p2 - hp.P_t, hp.P_s - p2), 0.0))
-        g = hp.k_orifice * hp.K_v * (psi1 * sq1 + psi2 * sq2)
-        # floor: a chamber at a pressure boundary leaves the other orifice; both at once is a fault
-        return np.maximum(g, 1e-6 * hp.k_orifice * hp.K_v * (psi1 + psi2) * np.sqrt(hp.P_s - hp.P_t))
+
+@njit(cache=True)
+def backstepping_law(q, qd, p1, p2, wrench, q_d, qd_d, qdd_d, M, C, G, J, delta_hat, cleak_hat, y3d_filt, first,
+                     gains, sigma1, sigma2, w_c, dt, geom, chamber, scal):
+    """Eq. 11–27 for one period (compiled). ``gains`` rows: K1, λ1, η1, K2, η2, K_Δ, η_Δ, K_C, η_C.
+
+    Returns (u_sat, u, s1, e3, τ_d, y3d, Δ̂', Ĉ', y3d_filt'). The valve branch of g (eq. 10) is the sign of
+    the numerator of eq. 24; g is floored so that a chamber at a pressure boundary cannot divide by zero.
+    """
+    K1, lam1, eta1, K2, eta2 = gains[0], gains[1], gains[2], gains[3], gains[4]
+    K_delta, eta_delta, K_c, eta_c = gains[5], gains[6], gains[7], gains[8]
+    u_max, beta, k_or, P_s, P_t = scal[0], scal[1], scal[2], scal[3], scal[4]
+    # step 1: joint level (eq. 11-16)
+    e1 = q - q_d
+    e2 = qd - qd_d
+    s1 = e2 + lam1 * e1
+    y2s = qd_d - lam1 * e1
+    y2s_dot = qdd_d - lam1 * e2
+    tau_d = M @ y2s_dot + C @ y2s + G + J.T @ wrench + delta_hat - K1 * s1 - eta1 * np.tanh(s1 / sigma1)
+    xa, ja = hyd.actuator_position(q, geom)
+    y3d = tau_d / ja
+    filt = y3d.copy() if first else y3d_filt
+    y3d_dot = w_c * (y3d - filt)
+    filt = filt + dt * y3d_dot
+    # step 2: actuator level (eq. 20-24)
+    y3 = hyd.actuator_force(p1, p2, chamber)
+    e3 = y3 - y3d
+    v1, v2 = hyd.chamber_volumes(xa, geom, chamber)
+    A1, A2, K_v = chamber[0], chamber[1], chamber[6]
+    psi1 = beta * A1 / v1
+    psi2 = beta * A2 / v2
+    f = -(A1 * psi1 + A2 * psi2) * ja * qd
+    Psi = -(psi1 + psi2) * (p1 - p2)
+    num = -f - Psi * cleak_hat + y3d_dot - K2 * e3 - eta2 * np.tanh(e3 / sigma2) - ja * s1
+    u = np.empty(N)
+    for i in range(N):
+        if num[i] >= 0.0:
+            sq1, sq2 = np.sqrt(max(P_s - p1[i], 0.0)), np.sqrt(max(p2[i] - P_t, 0.0))
+        else:
+            sq1, sq2 = np.sqrt(max(p1[i] - P_t, 0.0)), np.sqrt(max(P_s - p2[i], 0.0))
+        g = k_or * K_v[i] * (psi1[i] * sq1 + psi2[i] * sq2)
+        g = max(g, 1e-6 * k_or * K_v[i] * (psi1[i] + psi2[i]) * np.sqrt(P_s - P_t))
+        u[i] = num[i] / g
+    u_sat = np.minimum(np.maximum(u, -u_max), u_max)
+    # adaptation (eq. 19, 27), frozen on saturated joints, projected onto bounded sets
+    free = (np.abs(u) < u_max) * 1.0
+    delta_new = np.minimum(np.maximum(delta_hat + free * dt * (-K_delta * s1 - eta_delta * np.sign(s1)),
+                                      -DELTA_MAX), DELTA_MAX)
+    cleak_new = np.minimum(np.maximum(cleak_hat + free * dt * (K_c * Psi * e3 + eta_c * Psi * np.sign(e3)), 0.0),
+                           CLEAK_MAX)
+    return u_sat, u, s1, e3, tau_d, y3d, delta_new, cleak_new, filt

@@ -2,8 +2,9 @@
 
 The compiled kernels (numba, ``cache=True``) are cached per source file, but numba does not notice
 when a function *called* by a cached kernel changes in another file (the plant kernel inlines
-hydraulics, environment and rigid-body code). :func:`_drop_stale_kernel_cache` therefore keys the
-whole cache of this package on a hash of all its sources and empties it when any of them changed.
+hydraulics, environment and rigid-body code; the inner control law calls the hydraulics).
+:func:`_drop_stale_kernel_cache` therefore keys the kernel caches of ``model/`` and ``control/`` on a
+hash of all their sources and empties them when any of them changed.
 """
 
 from __future__ import annotations
@@ -14,15 +15,18 @@ from pathlib import Path
 
 def _drop_stale_kernel_cache() -> None:
     here = Path(__file__).resolve().parent
-    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sorted(here.glob("*.py")))).hexdigest()
-    cache = here / "__pycache__"
-    stamp = cache / "kiro_kernels.sha256"
+    packages = (here, here.parent / "control")  # control/backstepping.py compiles against model/ kernels
+    sources = sorted(p for d in packages for p in d.glob("*.py"))
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()
+    stamp = here / "__pycache__" / "kiro_kernels.sha256"
     try:
         if stamp.is_file() and stamp.read_text() == digest:
             return
-        cache.mkdir(exist_ok=True)
-        for f in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")):
-            f.unlink()
+        for d in packages:
+            cache = d / "__pycache__"
+            cache.mkdir(exist_ok=True)
+            for f in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")):
+                f.unlink()
         stamp.write_text(digest)
     except OSError:  # read-only install: numba falls back to compiling in memory
         pass
