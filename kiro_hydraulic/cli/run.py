@@ -274,15 +274,22 @@ def _on_sigterm(_signum, _frame):
     raise Terminated
 
 
+def graph_overrides(overrides: dict, controller: str, mode: str, recorded: bool) -> dict:
+    """The overrides of one graph run: variant and mode, and the recorder as an extra subscriber the
+    publishers wait for before the run starts."""
+    out = {**overrides, "controller.variant": controller, "graph.mode": mode}
+    if recorded:
+        out["graph.extra_subscribers"] = int(out.get("graph.extra_subscribers", 0)) + 1
+    return out
+
+
 def cmd_run(args) -> int:
     inject = parse_injections(args.inject)
     overrides = dict(parse_override(p) for p in args.param or [])
-    overrides.update({"controller.variant": args.controller, "graph.mode": args.mode})
     if args.duration is not None:
         overrides["scenario.duration_s"] = args.duration
     bag = Path(args.bag) if args.bag else None
-    if bag is not None and recorder_available():
-        overrides["graph.extra_subscribers"] = int(overrides.get("graph.extra_subscribers", 0)) + 1
+    overrides = graph_overrides(overrides, args.controller, args.mode, bag is not None and recorder_available())
     cfg = load_config(args.scenario, base=args.config, overrides=overrides)
     if bag is not None:
         bag.parent.mkdir(parents=True, exist_ok=True)

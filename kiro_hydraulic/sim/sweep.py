@@ -190,8 +190,7 @@ def _lockstep_point(spec: dict) -> tuple[dict, dict[str, bytes]]:
 
     if not graph.recorder_available():
         raise RuntimeError("--mode lockstep needs the recorder node (kiro_hydraulic.nodes.recorder_node)")
-    overrides = {**point_overrides(spec), "controller.variant": spec["controller"], "graph.mode": "lockstep"}
-    overrides["graph.extra_subscribers"] = int(overrides.get("graph.extra_subscribers", 0)) + 1  # the recorder
+    overrides = graph.graph_overrides(point_overrides(spec), spec["controller"], "lockstep", recorded=True)
     cfg = load_config(spec["scenario"], overrides=overrides)
     with tempfile.TemporaryDirectory(prefix="kiro_sweep_graph_") as tmp, graph.claim_domain() as domain:
         bag = Path(tmp) / "run.mcap"
