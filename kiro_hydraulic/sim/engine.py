@@ -83,7 +83,9 @@ class Engine:
         self.inner = BacksteppingController(cfg, self.arm, self.plant.hp)
         self.outer = OuterLoop(cfg, self.arm, self.plant.q0, self.variant)
         self.n_steps = int(round(float(cfg["scenario.duration_s"]) / self.dt)) + 1
-        self.plant.step(np.zeros(6))  # compile (or load) the plant kernel before any timing; run() resets
+        # compile (or load) the plant and inner-law kernels before any timing; run() resets both
+        m = self.plant.step(np.zeros(6))
+        self.inner.step(m.q, np.zeros(6), m.p1, m.p2, m.wrench, self.plant.q0, np.zeros(6), np.zeros(6))
 
     def run(self, sink=None, progress=None) -> tuple[Trace, dict]:
         """Run the scenario; return the trace and timing info (wall time, real-time factor)."""
