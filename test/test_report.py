@@ -98,3 +98,17 @@ def test_missing_or_unreadable_bag_is_one_line_and_exit_2(tmp_path, capsys):
     assert main(["report", str(junk), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(line.startswith("kiro report: ") for line in err), err
+
+
+def test_figures_are_drawn_for_the_golden_bags(tmp_path):
+    """The committed golden bags (windows around the loss) report like full runs."""
+    from pathlib import Path
+
+    golden = Path(__file__).resolve().parent.parent / "bags"
+    bags = [golden / "step_wall_tank.mcap", golden / "step_wall_conventional.mcap"]
+    build_report(bags, tmp_path)
+    for name in FIGS:
+        assert _is_drawn(tmp_path / name), name
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics[str(bags[0])]["detection_time_s"] == json.loads(bags[0].with_suffix(".json").read_text())[
+        "detection_time_s"]
