@@ -30,7 +30,7 @@ from .msgdefs import (
     WRENCH_STAMPED,
 )
 from .reader import read_messages, read_metadata, topic_counts
-from .writer import BagWriter, qos_yaml
+from .writer import BagWriter, qos_policies, qos_yaml, qos_yaml_from_text
 
 __all__ = [
     "CLOCK",
@@ -51,7 +51,9 @@ __all__ = [
     "encode_pose_stamped",
     "encode_string",
     "encode_wrench_stamped",
+    "qos_policies",
     "qos_yaml",
+    "qos_yaml_from_text",
     "read_messages",
     "read_metadata",
     "topic_counts",

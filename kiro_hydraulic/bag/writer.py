@@ -49,6 +49,18 @@ def qos_yaml(reliability: str = "reliable", durability: str = "volatile", histor
     )
 
 
+def qos_policies(text: str) -> tuple[str, str, str, int]:
+    """``"reliable, volatile, keep_last 10"`` (the topic table's form) -> (reliability, durability, history, depth)."""
+    parts = [p.strip() for p in text.split(",")]
+    history = parts[2].split()
+    return parts[0], parts[1], history[0], int(history[1]) if len(history) > 1 else 10
+
+
+def qos_yaml_from_text(text: str) -> str:
+    """Offered-QoS YAML (:func:`qos_yaml`) for a topic-table QoS text."""
+    return qos_yaml(*qos_policies(text))
+
+
 class _WriteThroughFile:
     """Binary file whose every write reaches the OS at once (what mcap's Writer needs of a stream)."""
 

@@ -41,7 +41,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import BagWriter, msgdefs, qos_yaml
+from kiro_hydraulic.bag import BagWriter, msgdefs, qos_policies, qos_yaml
 
 METADATA_NAME = "kiro_run"
 ROBOT_DESCRIPTION_QOS = "reliable, transient_local, keep_last 1"
@@ -58,16 +58,14 @@ _STAMPED = frozenset({msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_
 
 def parse_qos(text: str) -> tuple[QoSProfile, str]:
     """``"reliable, volatile, keep_last 10"`` (the topic table's form) -> (profile, offered-QoS YAML)."""
-    parts = [p.strip() for p in text.split(",")]
-    reliability, durability, history = parts[0], parts[1], parts[2].split()
-    depth = int(history[1]) if len(history) > 1 else 10
+    reliability, durability, history, depth = qos_policies(text)
     profile = QoSProfile(
         reliability=ReliabilityPolicy.RELIABLE if reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT,
         durability=(DurabilityPolicy.TRANSIENT_LOCAL if durability == "transient_local"
                     else DurabilityPolicy.VOLATILE),
-        history=HistoryPolicy.KEEP_LAST if history[0] == "keep_last" else HistoryPolicy.KEEP_ALL,
+        history=HistoryPolicy.KEEP_LAST if history == "keep_last" else HistoryPolicy.KEEP_ALL,
         depth=depth)
-    return profile, qos_yaml(reliability, durability, history[0], depth)
+    return profile, qos_yaml(reliability, durability, history, depth)
 
 
 def message_class(schema_name: str):

@@ -16,7 +16,7 @@ import numpy as np
 import yaml
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import BagWriter, cdr, qos_yaml, read_messages, read_metadata
+from kiro_hydraulic.bag import BagWriter, cdr, qos_yaml_from_text, read_messages, read_metadata
 from kiro_hydraulic.model.arm import JOINT_NAMES
 
 METADATA_NAME = "kiro_run"
@@ -42,7 +42,7 @@ class BagSink:
         self.window = window
         self.writer = BagWriter(path)
         self.writer.add_metadata(METADATA_NAME, metadata)
-        self.ch = {t.name: self.writer.add_topic(t.name, t.schema, _qos(t)) for t in T.TOPICS}
+        self.ch = {t.name: self.writer.add_topic(t.name, t.schema, qos_yaml_from_text(t.qos)) for t in T.TOPICS}
         self._last_diag = None
 
     def record(self, k: int, tr) -> None:
@@ -154,11 +154,6 @@ def contact_loss_status(detected: int, armed: int):
     return (0, "kiro_impedance: contact loss", "armed" if armed else "not armed (no steady contact yet)",
             "kiro", [("detected", "false"), ("armed", str(bool(armed)).lower())])
 
-
-def _qos(topic: T.Topic) -> str:
-    if topic.name == T.CLOCK:
-        return qos_yaml(reliability="best_effort", depth=1)
-    return qos_yaml()
 
 
 # --- reading ------------------------------------------------------------------------------------
