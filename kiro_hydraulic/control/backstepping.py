@@ -39,18 +39,13 @@ class BacksteppingController:
         self.arm = arm
         self.hp = hp or hyd.HydraulicParams.from_config(cfg)
         self.dt = float(cfg["plant.dt_s"])
-        g = {k: np.asarray(cfg[f"inner.{k}"], dtype=float) for k in
-             ("K1", "lambda1", "eta1", "K2", "eta2", "K_delta", "eta_delta", "K_cleak", "eta_cleak")}
-        self.K1, self.lam1, self.eta1 = g["K1"], g["lambda1"], g["eta1"]
-        self.K2, self.eta2 = g["K2"], g["eta2"]
-        self.K_delta, self.eta_delta = g["K_delta"], g["eta_delta"]
-        self.K_c, self.eta_c = g["K_cleak"], g["eta_cleak"]
+        # rows in the order backstepping_law reads them
+        rows = ("K1", "lambda1", "eta1", "K2", "eta2", "K_delta", "eta_delta", "K_cleak", "eta_cleak")
+        self._gains = np.array([cfg[f"inner.{k}"] for k in rows], dtype=float)
         self.sigma1 = float(cfg["inner.sigma1"])
         self.sigma2 = float(cfg["inner.sigma2"])
         self.w_c = 2.0 * np.pi * float(cfg["inner.y3d_derivative_cutoff_hz"])
         self._geom, self._chamber, self._scal = self.hp.geometry(), self.hp.chamber(), self.hp.scalars()
-        self._gains = np.ascontiguousarray(np.stack([self.K1, self.lam1, self.eta1, self.K2, self.eta2,
-                                                     self.K_delta, self.eta_delta, self.K_c, self.eta_c]))
         self.reset()
 
     def reset(self) -> None:
