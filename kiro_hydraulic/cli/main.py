@@ -111,9 +111,7 @@ def cmd_demo(args) -> int:
         (out / f"step_wall_{controller}.json").write_text(json.dumps(s, indent=2) + "\n")
         rows.append(s)
     rows.append(graph)
-    from kiro_hydraulic.cli.main import main as kiro
-
-    kiro(["report", str(out / "step_wall_tank.mcap"), str(out / "step_wall_conventional.mcap"),
+    main(["report", str(out / "step_wall_tank.mcap"), str(out / "step_wall_conventional.mcap"),
           "--out", str(out / "report")])
     print("\nCase 1 (step wall, contact lost at 7.62 s) -- paper sec. 4.2: detection ~7.63 s, conventional "
           "re-contact ~8.2 s")
