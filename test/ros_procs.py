@@ -7,6 +7,7 @@ import random
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -28,9 +29,26 @@ def ros_env(domain: int | None = None) -> dict[str, str]:
 
 
 def start(args: list[str], env: dict[str, str], **kw) -> subprocess.Popen:
-    """Start ``python args...`` with pipes for stdout/stderr."""
-    return subprocess.Popen([sys.executable, *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, **kw)
+    """Start ``python args...`` with stdout/stderr going to temporary files.
+
+    Files, not pipes: a node that logs more than a pipe buffer (64 KiB) while nobody reads the pipe
+    blocks on its next write and silently stops processing, which looks like lost messages.
+    """
+    out = tempfile.TemporaryFile(mode="w+")
+    err = tempfile.TemporaryFile(mode="w+")
+    proc = subprocess.Popen([sys.executable, *args], env=env, stdout=out, stderr=err, text=True, **kw)
+    proc.output_files = (out, err)
+    return proc
+
+
+def output(proc: subprocess.Popen) -> tuple[str, str]:
+    """Everything ``proc`` has written so far to (stdout, stderr)."""
+    texts = []
+    for f in proc.output_files:
+        f.flush()
+        f.seek(0)
+        texts.append(f.read())
+    return texts[0], texts[1]
 
 
 def node_args(module: str, params: dict[str, str]) -> list[str]:
@@ -41,15 +59,22 @@ def node_args(module: str, params: dict[str, str]) -> list[str]:
     return out
 
 
+def finish(proc: subprocess.Popen, timeout: float) -> tuple[str, str]:
+    """Wait for ``proc`` to exit by itself; its (stdout, stderr)."""
+    proc.wait(timeout=timeout)
+    return output(proc)
+
+
 def stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 20.0) -> tuple[int, str, str]:
     """Send ``sig`` and collect (returncode, stdout, stderr); kill after ``timeout``."""
     if proc.poll() is None:
         proc.send_signal(sig)
     try:
-        out, err = proc.communicate(timeout=timeout)
+        proc.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
         proc.kill()
-        out, err = proc.communicate()
+        proc.wait()
+    out, err = output(proc)
     return proc.returncode, out, err
 
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.serialization import deserialize_message
-from ros_procs import ROOT, ros_env, start
+from ros_procs import ROOT, finish, ros_env, start
 from test_nodes_lockstep import bag_messages
 
 from kiro_hydraulic import topics as T
@@ -66,7 +66,7 @@ def test_malformed_messages_from_another_process_are_dropped_counted_and_reporte
                                                       probe.messages[T.CLOCK][-5:]):
             time.sleep(0.1)
         pub = start([str(ROOT / "test" / "publish_bad.py"), str(ROUNDS), "0.05"], ros_env(domain))
-        out, err = pub.communicate(timeout=90)
+        out, err = finish(pub, 90)
         assert pub.returncode == 0 and '"sent"' in out, err
         th.join(timeout=120)
         assert not th.is_alive() and result, "the graph did not finish (deadlock?)"

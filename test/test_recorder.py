@@ -11,7 +11,7 @@ import pytest
 import yaml
 from bag_independent import independent_counts
 from mcap.reader import make_reader
-from ros_procs import ROOT, node_args, ros_env, start, stop
+from ros_procs import ROOT, finish, node_args, ros_env, start, stop
 
 from kiro_hydraulic.bag import read_metadata, topic_counts
 from kiro_hydraulic.bag.check import OK, TRUNCATED, check, recover
@@ -30,14 +30,14 @@ def _record(tmp_path, n, sig, extra=None):
     rec = start(node_args("kiro_hydraulic.nodes.recorder_node", params), env)
     time.sleep(1.0)  # let the recorder's subscriptions exist so robot_description is matched late-joiner-free
     pub = start([str(ROOT / "test" / "publish_known.py"), str(n), "1000"], env)
-    out, err = pub.communicate(timeout=120)
+    out, err = finish(pub, 120)
     assert pub.returncode == 0, err
     published = json.loads(out.strip().splitlines()[-1])["published"]
     time.sleep(0.5)
     if sig == signal.SIGKILL:
         time.sleep(1.0)  # > flush_period_s: the last chunk is closed
         rec.kill()
-        rec.communicate(timeout=20)
+        rec.wait(timeout=20)
         return bag, published, None
     rc, rout, rerr = stop(rec, sig)
     assert rc == 0, rerr
@@ -95,7 +95,7 @@ def test_sigkill_leaves_a_recoverable_bag(tmp_path):
 
 def test_missing_bag_path_is_refused(tmp_path):
     proc = start(node_args("kiro_hydraulic.nodes.recorder_node", {}), ros_env())
-    out, err = proc.communicate(timeout=60)
+    out, err = finish(proc, 60)
     assert proc.returncode == 2
     assert "bag_path" in err and "Traceback" not in err
 

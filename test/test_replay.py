@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 import pytest
-from ros_procs import ROOT, node_args, ros_env, start, stop
+from ros_procs import ROOT, node_args, output, ros_env, start, stop
 
 from kiro_hydraulic.bag import read_messages, topic_counts
 from kiro_hydraulic.bag.replay import open_bag, parse_remaps, qos_from_yaml, select_topics
@@ -69,7 +69,7 @@ def test_replayed_sensors_reproduce_estimator_and_impedance_outputs(tmp_path):
     try:
         time.sleep(2.0)
         for name, p in procs.items():
-            assert p.poll() is None, f"{name} exited early: {p.communicate()[1][-2000:]}"
+            assert p.poll() is None, f"{name} exited early: {output(p)[1][-2000:]}"
         r = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "replay", str(GOLDEN),
                             "--topics", "joint_states", "wrench", "--clock", "--rate", "0.25",
                             "--wait-for-subscribers", "60", "--subscribers", "3"],
