@@ -72,7 +72,7 @@ def test_replayed_sensors_reproduce_estimator_and_impedance_outputs(tmp_path):
             assert p.poll() is None, f"{name} exited early: {output(p)[1][-2000:]}"
         r = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "replay", str(GOLDEN),
                             "--topics", "joint_states", "wrench", "--clock", "--rate", "0.25",
-                            "--wait-for-subscribers", "60", "--subscribers", "3"],
+                            "--wait-for-subscribers", "60", "--subscribers", "3", "--delay", "2.0"],
                            capture_output=True, text=True, timeout=250, env=env)
         assert r.returncode == 0, r.stderr
         assert "not every topic matched" not in r.stderr
@@ -83,10 +83,12 @@ def test_replayed_sensors_reproduce_estimator_and_impedance_outputs(tmp_path):
 
     n = topic_counts(GOLDEN)["joint_states"]
     got_counts = topic_counts(out_bag)
+    ref_stamps = sorted(_by_stamp(GOLDEN, "ee_pose_commanded"))
+    missing_ms = [(s - ref_stamps[0]) // 1_000_000 for s in sorted(set(ref_stamps) - set(_by_stamp(out_bag,
+                                                                                      "ee_pose_commanded")))]
     for topic in ("joint_states_estimated", "tank_state", "ee_pose_commanded"):
-        stamps = sorted(_by_stamp(out_bag, topic))
-        gaps = int(np.sum(np.diff(stamps) > 1_000_000)) if stamps else None
-        assert got_counts["/" + topic] == n, (topic, got_counts, stamps[:1], stamps[-1:], gaps)
+        assert got_counts["/" + topic] == n, (topic, got_counts, "missing periods [ms]:", missing_ms[:10],
+                                              missing_ms[-10:])
     est_ref, est = _by_stamp(GOLDEN, "joint_states_estimated"), _by_stamp(out_bag, "joint_states_estimated")
     assert est.keys() == est_ref.keys()
     err = max(np.max(np.abs(est[k][:12] - est_ref[k][:12])) for k in est_ref)  # position, velocity

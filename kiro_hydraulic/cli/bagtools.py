@@ -76,7 +76,9 @@ def cmd_replay(args) -> int:
                 args.wait_for_subscribers, args.subscribers):
             print(f"kiro replay: not every topic matched a subscriber within {args.wait_for_subscribers} s; "
                   "playing anyway", file=sys.stderr)
-        elif args.delay > 0:
+        if args.delay > 0:
+            # Writer-side matching is not reader-side matching: a volatile reader that has not yet
+            # discovered our writer drops what we publish (a CI run lost the first 0.19 s this way).
             import time
 
             time.sleep(args.delay)
@@ -125,9 +127,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--clock", action="store_true", help="publish /clock from the bag's log time")
     p.add_argument("--remap", nargs="+", metavar="FROM:=TO", help="publish topic FROM on TO")
     p.add_argument("--delay", type=float, default=0.5, metavar="S",
-                   help="wait S seconds for discovery before playing")
+                   help="then wait S seconds more, for the subscribers' side of discovery, before playing")
     p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
-                   help="instead of --delay, wait up to S seconds until every topic has a subscriber")
+                   help="first wait up to S seconds until every topic has a subscriber")
     p.add_argument("--subscribers", type=int, default=None, metavar="N",
                    help="with --wait-for-subscribers: also wait for N subscriptions summed over the topics")
     p.set_defaults(func=cmd_replay)
