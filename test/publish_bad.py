@@ -42,7 +42,7 @@ def main():
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and any(p.get_subscription_count() < READERS[t] for t, p in pubs.items()):
         time.sleep(0.05)
-    time.sleep(0.3)
+    time.sleep(1.5)  # the readers must discover us too (writer-side match comes first)
     w = WrenchStamped()
     w.wrench.force.x = float("inf")
     bad = {"joint_states": [js(NAMES, [NAN] + [0.0] * 5, (), [0.0] * 6), js(NAMES, [0.0] * 5, (), [0.0] * 6),

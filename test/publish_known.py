@@ -34,7 +34,7 @@ def main():
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and not all(p.get_subscription_count() for p in pubs.values()):
         time.sleep(0.02)
-    time.sleep(0.2)
+    time.sleep(1.5)  # the readers must discover us too (writer-side match comes first)
     t0 = time.perf_counter()
     for k in range(n):
         stamp = rclpy.time.Time(nanoseconds=k * 1_000_000).to_msg()
