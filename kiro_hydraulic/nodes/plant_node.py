@@ -7,6 +7,9 @@ joint_reference (only to know the outer loop has finished period k before sim ti
 
 * lockstep: after publishing m_k it waits for the command u_k (and the reference of period k+1),
   then holds u_k over [t_k, t_{k+1}]; the run ends after ``scenario.duration_s``, when u_{N−1} is in.
+  Watchdog: no command within ``graph.lockstep_cmd_timeout_s`` of wall time (a dead controller) →
+  valves centred, ERROR on /diagnostics, and the plant steps on at real-time pace (1 ms of wall time
+  per period, so the recorder keeps up) until a command arrives, which resumes lockstep (OK).
 * realtime: m_k is published at wall time t0 + k·dt; the newest command at that instant is held
   over the next period unless it is older than ``graph.cmd_timeout_s`` (watchdog: valves centred,
   ERROR on /diagnostics, until fresh commands resume: OK). Command ages are measured from the DDS
@@ -119,20 +122,38 @@ class PlantNode(GraphNode):
         return self.rc
 
     def run_lockstep(self) -> None:
+        wait_s = float(self.cfg["graph.lockstep_cmd_timeout_s"])
         self.k = 0
         m = self.plant.reset()
+        tripped = False
         while self.running:
             self.cmd = None
-            self.stats.tick(time.perf_counter())
+            start = time.perf_counter()
+            self.stats.tick(start)
             if not self.publish(m):
                 break
-            want_ref = (self.k + 1) * self.dt_ns if self.k + 1 < self.n_steps else -1
-            while self.running and (self.cmd is None or self.ref_ns < want_ref):
-                self.loop.spin_once(0.1)
+            if tripped:  # valves centred, real-time pace; the first command heard resumes lockstep
+                while self.running and self.cmd is None and (left := start + self.dt - time.perf_counter()) > 0:
+                    self.loop.spin_once(left)
                 self.housekeeping()
+            else:
+                want_ref = (self.k + 1) * self.dt_ns if self.k + 1 < self.n_steps else -1
+                deadline = start + wait_s
+                while self.running and (self.cmd is None or self.ref_ns < want_ref) and time.perf_counter() < deadline:
+                    self.loop.spin_once(min(0.1, max(0.0, deadline - time.perf_counter())))
+                    self.housekeeping()
+            if (self.cmd is None) != tripped:
+                tripped = self.cmd is None
+                self.watchdog_trips += tripped
+                self.publish_diag([self.watchdog_status(tripped, time.perf_counter() - start)])
+                log = self.node.get_logger()
+                if tripped:
+                    log.error(f"valve watchdog: no command for step {self.k} within {wait_s} s: valves centred")
+                else:
+                    log.info(f"valve watchdog: commands resumed at step {self.k}")
             if not self.running or self.k + 1 >= self.n_steps:
                 break
-            m = self.plant.step(self.cmd[0])
+            m = self.plant.step(self.cmd[0] if self.cmd is not None else np.zeros(6))
             self.k += 1
         self.wall_s = sum(self.stats.periods)
 
@@ -169,8 +190,9 @@ class PlantNode(GraphNode):
 
     def watchdog_status(self, tripped: bool, age: float):
         if tripped:
-            return (2, "kiro_plant: valve watchdog", f"command older than cmd_timeout ({age * 1e3:.2f} ms): "
-                    "valves centred", "kiro", [("trips", str(self.watchdog_trips))])
+            limit = "lockstep_cmd_timeout" if self.mode == "lockstep" else "cmd_timeout"
+            return (2, "kiro_plant: valve watchdog", f"no command newer than {limit} ({age * 1e3:.2f} ms): "
+                    "valves centred", "kiro", [("trips", str(self.watchdog_trips)), ("step", str(self.k))])
         return (0, "kiro_plant: valve watchdog", "commands fresh", "kiro", [("trips", str(self.watchdog_trips))])
 
     def timing_status(self):
