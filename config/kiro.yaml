@@ -140,3 +140,4 @@
       input_timeout_s: 0.05                 # assumed: 50 periods behind the newest measurement = stale (zero command)
       fault_report_period_s: 1.0            # assumed: input faults logged / sent to /diagnostics at most 1 Hz
       extra_subscribers: 0                  # assumed: kiro run sets 1 when the recorder runs
+      inject: ""                            # assumed: no fault injection (kiro run --inject drop/delay/freeze sets it)

@@ -60,6 +60,8 @@ class Param:
     choices: tuple[str, ...] | None = None
 
     def range_text(self) -> str:
+        if self.name == "graph.inject":
+            return "fault specs, see description"
         if self.choices:
             return "one of " + ", ".join(self.choices)
         if self.kind is bool:
@@ -200,6 +202,8 @@ SCHEMA: tuple[Param, ...] = (
        "of one node [s]", None, 0, 60, open_lo=True),
     _p("graph.extra_subscribers", int, "subscribers besides the graph's own (recorder, tools) every node waits for "
        "before the first step", None, 0, 16),
+    _p("graph.inject", str, "fault injection in the publishing node, comma-separated: drop:TOPIC@T[:FRACTION[:DUR]], "
+       "delay:TOPIC@T:SECONDS[:DUR] (realtime only), freeze:TOPIC@T[:DUR]; T, DUR sim time [s]; empty: none"),
 )
 BY_NAME: dict[str, Param] = {p.name: p for p in SCHEMA}
 
@@ -310,6 +314,86 @@ def _cross_checks(v: Mapping[str, Any]) -> None:
     for i, (a, b) in enumerate(zip(v["hydraulics.mount_a_mm"], v["hydraulics.mount_b_mm"], strict=True)):
         if a == b:
             fail("hydraulics.mount_a_mm", f"element {i} must differ from mount_b_mm (zero-length cylinder)")
+    try:
+        faults = parse_faults(v["graph.inject"])
+    except ConfigError as err:
+        fail("graph.inject", f"is not allowed: {err}")
+    if v["graph.mode"] == "lockstep" and any(f.kind in ("drop", "delay") for f in faults):
+        fail("graph.inject", "is not allowed in lockstep: drop and delay need graph.mode realtime (the lockstep "
+             "plant waits for every message of a period; freeze works in both modes)")
+
+
+FAULT_KINDS = ("drop", "delay", "freeze")
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One publish-side fault of ``graph.inject`` (the publishing node applies it; nodes/faults.py).
+
+    ``value``: drop fraction (0, 1] or delay [s]; None for freeze. ``duration_s`` None: to the end of the run.
+    """
+
+    kind: str
+    topic: str
+    start_s: float
+    value: float | None = None
+    duration_s: float | None = None
+
+    def text(self) -> str:
+        parts = [f"{self.kind}:{self.topic}@{self.start_s:g}"]
+        if self.value is not None:
+            parts.append(f"{self.value:g}")
+        if self.duration_s is not None:
+            parts.append(f"{self.duration_s:g}")
+        return ":".join(parts)
+
+
+def fault_topics() -> tuple[str, ...]:
+    """The topics a fault may be injected on: every data topic a graph node publishes."""
+    from kiro_hydraulic import topics as T
+
+    return tuple(t.name for t in T.TOPICS if t.name not in (T.CLOCK, T.DIAGNOSTICS))
+
+
+def parse_faults(text: str) -> tuple[Fault, ...]:
+    """``"drop:joint_states@2:0.3,freeze:wrench@3:0.5"`` -> Faults; :class:`ConfigError` ('item': why)."""
+    out = []
+    for item in (text or "").split(","):
+        item = item.strip()
+        if not item:
+            continue
+        kind, _, rest = item.partition(":")
+        topic, at, tail = rest.partition("@")
+        topic = topic.strip().lstrip("/")
+        if kind not in FAULT_KINDS:
+            raise ConfigError(f"'{item}': kind must be one of {', '.join(FAULT_KINDS)}")
+        if topic not in fault_topics():
+            raise ConfigError(f"'{item}': topic must be one of {', '.join(fault_topics())}")
+        try:
+            nums = [float(x) for x in tail.split(":")] if at else []
+        except ValueError:
+            nums = []
+        shapes = {"drop": "drop:TOPIC@T[:FRACTION[:DURATION]]", "delay": "delay:TOPIC@T:SECONDS[:DURATION]",
+                  "freeze": "freeze:TOPIC@T[:DURATION]"}
+        n_max = 2 if kind == "freeze" else 3
+        if not nums or len(nums) > n_max or (kind == "delay" and len(nums) < 2) or \
+                not all(math.isfinite(x) for x in nums):
+            raise ConfigError(f"'{item}' is not of the form {shapes[kind]} (numbers in seconds)")
+        start, *more = nums
+        value = None
+        if kind != "freeze":
+            value = more.pop(0) if more else 1.0
+        duration = more[0] if more else None
+        if start < 0:
+            raise ConfigError(f"'{item}': start time T must be >= 0 s")
+        if duration is not None and duration <= 0:
+            raise ConfigError(f"'{item}': duration must be > 0 s")
+        if kind == "drop" and not 0 < value <= 1:
+            raise ConfigError(f"'{item}': drop fraction must be in (0, 1]")
+        if kind == "delay" and not 0 < value <= 10:
+            raise ConfigError(f"'{item}': delay must be in (0, 10] s")
+        out.append(Fault(kind, topic, start, value, duration))
+    return tuple(out)
 
 
 def _show(value: Any) -> str:

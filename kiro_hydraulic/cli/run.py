@@ -20,6 +20,12 @@ plant/estimator/controller/impedance with or without ``kiro_``; T [s] is wall ti
 started stepping (= sim time in realtime while the plant keeps up). Each injection is published as a
 WARN ``kiro run: inject`` on /diagnostics (so the recorder's bag shows it) and listed in the summary.
 A killed node is not an error of the run; SIGTERM or Ctrl-C on ``kiro run`` stops every node first.
+
+Message faults (docs/decisions/0004-fault-injection.md): ``drop:TOPIC@T[:FRACTION[:DUR]]``,
+``delay:TOPIC@T:SECONDS[:DUR]`` (both realtime only: refused in lockstep, exit 2) and
+``freeze:TOPIC@T[:DUR]`` go to the nodes as the parameter ``graph.inject``; the node publishing TOPIC
+applies them from sim time T (nodes/faults.py) and reports start and end as ``<node>: inject`` on
+/diagnostics; the summary lists them with their counts (from each node's timing line).
 """
 
 from __future__ import annotations
@@ -40,7 +46,7 @@ from pathlib import Path
 
 import yaml
 
-from kiro_hydraulic.config import ConfigError, load_config, parse_override
+from kiro_hydraulic.config import FAULT_KINDS, ConfigError, load_config, parse_faults, parse_override
 from kiro_hydraulic.sim.recording import run_metadata
 
 NODES = ("kiro_impedance", "kiro_controller", "kiro_estimator", "kiro_plant")
@@ -123,11 +129,18 @@ def timing_lines(log: Path) -> dict | None:
 INJECT_KINDS = ("kill", "start")
 
 
+def _items(specs: list[str] | None) -> list[str]:
+    return [s.strip() for s in ",".join(specs or []).split(",") if s.strip()]
+
+
 def parse_injections(specs: list[str] | None) -> list[tuple[str, str, float]]:
-    """``["kill:controller@5.0,start:controller@6"]`` -> [("kill", "kiro_controller", 5.0), ...], sorted by time."""
+    """``["kill:controller@5.0,start:controller@6"]`` -> [("kill", "kiro_controller", 5.0), ...], sorted by time.
+
+    Message faults (drop/delay/freeze) are skipped here: :func:`graph_faults` turns them into ``graph.inject``.
+    """
     out = []
-    for spec in ",".join(specs or []).split(","):
-        if not spec.strip():
+    for spec in _items(specs):
+        if spec.split(":", 1)[0] in FAULT_KINDS:
             continue
         try:
             kind, rest = spec.strip().split(":", 1)
@@ -137,10 +150,27 @@ def parse_injections(specs: list[str] | None) -> list[tuple[str, str, float]]:
             raise ConfigError(f"--inject '{spec}' is not of the form kind:node@seconds") from None
         node = node if node.startswith("kiro_") else f"kiro_{node}"
         if kind not in INJECT_KINDS or node not in NODES or not t >= 0 or (kind, node) == ("start", "kiro_plant"):
-            raise ConfigError(f"--inject '{spec}': kind one of {', '.join(INJECT_KINDS)}, node one of "
+            raise ConfigError(f"--inject '{spec}': kind one of {', '.join(INJECT_KINDS + FAULT_KINDS)}, node one of "
                               f"{', '.join(n.removeprefix('kiro_') for n in NODES)}, time >= 0")
         out.append((kind, node, t))
     return sorted(out, key=lambda x: x[2])
+
+
+def graph_faults(specs: list[str] | None, mode: str) -> str:
+    """The drop/delay/freeze items of ``--inject``, checked, as the value of ``graph.inject`` ('' if none)."""
+    out = []
+    for spec in _items(specs):
+        if spec.split(":", 1)[0] not in FAULT_KINDS:
+            continue
+        try:
+            (fault,) = parse_faults(spec)
+        except ConfigError as err:
+            raise ConfigError(f"--inject {err}") from None
+        if mode == "lockstep" and fault.kind in ("drop", "delay"):
+            raise ConfigError(f"--inject '{spec}': {fault.kind} needs --mode realtime (the lockstep plant waits for "
+                              "every message of a period; freeze works in both modes)")
+        out.append(fault.text())
+    return ",".join(out)
 
 
 class _DiagOut:
@@ -285,7 +315,10 @@ def graph_overrides(overrides: dict, controller: str, mode: str, recorded: bool)
 
 def cmd_run(args) -> int:
     inject = parse_injections(args.inject)
+    faults = graph_faults(args.inject, args.mode)
     overrides = dict(parse_override(p) for p in args.param or [])
+    if faults:
+        overrides["graph.inject"] = ",".join(x for x in (overrides.get("graph.inject") or "", faults) if x)
     if args.duration is not None:
         overrides["scenario.duration_s"] = args.duration
     bag = Path(args.bag) if args.bag else None
@@ -322,8 +355,9 @@ def cmd_run(args) -> int:
     summary.update({"mode": args.mode, "sim_time_s": plant.get("sim_time_s"), "wall_time_s": plant.get("wall_time_s"),
                     "realtime_factor": plant.get("realtime_factor"), "timing": result["timing"],
                     "wall_time_total_s": result["wall_time_total_s"]})
-    if inject:
-        summary["injections"] = result["injections"]
+    message_faults = [a for t in result["timing"].values() if t for a in t.pop("injections", [])]
+    if inject or message_faults:
+        summary["injections"] = result["injections"] + message_faults
     text = json.dumps(summary, indent=2)
     print(text)
     if args.summary_json:
@@ -349,7 +383,9 @@ def add_parser(sub) -> None:
     p.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a parameter (repeatable)")
     p.add_argument("--duration", type=float, help="run length [s] (default: the scenario's)")
     p.add_argument("--config", help="base params file instead of the package's config/kiro.yaml")
-    p.add_argument("--inject", action="append", metavar="KIND:NODE@T",
-                   help="fault injection: kill:NODE@T, start:NODE@T (wall s after the plant starts; repeatable)")
+    p.add_argument("--inject", action="append", metavar="SPEC",
+                   help="fault injection (repeatable or comma-separated): kill:NODE@T, start:NODE@T (T: wall s after "
+                   "the plant starts); drop:TOPIC@T[:FRACTION[:DUR]], delay:TOPIC@T:SECONDS[:DUR] (realtime only), "
+                   "freeze:TOPIC@T[:DUR] (T, DUR: sim time s)")
     p.add_argument("--log-dir", help="keep each node's log here (default: a temporary directory)")
     p.set_defaults(func=cmd_run)

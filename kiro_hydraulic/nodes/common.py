@@ -31,7 +31,8 @@ from rclpy.signals import SignalHandlerOptions
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import cdr, msgdefs
-from kiro_hydraulic.config import ConfigError
+from kiro_hydraulic.config import ConfigError, parse_faults
+from kiro_hydraulic.nodes.faults import wrap_publishers
 from kiro_hydraulic.nodes.inputs import InputGuard
 from kiro_hydraulic.nodes.params import declare_config
 
@@ -54,6 +55,7 @@ READERS: dict[str, tuple[str, ...]] = {
     T.VALVE_COMMAND: ("kiro_plant",),
     T.JOINT_REFERENCE: ("kiro_controller", "kiro_plant"),
 }
+STAMPED = (msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED)  # header stamp first
 PEERS = ("kiro_estimator", "kiro_controller", "kiro_impedance")
 READY = "graph: ready"
 TIMING_LINE = "KIRO_TIMING "
@@ -65,13 +67,57 @@ def _msg_class(schema: str):
     return getattr(module, name)
 
 
+class Samples:
+    """Appended floats in bounded memory: every value up to ``cap``, then a uniform reservoir of ``cap``.
+
+    Count, sum (``total``) and maximum stay exact; percentiles of a longer run are estimated from the
+    reservoir (a soak at 1 kHz would otherwise keep every period: ~32 MB per 10 minutes and node, and
+    a 1 Hz percentile over all of them that costs more every second: bench/bench_soak.py).
+    """
+
+    def __init__(self, cap: int = 1 << 16, seed: int = 0):
+        self.cap = cap
+        self.n = 0
+        self.total = 0.0
+        self.max = -np.inf
+        self._a = np.empty(min(cap, 1024))
+        self._rng = np.random.default_rng(seed)
+        self._draws = np.empty(0, dtype=np.int64)
+
+    def append(self, x: float) -> None:
+        self.n += 1
+        self.total += x
+        if x > self.max:
+            self.max = x
+        if self.n <= self.cap:
+            if self.n > len(self._a):
+                self._a = np.concatenate([self._a, np.empty(min(len(self._a), self.cap - len(self._a)))])
+            self._a[self.n - 1] = x
+            return
+        if not len(self._draws):
+            self._draws = self._rng.random(4096)
+        j = int(self._draws[-1] * self.n)
+        self._draws = self._draws[:-1]
+        if j < self.cap:
+            self._a[j] = x
+
+    def values(self) -> np.ndarray:
+        return self._a[:min(self.n, self.cap)]
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __iter__(self):
+        return iter(self.values().tolist())
+
+
 class TimingStats:
     """Loop periods [s] (start to start, wall clock) and optional latencies [s] of one node."""
 
     def __init__(self, period_s: float):
         self.period = period_s
-        self.periods: list[float] = []
-        self.latencies: list[float] = []
+        self.periods = Samples()
+        self.latencies = Samples(seed=1)
         self.missed = 0
         self._last: float | None = None
 
@@ -88,13 +134,14 @@ class TimingStats:
         return out
 
 
-def _pcts(prefix: str, values: list[float]) -> dict:
-    if not values:
+def _pcts(prefix: str, values) -> dict:
+    if not len(values):
         return {}
-    a = np.asarray(values) * 1e3
-    return {f"{prefix}_p50_ms": round(float(np.percentile(a, 50)), 4),
-            f"{prefix}_p99_ms": round(float(np.percentile(a, 99)), 4),
-            f"{prefix}_max_ms": round(float(a.max()), 4)}
+    a = (values.values() if isinstance(values, Samples) else np.asarray(values)) * 1e3
+    top = values.max * 1e3 if isinstance(values, Samples) else a.max()
+    p50, p99 = np.percentile(a, (50, 99))
+    return {f"{prefix}_p50_ms": round(float(p50), 4), f"{prefix}_p99_ms": round(float(p99), 4),
+            f"{prefix}_max_ms": round(float(top), 4)}
 
 
 class WaitLoop:
@@ -186,6 +233,9 @@ class GraphNode:
         self.stats = TimingStats(self.dt)
         self.guard = InputGuard(self, float(self.cfg["graph.fault_report_period_s"]))
         self.t_ns = 0  # newest sim time this node has seen [ns]
+        # graph.inject: the faults on this node's topics (nodes/faults.py); the publishers are wrapped
+        self.faulty = wrap_publishers(self, parse_faults(self.cfg["graph.inject"]), schemas, STAMPED,
+                                      int(self.cfg["sensors.seed"]))
         self.started = False
         self.running = True
         self._next_diag = time.monotonic() + 1.0
@@ -239,10 +289,13 @@ class GraphNode:
 
     def finish(self) -> None:
         """Print the timing line ``kiro run`` collects, tell /diagnostics, release the handles."""
+        ended = [st for p in self.faulty for st in p.finish()]
         summary = {**self.stats.summary(), **self.extra_stats()}
+        if self.faulty:
+            summary["injections"] = [a.summary(self.name) for p in self.faulty for a in p.faults]
         print(TIMING_LINE + json.dumps({"node": self.name, "mode": self.mode, **summary}), flush=True)
         try:
-            self.publish_diag([self.timing_status()] + ([self.guard.status()] if self.guard.counts else []))
+            self.publish_diag([self.timing_status()] + ([self.guard.status()] if self.guard.counts else []) + ended)
             self.wait_for_readers()
         except Exception:  # noqa: BLE001 - the context may already be gone
             pass

@@ -5,9 +5,16 @@ joint_states_estimated stamped t_k: ``position`` z0 [rad], ``velocity`` z1 [rad/
 [rad/s²]. Event-driven in both modes: one SOED step per measurement (a repeated stamp is ignored).
 
 Faults: a malformed measurement is dropped and counted (nodes/inputs.py; lockstep: the awaited
-period uses the last good angles). A gap in the stamps (a period missing) is counted; a gap longer
-than ``graph.input_timeout_s`` (the plant or the link was gone) restarts the differentiator at the
-new sample instead of differentiating across the jump.
+period uses the last good angles). A gap in the stamps is counted (``gap``, and the periods it
+lacks: ``missing``); a gap longer than ``graph.input_timeout_s`` (the plant or the link was gone)
+restarts the differentiator at the new sample instead of differentiating across the jump.
+
+Frozen sensor: angles bit-for-bit unchanged while the stamps advance for more than
+``graph.input_timeout_s`` (a live hydraulic arm never repeats all six float64 angles; a stuck encoder
+driver does) -> counted (``frozen``), WARN ``kiro_estimator: frozen sensor`` on /diagnostics. In
+realtime the estimates are then withheld, so the controller's stale-input check zeroes the valve
+command; in lockstep they go on (the graph must advance: reported only). When the angles move again:
+OK on /diagnostics and the differentiator restarts at the new sample.
 """
 
 from __future__ import annotations
@@ -37,6 +44,8 @@ class EstimatorNode(GraphNode):
         self.last_ns = -1
         self.last_q: np.ndarray | None = None
         self.restart_ns = int(float(self.cfg["graph.input_timeout_s"]) * 1e9)
+        self.same_since_ns = -1  # stamp since which the angles have not changed (frozen-sensor check)
+        self.frozen = False
         self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states)
 
     def on_joint_states(self, buf: bytes, _info) -> None:
@@ -54,9 +63,14 @@ class EstimatorNode(GraphNode):
         self.stats.tick(time.perf_counter())
         if self.last_ns >= 0 and ns - self.last_ns > self.dt_ns:
             self.guard.note(T.JOINT_STATES, "gap")
+            self.guard.note(T.JOINT_STATES, "missing", int(round((ns - self.last_ns) / self.dt_ns)) - 1)
             if ns - self.last_ns > self.restart_ns:
                 self.guard.note(T.JOINT_STATES, "restart after gap")
                 self.last_ns = -1
+        if self.check_frozen(ns, q):
+            self.last_ns = self.t_ns = ns
+            if self.mode == "realtime":
+                return
         if self.last_ns < 0:
             self.soed.reset(q)
             self.started = True
@@ -64,6 +78,25 @@ class EstimatorNode(GraphNode):
         self.last_ns = self.t_ns = ns
         z0, z1, z2 = self.soed.step(q)
         self.pub[T.ESTIMATED].publish(cdr.encode_joint_state(ns, "", JOINT_NAMES, z0, z1, z2))
+
+    def check_frozen(self, ns: int, q: np.ndarray) -> bool:
+        """True while the angles are frozen (see the module docstring); reports each change."""
+        if self.last_q is None or not np.array_equal(q, self.last_q):
+            self.same_since_ns = ns
+            if self.frozen:
+                self.frozen = False
+                self.last_ns = -1  # restart the differentiator at this sample
+                self.publish_diag([(0, f"{self.name}: frozen sensor", "joint_states moving again: "
+                                    "differentiator restarted", "kiro", [])])
+            return False
+        if not self.frozen and ns - self.same_since_ns > self.restart_ns:
+            self.frozen = True
+            self.guard.note(T.JOINT_STATES, "frozen")
+            held = "estimates withheld" if self.mode == "realtime" else "estimates go on (lockstep)"
+            self.publish_diag([(1, f"{self.name}: frozen sensor", f"joint_states unchanged for "
+                                f"{(ns - self.same_since_ns) * 1e-6:.0f} ms while the stamps advance: {held}",
+                                "kiro", [])])
+        return self.frozen
 
 
 def main(argv: list[str] | None = None) -> int:

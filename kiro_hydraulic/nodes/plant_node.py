@@ -34,7 +34,7 @@ from kiro_hydraulic.bag import cdr, msgdefs
 from kiro_hydraulic.model.arm import JOINT_NAMES, urdf_from_dh
 from kiro_hydraulic.model.plant import Measurement, Plant
 from kiro_hydraulic.nodes import inputs
-from kiro_hydraulic.nodes.common import LATEST, PEERS, READY, RELIABLE, GraphNode, run_main
+from kiro_hydraulic.nodes.common import LATEST, PEERS, READY, RELIABLE, GraphNode, Samples, run_main
 
 
 class PlantNode(GraphNode):
@@ -56,7 +56,7 @@ class PlantNode(GraphNode):
         self.heard: set[str] = set()
         self.k = -1
         self.rc = 0
-        self.ages: list[float] = []
+        self.ages = Samples(seed=2)  # command ages [s] (bounded: long realtime runs)
         self.watchdog_trips = 0
         self.loop.subscribe(T.VALVE_COMMAND, msgdefs.FLOAT64_MULTI_ARRAY, self.on_command,
                             LATEST if self.mode == "realtime" else RELIABLE)
@@ -155,7 +155,7 @@ class PlantNode(GraphNode):
                 break
             m = self.plant.step(self.cmd[0] if self.cmd is not None else np.zeros(6))
             self.k += 1
-        self.wall_s = sum(self.stats.periods)
+        self.wall_s = self.stats.periods.total
 
     def run_realtime(self) -> None:
         timeout = float(self.cfg["graph.cmd_timeout_s"])
@@ -206,7 +206,7 @@ class PlantNode(GraphNode):
             out["wall_time_s"] = round(wall, 4)
             out["realtime_factor"] = round(max(self.k, 0) * self.dt / wall, 4)
         if self.mode == "realtime" and self.ages:
-            a = np.asarray(self.ages)
+            a = self.ages.values()
             out.update({"watchdog_trips": self.watchdog_trips,
                         "cmd_age_p50_ms": round(float(np.median(a[np.isfinite(a)])) * 1e3, 4)
                         if np.isfinite(a).any() else None,
