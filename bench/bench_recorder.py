@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -26,6 +27,22 @@ TICK = os.sysconf("SC_CLK_TCK")
 def cpu_s(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / TICK
+
+
+def thread_cpu_s(pid: int) -> dict[str, float]:
+    """CPU seconds per thread (name -> sum over threads of that name) of process ``pid``."""
+    out: dict[str, float] = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            text = (task / "stat").read_text()
+        except OSError:
+            continue
+        name = text.split("(", 1)[1].rsplit(")", 1)[0]
+        if task.name == str(pid):
+            name = "main"
+        fields = text.rsplit(")", 1)[1].split()
+        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / TICK
+    return out
 
 
 def publisher(topics: int, rate: float, seconds: float) -> None:
@@ -90,7 +107,8 @@ def executor_recorder(bag: str, topics: int) -> None:
     print("kiro_recorder counts " + json.dumps({"counts": {str(i): c for i, c in enumerate(counts)}}), flush=True)
 
 
-def run(seconds: float, topics: int, rate: float, executor: bool) -> dict:
+def run(seconds: float, topics: int, rate: float, executor: bool, profile: str | None = None,
+        writer: str = "chunk") -> dict:
     env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(200 + os.getpid() % 30), PYTHONUNBUFFERED="1")
     with tempfile.TemporaryDirectory() as tmp:
         bag = f"{tmp}/bench.mcap"
@@ -98,16 +116,18 @@ def run(seconds: float, topics: int, rate: float, executor: bool) -> dict:
             cmd = [sys.executable, __file__, "--_ste", bag, "--topics", str(topics)]
         else:
             names = "[" + ", ".join(f"bench_{i}" for i in range(topics)) + "]"
-            cmd = [sys.executable, "-m", "kiro_hydraulic.nodes.recorder_node", "--ros-args", "-p", f"bag_path:={bag}",
-                   "-p", f"topics:={names}", "-p", "diagnostics_period_s:=0.0", "-p", "discovery_timeout_s:=20.0"]
+            prof = ["-m", "cProfile", "-o", profile] if profile else []
+            cmd = [sys.executable, *prof, "-m", "kiro_hydraulic.nodes.recorder_node", "--ros-args",
+                   "-p", f"bag_path:={bag}", "-p", f"topics:={names}", "-p", "diagnostics_period_s:=0.0",
+                   "-p", "discovery_timeout_s:=20.0", "-p", f"writer_backend:={writer}"]
         rec = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         pub = subprocess.Popen([sys.executable, __file__, "--_publish", "--topics", str(topics), "--rate", str(rate),
                                 "--seconds", str(seconds)], env=env, stdout=subprocess.PIPE, text=True)
         assert pub.stdout.readline().strip() == "START"
-        c0, t0 = cpu_s(rec.pid), time.monotonic()
+        c0, t0, th0 = cpu_s(rec.pid), time.monotonic(), thread_cpu_s(rec.pid)
         end = json.loads(pub.stdout.readline().split(" ", 1)[1])
         time.sleep(0.3)
-        c1, t1 = cpu_s(rec.pid), time.monotonic()
+        c1, t1, th1 = cpu_s(rec.pid), time.monotonic(), thread_cpu_s(rec.pid)
         pub.wait(timeout=30)
         rec.send_signal(2)
         out, _ = rec.communicate(timeout=60)
@@ -118,6 +138,8 @@ def run(seconds: float, topics: int, rate: float, executor: bool) -> dict:
     return {"mode": "SingleThreadedExecutor" if executor else "wait-set/take loop",
             "published": end["published"], "recorded": recorded, "dropped": end["published"] - recorded,
             "cpu_share_of_one_core": round((c1 - c0) / (t1 - t0), 3), "publish_wall_s": round(end["wall_s"], 2),
+            "thread_cpu_share": {k: round((v - th0.get(k, 0.0)) / (t1 - t0), 3) for k, v in th1.items()
+                                 if v - th0.get(k, 0.0) > 0},
             "bag_mb": round(size / 1e6, 2), "load_avg_1min": os.getloadavg()[0]}
 
 
@@ -127,6 +149,11 @@ def main() -> int:
     ap.add_argument("--topics", type=int, default=12)
     ap.add_argument("--rate", type=float, default=1000.0)
     ap.add_argument("--executor", action="store_true", help="also measure a SingleThreadedExecutor recorder")
+    ap.add_argument("--profile", metavar="OUT", help="run the recorder under cProfile, stats to OUT (CPU figure "
+                    "then includes the profiler's overhead)")
+    ap.add_argument("--writer", choices=["chunk", "mcap"], default="chunk",
+                    help="the recorder's BagWriter backend (mcap: the mcap package's Writer, the old path)")
+    ap.add_argument("--runs", type=int, default=1, help="repeat, and print the median CPU share and drops")
     ap.add_argument("--_publish", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--_ste", metavar="BAG", help=argparse.SUPPRESS)
     a = ap.parse_args()
@@ -137,12 +164,21 @@ def main() -> int:
         executor_recorder(a._ste, a.topics)
         return 0
     for executor in ([False, True] if a.executor else [False]):
-        r = run(a.seconds, a.topics, a.rate, executor)
-        print(f"recorder ({r['mode']}): {a.topics} topics x {a.rate:.0f} Hz for {a.seconds:.0f} s: "
-              f"published {r['published']}, recorded {r['recorded']}, dropped {r['dropped']}, "
-              f"CPU {100 * r['cpu_share_of_one_core']:.1f} % of one core, bag {r['bag_mb']} MB "
-              f"(load avg {r['load_avg_1min']:.1f})")
-        print(json.dumps(r))
+        results = []
+        for _ in range(a.runs):
+            r = run(a.seconds, a.topics, a.rate, executor, None if executor else a.profile, a.writer)
+            r["writer"] = a.writer
+            results.append(r)
+            print(f"recorder ({r['mode']}, writer {a.writer}): {a.topics} topics x {a.rate:.0f} Hz for "
+                  f"{a.seconds:.0f} s: published {r['published']}, recorded {r['recorded']}, dropped {r['dropped']}, "
+                  f"CPU {100 * r['cpu_share_of_one_core']:.1f} % of one core, bag {r['bag_mb']} MB "
+                  f"(load avg {r['load_avg_1min']:.1f})", flush=True)
+            print(json.dumps(r), flush=True)
+        if a.runs > 1:
+            cpu = statistics.median(r["cpu_share_of_one_core"] for r in results)
+            print(f"median of {a.runs} runs: CPU {100 * cpu:.1f} % of one core, dropped "
+                  f"{statistics.median(r['dropped'] for r in results):.0f} (per run: "
+                  + ", ".join(f"{100 * r['cpu_share_of_one_core']:.1f} %/{r['dropped']}" for r in results) + ")")
     return 0
 
 

@@ -17,6 +17,7 @@ from types import TracebackType
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
 from . import msgdefs
+from .chunk_writer import ChunkWriter
 
 DEFAULT_CHUNK_SIZE = 256 * 1024
 """Uncompressed bytes per chunk: ~0.2 s of data at 10 000 messages/s of ~100 bytes."""
@@ -90,16 +91,25 @@ class BagWriter:
         path: output file (conventionally ``*.mcap``); overwritten.
         chunk_size: uncompressed bytes after which a chunk is compressed and written.
         compression: chunk compression, ``"zstd"``, ``"lz4"`` or ``"none"``.
+        backend: ``"chunk"`` (default): :class:`~.chunk_writer.ChunkWriter`, a few Python operations per
+            message; ``"mcap"``: the ``mcap`` package's Writer (same bytes, ~10x the per-message cost;
+            kept to compare against).
     """
 
     def __init__(self, path: str | PathLike, chunk_size: int = DEFAULT_CHUNK_SIZE,
-                 compression: str = "zstd") -> None:
+                 compression: str = "zstd", backend: str = "chunk") -> None:
         if compression not in _COMPRESSION:
             raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}, not {compression!r}")
+        if backend not in ("chunk", "mcap"):
+            raise ValueError(f"backend must be 'chunk' or 'mcap', not {backend!r}")
         self._file = _WriteThroughFile(path)
-        self._mcap = Writer(self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression],
-                            index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True,
-                            use_chunking=True, use_statistics=True, use_summary_offsets=True)
+        if backend == "chunk":
+            self._mcap = ChunkWriter(self._file, chunk_size, compression)
+            self.write = self._mcap.write  # the hot path: no extra call layer, same signature and sequences
+        else:
+            self._mcap = Writer(self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression],
+                                index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True,
+                                use_chunking=True, use_statistics=True, use_summary_offsets=True)
         self._mcap.start(profile="ros2", library=LIBRARY)
         self._schema_ids: dict[str, int] = {}
         self._channel_ids: dict[str, int] = {}

@@ -14,7 +14,9 @@ Parameters:
   (received counts); 0 disables it;
 * ``flush_period_s`` (double, 0.5): a chunk is closed at least this often, so a crash (SIGKILL)
   loses at most this much data even at low message rates;
-* ``discovery_timeout_s`` (double, 5.0).
+* ``discovery_timeout_s`` (double, 5.0);
+* ``writer_backend`` (string, ``chunk``): :class:`~kiro_hydraulic.bag.BagWriter` backend, ``chunk`` (lean) or
+  ``mcap`` (the mcap package's Writer, same bytes, slower; for comparison, bench/bench_recorder.py).
 
 Times: the log time is the node clock at reception [ns] (sim time with ``use_sim_time:=true``, as
 ``ros2 bag record --use-sim-time``); the publish time is the header stamp of stamped types and
@@ -118,13 +120,13 @@ class Recorder:
     """
 
     def __init__(self, node: Node, bag_path: str, topics: list[str], metadata: dict[str, str] | None = None,
-                 discovery_timeout_s: float = 5.0, flush_period_s: float = 0.5):
+                 discovery_timeout_s: float = 5.0, flush_period_s: float = 0.5, writer_backend: str = "chunk"):
         self.node = node
         table = table_entries()
         wanted = list(topics) or [t.name for t in T.TOPICS]
         unknown = [t for t in wanted if t not in table and t.lstrip("/") not in table]
         discovered = self._discover(unknown, discovery_timeout_s) if unknown else {}
-        self.writer = BagWriter(bag_path)
+        self.writer = BagWriter(bag_path, backend=writer_backend)
         if metadata:
             self.writer.add_metadata(METADATA_NAME, metadata)
         self.channels: list[_Channel] = []
@@ -281,14 +283,16 @@ def main(args: list[str] | None = None) -> int:
     node.declare_parameter("diagnostics_period_s", 1.0)
     node.declare_parameter("flush_period_s", 0.5)
     node.declare_parameter("discovery_timeout_s", 5.0)
+    node.declare_parameter("writer_backend", "chunk")
     p = {name: node.get_parameter(name).value for name in
-         ("bag_path", "topics", "run_metadata_json", "diagnostics_period_s", "flush_period_s", "discovery_timeout_s")}
+         ("bag_path", "topics", "run_metadata_json", "diagnostics_period_s", "flush_period_s", "discovery_timeout_s",
+          "writer_backend")}
     try:
         if not p["bag_path"]:
             raise ValueError("parameter 'bag_path' is required (-p bag_path:=run.mcap)")
         topics = [t for t in p["topics"] if t]
         recorder = Recorder(node, p["bag_path"], topics, metadata_record(p["run_metadata_json"]),
-                            p["discovery_timeout_s"], p["flush_period_s"])
+                            p["discovery_timeout_s"], p["flush_period_s"], p["writer_backend"])
     except (ValueError, OSError) as err:
         print(f"kiro_recorder: {err}", file=sys.stderr)
         node.destroy_node()
