@@ -232,3 +232,30 @@ def tool_velocity(v, R, o):
         for k in range(3):
             out[k] += t[k] * v[i]
     return out
+
+
+@njit(cache=True)
+def tool_pose(q, Rp, pp, tool):
+    """Tool position [m] (3,) and rotation (3,3) in the base frame (same as ``KiroArm.tool_pose``)."""
+    R, o = kinematics(q, Rp, pp, tool)
+    return o[N].copy(), R[N].copy()
+
+
+@njit(cache=True)
+def tool_jacobian(R, o):
+    """6×6 geometric Jacobian of the tool point in base axes (Pinocchio's LOCAL_WORLD_ALIGNED).
+
+    Rows (v_x, v_y, v_z, ω_x, ω_y, ω_z); column i = (z_i × (o_tool − o_i), z_i) for the revolute-z
+    joint i. ``R, o`` from :func:`kinematics`.
+    """
+    J = np.empty((6, N))
+    r = np.empty(3)
+    t = np.empty(3)
+    for i in range(N):
+        for k in range(3):
+            r[k] = o[N, k] - o[i, k]
+        _cross(R[i, :, 2], r, t)
+        for k in range(3):
+            J[k, i] = t[k]
+            J[3 + k, i] = R[i, k, 2]
+    return J
