@@ -193,7 +193,7 @@ SCHEMA: tuple[Param, ...] = (
     _p("graph.cmd_timeout_s", F, "realtime valve watchdog: valves centred when the newest command is older [s]",
        None, 0, 1, open_lo=True),
     _p("graph.lockstep_cmd_timeout_s", F, "lockstep valve watchdog: no valve command for the awaited period within "
-       "this wall time → valves centred, the plant steps on at real-time pace until commands resume [s]",
+       "this wall time → valves centred (latched), the plant steps on at real-time pace to the end [s]",
        None, 0, 3600, open_lo=True),
     _p("graph.input_timeout_s", F, "realtime: a controller input older than this (sim-time stamp behind the newest "
        "joint_states; pressures: wall time since received) is stale: zero valve command [s]", None, 0, 10,

@@ -9,7 +9,8 @@ joint_reference (only to know the outer loop has finished period k before sim ti
   then holds u_k over [t_k, t_{k+1}]; the run ends after ``scenario.duration_s``, when u_{N−1} is in.
   Watchdog: no command within ``graph.lockstep_cmd_timeout_s`` of wall time (a dead controller) →
   valves centred, ERROR on /diagnostics, and the plant steps on at real-time pace (1 ms of wall time
-  per period, so the recorder keeps up) until a command arrives, which resumes lockstep (OK).
+  per period, so the recorder keeps up) to the end of the run with the valves centred: the trip is
+  latched (a protective stop; docs/decisions/0005-lockstep-watchdog.md says why it does not resume).
 * realtime: m_k is published at wall time t0 + k·dt; the newest command at that instant is held
   over the next period unless it is older than ``graph.cmd_timeout_s`` (watchdog: valves centred,
   ERROR on /diagnostics, until fresh commands resume: OK). Command ages are measured from the DDS
@@ -132,9 +133,10 @@ class PlantNode(GraphNode):
             self.stats.tick(start)
             if not self.publish(m):
                 break
-            if tripped:  # valves centred, real-time pace; the first command heard resumes lockstep
-                while self.running and self.cmd is None and (left := start + self.dt - time.perf_counter()) > 0:
+            if tripped:  # latched: valves centred, real-time pace, commands ignored (docs/decisions/0005)
+                while self.running and (left := start + self.dt - time.perf_counter()) > 0:
                     self.loop.spin_once(left)
+                self.cmd = None
                 self.housekeeping()
             else:
                 want_ref = (self.k + 1) * self.dt_ns if self.k + 1 < self.n_steps else -1
@@ -142,15 +144,12 @@ class PlantNode(GraphNode):
                 while self.running and (self.cmd is None or self.ref_ns < want_ref) and time.perf_counter() < deadline:
                     self.loop.spin_once(min(0.1, max(0.0, deadline - time.perf_counter())))
                     self.housekeeping()
-            if (self.cmd is None) != tripped:
-                tripped = self.cmd is None
-                self.watchdog_trips += tripped
-                self.publish_diag([self.watchdog_status(tripped, time.perf_counter() - start)])
-                log = self.node.get_logger()
-                if tripped:
-                    log.error(f"valve watchdog: no command for step {self.k} within {wait_s} s: valves centred")
-                else:
-                    log.info(f"valve watchdog: commands resumed at step {self.k}")
+            if self.cmd is None and not tripped:
+                tripped = True
+                self.watchdog_trips += 1
+                self.publish_diag([self.watchdog_status(True, time.perf_counter() - start)])
+                self.node.get_logger().error(f"valve watchdog: no command for step {self.k} within {wait_s} s: "
+                                             "valves centred for the rest of the run (latched)")
             if not self.running or self.k + 1 >= self.n_steps:
                 break
             m = self.plant.step(self.cmd[0] if self.cmd is not None else np.zeros(6))
