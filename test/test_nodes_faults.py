@@ -161,5 +161,48 @@ def test_lockstep_estimator_goes_on_with_the_last_good_angles(ros_context):
     node.node.destroy_node()
 
 
+def test_realtime_impedance_holds_the_reference_on_a_stale_wrench_and_resumes_where_it_stopped(ros_context):
+    from sensor_msgs.msg import JointState
+
+    from kiro_hydraulic.nodes.impedance_node import ImpedanceNode
+
+    node = ImpedanceNode(["--ros-args", "-p", "graph.mode:=realtime"])
+    dt, q0 = node.dt_ns, node.q0
+    refs, diags = [], []
+    node.pub[T.JOINT_REFERENCE].publish = lambda buf: refs.append(deserialize_message(buf, JointState))
+    node.publish_diag = lambda statuses: diags.extend(statuses)
+
+    def joints(k):
+        node.on_joint_states(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, (), np.zeros(6)), {})
+
+    def wrench(k):
+        node.on_wrench(cdr.encode_wrench_stamped(k * dt, "base_link", np.zeros(3), np.zeros(3)), {})
+
+    for k in range(100):
+        joints(k)
+        wrench(k)
+    x_d_before = node.outer.state.x_desired.copy()
+    n_before = len(refs)
+    for k in range(100, 200):  # the F/T sensor stops: 100 ms without a wrench
+        joints(k)
+    held = refs[n_before:]
+    timeout_steps = int(round(node.input_timeout_ns / dt))
+    assert len(held) == 200 - (99 + timeout_steps + 1), len(held)  # from the first period beyond the timeout
+    assert all(np.array_equal(r.position, refs[n_before - 1].position) and not np.any(r.velocity)
+               and not np.any(r.effort) for r in held)
+    assert [r.header.stamp.nanosec for r in held] == [(k + 1) * dt for k in range(200 - len(held), 200)]
+    assert [(lv, name) for lv, name, *_ in diags if "stale" in name] == [(1, "kiro_impedance: stale input")]
+    assert node.guard.counts.get("wrench: stale") == 1
+    for k in range(200, 203):  # back: the outer loop resumes with its task time paused over the gap
+        joints(k)
+        wrench(k)
+    v_d = np.asarray(node.cfg["task.x_desired_velocity_mm_s"]) * 1e-3
+    assert np.allclose(node.outer.state.x_desired, x_d_before + 3 * v_d * dt * 1e-9, atol=1e-12), (node.paused_ns, diags[-1])
+    assert diags[-1][0] == 0 and "paused 0.100 s" in diags[-1][2], diags[-1]
+    assert len(refs) == len([r for r in refs if np.isfinite(r.position).all()])
+    node.loop.close()
+    node.node.destroy_node()
+
+
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-v"]))

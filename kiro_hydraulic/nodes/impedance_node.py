@@ -10,7 +10,12 @@ every 1000 periods, ERROR once a loss is detected); then joint_reference (q_d [r
 
 Faults: a malformed input is dropped and counted (nodes/inputs.py; lockstep: the awaited period
 t_{k+1} uses the last good value). A non-finite outer-loop output is never sent: the reference is
-held (last good q_d, zero velocity and acceleration) and counted.
+held (last good q_d, zero velocity and acceleration) and counted. Realtime, stale input: when one
+of joint_states / wrench is more than ``graph.input_timeout_s`` (sim time) behind the other, each
+sample of the live one gets the held reference (last good q_d, zero velocity and acceleration, so
+the controller holds position), a WARN ``kiro_impedance: stale input`` on /diagnostics and a count;
+when both are back the outer loop resumes where it stopped: its task time is paused for the gap
+(the trajectory x_d(t) does not jump ahead by the gap), and an OK status says so.
 """
 
 from __future__ import annotations
@@ -49,6 +54,10 @@ class ImpedanceNode(GraphNode):
         self.last_diag = None
         self.good: dict[str, np.ndarray] = {}
         self.q_d_good = self.q0.copy()
+        self.input_timeout_ns = int(float(self.cfg["graph.input_timeout_s"]) * 1e9)
+        self.newest: dict[str, int] = {}  # newest stamp per input topic [ns]
+        self.stale: str | None = None  # realtime: what is stale, while the reference is held
+        self.paused_ns = 0  # task time lost to stale-input holds [ns]
         self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states)
         self.loop.subscribe(T.WRENCH, msgdefs.WRENCH_STAMPED, self.on_wrench)
 
@@ -68,7 +77,27 @@ class ImpedanceNode(GraphNode):
         else:
             ns = got[0]
             store[ns] = self.good[topic] = got[1]
+            self.newest[topic] = max(ns, self.newest.get(topic, ns))
         self.try_step(ns)
+        if self.mode == "realtime" and ns > self.last_ns:
+            self.hold_if_stale(topic, ns)
+
+    def hold_if_stale(self, topic: str, ns: int) -> None:
+        """Realtime: the other input is too far behind ``ns``: send the held reference for period ns + dt."""
+        other = T.WRENCH if topic == T.JOINT_STATES else T.JOINT_STATES
+        behind = ns - self.newest.get(other, -1 << 62)
+        if self.last_ns < 0 or behind <= self.input_timeout_ns:
+            return
+        for store in (self.q, self.w):  # samples that will never be paired
+            for old in [s for s in store if s < ns]:
+                del store[old]
+        if self.stale is None:
+            self.stale = f"{other} {behind * 1e-6:.1f} ms behind {topic}" if other in self.newest else f"no {other}"
+            self.guard.note(other, "stale")
+            self.publish_diag([(1, f"{self.name}: stale input", f"{self.stale}: reference held", "kiro", [])])
+        self.t_ns = ns
+        self.pub[T.JOINT_REFERENCE].publish(cdr.encode_joint_state(ns + self.dt_ns, "", JOINT_NAMES, self.q_d_good,
+                                                                   np.zeros(6), np.zeros(6)))
 
     def try_step(self, ns: int) -> None:
         if ns not in self.q or ns not in self.w:
@@ -80,6 +109,11 @@ class ImpedanceNode(GraphNode):
             self.q.pop(old, None)
             self.w.pop(old, None)
         self.stats.tick(time.perf_counter())
+        if self.stale is not None:  # realtime: both inputs are back; the task time skips the held gap
+            self.paused_ns += ns - self.last_ns - self.dt_ns
+            self.publish_diag([(0, f"{self.name}: stale input", f"inputs fresh; task time paused "
+                                f"{self.paused_ns * 1e-9:.3f} s in all", "kiro", [])])
+            self.stale = None
         k = int(round(ns / self.dt_ns))
         p = self.pub
         if self.last_ns < 0:
@@ -88,7 +122,7 @@ class ImpedanceNode(GraphNode):
             p[T.JOINT_REFERENCE].publish(cdr.encode_joint_state(0, "", JOINT_NAMES, self.q0, np.zeros(6),
                                                                 np.zeros(6)))
         self.last_ns = self.t_ns = ns
-        q_d, qd_d, qdd_d = self.outer.step(k * self.dt, w, q)
+        q_d, qd_d, qdd_d = self.outer.step(k * self.dt - self.paused_ns * 1e-9, w, q)
         if not (np.isfinite(q_d).all() and np.isfinite(qd_d).all() and np.isfinite(qdd_d).all()):
             self.guard.note(T.JOINT_REFERENCE, "non-finite output (reference held)")
             q_d, qd_d, qdd_d = self.q_d_good, np.zeros(6), np.zeros(6)
