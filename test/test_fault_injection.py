@@ -1,0 +1,186 @@
+"""Message fault injection (issue 7): drop, delay and freeze a topic in a running graph.
+
+Each test runs the graph as `kiro run` does (run_graph: real node processes and the recorder) with
+one ``graph.inject`` spec and reads the effect back from the recorded bag: the messages themselves,
+the receivers' reactions and the ``<node>: inject`` start/end statuses on /diagnostics. Bad
+``--inject`` specs are refused by `kiro run` with one line and exit 2.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from rclpy.serialization import deserialize_message
+from ros_procs import ROOT, ros_env
+
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.cli.run import claim_domain, graph_overrides, recorder_available, run_graph
+from kiro_hydraulic.config import load_config
+from kiro_hydraulic.nodes import wire
+from kiro_hydraulic.nodes.common import _msg_class
+from kiro_hydraulic.nodes.probe import Probe
+
+pytestmark = pytest.mark.skipif(not recorder_available(), reason="needs the recorder node")
+MS = 1_000_000
+
+
+def run(tmp_path, spec: str, mode: str = "realtime", duration: float = 3.0, probe: bool = False):
+    """Run the graph with ``spec``; (result, topic -> [(time ns, bytes)]) from the recorder's bag (log time,
+    sim) or, with ``probe``, from a Probe subscriber instead of the recorder (the DDS source timestamp: the
+    wall time the publisher actually sent the message, whatever the subscriber's own lag)."""
+    cfg = load_config("step_wall", overrides=graph_overrides({"scenario.duration_s": duration, "graph.inject": spec,
+                                                              "graph.fault_report_period_s": 0.2},
+                                                             "tank", mode, True))
+    msgs: dict[str, list[tuple[int, bytes]]] = {}
+    if probe:
+        with claim_domain() as domain, Probe(domain) as pr:
+            for sub in pr.node.subscriptions:
+                if sub.handle in pr.loop.raw_handlers:
+                    box = msgs.setdefault(sub.topic_name.lstrip("/") if sub.topic_name not in (T.CLOCK, T.DIAGNOSTICS)
+                                          else sub.topic_name, [])
+                    pr.loop.raw_handlers[sub.handle] = lambda buf, info, box=box: box.append(
+                        (info["source_timestamp"], buf))
+            result = run_graph(cfg, None, tmp_path, domain=domain)
+            time.sleep(0.5)
+        assert result["returncodes"]["kiro_plant"] == 0
+        return result, msgs
+    bag = tmp_path / "run.mcap"
+    result = run_graph(cfg, str(bag), tmp_path)
+    assert result["returncodes"]["kiro_plant"] == 0
+    with open(bag, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=True):
+            topic = channel.topic if channel.topic in (T.CLOCK, T.DIAGNOSTICS) else channel.topic.lstrip("/")
+            msgs.setdefault(topic, []).append((message.log_time, bytes(message.data)))
+    return result, msgs
+
+
+def statuses(msgs, name_end: str) -> list[tuple[int, str, dict]]:
+    """(level, message, values) of every /diagnostics status whose name ends with ``name_end``."""
+    cls = _msg_class("diagnostic_msgs/msg/DiagnosticArray")
+    out = []
+    for _, buf in msgs.get(T.DIAGNOSTICS, []):
+        for st in deserialize_message(buf, cls).status:
+            if st.name.endswith(name_end):
+                level = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level)
+                out.append((level, st.message, {kv.key: kv.value for kv in st.values}))
+    return out
+
+
+def injection(result, node: str) -> dict:
+    (one,) = result["timing"][node]["injections"]
+    return one
+
+
+def assert_started_and_ended(msgs, node: str, spec: str) -> None:
+    seen = [(lvl, m) for lvl, m, v in statuses(msgs, f"{node}: inject") if v.get("spec") == spec]
+    assert any(lvl == 1 and m.endswith("started") for lvl, m in seen), seen
+    assert any(lvl == 0 and "ended" in m for lvl, m in seen), seen
+
+
+def test_drop_withholds_about_the_fraction_and_the_estimator_counts_every_missing_period(tmp_path):
+    spec = "drop:joint_states@1:0.3"
+    result, msgs = run(tmp_path, spec)
+    inj = injection(result, "kiro_plant")
+    assert inj["messages"] == 2001  # stamps 1.000 .. 3.000 s
+    dropped = inj["affected"]
+    assert 0.25 < dropped / inj["messages"] < 0.35
+    stamps = np.array([wire.stamp_ns(b) for _, b in msgs[T.JOINT_STATES]])
+    assert np.sum(stamps < 1000 * MS) == 1000  # nothing dropped before T
+    # the bag lacks exactly what was dropped (the recorder itself loses nothing)
+    assert len(stamps) == 3001 - dropped
+    assert 0.65 < np.sum(stamps >= 1000 * MS) / 2001 < 0.75
+    # the receiver: the estimator's last inputs report counts every missing period
+    est = statuses(msgs, "kiro_estimator: inputs")
+    assert est, "no estimator inputs status in the bag"
+    assert int(est[-1][2]["joint_states: missing"]) == dropped
+    assert "joint_states: frozen" not in est[-1][2]
+    assert_started_and_ended(msgs, "kiro_plant", spec)
+
+
+def test_delay_holds_messages_back_in_order_and_the_receiver_sees_their_age(tmp_path):
+    spec = "delay:wrench@1:0.2:1"
+    result, msgs = run(tmp_path, spec, probe=True)  # a subscriber's wall-clock receive times
+    inj = injection(result, "kiro_plant")
+    assert inj["affected"] == inj["messages"] == 1000
+    # delayed, not lost: the wrenches arrive in order (a few may be lost by the probe itself when it lags
+    # more than its keep_last 1000 behind on a loaded machine; the drop test counts exactly, in the bag)
+    w = [(t, wire.stamp_ns(b)) for t, b in msgs[T.WRENCH]]
+    stamps = [s for _, s in w]
+    missing = sorted({k * MS for k in range(3001)} - set(stamps))
+    assert stamps == sorted(stamps) and len(missing) <= 30, missing
+    # the age the receiver sees: the wrench was sent that long after the joint_states of the same stamp
+    js = {wire.stamp_ns(b): t for t, b in msgs[T.JOINT_STATES]}
+    age = {s: (t - js[s]) * 1e-9 for t, s in w if s in js}
+    before = np.median([a for s, a in age.items() if 300 * MS <= s < 1000 * MS])
+    during = np.median([a for s, a in age.items() if 1100 * MS <= s < 1900 * MS])
+    assert abs(before) < 0.002
+    assert 0.195 < during < 0.21, (before, during)
+    # (the controller's reaction, zero valve command while the wrench is more than graph.input_timeout_s
+    # behind joint_states, is not asserted: on this shared 2-core machine the realtime controller is already
+    # stale most of the time without any injection.)
+    assert_started_and_ended(msgs, "kiro_plant", spec)
+
+
+def test_freeze_repeats_the_last_angles_with_fresh_stamps_and_the_estimator_withholds_its_estimates(tmp_path):
+    spec = "freeze:joint_states@1:0.5"
+    result, msgs = run(tmp_path, spec)
+    assert injection(result, "kiro_plant")["affected"] == 500
+    rows = [wire.joint_state(b) for _, b in msgs[T.JOINT_STATES]]
+    stamps = np.array([r[0] for r in rows])
+    assert list(stamps) == [k * MS for k in range(3001)]  # stamps advance every period
+    q = np.array([r[1] for r in rows])
+    frozen = q[999:1500]  # the last angles before T (stamp 0.999 s) and all 500 frozen ones
+    assert np.all(frozen == frozen[0])
+    assert not np.all(q[1500:1600] == frozen[0], axis=1).any()  # moving again after the freeze
+    assert not np.all(np.diff(q[500:999], axis=0) == 0, axis=1).any()  # a live arm never repeats
+    # the estimator detects it (after graph.input_timeout_s = 50 ms) and withholds its estimates
+    est = statuses(msgs, "kiro_estimator: frozen sensor")
+    assert [lvl for lvl, _, _ in est] == [1, 0], est
+    z_stamps = np.array([wire.stamp_ns(b) for _, b in msgs[T.ESTIMATED]])
+    assert not np.any((z_stamps > 1060 * MS) & (z_stamps < 1500 * MS))
+    assert np.any(z_stamps >= 1500 * MS) and np.any((z_stamps > 500 * MS) & (z_stamps < 1000 * MS))
+    assert_started_and_ended(msgs, "kiro_plant", spec)
+
+
+def test_freeze_in_lockstep_repeats_the_angles_and_the_graph_still_steps_every_period(tmp_path):
+    spec = "freeze:joint_states@0.2:0.2"
+    result, msgs = run(tmp_path, spec, mode="lockstep", duration=0.6)
+    assert result["timing"]["kiro_plant"]["steps"] == 601
+    rows = [wire.joint_state(b) for _, b in msgs[T.JOINT_STATES]]
+    assert [r[0] for r in rows] == [k * MS for k in range(601)]
+    q = np.array([r[1] for r in rows])
+    assert not np.all(np.diff(q[100:200], axis=0) == 0, axis=1).any()  # moving before the freeze
+    assert np.all(q[199:400] == q[199])  # the angles of 0.199 s repeated over [0.2, 0.4)
+    assert not np.all(q[400] == q[199])
+    assert injection(result, "kiro_plant")["affected"] == 200
+    # lockstep: the estimator reports the frozen sensor but goes on (every period estimated)
+    assert [lvl for lvl, _, _ in statuses(msgs, "kiro_estimator: frozen sensor")] == [1, 0]
+    assert [wire.stamp_ns(b) for _, b in msgs[T.ESTIMATED]] == [k * MS for k in range(601)]
+    assert_started_and_ended(msgs, "kiro_plant", spec)
+
+
+@pytest.mark.parametrize("spec,mode", [
+    ("drop:no_such_topic@1", "realtime"),
+    ("drop:wrench@1:1.5", "realtime"),
+    ("delay:wrench@1", "realtime"),
+    ("freeze:wrench", "realtime"),
+    ("freeze:wrench@1:0.5:2", "realtime"),
+    ("drop:wrench@-1", "realtime"),
+    ("smash:wrench@1", "realtime"),
+    ("drop:wrench@1:0.2", "lockstep"),
+    ("delay:wrench@1:0.05", "lockstep"),
+])
+def test_a_bad_inject_spec_is_refused_with_one_line_and_exit_2(spec, mode, tmp_path):
+    p = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "run", "--mode", mode, "--duration", "0.1",
+                        "--inject", spec, "--log-dir", str(tmp_path)], capture_output=True, text=True, timeout=60,
+                       env=ros_env(), cwd=ROOT)
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and spec in lines[0] and "Traceback" not in p.stderr, p.stderr
+    assert not list(tmp_path.glob("*.log"))  # refused before any node started
+
