@@ -301,9 +301,11 @@ class GraphNode:
             pass
         self.loop.close()
 
-    def wait_for_readers(self, timeout_s: float = 5.0) -> None:
+    def wait_for_readers(self, timeout_s: float = 2.0) -> None:
         """Before the writers go away, let every reliable reader (e.g. a lagging recorder) acknowledge
-        what was published: Fast DDS drops a destroyed writer's unacknowledged samples."""
+        what was published: Fast DDS drops a destroyed writer's unacknowledged samples. Bounded well
+        below kiro run's SIGINT grace (5 s): a SIGKILLed reader stays matched until its lease ends
+        and never acknowledges (seen as exit -15 of the nodes that fed a killed controller)."""
         deadline = time.monotonic() + timeout_s
         for pub in list(self.pub.values()) + [self.diag_pub]:
             left = deadline - time.monotonic()
