@@ -45,7 +45,7 @@ def thread_cpu_s(pid: int) -> dict[str, float]:
     return out
 
 
-def publisher(topics: int, rate: float, seconds: float) -> None:
+def publisher(topics: int, rate: float, seconds: float, depth: int) -> None:
     import rclpy
     from sensor_msgs.msg import JointState
 
@@ -53,7 +53,7 @@ def publisher(topics: int, rate: float, seconds: float) -> None:
 
     rclpy.init(args=[])
     node = rclpy.create_node("bench_publisher")
-    pubs = [node.create_publisher(JointState, f"bench_{i}", 10) for i in range(topics)]
+    pubs = [node.create_publisher(JointState, f"bench_{i}", depth) for i in range(topics)]
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and not all(p.get_subscription_count() for p in pubs):
         time.sleep(0.02)
@@ -108,7 +108,7 @@ def executor_recorder(bag: str, topics: int) -> None:
 
 
 def run(seconds: float, topics: int, rate: float, executor: bool, profile: str | None = None,
-        writer: str = "chunk") -> dict:
+        writer: str = "chunk", take_period_s: float | None = None, pub_depth: int = 1000) -> dict:
     env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(200 + os.getpid() % 30), PYTHONUNBUFFERED="1")
     with tempfile.TemporaryDirectory() as tmp:
         bag = f"{tmp}/bench.mcap"
@@ -120,9 +120,12 @@ def run(seconds: float, topics: int, rate: float, executor: bool, profile: str |
             cmd = [sys.executable, *prof, "-m", "kiro_hydraulic.nodes.recorder_node", "--ros-args",
                    "-p", f"bag_path:={bag}", "-p", f"topics:={names}", "-p", "diagnostics_period_s:=0.0",
                    "-p", "discovery_timeout_s:=20.0", "-p", f"writer_backend:={writer}"]
+            if take_period_s is not None:
+                cmd += ["-p", f"take_period_s:={take_period_s!r}"]
         rec = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         pub = subprocess.Popen([sys.executable, __file__, "--_publish", "--topics", str(topics), "--rate", str(rate),
-                                "--seconds", str(seconds)], env=env, stdout=subprocess.PIPE, text=True)
+                                "--seconds", str(seconds), "--pub-depth", str(pub_depth)],
+                               env=env, stdout=subprocess.PIPE, text=True)
         assert pub.stdout.readline().strip() == "START"
         c0, t0, th0 = cpu_s(rec.pid), time.monotonic(), thread_cpu_s(rec.pid)
         end = json.loads(pub.stdout.readline().split(" ", 1)[1])
@@ -131,12 +134,14 @@ def run(seconds: float, topics: int, rate: float, executor: bool, profile: str |
         pub.wait(timeout=30)
         rec.send_signal(2)
         out, _ = rec.communicate(timeout=60)
-        counts = json.loads([ln for ln in out.splitlines() if ln.startswith("kiro_recorder counts")][-1]
-                            .split(" ", 2)[2])["counts"]
+        report = json.loads([ln for ln in out.splitlines() if ln.startswith("kiro_recorder counts")][-1]
+                            .split(" ", 2)[2])
+        counts = report["counts"]
         recorded = sum(counts.values())
         size = Path(bag).stat().st_size
     return {"mode": "SingleThreadedExecutor" if executor else "wait-set/take loop",
             "published": end["published"], "recorded": recorded, "dropped": end["published"] - recorded,
+            "sequence_gaps": sum(report.get("gaps", {}).values()),
             "cpu_share_of_one_core": round((c1 - c0) / (t1 - t0), 3), "publish_wall_s": round(end["wall_s"], 2),
             "thread_cpu_share": {k: round((v - th0.get(k, 0.0)) / (t1 - t0), 3) for k, v in th1.items()
                                  if v - th0.get(k, 0.0) > 0},
@@ -153,12 +158,16 @@ def main() -> int:
                     "then includes the profiler's overhead)")
     ap.add_argument("--writer", choices=["chunk", "mcap"], default="chunk",
                     help="the recorder's BagWriter backend (mcap: the mcap package's Writer, the old path)")
+    ap.add_argument("--take-period", type=float, default=None, metavar="S",
+                    help="the recorder's take_period_s (0: wake on every arrival, the old loop)")
+    ap.add_argument("--pub-depth", type=int, default=1000,
+                    help="publisher history depth (1000: the topic table's keep_last 1000, as the graph publishes)")
     ap.add_argument("--runs", type=int, default=1, help="repeat, and print the median CPU share and drops")
     ap.add_argument("--_publish", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--_ste", metavar="BAG", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a._publish:
-        publisher(a.topics, a.rate, a.seconds)
+        publisher(a.topics, a.rate, a.seconds, a.pub_depth)
         return 0
     if a._ste:
         executor_recorder(a._ste, a.topics)
@@ -166,11 +175,13 @@ def main() -> int:
     for executor in ([False, True] if a.executor else [False]):
         results = []
         for _ in range(a.runs):
-            r = run(a.seconds, a.topics, a.rate, executor, None if executor else a.profile, a.writer)
-            r["writer"] = a.writer
+            r = run(a.seconds, a.topics, a.rate, executor, None if executor else a.profile, a.writer, a.take_period,
+                    a.pub_depth)
+            r["writer"], r["take_period_s"] = a.writer, a.take_period
             results.append(r)
-            print(f"recorder ({r['mode']}, writer {a.writer}): {a.topics} topics x {a.rate:.0f} Hz for "
-                  f"{a.seconds:.0f} s: published {r['published']}, recorded {r['recorded']}, dropped {r['dropped']}, "
+            print(f"recorder ({r['mode']}, writer {a.writer}, take_period_s {a.take_period}, publisher depth "
+                  f"{a.pub_depth}): {a.topics} topics x {a.rate:.0f} Hz for {a.seconds:.0f} s: "
+                  f"published {r['published']}, recorded {r['recorded']}, dropped {r['dropped']}, "
                   f"CPU {100 * r['cpu_share_of_one_core']:.1f} % of one core, bag {r['bag_mb']} MB "
                   f"(load avg {r['load_avg_1min']:.1f})", flush=True)
             print(json.dumps(r), flush=True)

@@ -79,6 +79,31 @@ def test_every_message_recorded_and_bag_closed(tmp_path, sig):
     assert dict(seen["mcap_ros2"]) == expected
 
 
+def test_wake_per_arrival_loop_records_every_message(tmp_path):
+    """take_period_s = 0: the wait-set loop that wakes on every arrival (the sim-time path) loses nothing."""
+    bag, published, report = _record(tmp_path, 300, signal.SIGINT, {"take_period_s": "0.0"})
+    expected = {"/" + t.lstrip("/"): c for t, c in published.items()}
+    assert report["counts"] == expected and not any(report["gaps"].values())
+    assert check(bag).status == OK and topic_counts(bag) == expected
+
+
+def test_swept_log_times_are_reception_times_not_the_sweep_time(tmp_path):
+    """The queues are drained every 5 ms, yet each message keeps its own wall-clock reception time:
+    the publisher sends one wrench per ms, so consecutive log times are ~1 ms apart, not bunched."""
+    t_before = time.time_ns()
+    bag, _, _ = _record(tmp_path, 600, signal.SIGINT)
+    t_after = time.time_ns()
+    with open(bag, "rb") as f:
+        logs = [m.log_time for _, _, m in sorted(make_reader(f).iter_messages(topics=["/wrench"]),
+                                                    key=lambda r: r[2].sequence)]
+    assert len(logs) == 600 and all(t_before < t < t_after for t in logs)
+    steps = [b - a for a, b in zip(logs, logs[1:], strict=False)]
+    assert min(steps) >= 0
+    bunched = sum(1 for d in steps if d < 200_000)  # < 0.2 ms apart: what one sweep's take times would give
+    assert bunched < len(steps) / 2
+    assert 0.5e6 < sorted(steps)[len(steps) // 2] < 2e6
+
+
 def test_sigkill_leaves_a_recoverable_bag(tmp_path):
     n = 1500
     bag, published, _ = _record(tmp_path, n, signal.SIGKILL, {"flush_period_s": "0.2"})

@@ -53,6 +53,9 @@ RECORD_DEPTH = 1000
 WAIT_TIMEOUT_NS = 50_000_000
 """Longest blocking wait [ns]; bounds the reaction time to SIGINT/SIGTERM."""
 
+TAKE_PERIOD_S = 0.005
+"""Wall clock: the queues are drained this often (5 ms = 5 messages per 1 kHz topic of the 1000-deep queues)."""
+
 _STAMP = struct.Struct("<iI")
 _STAMPED = frozenset({msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED,
                       msgdefs.DIAGNOSTIC_ARRAY, msgdefs.CLOCK, "std_msgs/msg/Header"})
@@ -98,10 +101,11 @@ def metadata_record(text: str) -> dict[str, str] | None:
 
 
 class _Channel:
-    __slots__ = ("topic", "schema", "sub", "channel_id", "count", "stamped", "last_seq", "gaps")
+    __slots__ = ("topic", "schema", "sub", "channel_id", "count", "stamped", "last_seq", "gaps", "take", "msg_type")
 
     def __init__(self, topic: str, schema: str, sub, channel_id: int):
         self.topic, self.schema, self.sub, self.channel_id = topic, schema, sub, channel_id
+        self.take, self.msg_type = sub.handle.take_message, sub.msg_type
         self.count = 0
         self.stamped = schema in _STAMPED
         self.last_seq = None
@@ -120,7 +124,8 @@ class Recorder:
     """
 
     def __init__(self, node: Node, bag_path: str, topics: list[str], metadata: dict[str, str] | None = None,
-                 discovery_timeout_s: float = 5.0, flush_period_s: float = 0.5, writer_backend: str = "chunk"):
+                 discovery_timeout_s: float = 5.0, flush_period_s: float = 0.5, writer_backend: str = "chunk",
+                 take_period_s: float = TAKE_PERIOD_S):
         self.node = node
         table = table_entries()
         wanted = list(topics) or [t.name for t in T.TOPICS]
@@ -148,6 +153,9 @@ class Recorder:
         self._sim_time = node.get_parameter("use_sim_time").value
         self._clock = node.get_clock()
         self.flush_period_s = flush_period_s
+        self.take_period_s = take_period_s
+        self._sweeping = take_period_s > 0 and not self._sim_time
+        self._next_sweep = time.monotonic()
         self._last_flush = time.monotonic()
         self.closed = False
 
@@ -174,7 +182,30 @@ class Recorder:
         return self._clock.now().nanoseconds if self._sim_time else time.time_ns()
 
     def spin_once(self, timeout_ns: int = WAIT_TIMEOUT_NS) -> int:
-        """Wait up to ``timeout_ns`` for data, then take everything ready; return messages written."""
+        """Take what has arrived and write it; return the messages written.
+
+        Wall clock with ``take_period_s`` > 0 (:meth:`_sweep`): sleep until the next sweep (at most
+        ``timeout_ns``), take every queue; when nothing had arrived, block on the wait set (up to
+        ``timeout_ns``) and take again. Otherwise (:meth:`_wake`): wait up to ``timeout_ns`` for data,
+        then take everything ready.
+        """
+        if self._sweeping:
+            delay = self._next_sweep - time.monotonic()
+            if delay > 0 and timeout_ns > 0:
+                time.sleep(min(delay, timeout_ns * 1e-9))
+            self._next_sweep = max(self._next_sweep + self.take_period_s, time.monotonic())
+            written = self._sweep()
+            if not written and timeout_ns > 0:
+                self._wait(timeout_ns)
+                written = self._sweep()
+        else:
+            written = self._wake(timeout_ns)
+        if time.monotonic() - self._last_flush >= self.flush_period_s:
+            self.writer.flush()
+            self._last_flush = time.monotonic()
+        return written
+
+    def _wait(self, timeout_ns: int) -> list:
         ws = self._wait_set
         ws.clear_entities()
         for s in self._others:
@@ -182,14 +213,54 @@ class Recorder:
         for c in self.channels:
             ws.add_subscription(c.sub.handle)
         ws.wait(timeout_ns)
-        ready = ws.get_ready_entities("subscription")
-        for pointer in ready:  # the time source first, so log times see the newest /clock
-            other = self._other_by_handle.get(pointer)
-            if other is not None:
+        return ws.get_ready_entities("subscription")
+
+    def _service_others(self, pointers=None) -> None:
+        """Take and dispatch the non-recorded subscriptions (e.g. the /clock time source)."""
+        for other in (self._others if pointers is None else
+                      [self._other_by_handle[p] for p in pointers if p in self._other_by_handle]):
+            taken = other.handle.take_message(other.msg_type, other.raw)
+            while taken is not None:
+                other.callback(taken[0])
                 taken = other.handle.take_message(other.msg_type, other.raw)
-                while taken is not None:
-                    other.callback(taken[0])
-                    taken = other.handle.take_message(other.msg_type, other.raw)
+
+    def _sweep(self) -> int:
+        """Wall clock: drain every recorded queue; log time = the middleware's reception time."""
+        if self._others:
+            self._service_others()
+        written = 0
+        write = self.writer.write
+        unpack = _STAMP.unpack_from
+        for c in self.channels:
+            take, msg_type, channel_id, stamped = c.take, c.msg_type, c.channel_id, c.stamped
+            taken = take(msg_type, True)
+            if taken is None:
+                continue
+            last_seq, gaps, n = c.last_seq, 0, 0
+            while taken is not None:
+                data, info = taken
+                log_ns = info["received_timestamp"] or time.time_ns()
+                if stamped and len(data) >= 12:
+                    sec, nsec = unpack(data, 4)
+                    write(channel_id, log_ns, data, sec * 1_000_000_000 + nsec)
+                else:
+                    write(channel_id, log_ns, data, log_ns)
+                seq = info["publication_sequence_number"]
+                if seq is not None:
+                    if last_seq is not None and seq > last_seq + 1:
+                        gaps += seq - last_seq - 1
+                    last_seq = seq
+                n += 1
+                taken = take(msg_type, True)
+            c.last_seq, c.gaps, c.count = last_seq, c.gaps + gaps, c.count + n
+            written += n
+        return written
+
+    def _wake(self, timeout_ns: int) -> int:
+        """Sim time (or ``take_period_s`` = 0): wait for data, the time source first, then take
+        everything ready; log time = the node clock after /clock has been serviced."""
+        ready = self._wait(timeout_ns)
+        self._service_others(ready)  # the time source first, so log times see the newest /clock
         written = 0
         write = self.writer.write
         sim_time = self._sim_time
@@ -217,9 +288,6 @@ class Recorder:
                 c.count += 1
                 written += 1
                 taken = handle.take_message(msg_type, True)
-        if time.monotonic() - self._last_flush >= self.flush_period_s:
-            self.writer.flush()
-            self._last_flush = time.monotonic()
         return written
 
     def counts(self) -> dict[str, int]:
@@ -284,15 +352,16 @@ def main(args: list[str] | None = None) -> int:
     node.declare_parameter("flush_period_s", 0.5)
     node.declare_parameter("discovery_timeout_s", 5.0)
     node.declare_parameter("writer_backend", "chunk")
+    node.declare_parameter("take_period_s", TAKE_PERIOD_S)
     p = {name: node.get_parameter(name).value for name in
          ("bag_path", "topics", "run_metadata_json", "diagnostics_period_s", "flush_period_s", "discovery_timeout_s",
-          "writer_backend")}
+          "writer_backend", "take_period_s")}
     try:
         if not p["bag_path"]:
             raise ValueError("parameter 'bag_path' is required (-p bag_path:=run.mcap)")
         topics = [t for t in p["topics"] if t]
         recorder = Recorder(node, p["bag_path"], topics, metadata_record(p["run_metadata_json"]),
-                            p["discovery_timeout_s"], p["flush_period_s"], p["writer_backend"])
+                            p["discovery_timeout_s"], p["flush_period_s"], p["writer_backend"], p["take_period_s"])
     except (ValueError, OSError) as err:
         print(f"kiro_recorder: {err}", file=sys.stderr)
         node.destroy_node()
