@@ -42,6 +42,37 @@ def test_zoh_step_matches_solve_ivp():
         x, v = dx, dxdot
 
 
+def test_compiled_zoh_step_equals_the_numpy_matrix_form_and_its_energy_integrals():
+    """zoh_step (numba) against the batched numpy expressions it replaces (Φ w, wᵀ G w, energy changes)."""
+    from kiro_hydraulic.control.impedance import MM_TO_J, zoh_step
+
+    rng = np.random.default_rng(7)
+    imp = ForceImpedance([1e-3, 2e-3, 5e-4], [0.1, 0.2, 0.05], [0.2, 0.0, 1.0], K_PF, K_IF, 0.0, DT)
+    for u in random_inputs(rng, 50):
+        dx, dxdot = rng.normal(0.0, 100.0, 3), rng.normal(0.0, 500.0, 3)
+        w0 = np.stack([dx, dxdot, u], axis=1)
+        w1 = np.matmul(imp._phi, w0[:, :, None])[:, :, 0]
+        vel_sq = (w0 * np.matmul(imp._gram, w0[:, :, None])[:, :, 0]).sum(axis=1)
+        disp = w1[:, 0] - dx
+
+        def ke(v):
+            return 0.5 * float(imp.D_m @ (v * v)) * MM_TO_J
+
+        def pe(x):
+            return 0.5 * float(imp.K_m @ (x * x)) * MM_TO_J
+
+        expected = (float(u @ disp) * MM_TO_J, float(imp.B_m @ vel_sq) * MM_TO_J, ke(w1[:, 1]) - ke(dxdot),
+                    pe(w1[:, 0]) - pe(dx))
+        dx1, dxdot1, dxddot1, disp1, energies = zoh_step(imp._phi, imp._gram, dx, dxdot, u, imp.D_m, imp.B_m,
+                                                         imp.K_m)
+        np.testing.assert_allclose(dx1, w1[:, 0], rtol=1e-13, atol=1e-10)
+        np.testing.assert_allclose(dxdot1, w1[:, 1], rtol=1e-13, atol=1e-10)
+        np.testing.assert_allclose(dxddot1, (u - imp.B_m * w1[:, 1] - imp.K_m * w1[:, 0]) / imp.D_m, rtol=1e-12,
+                                   atol=1e-6)
+        np.testing.assert_allclose(disp1, disp, rtol=1e-12, atol=1e-10)
+        np.testing.assert_allclose(energies, expected, rtol=1e-11, atol=1e-12)
+
+
 def test_steady_state_spring_balances_input():
     imp = make_impedance()
     imp.reset([300.0, 0.0, -40.0])

@@ -155,12 +155,15 @@ def test_compiled_kinematics_tool_point_and_velocity_equal_pinocchio(arm, rb_arr
 
 def test_compiled_tool_pose_and_jacobian_equal_pinocchio_to_1e12(arm, rb_arrays, rb_samples):
     Rp, pp, *_, tool = rb_arrays
-    for q, *_ in rb_samples:
+    for q, v, *_ in rb_samples:
         p, R = rb.tool_pose(q, Rp, pp, tool)
         p_pin, R_pin = arm.tool_pose(q)
         assert np.abs(p - p_pin).max() <= 1e-12 and np.abs(R - R_pin).max() <= 1e-12
         R_all, o_all = rb.kinematics(q, Rp, pp, tool)
         assert np.abs(rb.tool_jacobian(R_all, o_all) - arm.jacobian(q)).max() <= 1e-12
+        p2, R2, v_tool = rb.tool_state(q, v, Rp, pp, tool)
+        assert np.array_equal(p2, p) and np.array_equal(R2, R)
+        assert np.abs(v_tool - arm.jacobian(q)[0:3] @ v).max() <= 1e-12 * max(1.0, np.abs(v_tool).max())
 
 
 def _random_plant_states(plant, rng, n, v_scale):

@@ -147,3 +147,27 @@ def test_per_joint_lipschitz_and_reset_shapes():
     assert np.all(z0b > 1.0) and z0b[2] > z0b[1]
     with pytest.raises(ValueError):
         LevantDifferentiator(3, 0.0, 1e-3)
+
+
+@pytest.mark.parametrize("taylor", [True, False])
+def test_compiled_one_step_map_equals_the_numpy_formulas(taylor):
+    """soed_step (numba) against the numpy expressions it replaces, over a noisy sine run."""
+    from kiro_hydraulic.control.soed import soed_step
+
+    def spow(x, p):
+        return np.abs(x) ** p * np.sign(x)
+
+    rng = np.random.default_rng(5)
+    d = LevantDifferentiator(3, JERK_MAX, 1e-3, taylor=taylor)
+    t = np.arange(2000) * 1e-3
+    q = signals(t)[0] + 1e-4 * rng.normal(size=(t.size, 3))
+    z0, z1, z2 = q[0].copy(), np.zeros(3), np.zeros(3)
+    for qk in q:
+        v0 = -d.k0 * spow(z0 - qk, 2.0 / 3.0) + z1
+        v1 = -d.k1 * spow(z1 - v0, 0.5) + z2
+        ref = (z0 + d.dt * v0 + (0.5 * d.dt * d.dt * z2 if taylor else 0.0), z1 + d.dt * v1,
+               z2 - d.dt * d.k2 * np.sign(z2 - v1))
+        got = soed_step(z0, z1, z2, qk, d.k0, d.k1, d.k2, d.dt, taylor)
+        for a, b in zip(got, ref, strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+        z0, z1, z2 = ref

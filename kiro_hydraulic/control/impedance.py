@@ -30,6 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.linalg import expm
 
 N_AXES = 3
@@ -130,21 +131,9 @@ class ForceImpedance:
             u = _vec(u, "u_cl")
         elif not np.isfinite(u).all():
             raise ValueError("u_cl must be finite")
-        w0 = np.empty((N_AXES, 3))
-        w0[:, 0], w0[:, 1], w0[:, 2] = self.dx, self.dxdot, u
-        w1 = np.matmul(self._phi, w0[:, :, None])[:, :, 0]
-        vel_sq = (w0 * np.matmul(self._gram, w0[:, :, None])[:, :, 0]).sum(axis=1)  # ∫Δẋ² dt [mm²/s]
-        disp = w1[:, 0] - w0[:, 0]
-        ke0, pe0 = self.kinetic_energy, self.potential_energy
-        self.dx, self.dxdot = w1[:, 0].copy(), w1[:, 1].copy()
-        self.dxddot = (u - self.B_m * self.dxdot - self.K_m * self.dx) / self.D_m
-        self.last_step = StepEnergy(
-            disp=disp,
-            supplied=float(u @ disp) * MM_TO_J,
-            dissipated=float(self.B_m @ vel_sq) * MM_TO_J,
-            kinetic_change=self.kinetic_energy - ke0,
-            potential_change=self.potential_energy - pe0,
-        )
+        self.dx, self.dxdot, self.dxddot, disp, energies = zoh_step(self._phi, self._gram, self.dx, self.dxdot, u,
+                                                                     self.D_m, self.B_m, self.K_m)
+        self.last_step = StepEnergy(disp, *energies.tolist())
         return self.dx.copy(), self.dxdot.copy(), self.dxddot.copy()
 
     def reference(self, x_d, xdot_d, xddot_d) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -154,3 +143,39 @@ class ForceImpedance:
             np.asarray(xdot_d, float) - self.dxdot,
             np.asarray(xddot_d, float) - self.dxddot,
         )
+
+
+@njit(cache=True)
+def zoh_step(phi, gram, dx, dxdot, u, D_m, B_m, K_m):
+    """One exact ZOH step of D_m Δẍ + B_m Δẋ + K_m Δx = u per axis (compiled).
+
+    phi, gram (3,3,3): e^{Ā dt} and the Van Loan Gram matrix of the augmented state w = (Δx, Δẋ, u);
+    dx [mm], dxdot [mm/s], u [N], D_m, B_m, K_m (3,). Returns (Δx', Δẋ' [mm/s], Δẍ' [mm/s²], disp [mm],
+    energies [J]) with energies = (supplied, dissipated, kinetic_change, potential_change) as in
+    :class:`StepEnergy`.
+    """
+    dx1 = np.empty(N_AXES)
+    dxdot1 = np.empty(N_AXES)
+    disp = np.empty(N_AXES)
+    supplied = dissipated = ke0 = pe0 = ke1 = pe1 = 0.0
+    for i in range(N_AXES):
+        w0, w1, w2 = dx[i], dxdot[i], u[i]
+        dx1[i] = phi[i, 0, 0] * w0 + phi[i, 0, 1] * w1 + phi[i, 0, 2] * w2
+        dxdot1[i] = phi[i, 1, 0] * w0 + phi[i, 1, 1] * w1 + phi[i, 1, 2] * w2
+        vel_sq = (w0 * (gram[i, 0, 0] * w0 + gram[i, 0, 1] * w1 + gram[i, 0, 2] * w2)
+                  + w1 * (gram[i, 1, 0] * w0 + gram[i, 1, 1] * w1 + gram[i, 1, 2] * w2)
+                  + w2 * (gram[i, 2, 0] * w0 + gram[i, 2, 1] * w1 + gram[i, 2, 2] * w2))  # ∫Δẋ² dt [mm²/s]
+        disp[i] = dx1[i] - w0
+        supplied += w2 * disp[i]
+        dissipated += B_m[i] * vel_sq
+        ke0 += D_m[i] * w1 * w1
+        pe0 += K_m[i] * w0 * w0
+        ke1 += D_m[i] * dxdot1[i] * dxdot1[i]
+        pe1 += K_m[i] * dx1[i] * dx1[i]
+    dxddot1 = (u - B_m * dxdot1 - K_m * dx1) / D_m
+    energies = np.empty(4)
+    energies[0] = supplied * MM_TO_J
+    energies[1] = dissipated * MM_TO_J
+    energies[2] = 0.5 * ke1 * MM_TO_J - 0.5 * ke0 * MM_TO_J
+    energies[3] = 0.5 * pe1 * MM_TO_J - 0.5 * pe0 * MM_TO_J
+    return dx1, dxdot1, dxddot1, disp, energies

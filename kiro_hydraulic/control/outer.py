@@ -27,7 +27,11 @@ from kiro_hydraulic.control.ik import ClosedLoopIK
 from kiro_hydraulic.control.impedance import ForceImpedance
 from kiro_hydraulic.control.shaping import FadingSetpoint, shaping_phi
 from kiro_hydraulic.control.tank import ContactArming, EnergyTank, initial_tank_energy
+from kiro_hydraulic.model import rigid_body as rb
 from kiro_hydraulic.model.arm import KiroArm
+
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
 
 
 @dataclass
@@ -66,6 +70,8 @@ class OuterLoop:
         self.fade = FadingSetpoint(self.F_d, float(cfg["shaping.eps_set_mm"]), float(cfg["shaping.fade_time_s"]),
                                    self.dt, float(cfg["shaping.delay_s"]))
         self.ik = ClosedLoopIK(arm, float(cfg["impedance.ik_gain"]), self.dt, cfg["impedance.joint_speed_limit_rad_s"])
+        Rp, pp, *_, tool = rb.rigid_body_arrays(arm.model, arm.tool_id)
+        self._kin = (Rp, pp, tool)  # compiled forward kinematics of the same model (rigid_body.tool_pose)
         self.reset(q0)
 
     def reset(self, q0: np.ndarray) -> None:
@@ -89,7 +95,7 @@ class OuterLoop:
 
     def step(self, t: float, wrench, q_meas) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Joint reference (q_d, q̇_d, q̈_d) from the wrench [N] and encoder angles [rad] at time t [s]."""
-        x_meas = self.arm.tool_pose(q_meas)[0] * 1e3
+        x_meas = rb.tool_pose(np.asarray(q_meas, dtype=float), *self._kin)[0] * 1e3
         F_ext = np.asarray(wrench, dtype=float)[:3]
         x_d, v_d = self.desired(t)
         integral = self.imp.integral.copy()
@@ -106,7 +112,7 @@ class OuterLoop:
             _, (alpha, beta, gamma) = self.tank.step(self.imp, u_imp, phi, t)
         clamped = self._workspace_guard(x_d, v_d)
         self.imp.integral = np.where(clamped, integral, self.imp.integral)  # anti-windup
-        x_imp, v_imp, _ = self.imp.reference(x_d, v_d, np.zeros(3))
+        x_imp, v_imp, _ = self.imp.reference(x_d, v_d, _ZERO3)
         detected = bool(self.tank is not None and self.tank.detected)
         if detected and self._x_ref_at_detection is None:
             # the fade starts where the tool *is* on the force axes: after the loss the force integral has
@@ -114,11 +120,11 @@ class OuterLoop:
             # tool on into free space. Axes without desired force keep their last reference (docs/control.md).
             self._x_ref_at_detection = np.where(self.F_d != 0.0, x_meas, self.x_ref)
         if detected:
-            x_hold, v_hold = self._x_ref_at_detection, np.zeros(3)
+            x_hold, v_hold = self._x_ref_at_detection, _ZERO3
         else:
             x_hold, v_hold = x_imp, v_imp
         # the fade is updated every period: its delay line needs every measured position
-        x_ref, v_ref, _ = self.fade.update(t, 0 if detected else 1, x_hold, v_hold, np.zeros(3), x_meas)
+        x_ref, v_ref, _ = self.fade.update(t, 0 if detected else 1, x_hold, v_hold, _ZERO3, x_meas)
         self.x_ref = x_ref
         q_d, qd_d, qdd_d = self.ik.step(x_ref * 1e-3, v_ref * 1e-3)
         self.state = OuterState(

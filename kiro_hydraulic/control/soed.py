@@ -39,11 +39,24 @@ Units: q in rad (or any unit u); z0, z1, z2 in u, u/s, u/s². L in u/s³, dt in 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 
-def _spow(x: np.ndarray, p: float) -> np.ndarray:
-    """Signed power |x|^p sign(x), elementwise."""
+@njit(cache=True)
+def _spow(x, p):
+    """Signed power |x|^p sign(x), elementwise (array x, float p)."""
     return np.abs(x) ** p * np.sign(x)
+
+
+@njit(cache=True)
+def soed_step(z0, z1, z2, q, k0, k1, k2, tau, taylor):
+    """The one-step map of :meth:`LevantDifferentiator.step` (compiled): returns the new (z0, z1, z2)."""
+    v0 = -k0 * _spow(z0 - q, 2.0 / 3.0) + z1
+    v1 = -k1 * _spow(z1 - v0, 0.5) + z2
+    z0_new = z0 + tau * v0
+    if taylor:
+        z0_new = z0_new + 0.5 * tau * tau * z2
+    return z0_new, z1 + tau * v1, z2 - tau * k2 * np.sign(z2 - v1)
 
 
 class LevantDifferentiator:
@@ -95,13 +108,6 @@ class LevantDifferentiator:
         """
         q = np.asarray(q, dtype=float)
         out = (self.z0.copy(), self.z1.copy(), self.z2.copy())
-        tau = self.dt
-        v0 = -self.k0 * _spow(self.z0 - q, 2.0 / 3.0) + self.z1
-        v1 = -self.k1 * _spow(self.z1 - v0, 0.5) + self.z2
-        z0 = self.z0 + tau * v0
-        if self.taylor:
-            z0 = z0 + 0.5 * tau * tau * self.z2
-        self.z1 = self.z1 + tau * v1
-        self.z2 = self.z2 - tau * self.k2 * np.sign(self.z2 - v1)
-        self.z0 = z0
+        self.z0, self.z1, self.z2 = soed_step(self.z0, self.z1, self.z2, q, self.k0, self.k1, self.k2, self.dt,
+                                              self.taylor)
         return out

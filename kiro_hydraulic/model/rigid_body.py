@@ -259,3 +259,10 @@ def tool_jacobian(R, o):
             J[k, i] = t[k]
             J[3 + k, i] = R[i, k, 2]
     return J
+
+
+@njit(cache=True)
+def tool_state(q, v, Rp, pp, tool):
+    """Tool position [m], rotation (3,3) and linear velocity [m/s] in the base frame, in one call."""
+    R, o = kinematics(q, Rp, pp, tool)
+    return o[N].copy(), R[N].copy(), tool_velocity(v, R, o)
