@@ -161,9 +161,28 @@ def test_compiled_tool_pose_and_jacobian_equal_pinocchio_to_1e12(arm, rb_arrays,
         assert np.abs(p - p_pin).max() <= 1e-12 and np.abs(R - R_pin).max() <= 1e-12
         R_all, o_all = rb.kinematics(q, Rp, pp, tool)
         assert np.abs(rb.tool_jacobian(R_all, o_all) - arm.jacobian(q)).max() <= 1e-12
-        p2, R2, v_tool = rb.tool_state(q, v, Rp, pp, tool)
-        assert np.array_equal(p2, p) and np.array_equal(R2, R)
+        p2, quat, v_tool = rb.tool_state(q, v, Rp, pp, tool)
+        assert np.array_equal(p2, p)
+        assert np.abs(quat - pin.Quaternion(R_pin).coeffs()).max() <= 1e-12
         assert np.abs(v_tool - arm.jacobian(q)[0:3] @ v).max() <= 1e-12 * max(1.0, np.abs(v_tool).max())
+
+
+def test_compiled_joint_space_terms_equal_pinocchio_mass_matrix_gravity_and_jacobian(arm, rb_arrays, rb_samples):
+    Rp, pp, mass, com, inertia, armature, gravity, tool = rb_arrays
+    for q, *_ in rb_samples:
+        M, G, J = rb.joint_space_terms(q, Rp, pp, tool, mass, com, inertia, armature, gravity)
+        assert_close(M, arm.mass_matrix(q), 1e-12, "mass matrix")
+        assert_close(G, arm.gravity(q), 1e-12, "gravity")
+        assert np.abs(J - arm.jacobian(q)).max() <= 1e-12
+
+
+def test_compiled_rotation_quaternion_equals_pinocchio_on_every_branch():
+    rng = np.random.default_rng(11)
+    rotations = [pin.exp3(rng.normal(size=3)) for _ in range(50)]
+    rotations += [pin.exp3(np.pi * np.eye(3)[i] * (1.0 - 1e-9)) for i in range(3)]  # trace ≈ −1: each axis
+    rotations += [np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0])]
+    for R in rotations:
+        assert np.abs(rb.rotation_quaternion(R) - pin.Quaternion(R).coeffs()).max() <= 1e-12
 
 
 def _random_plant_states(plant, rng, n, v_scale):

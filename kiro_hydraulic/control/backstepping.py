@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit
 
 from kiro_hydraulic.model import hydraulics as hyd
+from kiro_hydraulic.model import rigid_body as rb
 from kiro_hydraulic.model.arm import KiroArm
 
 N = 6
@@ -46,6 +47,8 @@ class BacksteppingController:
         self.sigma2 = float(cfg["inner.sigma2"])
         self.w_c = 2.0 * np.pi * float(cfg["inner.y3d_derivative_cutoff_hz"])
         self._geom, self._chamber, self._scal = self.hp.geometry(), self.hp.chamber(), self.hp.scalars()
+        Rp, pp, mass, com, inertia, armature, gravity, tool = rb.rigid_body_arrays(arm.model, arm.tool_id)
+        self._rb = (Rp, pp, tool, mass, com, inertia, armature, gravity)  # for rigid_body.joint_space_terms
         self.reset()
 
     def reset(self) -> None:
@@ -57,14 +60,14 @@ class BacksteppingController:
     def step(self, q, qd, p1, p2, wrench, q_d, qd_d, qdd_d) -> np.ndarray:
         """Valve voltages [V] for one period (eq. 11–27). Also fills ``self.last`` for logging.
 
-        Pinocchio gives M, C, G, J at the measured q and estimated q̇; the algebra of eq. 11–27 runs in
-        the compiled :func:`backstepping_law` (same formulas, one call instead of ~80 numpy operations).
+        M, G, J at the measured q come from the compiled :func:`rigid_body.joint_space_terms` (the Pinocchio
+        model's arrays, checked against Pinocchio in test_plant.py), C(q, q̇) with the estimated q̇ from
+        Pinocchio; the algebra of eq. 11–27 runs in the compiled :func:`backstepping_law` (same formulas,
+        one call instead of ~80 numpy operations).
         """
         q, qd = np.asarray(q, float), np.asarray(qd, float)
-        M = self.arm.mass_matrix(q)
+        M, G, J = rb.joint_space_terms(q, *self._rb)
         C = self.arm.coriolis(q, qd)
-        G = self.arm.gravity(q)
-        J = self.arm.jacobian(q)
         first = self._y3d_filt is None
         filt = np.zeros(N) if first else self._y3d_filt
         u_sat, u, s1, e3, tau_d, y3d, self.delta_hat, self.cleak_hat, self._y3d_filt = backstepping_law(

@@ -111,7 +111,8 @@ class OuterLoop:
             phi = shaping_phi(self.x_ref - x_meas, self.F_d, *self.shaping) if self.tank.detected else phi
             _, (alpha, beta, gamma) = self.tank.step(self.imp, u_imp, phi, t)
         clamped = self._workspace_guard(x_d, v_d)
-        self.imp.integral = np.where(clamped, integral, self.imp.integral)  # anti-windup
+        if clamped.any():
+            self.imp.integral = np.where(clamped, integral, self.imp.integral)  # anti-windup
         x_imp, v_imp, _ = self.imp.reference(x_d, v_d, _ZERO3)
         detected = bool(self.tank is not None and self.tank.detected)
         if detected and self._x_ref_at_detection is None:

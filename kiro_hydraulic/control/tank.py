@@ -114,8 +114,11 @@ class EnergyTank:
 
         dxdot: Δẋ(t_k) [mm/s]; u_imp: eq. (30) [N]; phi: shaping (3,) or scalar; t: time [s] (stored as
         detection_time at the first β = 0)."""
-        u_imp = np.asarray(u_imp, dtype=float)
-        phi = np.broadcast_to(np.asarray(phi, dtype=float), u_imp.shape)
+        u_imp = np.array(u_imp, dtype=float)  # a copy: kept for absorb()
+        if isinstance(phi, np.ndarray) and phi.shape == u_imp.shape:
+            phi = phi.astype(float)  # a copy
+        else:
+            phi = np.broadcast_to(np.asarray(phi, dtype=float), u_imp.shape).copy()
         gamma = 1 if float(np.dot(dxdot, u_imp)) <= 0.0 else 0
         beta = self.beta
         if self.armed:
@@ -126,8 +129,14 @@ class EnergyTank:
             self.detected, self.detection_time = True, t
         self._beta = beta
         self.switches = TankSwitch(alpha, beta, gamma)
-        self._pending = (alpha, beta, gamma, u_imp.copy(), phi.copy())
-        u_cl = beta * gamma * u_imp + beta * alpha * (1 - gamma) * phi * u_imp
+        self._pending = (alpha, beta, gamma, u_imp, phi)
+        # u_cl = β γ u_imp + β α (1 − γ) φ ⊙ u_imp with the 0/1 switches resolved
+        if beta == 0 or (gamma == 0 and alpha == 0):
+            u_cl = np.zeros_like(u_imp)
+        elif gamma == 1:
+            u_cl = u_imp.copy()
+        else:
+            u_cl = phi * u_imp
         return u_cl, self.switches
 
     def absorb(self, step: StepEnergy) -> float:

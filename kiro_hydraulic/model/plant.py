@@ -157,7 +157,7 @@ class Plant:
     # --- sensors ----------------------------------------------------------------------------
     def measure(self) -> Measurement:
         q, v, p1, p2 = self.y[0:6], self.y[6:12], self.y[12:18], self.y[18:24]
-        p_tool, R, v_tool = rb.tool_state(q, v, *self._args[0:3])  # compiled, same model as arm.tool_pose
+        p_tool, quat, v_tool = rb.tool_state(q, v, *self._args[0:3])  # compiled, same model as arm.tool_pose
         f = env_mod.contact_force(p_tool, v_tool, self.t, self.env)
         n_q, n_p, n_f = self._noise
         if n_q or n_p or n_f:
@@ -166,7 +166,6 @@ class Plant:
             p2 = p2 + n_p * self._rng.standard_normal(N)
             f = f + n_f * self._rng.standard_normal(3)
         chamber = self._args[9]
-        quat = pin.Quaternion(R).coeffs().copy()  # x, y, z, w
         return Measurement(
             t=self.t,
             q=q.copy(),

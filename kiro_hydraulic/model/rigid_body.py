@@ -262,7 +262,51 @@ def tool_jacobian(R, o):
 
 
 @njit(cache=True)
+def rotation_quaternion(R):
+    """Unit quaternion (x, y, z, w) of the rotation matrix R, by Eigen's algorithm (``pin.Quaternion(R)``)."""
+    out = np.empty(4)
+    t = R[0, 0] + R[1, 1] + R[2, 2]
+    if t > 0.0:
+        t = np.sqrt(t + 1.0)
+        out[3] = 0.5 * t
+        t = 0.5 / t
+        out[0] = (R[2, 1] - R[1, 2]) * t
+        out[1] = (R[0, 2] - R[2, 0]) * t
+        out[2] = (R[1, 0] - R[0, 1]) * t
+    else:
+        i = 0
+        if R[1, 1] > R[0, 0]:
+            i = 1
+        if R[2, 2] > R[i, i]:
+            i = 2
+        j = (i + 1) % 3
+        k = (j + 1) % 3
+        t = np.sqrt(R[i, i] - R[j, j] - R[k, k] + 1.0)
+        out[i] = 0.5 * t
+        t = 0.5 / t
+        out[3] = (R[k, j] - R[j, k]) * t
+        out[j] = (R[j, i] + R[i, j]) * t
+        out[k] = (R[k, i] + R[i, k]) * t
+    return out
+
+
+@njit(cache=True)
 def tool_state(q, v, Rp, pp, tool):
-    """Tool position [m], rotation (3,3) and linear velocity [m/s] in the base frame, in one call."""
+    """Tool position [m], orientation quaternion (x, y, z, w) and linear velocity [m/s], base frame, in one call."""
     R, o = kinematics(q, Rp, pp, tool)
-    return o[N].copy(), R[N].copy(), tool_velocity(v, R, o)
+    return o[N].copy(), rotation_quaternion(R[N]), tool_velocity(v, R, o)
+
+
+@njit(cache=True)
+def joint_space_terms(q, Rp, pp, tool, mass, com, inertia, armature, gravity):
+    """M(q) [kg·m²] (with armature), G(q) [N·m] and the 6×6 tool Jacobian (base axes) in one call.
+
+    Same quantities as ``KiroArm.mass_matrix``, ``KiroArm.gravity`` and ``KiroArm.jacobian`` (Pinocchio's
+    CRBA, RNEA at rest and LOCAL_WORLD_ALIGNED frame Jacobian), from the arrays of :func:`rigid_body_arrays`.
+    """
+    R, o = kinematics(q, Rp, pp, tool)
+    c, Iw = world_inertia(R, o, com, inertia)
+    M = mass_matrix(R, o, c, Iw, mass, armature)
+    zero = np.zeros(N)
+    G = rnea(zero, zero, np.zeros(3), R, o, c, Iw, mass, armature, gravity)
+    return M, G, tool_jacobian(R, o)
