@@ -6,11 +6,13 @@ from __future__ import annotations
 import json
 import signal
 import time
+from collections import Counter
 
 import pytest
 import yaml
 from bag_independent import independent_counts
 from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 from ros_procs import ROOT, finish, node_args, ros_env, start, stop
 
 from kiro_hydraulic.bag import read_metadata, topic_counts
@@ -102,6 +104,31 @@ def test_swept_log_times_are_reception_times_not_the_sweep_time(tmp_path):
     bunched = sum(1 for d in steps if d < 200_000)  # < 0.2 ms apart: what one sweep's take times would give
     assert bunched < len(steps) / 2
     assert 0.5e6 < sorted(steps)[len(steps) // 2] < 2e6
+
+
+def test_sim_time_log_time_is_the_sim_step_the_message_was_received_in(tmp_path):
+    """use_sim_time: a message published after /clock = k ms (and before k+1) is logged at k ms, also
+    when the queues are drained only every 5 ms (2.5 steps) -- an unstamped topic's time axis."""
+    env = ros_env()
+    bag = tmp_path / "sim.mcap"
+    rec = start(node_args("kiro_hydraulic.nodes.recorder_node", {
+        "bag_path": str(bag), "topics": "[tank_state, wrench]", "use_sim_time": "true",
+        "diagnostics_period_s": "0.0"}), env)
+    time.sleep(1.0)
+    n = 500
+    pub = start([str(ROOT / "test" / "publish_sim_steps.py"), str(n), "2"], env)
+    out, err = finish(pub, 120)
+    assert pub.returncode == 0, err
+    time.sleep(0.5)
+    rc, _, rerr = stop(rec, signal.SIGINT)
+    assert rc == 0, rerr
+    with open(bag, "rb") as f:
+        rows = [(m.log_time, int(d.data[0])) for _, _, m, d in make_reader(
+            f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/tank_state"])]
+    assert len(rows) == n
+    off = [(log, k) for log, k in rows if log != k * 1_000_000]
+    steps_off = Counter((log - k * 1_000_000) // 1_000_000 for log, k in off)
+    assert len(off) <= n // 100, f"{len(off)} of {n} tank_state logged off their step (steps: {steps_off})"
 
 
 def test_sigkill_leaves_a_recoverable_bag(tmp_path):

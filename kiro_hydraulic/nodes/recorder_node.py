@@ -15,15 +15,22 @@ Parameters:
 * ``flush_period_s`` (double, 0.5): a chunk is closed at least this often, so a crash (SIGKILL)
   loses at most this much data even at low message rates;
 * ``discovery_timeout_s`` (double, 5.0);
+* ``take_period_s`` (double, 0.005): the queues are drained this often; 0 = wake on every arrival;
 * ``writer_backend`` (string, ``chunk``): :class:`~kiro_hydraulic.bag.BagWriter` backend, ``chunk`` (lean) or
   ``mcap`` (the mcap package's Writer, same bytes, slower; for comparison, bench/bench_recorder.py).
 
-Times: the log time is the node clock at reception [ns] (sim time with ``use_sim_time:=true``, as
-``ros2 bag record --use-sim-time``); the publish time is the header stamp of stamped types and
-``rosgraph_msgs/Clock`` (read from the CDR bytes at offset 4), else the log time.
+Times: the log time is the reception time [ns]: on the wall clock the middleware's reception
+timestamp of each message (``received_timestamp``); with ``use_sim_time:=true`` the node's sim clock
+at that reception (as ``ros2 bag record --use-sim-time``): the sim time of the newest /clock message
+received before it (both reception times from the middleware); the publish time is the header
+stamp of stamped types and ``rosgraph_msgs/Clock`` (read from the CDR bytes at offset 4), else the
+log time.
 
-The node runs its own wait-set/take loop (:class:`Recorder`) instead of an executor: a
-SingleThreadedExecutor costs far more per message (see docs/recording.md for the numbers).
+The node runs its own take loop (:class:`Recorder`) instead of an executor: a SingleThreadedExecutor
+costs far more per message (see docs/recording.md for the numbers). On the wall clock it drains
+every queue each ``take_period_s`` (5 ms) instead of waking per arrival: one wake-up per ~60
+messages instead of per ~9; the queues (1000 deep) hold 1 s. ``take_period_s`` = 0 restores the
+loop that waits on a wait set and takes after each arrival (log time = the clock at the take).
 SIGINT/SIGTERM stop the loop and close the bag properly (summary, indexes, statistics).
 """
 
@@ -35,6 +42,7 @@ import signal
 import struct
 import sys
 import time
+from bisect import bisect_right
 
 import rclpy
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -55,6 +63,9 @@ WAIT_TIMEOUT_NS = 50_000_000
 
 TAKE_PERIOD_S = 0.005
 """Wall clock: the queues are drained this often (5 ms = 5 messages per 1 kHz topic of the 1000-deep queues)."""
+
+CLOCK_HISTORY = 256
+"""/clock messages kept to map reception times to sim time (256 ms at 1 kHz, > any sweep)."""
 
 _STAMP = struct.Struct("<iI")
 _STAMPED = frozenset({msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED,
@@ -154,7 +165,13 @@ class Recorder:
         self._clock = node.get_clock()
         self.flush_period_s = flush_period_s
         self.take_period_s = take_period_s
-        self._sweeping = take_period_s > 0 and not self._sim_time
+        self._sweeping = take_period_s > 0
+        self._clock_recv: list[int] = []  # reception times [ns, system clock] of the /clock messages taken
+        self._clock_sim: list[int] = []  # ... and their sim times [ns]
+        if self._sweeping and self._sim_time:  # after _others: not dispatched, not in the wait set
+            self._clock_sub = node.create_subscription(
+                message_class(msgdefs.CLOCK), "/clock", lambda _msg: None,
+                QoSProfile(depth=RECORD_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
         self._next_sweep = time.monotonic()
         self._last_flush = time.monotonic()
         self.closed = False
@@ -184,20 +201,21 @@ class Recorder:
     def spin_once(self, timeout_ns: int = WAIT_TIMEOUT_NS) -> int:
         """Take what has arrived and write it; return the messages written.
 
-        Wall clock with ``take_period_s`` > 0 (:meth:`_sweep`): sleep until the next sweep (at most
-        ``timeout_ns``), take every queue; when nothing had arrived, block on the wait set (up to
-        ``timeout_ns``) and take again. Otherwise (:meth:`_wake`): wait up to ``timeout_ns`` for data,
-        then take everything ready.
+        With ``take_period_s`` > 0 (:meth:`_sweep`, with sim time :meth:`_sweep_sim`): sleep until the
+        next sweep (at most ``timeout_ns``), take every queue; when nothing had arrived, block on the
+        wait set (up to ``timeout_ns``) and take again. Otherwise (:meth:`_wake`): wait up to
+        ``timeout_ns`` for data, then take everything ready.
         """
         if self._sweeping:
             delay = self._next_sweep - time.monotonic()
             if delay > 0 and timeout_ns > 0:
                 time.sleep(min(delay, timeout_ns * 1e-9))
             self._next_sweep = max(self._next_sweep + self.take_period_s, time.monotonic())
-            written = self._sweep()
+            sweep = self._sweep_sim if self._sim_time else self._sweep
+            written = sweep()
             if not written and timeout_ns > 0:
                 self._wait(timeout_ns)
-                written = self._sweep()
+                written = sweep()
         else:
             written = self._wake(timeout_ns)
         if time.monotonic() - self._last_flush >= self.flush_period_s:
@@ -223,6 +241,24 @@ class Recorder:
             while taken is not None:
                 other.callback(taken[0])
                 taken = other.handle.take_message(other.msg_type, other.raw)
+
+    def _take_clock_history(self) -> None:
+        """Every /clock message since the last call -> (reception time, sim time) history.
+
+        Its own subscription, 1000 deep: the time source's keeps only the newest message, and a
+        sweep every 5 ms would see one /clock in five."""
+        recv, sims = self._clock_recv, self._clock_sim
+        take, msg_type = self._clock_sub.handle.take_message, self._clock_sub.msg_type
+        taken = take(msg_type, True)
+        while taken is not None:
+            data, info = taken
+            if info["received_timestamp"] and len(data) >= 12:
+                sec, nsec = _STAMP.unpack_from(data, 4)
+                recv.append(info["received_timestamp"])
+                sims.append(sec * 1_000_000_000 + nsec)
+            taken = take(msg_type, True)
+        if len(recv) > 2 * CLOCK_HISTORY:
+            del recv[:-CLOCK_HISTORY], sims[:-CLOCK_HISTORY]
 
     def _sweep(self) -> int:
         """Wall clock: drain every recorded queue; log time = the middleware's reception time."""
@@ -256,9 +292,53 @@ class Recorder:
             written += n
         return written
 
+    def _sweep_sim(self) -> int:
+        """Sim time: drain every recorded queue, then /clock; log time = the sim time of the newest
+        /clock received before the message (what the node clock read at its reception)."""
+        batches = []
+        for c in self.channels:
+            take, msg_type = c.take, c.msg_type
+            taken = take(msg_type, True)
+            if taken is None:
+                continue
+            batch = []
+            while taken is not None:
+                batch.append(taken)
+                taken = take(msg_type, True)
+            batches.append((c, batch))
+        self._take_clock_history()  # after the data: every /clock received before a taken message is known
+        self._service_others()
+        if not batches:
+            return 0
+        recv, sims = self._clock_recv, self._clock_sim
+        fallback = self._clock.now().nanoseconds
+        written = 0
+        write = self.writer.write
+        unpack = _STAMP.unpack_from
+        for c, batch in batches:
+            channel_id, stamped = c.channel_id, c.stamped
+            last_seq, gaps = c.last_seq, 0
+            for data, info in batch:
+                r = info["received_timestamp"]
+                i = bisect_right(recv, r) - 1 if r else -1
+                log_ns = sims[i] if i >= 0 else (sims[0] if r and sims else fallback)
+                if stamped and len(data) >= 12:
+                    sec, nsec = unpack(data, 4)
+                    write(channel_id, log_ns, data, sec * 1_000_000_000 + nsec)
+                else:
+                    write(channel_id, log_ns, data, log_ns)
+                seq = info["publication_sequence_number"]
+                if seq is not None:
+                    if last_seq is not None and seq > last_seq + 1:
+                        gaps += seq - last_seq - 1
+                    last_seq = seq
+            c.last_seq, c.gaps, c.count = last_seq, c.gaps + gaps, c.count + len(batch)
+            written += len(batch)
+        return written
+
     def _wake(self, timeout_ns: int) -> int:
-        """Sim time (or ``take_period_s`` = 0): wait for data, the time source first, then take
-        everything ready; log time = the node clock after /clock has been serviced."""
+        """``take_period_s`` = 0: wait for data, the time source first, then take everything ready;
+        log time = the node clock after /clock has been serviced (sim time), else the time of the take."""
         ready = self._wait(timeout_ns)
         self._service_others(ready)  # the time source first, so log times see the newest /clock
         written = 0
