@@ -1,6 +1,7 @@
 """Recorder CPU share and drops at 12 topics x 1 kHz (publisher in a separate process).
 
-    python bench/bench_recorder.py [--seconds 12] [--topics 12] [--rate 1000] [--executor]
+    python bench/bench_recorder.py [--seconds 12] [--topics 12] [--rate 1000] [--executor] [--runs N]
+        [--sim-time] [--writer chunk|mcap] [--take-period S] [--pub-depth D] [--profile OUT]
 
 Prints the recorder's CPU share of one core over the publishing window (utime+stime from /proc),
 messages published / recorded / dropped. ``--executor`` measures the alternative: a plain rclpy
@@ -29,6 +30,20 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / TICK
 
 
+PROFILED_RECORDER = """
+import cProfile, sys, time
+from kiro_hydraulic.nodes.recorder_node import main
+out = sys.argv.pop(1)
+profile = cProfile.Profile(time.thread_time)  # CPU time of the main thread: preemption by other load not counted
+profile.enable()
+try:
+    main(sys.argv)
+finally:
+    profile.disable()
+    profile.dump_stats(out)
+"""
+
+
 def thread_cpu_s(pid: int) -> dict[str, float]:
     """CPU seconds per thread (name -> sum over threads of that name) of process ``pid``."""
     out: dict[str, float] = {}
@@ -45,8 +60,10 @@ def thread_cpu_s(pid: int) -> dict[str, float]:
     return out
 
 
-def publisher(topics: int, rate: float, seconds: float, depth: int) -> None:
+def publisher(topics: int, rate: float, seconds: float, depth: int, sim_time: bool = False) -> None:
     import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
     from kiro_hydraulic.bag import cdr
@@ -54,8 +71,10 @@ def publisher(topics: int, rate: float, seconds: float, depth: int) -> None:
     rclpy.init(args=[])
     node = rclpy.create_node("bench_publisher")
     pubs = [node.create_publisher(JointState, f"bench_{i}", depth) for i in range(topics)]
+    clock = (node.create_publisher(Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+             if sim_time else None)
     deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and not all(p.get_subscription_count() for p in pubs):
+    while time.monotonic() < deadline and not all(p.get_subscription_count() for p in pubs + [clock] if p):
         time.sleep(0.02)
     time.sleep(0.5)
     print("START", flush=True)
@@ -63,6 +82,8 @@ def publisher(topics: int, rate: float, seconds: float, depth: int) -> None:
     t0 = time.perf_counter()
     names = [f"joint_{i}" for i in range(1, 7)]
     for k in range(n):
+        if clock is not None:  # the plant's order: /clock first (serialized Clock = 4 bytes + the stamp)
+            clock.publish(cdr.encode_clock(k * 1_000_000))
         data = cdr.encode_joint_state(k * 1_000_000, "", names, [0.1 * k] * 6, [0.0] * 6, [1.0] * 6)
         for p in pubs:
             p.publish(data)
@@ -108,7 +129,8 @@ def executor_recorder(bag: str, topics: int) -> None:
 
 
 def run(seconds: float, topics: int, rate: float, executor: bool, profile: str | None = None,
-        writer: str = "chunk", take_period_s: float | None = None, pub_depth: int = 1000) -> dict:
+        writer: str = "chunk", take_period_s: float | None = None, pub_depth: int = 1000,
+        sim_time: bool = False) -> dict:
     env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(200 + os.getpid() % 30), PYTHONUNBUFFERED="1")
     with tempfile.TemporaryDirectory() as tmp:
         bag = f"{tmp}/bench.mcap"
@@ -116,15 +138,18 @@ def run(seconds: float, topics: int, rate: float, executor: bool, profile: str |
             cmd = [sys.executable, __file__, "--_ste", bag, "--topics", str(topics)]
         else:
             names = "[" + ", ".join(f"bench_{i}" for i in range(topics)) + "]"
-            prof = ["-m", "cProfile", "-o", profile] if profile else []
-            cmd = [sys.executable, *prof, "-m", "kiro_hydraulic.nodes.recorder_node", "--ros-args",
+            module = ["-c", PROFILED_RECORDER, profile] if profile else ["-m", "kiro_hydraulic.nodes.recorder_node"]
+            cmd = [sys.executable, *module, "--ros-args",
                    "-p", f"bag_path:={bag}", "-p", f"topics:={names}", "-p", "diagnostics_period_s:=0.0",
                    "-p", "discovery_timeout_s:=20.0", "-p", f"writer_backend:={writer}"]
+            if sim_time:
+                cmd += ["-p", "use_sim_time:=true"]
             if take_period_s is not None:
                 cmd += ["-p", f"take_period_s:={take_period_s!r}"]
         rec = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         pub = subprocess.Popen([sys.executable, __file__, "--_publish", "--topics", str(topics), "--rate", str(rate),
-                                "--seconds", str(seconds), "--pub-depth", str(pub_depth)],
+                                "--seconds", str(seconds), "--pub-depth", str(pub_depth)]
+                               + (["--sim-time"] if sim_time else []),
                                env=env, stdout=subprocess.PIPE, text=True)
         assert pub.stdout.readline().strip() == "START"
         c0, t0, th0 = cpu_s(rec.pid), time.monotonic(), thread_cpu_s(rec.pid)
@@ -154,20 +179,23 @@ def main() -> int:
     ap.add_argument("--topics", type=int, default=12)
     ap.add_argument("--rate", type=float, default=1000.0)
     ap.add_argument("--executor", action="store_true", help="also measure a SingleThreadedExecutor recorder")
-    ap.add_argument("--profile", metavar="OUT", help="run the recorder under cProfile, stats to OUT (CPU figure "
-                    "then includes the profiler's overhead)")
+    ap.add_argument("--profile", metavar="OUT", help="run the recorder under cProfile (main-thread CPU time), stats to "
+                    "OUT (the CPU figure then includes the profiler's overhead)")
     ap.add_argument("--writer", choices=["chunk", "mcap"], default="chunk",
                     help="the recorder's BagWriter backend (mcap: the mcap package's Writer, the old path)")
     ap.add_argument("--take-period", type=float, default=None, metavar="S",
                     help="the recorder's take_period_s (0: wake on every arrival, the old loop)")
     ap.add_argument("--pub-depth", type=int, default=1000,
                     help="publisher history depth (1000: the topic table's keep_last 1000, as the graph publishes)")
+    ap.add_argument("--sim-time", action="store_true",
+                    help="as kiro run records: the publisher sends /clock (k ms) before each step, "
+                    "the recorder runs on use_sim_time")
     ap.add_argument("--runs", type=int, default=1, help="repeat, and print the median CPU share and drops")
     ap.add_argument("--_publish", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--_ste", metavar="BAG", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a._publish:
-        publisher(a.topics, a.rate, a.seconds, a.pub_depth)
+        publisher(a.topics, a.rate, a.seconds, a.pub_depth, a.sim_time)
         return 0
     if a._ste:
         executor_recorder(a._ste, a.topics)
@@ -176,11 +204,12 @@ def main() -> int:
         results = []
         for _ in range(a.runs):
             r = run(a.seconds, a.topics, a.rate, executor, None if executor else a.profile, a.writer, a.take_period,
-                    a.pub_depth)
-            r["writer"], r["take_period_s"] = a.writer, a.take_period
+                    a.pub_depth, a.sim_time)
+            r["writer"], r["take_period_s"], r["sim_time"] = a.writer, a.take_period, a.sim_time
             results.append(r)
             print(f"recorder ({r['mode']}, writer {a.writer}, take_period_s {a.take_period}, publisher depth "
-                  f"{a.pub_depth}): {a.topics} topics x {a.rate:.0f} Hz for {a.seconds:.0f} s: "
+                  f"{a.pub_depth}{', sim time' if a.sim_time else ''}): {a.topics} topics x {a.rate:.0f} Hz for "
+                  f"{a.seconds:.0f} s: "
                   f"published {r['published']}, recorded {r['recorded']}, dropped {r['dropped']}, "
                   f"CPU {100 * r['cpu_share_of_one_core']:.1f} % of one core, bag {r['bag_mb']} MB "
                   f"(load avg {r['load_avg_1min']:.1f})", flush=True)
