@@ -73,6 +73,43 @@ def test_compiled_zoh_step_equals_the_numpy_matrix_form_and_its_energy_integrals
         np.testing.assert_allclose(energies, expected, rtol=1e-11, atol=1e-12)
 
 
+@pytest.mark.parametrize("kinetic", [True, False])
+def test_compiled_tank_step_equals_modulate_integrate_absorb(kinetic):
+    """EnergyTank.step (one compiled call) against modulate → ForceImpedance.integrate → absorb on a twin,
+    through disarmed, armed, α = 0 (empty tank), γ switching, shaping φ and the β = 0 latch."""
+    rng = np.random.default_rng(9)
+    imps = [make_impedance(eta_f=0.3) for _ in range(2)]
+    tanks = [EnergyTank(T_U, T_L, 5.0, kinetic=kinetic, armed=False) for _ in range(2)]
+    for imp in imps:
+        imp.reset([40.0, -3.0, 1.0], [10.0, 0.0, -5.0])
+    seen = set()
+    for k in range(600):
+        u_imp = rng.normal(0.0, 30.0, 3) * (0.01 if k >= 250 else 1.0)  # from 250: the loaded spring unloads
+        phi = rng.uniform(0.0, 1.0, 3) if k % 3 else 1.0
+        if k in (100, 250):
+            for tank in tanks:
+                tank.arm(T_L if k == 100 else T_U - 0.05, k * DT)  # empty (α = 0 until refilled), then nearly full
+            if k == 250:
+                for imp in imps:
+                    imp.reset([300.0, 0.0, 0.0], [0.0, 0.0, 0.0], imp.integral)
+        fused = tanks[0].step(imps[0], u_imp, phi, k * DT)
+        seen.add(fused[1])
+        u_cl = tanks[1].modulate(imps[1].dxdot, u_imp, phi, k * DT)
+        imps[1].integrate(u_cl[0])
+        tanks[1].absorb(imps[1].last_step)
+        assert fused[1] == u_cl[1]
+        np.testing.assert_allclose(fused[0], u_cl[0], rtol=1e-13, atol=1e-12)
+        for name in ("dx", "dxdot", "dxddot"):
+            np.testing.assert_allclose(getattr(imps[0], name), getattr(imps[1], name), rtol=1e-12, atol=1e-9)
+        for name in ("T", "lost", "supplied", "dissipated"):
+            assert getattr(tanks[0], name) == pytest.approx(getattr(tanks[1], name), rel=1e-12, abs=1e-12)
+        assert (tanks[0].detected, tanks[0].detection_time) == (tanks[1].detected, tanks[1].detection_time)
+        for a, b in zip(vars(imps[0].last_step).values(), vars(imps[1].last_step).values(), strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    assert tanks[0].detected  # the run reached the latch
+    assert {sw.alpha for sw in seen} == {0, 1} and {sw.gamma for sw in seen} == {0, 1}
+
+
 def test_steady_state_spring_balances_input():
     imp = make_impedance()
     imp.reset([300.0, 0.0, -40.0])

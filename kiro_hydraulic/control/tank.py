@@ -32,8 +32,9 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
-from kiro_hydraulic.control.impedance import MM_TO_J, StepEnergy
+from kiro_hydraulic.control.impedance import MM_TO_J, StepEnergy, zoh_step
 
 
 class TankSwitch(NamedTuple):
@@ -156,11 +157,75 @@ class EnergyTank:
         return self.T
 
     def step(self, impedance, u_imp, phi=1.0, t: float | None = None) -> tuple[np.ndarray, TankSwitch]:
-        """modulate → impedance.integrate(u_cl) → absorb, for a :class:`ForceImpedance`."""
-        u_cl, sw = self.modulate(impedance.dxdot, u_imp, phi, t)
-        impedance.integrate(u_cl)
-        self.absorb(impedance.last_step)
-        return u_cl, sw
+        """modulate → impedance.integrate(u_cl) → absorb for a :class:`ForceImpedance`, in one compiled call.
+
+        Same result as calling the three in turn (``test_impedance_tank.py`` checks it); u_imp [N], phi (3,)
+        or scalar, t [s]. Leaves ``impedance`` (Δx, Δẋ, Δẍ, last_step) and the tank as the three would.
+        """
+        u_imp = np.asarray(u_imp, dtype=float)
+        if not (isinstance(phi, np.ndarray) and phi.shape == u_imp.shape):
+            phi = np.broadcast_to(np.asarray(phi, dtype=float), u_imp.shape)
+        beta = self.beta
+        alpha, gamma, u_cl, dx, dxdot, dxddot, disp, energies, ledger = tank_zoh_step(
+            self.T, self.T_l, beta, self.armed, self.kinetic, impedance.dx, impedance.dxdot, u_imp,
+            np.asarray(phi, dtype=float), impedance._phi, impedance._gram, impedance.D_m, impedance.B_m,
+            impedance.K_m)
+        if not np.isfinite(u_cl).all():
+            raise ValueError("u_cl must be finite")
+        if beta == 0 and not self.detected:
+            self.detected, self.detection_time = True, t
+        self._beta = beta
+        self.switches = TankSwitch(alpha, beta, gamma)
+        self._pending = None
+        impedance.dx, impedance.dxdot, impedance.dxddot = dx, dxdot, dxddot
+        impedance.last_step = StepEnergy(disp, *energies.tolist())
+        d_T, d_lost = ledger[0], ledger[1]
+        self.T += d_T
+        self.lost += d_lost
+        self.supplied += energies[0]
+        self.dissipated += energies[1]
+        return u_cl, self.switches
+
+
+@njit(cache=True)
+def tank_zoh_step(T, T_l, beta, armed, kinetic, dx, dxdot, u_imp, phi, imp_phi, imp_gram, D_m, B_m, K_m):
+    """Compiled :meth:`EnergyTank.modulate` + ZOH impedance step + :meth:`EnergyTank.absorb` (same formulas).
+
+    T, T_l [J]; beta: the tank's sampled β; dx [mm], dxdot [mm/s], u_imp [N], phi (3,); imp_phi, imp_gram,
+    D_m, B_m, K_m: the impedance's step matrices and gains (:func:`impedance.zoh_step`). Returns (α, γ, u_cl [N],
+    Δx', Δẋ', Δẍ', disp [mm], energies [J] of the step, (ΔT, Δlost) [J]).
+    """
+    n = u_imp.shape[0]
+    p_u = 0.0
+    for i in range(n):
+        p_u += dxdot[i] * u_imp[i]
+    gamma = 1 if p_u <= 0.0 else 0
+    if armed:
+        alpha = 1 if T > T_l else 0
+        phi_s = phi.copy()
+    else:
+        alpha = 1
+        phi_s = np.ones(n)
+    if beta == 0 or (gamma == 0 and alpha == 0):
+        u_cl = np.zeros(n)
+    elif gamma == 1:
+        u_cl = u_imp.copy()
+    else:
+        u_cl = phi_s * u_imp
+    dx1, dxdot1, dxddot1, disp, energies = zoh_step(imp_phi, imp_gram, dx, dxdot, u_cl, D_m, B_m, K_m)
+    e_u = 0.0
+    e_u_phi = 0.0
+    for i in range(n):
+        e_u += u_imp[i] * disp[i]
+        e_u_phi += phi_s[i] * u_imp[i] * disp[i]
+    e_u *= MM_TO_J  # ∫P_u dt
+    e_u_phi *= MM_TO_J
+    e_b = energies[1]
+    d_kin = 0.0 if kinetic else energies[2]
+    ledger = np.empty(2)
+    ledger[0] = beta * (e_b - gamma * e_u) - alpha * (1 - gamma) * e_u_phi + beta * d_kin
+    ledger[1] = (1 - beta) * (e_b + alpha * (1 - gamma) * e_u_phi + d_kin)
+    return alpha, gamma, u_cl, dx1, dxdot1, dxddot1, disp, energies, ledger
 
 
 class ContactArming:
