@@ -55,7 +55,7 @@ def test_compiled_damped_solve_equals_numpy_svd_solution_also_near_singularity()
         J = rng.normal(size=(6, 6))
         if k % 2:  # push the smallest singular value below SIGMA_MIN: the damped branch
             U, s, Vt = np.linalg.svd(J)
-            s[-1] = ik.SIGMA_MIN * rng.uniform(0.0, 1.0)
+            s[-1] = 0.0 if k == 1 else ik.SIGMA_MIN * rng.uniform(0.0, 1.0)  # k = 1: exactly singular
             J = U @ np.diag(s) @ Vt
         twist = rng.normal(size=6)
         expected = _damped_solve_numpy(J, twist)

@@ -13,8 +13,8 @@ exceed its speed limit (what the valves can feed), and q_d is kept inside the jo
 
 The period is one compiled call (:func:`clik_step`): forward kinematics and the tool Jacobian from
 :mod:`kiro_hydraulic.model.rigid_body` (the Pinocchio model's arrays), :func:`log3` written after
-Pinocchio's ``log3`` and one SVD. ``test_ik.py`` checks it against the same step assembled from
-Pinocchio calls and ``numpy.linalg.svd``.
+Pinocchio's ``log3`` and one SVD (one-sided Jacobi). ``test_ik.py`` checks it against the same step
+assembled from Pinocchio calls and ``numpy.linalg.svd``.
 """
 
 from __future__ import annotations
@@ -35,12 +35,58 @@ _LOG3_PREC = _EPS ** (1.0 / 3.0)  # Pinocchio's TaylorSeriesExpansion<double>::p
 def damped_solve(J, twist):
     """J⁺ twist with J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹, λ = 0 away from singularities (Nakamura–Hanafusa).
 
-    Evaluated from one SVD, J = U S Vᵀ: J⁺ = V diag(s / (s² + λ²)) Uᵀ. J (m, n), twist (m,).
+    From the SVD J = U S Vᵀ: J⁺ twist = Σ_i v_i s_i (u_iᵀ twist) / (s_i² + λ²). The SVD is one-sided
+    Jacobi (Hestenes: plane rotations of the columns of J V until they are orthogonal; they are then s_i u_i),
+    which for a 6×6 matrix is several times cheaper than a LAPACK call and as accurate; ``test_ik.py`` checks
+    it against ``numpy.linalg.svd``. J (m, n) with m ≥ n, twist (m,).
     """
-    U, s, Vt = np.linalg.svd(J)
-    s_min = s[-1]
+    m, n = J.shape
+    A = J.copy()  # columns become s_i u_i
+    V = np.eye(n)
+    eps = np.finfo(np.float64).eps
+    for _sweep in range(60):
+        rotated = False
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                alpha = beta = gamma = 0.0
+                for k in range(m):
+                    alpha += A[k, p] * A[k, p]
+                    beta += A[k, q] * A[k, q]
+                    gamma += A[k, p] * A[k, q]
+                if abs(gamma) <= eps * np.sqrt(alpha * beta) or gamma == 0.0:
+                    continue
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / np.sqrt(1.0 + t * t)
+                sn = c * t
+                for k in range(m):
+                    ap, aq = A[k, p], A[k, q]
+                    A[k, p] = c * ap - sn * aq
+                    A[k, q] = sn * ap + c * aq
+                for k in range(n):
+                    vp, vq = V[k, p], V[k, q]
+                    V[k, p] = c * vp - sn * vq
+                    V[k, q] = sn * vp + c * vq
+        if not rotated:
+            break
+    s2 = np.empty(n)  # s_i²
+    for i in range(n):
+        acc = 0.0
+        for k in range(m):
+            acc += A[k, i] * A[k, i]
+        s2[i] = acc
+    s_min = np.sqrt(s2.min())
     lam2 = 0.0 if s_min >= SIGMA_MIN else LAMBDA_MAX**2 * (1.0 - (s_min / SIGMA_MIN) ** 2)
-    return Vt.T @ ((s / (s * s + lam2)) * (U.T @ twist))
+    out = np.zeros(n)
+    for i in range(n):
+        proj = 0.0  # s_i u_iᵀ twist
+        for k in range(m):
+            proj += A[k, i] * twist[k]
+        w = proj / (s2[i] + lam2)
+        for k in range(n):
+            out[k] += V[k, i] * w
+    return out
 
 
 @njit(cache=True)
