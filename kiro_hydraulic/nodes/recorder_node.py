@@ -124,7 +124,7 @@ class _Channel:
 
 
 class Recorder:
-    """Raw subscriptions + BagWriter + a wait-set/take loop on one node.
+    """Raw subscriptions + BagWriter + a take loop (5 ms sweeps, or wait-set wake-ups) on one node.
 
     Args:
         node: the node the subscriptions are created on (its clock gives log times).
@@ -132,6 +132,9 @@ class Recorder:
         topics: names to record ([] = the whole topic table).
         metadata: the ``kiro_run`` record, or None.
         discovery_timeout_s: how long to wait for the type of a topic not in the table [s].
+        flush_period_s: a chunk is closed at least this often [s].
+        writer_backend: :class:`~kiro_hydraulic.bag.BagWriter` backend (``chunk`` or ``mcap``).
+        take_period_s: the queues are drained this often [s]; 0 = wake on every arrival.
     """
 
     def __init__(self, node: Node, bag_path: str, topics: list[str], metadata: dict[str, str] | None = None,
