@@ -164,7 +164,7 @@ def run(seconds: float, topics: int, rate: float, executor: bool, profile: str |
         counts = report["counts"]
         recorded = sum(counts.values())
         size = Path(bag).stat().st_size
-    return {"mode": "SingleThreadedExecutor" if executor else "wait-set/take loop",
+    return {"mode": "SingleThreadedExecutor" if executor else "kiro_recorder",
             "published": end["published"], "recorded": recorded, "dropped": end["published"] - recorded,
             "sequence_gaps": sum(report.get("gaps", {}).values()),
             "cpu_share_of_one_core": round((c1 - c0) / (t1 - t0), 3), "publish_wall_s": round(end["wall_s"], 2),
