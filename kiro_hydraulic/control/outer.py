@@ -72,6 +72,7 @@ class OuterLoop:
         self.ik = ClosedLoopIK(arm, float(cfg["impedance.ik_gain"]), self.dt, cfg["impedance.joint_speed_limit_rad_s"])
         Rp, pp, *_, tool = rb.rigid_body_arrays(arm.model, arm.tool_id)
         self._kin = (Rp, pp, tool)  # compiled forward kinematics of the same model (rigid_body.tool_pose)
+        self._phi_open = np.ones(3)  # φ of an open port (never written: the tank kernel copies it)
         self.reset(q0)
 
     def reset(self, q0: np.ndarray) -> None:
@@ -98,10 +99,10 @@ class OuterLoop:
         x_meas = rb.tool_pose(np.asarray(q_meas, dtype=float), *self._kin)[0] * 1e3
         F_ext = np.asarray(wrench, dtype=float)[:3]
         x_d, v_d = self.desired(t)
-        integral = self.imp.integral.copy()
+        integral = self.imp.integral  # force_law rebinds it to a new array: this keeps ∫e before the update
         u_imp = self.imp.force_law(F_ext, self.F_d)
         alpha = beta = gamma = 1
-        phi = np.ones(3)
+        phi = self._phi_open
         if self.tank is not None and not self.tank.armed and self.arming.update(F_ext, t):
             T_u, T_l, margin, _ = self.tank_params
             self.tank.arm(initial_tank_energy(T_u, margin, self.imp.dx, self.imp.dxdot, 0.0, self.imp.K_m, T_l), t)

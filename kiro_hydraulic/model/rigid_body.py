@@ -102,16 +102,20 @@ def rnea(v, a, f_tool, R, o, c, Iw, mass, armature, gravity):
     :func:`world_inertia`. ``f_tool`` [N] is the force the tool exerts on the environment,
     applied at the tool point ``o[6]``; ``gravity`` [m/s²] (pass zeros to drop G).
     """
-    w = np.zeros((N, 3))
-    dw = np.zeros((N, 3))
-    fm = np.zeros((N, 3))  # m_i a_com,i
-    rc = np.zeros((N, 3))  # c_i − o_i
-    w_prev = np.zeros(3)
-    dw_prev = np.zeros(3)
-    a_o = -gravity.copy()  # base "acceleration" that reproduces gravity loading
-    t1 = np.empty(3)
-    t2 = np.empty(3)
-    r = np.empty(3)
+    links = np.empty((4, N, 3))  # one allocation (this runs 16 times per plant period): rows written before read
+    w = links[0]
+    dw = links[1]
+    fm = links[2]  # m_i a_com,i
+    rc = links[3]  # c_i − o_i
+    vec = np.zeros((9, 3))  # 3-vectors: ω, ω̇ of the base, a_o, scratch t1, t2, r, f, n, I_w ω
+    w_prev = vec[0]
+    dw_prev = vec[1]
+    a_o = vec[2]
+    for k in range(3):
+        a_o[k] = -gravity[k]  # base "acceleration" that reproduces gravity loading
+    t1 = vec[3]
+    t2 = vec[4]
+    r = vec[5]
     for i in range(N):
         z = R[i, :, 2]
         if i > 0:
@@ -135,9 +139,11 @@ def rnea(v, a, f_tool, R, o, c, Iw, mass, armature, gravity):
         w_prev = w[i]
         dw_prev = dw[i]
     tau = np.empty(N)
-    f = f_tool.copy()  # force link i exerts on link i+1 (tool: on the environment)
-    n = np.zeros(3)  # moment about o[i+1] of the same
-    Iw_w = np.empty(3)
+    f = vec[6]  # force link i exerts on link i+1 (tool: on the environment)
+    for k in range(3):
+        f[k] = f_tool[k]
+    n = vec[7]  # moment about o[i+1] of the same (zero at the tool)
+    Iw_w = vec[8]
     for i in range(N - 1, -1, -1):
         for k in range(3):
             r[k] = o[i + 1, k] - o[i, k]

@@ -83,9 +83,12 @@ class Engine:
         self.inner = BacksteppingController(cfg, self.arm, self.plant.hp)
         self.outer = OuterLoop(cfg, self.arm, self.plant.q0, self.variant)
         self.n_steps = int(round(float(cfg["scenario.duration_s"]) / self.dt)) + 1
-        # compile (or load) the plant and inner-law kernels before any timing; run() resets both
+        # compile (or load from numba's cache, ~10 ms each) every kernel of the loop before any timing;
+        # run() resets all four
         m = self.plant.step(np.zeros(6))
+        self.soed.step(m.q)
         self.inner.step(m.q, np.zeros(6), m.p1, m.p2, m.wrench, self.plant.q0, np.zeros(6), np.zeros(6))
+        self.outer.step(0.0, m.wrench, m.q)
 
     def run(self, sink=None, progress=None) -> tuple[Trace, dict]:
         """Run the scenario; return the trace and timing info (wall time, real-time factor)."""
