@@ -68,7 +68,7 @@
 
     plant:
       dt_s: 0.001                           # paper, sec. 4.1 (sample time)
-      substeps: 4                           # assumed: RK4 sub-steps per period (test_plant.py: 2 already meets 1e-4 rad / 0.5 bar vs Radau)
+      substeps: 2                           # assumed: RK4 sub-steps per period; vs Radau (test_plant.py) 1.5e-6 rad, 0.012 bar at 2 (targets 1e-4 rad, 0.5 bar), 25 % faster than 4
 
     estimator:
       # assumed: bound on |q'''| for the SOED gains. Was 200: the differentiator then lags a 25 rad/s joint loop
