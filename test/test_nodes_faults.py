@@ -197,7 +197,8 @@ def test_realtime_impedance_holds_the_reference_on_a_stale_wrench_and_resumes_wh
         joints(k)
         wrench(k)
     v_d = np.asarray(node.cfg["task.x_desired_velocity_mm_s"]) * 1e-3
-    assert np.allclose(node.outer.state.x_desired, x_d_before + 3 * v_d * dt * 1e-9, atol=1e-12), (node.paused_ns, diags[-1])
+    x_d_expected = x_d_before + 3 * v_d * dt * 1e-9
+    assert np.allclose(node.outer.state.x_desired, x_d_expected, atol=1e-12), (node.paused_ns, diags[-1])
     assert diags[-1][0] == 0 and "paused 0.100 s" in diags[-1][2], diags[-1]
     assert len(refs) == len([r for r in refs if np.isfinite(r.position).all()])
     node.loop.close()
