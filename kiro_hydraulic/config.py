@@ -195,6 +195,8 @@ SCHEMA: tuple[Param, ...] = (
     _p("graph.lockstep_cmd_timeout_s", F, "lockstep valve watchdog: no valve command for the awaited period within "
        "this wall time → valves centred (latched), the plant steps on at real-time pace to the end [s]",
        None, 0, 3600, open_lo=True),
+    _p("graph.estimate_fallback_s", F, "lockstep: the controller waits this long (wall) for a missing estimate, "
+       "then runs on backward-difference velocity until estimates return [s]", None, 0, 3600, open_lo=True),
     _p("graph.input_timeout_s", F, "realtime: a controller input older than this (sim-time stamp behind the newest "
        "joint_states; pressures: wall time since received) is stale: zero valve command [s]", None, 0, 10,
        open_lo=True),

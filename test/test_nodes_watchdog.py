@@ -1,4 +1,5 @@
-"""The valve watchdog keeps the arm in place when the controller dies mid-contact (issue 7, item 1).
+"""A node dies mid-contact: the valve watchdog keeps the arm in place when it is the controller, the
+controller bridges a dead estimator (issue 7, items 1 and 2).
 
 * Node graph (real processes, lockstep): the controller is SIGKILLed at sim time 3.0 s of case 1, in
   steady contact. The plant's lockstep watchdog (``graph.lockstep_cmd_timeout_s``) centres the
@@ -9,7 +10,13 @@
   without a watchdog does) moves the tool more than 5 mm in that second — the protection is what
   keeps it within the bound.
 
-Leakage: both use new-seal internal leakage (1e-14 m³/(s·Pa), ~6 mL/min at 100 bar). With the
+* Node graph, lockstep: the estimator is SIGKILLed at sim time 3.0 s and started again. The
+  controller waits ``graph.estimate_fallback_s`` for the missing estimate, then runs on
+  backward-difference velocity (WARN), and takes the restarted estimator's output again (OK); the
+  plant's watchdog never trips, every valve command is finite and within saturation, the contact
+  holds, and at the end the tool is where the undisturbed in-process run has it.
+
+Leakage: the watchdog tests use new-seal internal leakage (1e-14 m³/(s·Pa), ~6 mL/min at 100 bar). With the
 package's worn-seal default (2e-13) the single-rod cylinders creep with centred valves until their
 chamber pressures equalise, ≈ 13 mm in the first second (README, "Faults and safety"); that is the
 plant's physics, not the watchdog's.
@@ -154,3 +161,71 @@ def test_holding_the_last_command_instead_moves_the_tool_beyond_5_mm():
     print(f"one second after sim {KILL_AT_S} s: tool moved {moved['centred']:.2f} mm (valves centred), "
           f"{moved['held']:.2f} mm (last command held)")
     assert moved["centred"] <= BOUND_MM < moved["held"], moved
+
+
+def _graph(tmp_path, cfg, bag):
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(cfg.as_params_tree(), sort_keys=False))
+    rec_params = tmp_path / "recorder.yaml"
+    rec_params.write_text(yaml.safe_dump({"kiro_recorder": {"ros__parameters": {
+        "bag_path": str(bag), "use_sim_time": True}}}))
+    return params, rec_params
+
+
+@pytest.mark.timeout(300)
+def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_tracking_recovers(tmp_path):
+    over = {"scenario.duration_s": 6.0, "graph.estimate_fallback_s": 0.5}
+    cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "lockstep", recorded=True))
+    bag = tmp_path / "restart.mcap"
+    params, rec_params = _graph(tmp_path, cfg, bag)
+    procs = {}
+    with claim_domain() as domain:
+        env = graph_env(domain)
+        try:
+            procs["kiro_recorder"] = start(RECORDER_MODULE, ["--params-file", str(rec_params)], env,
+                                           tmp_path / "kiro_recorder.log")
+            for name in NODES:
+                procs[name] = start(MODULES[name], ["--params-file", str(params)], env, tmp_path / f"{name}.log")
+            _wait_for_sim_time(domain, KILL_AT_S, 150, lambda: all(p.poll() is None for p in procs.values()))
+            procs["kiro_estimator"].kill()
+            procs["kiro_estimator"].wait()
+            time.sleep(1.0)
+            procs["kiro_estimator"] = start(MODULES["kiro_estimator"], ["--params-file", str(params)], env,
+                                            tmp_path / "kiro_estimator.restarted.log")
+            plant = procs["kiro_plant"]
+            plant.wait(timeout=150)
+            assert plant.returncode == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
+            time.sleep(0.5)
+        finally:
+            stop({n: p for n, p in procs.items() if n != "kiro_recorder"})
+            stop(procs)
+
+    msgs = bag_messages(bag)
+    diags = [(_stamp_ns(m), st) for m in (_decode("diagnostic_msgs/msg/DiagnosticArray", b)
+                                            for b in msgs[T.DIAGNOSTICS]) for st in m.status]
+    assert not [st for _, st in diags if st.name == "kiro_plant: valve watchdog" and "centred" in st.message]
+    est = [(ns, st.message) for ns, st in diags if st.name == "kiro_controller: estimate"]
+    assert len(est) == 2 and "backward-difference" in est[0][1] and "back at step" in est[1][1], est
+    t_fallback, t_back = est[0][0] * 1e-9, est[1][0] * 1e-9
+    assert KILL_AT_S - 0.01 <= t_fallback < t_back < 5.0, (t_fallback, t_back)
+
+    u = np.array([_decode("std_msgs/msg/Float64MultiArray", b).data for b in msgs[T.VALVE_COMMAND]])
+    limit = float(cfg["hydraulics.valve_voltage_limit_v"])
+    assert len(u) == int(6.0 * 1000) + 1 and np.isfinite(u).all() and np.abs(u).max() <= limit
+
+    poses = {_stamp_ns(m): np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z])
+             for m in (_decode("geometry_msgs/msg/PoseStamped", b) for b in msgs[T.EE_POSE])}
+    fx = {_stamp_ns(m): m.wrench.force.x for m in (_decode("geometry_msgs/msg/WrenchStamped", b)
+                                                    for b in msgs[T.WRENCH])}
+    after = [ns for ns in fx if ns >= KILL_AT_S * 1e9]
+    fd = float(cfg["task.force_desired_n"][0])
+    assert min(fx[ns] for ns in after) > 0.5 * fd, "contact lost while the estimator was away"
+
+    tr, _ = Engine(cfg, "tank").run()  # the undisturbed run
+    end = max(poses)
+    k_end = int(round(end / 1e6))
+    moved_mm = np.linalg.norm(poses[end] - tr.x[k_end]) * 1e3
+    df = abs(fx[end] - tr.wrench[k_end, 0])
+    print(f"estimate missing at {t_fallback:.3f} s, back at {t_back:.3f} s; at {end * 1e-9:.3f} s the tool is "
+          f"{moved_mm:.3f} mm from the undisturbed run, F_x {fx[end]:.2f} N vs {tr.wrench[k_end, 0]:.2f} N")
+    assert moved_mm <= 1.0 and df <= 5.0, (moved_mm, df)

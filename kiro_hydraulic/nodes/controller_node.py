@@ -4,7 +4,11 @@ Subscribes to joint_states (angles [rad]), chamber_pressures [Pa], wrench [N], j
 (z1 [rad/s]) and joint_reference; publishes valve_command [V].
 
 * lockstep: u_k = inner(q_k, z1_k, P_k, wrench_k, r_k) as soon as all five inputs of period k are in
-  (chamber_pressures carries no stamp: the k-th message is period k's);
+  (chamber_pressures carries no stamp: the k-th message is period k's). Estimator missing: when
+  the other four inputs of the awaited period have waited ``graph.estimate_fallback_s`` (wall) for
+  the estimate, the controller runs on the backward-difference velocity (q_k − q_{k−1})/dt, WARN
+  ``kiro_controller: estimate`` on /diagnostics, and goes on without waiting for estimates until one
+  for the current or the previous period arrives again (OK). The plant's watchdog then never trips;
 * realtime: its own 1 kHz timer on the steady clock runs the law on the newest data; a tick later
   than one period is a missed deadline (the schedule skips ahead). Sensor-to-command latency = publish
   time − DDS source time of the joint_states used.
@@ -54,6 +58,10 @@ class ControllerNode(GraphNode):
         self.stale: str | None = None  # realtime: the stale input, while the command is held at zero
         self.k = 0
         self.next_tick: float | None = None
+        self.fallback_s = float(self.cfg["graph.estimate_fallback_s"])
+        self.no_estimate = False  # lockstep: running on backward differences (estimator missing)
+        self.waiting_since: float | None = None  # lockstep: when the awaited period lacked only z [monotonic s]
+        self.q_prev: np.ndarray | None = None  # angles of the last computed period [rad]
         qos = LATEST if self.mode == "realtime" else RELIABLE
         self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states, qos)
         self.loop.subscribe(T.CHAMBER_PRESSURES, msgdefs.FLOAT64_MULTI_ARRAY, self.on_pressures, qos)
@@ -109,6 +117,11 @@ class ControllerNode(GraphNode):
 
     def on_estimate(self, buf: bytes, _info) -> None:
         got = self._take(T.ESTIMATED, self.z, inputs.joint_state, buf, ("position", "velocity", "effort"))
+        if got is not None and self.no_estimate and got[0] >= (self.k - 1) * self.dt_ns:
+            self.no_estimate = False
+            self.publish_diag([(0, f"{self.name}: estimate", f"estimates back at step {got[0] // self.dt_ns}",
+                                "kiro", [])])
+            self.node.get_logger().info(f"estimates back at step {got[0] // self.dt_ns}")
         if got is not None:
             self._put(T.ESTIMATED, self.z, got[0], got[2])
 
@@ -135,13 +148,33 @@ class ControllerNode(GraphNode):
 
     def try_step(self) -> None:
         ns = self.k * self.dt_ns
-        if not (ns in self.q and ns in self.w and ns in self.z and ns in self.r and self.p):
+        if not (ns in self.q and ns in self.w and ns in self.r and self.p):
+            return
+        if ns not in self.z and not self.no_estimate:
+            self.waiting_since = self.waiting_since or time.monotonic()
             return
         self.stats.tick(time.perf_counter())
-        (q, src), w, z1, r = self.q.pop(ns), self.w.pop(ns), self.z.pop(ns), self.r.pop(ns)
+        (q, src), w, r = self.q.pop(ns), self.w.pop(ns), self.r.pop(ns)
+        z1 = self.z.pop(ns) if ns in self.z else self.backward_difference(q)
         self.t_ns = ns
         self.compute(q, src, self.p.popleft(), w, z1, r)
+        self.q_prev, self.waiting_since = q, None
         self.k += 1
+
+    def backward_difference(self, q: np.ndarray) -> np.ndarray:
+        """Joint velocity [rad/s] from the angles of this and the last computed period."""
+        return np.zeros(6) if self.q_prev is None else (q - self.q_prev) / self.dt
+
+    def check_estimate_wait(self) -> None:
+        """Lockstep: the awaited period has waited too long for its estimate only -> run without it."""
+        if self.no_estimate or self.waiting_since is None or time.monotonic() - self.waiting_since < self.fallback_s:
+            return
+        self.no_estimate = True
+        self.guard.note(T.ESTIMATED, "missing")
+        msg = f"no estimate for step {self.k} within {self.fallback_s} s: backward-difference velocity"
+        self.publish_diag([(1, f"{self.name}: estimate", msg, "kiro", [])])
+        self.node.get_logger().warning(msg)
+        self.try_step()
 
     def timeout(self) -> float:
         if self.mode != "realtime" or self.next_tick is None:
@@ -150,7 +183,11 @@ class ControllerNode(GraphNode):
 
     def spin(self) -> int:
         if self.mode == "lockstep":
-            return super().spin()
+            while self.running:
+                self.loop.spin_once(0.05)
+                self.housekeeping()
+                self.check_estimate_wait()
+            return 0
         while self.running:
             self.loop.spin_once(self.timeout())
             now = time.perf_counter()
