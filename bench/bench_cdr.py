@@ -12,6 +12,7 @@ Run: python bench/bench_cdr.py [N]
 import statistics
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -22,7 +23,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout, String
 
-from kiro_hydraulic.bag import cdr
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, not an installed copy
+
+from kiro_hydraulic.bag import cdr  # noqa: E402
 
 STAMP_NS = 1_700_000_000_123_456_789
 NAMES = [f"joint_{i}" for i in range(1, 7)]

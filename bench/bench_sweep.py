@@ -10,8 +10,11 @@ import os
 import statistics
 import sys
 import tempfile
+from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, not an installed copy
 
 from kiro_hydraulic.sim.sweep import grid_points, run_point, run_sweep  # noqa: E402
 
