@@ -111,6 +111,14 @@ def metadata_record(text: str) -> dict[str, str] | None:
     return {str(k): v if isinstance(v, str) else json.dumps(v) for k, v in data.items()}
 
 
+
+def _drain(c) -> list:
+    """Every message waiting in channel ``c``'s subscription queue, as rclpy's raw take gives them."""
+    batch = []
+    while (taken := c.take(c.msg_type, True)) is not None:
+        batch.append(taken)
+    return batch
+
 class _Channel:
     __slots__ = ("topic", "schema", "sub", "channel_id", "count", "stamped", "last_seq", "gaps", "take", "msg_type")
 
@@ -268,47 +276,17 @@ class Recorder:
         if self._others:
             self._service_others()
         written = 0
-        write = self.writer.write
-        unpack = _STAMP.unpack_from
         for c in self.channels:
-            take, msg_type, channel_id, stamped = c.take, c.msg_type, c.channel_id, c.stamped
-            taken = take(msg_type, True)
-            if taken is None:
-                continue
-            last_seq, gaps, n = c.last_seq, 0, 0
-            while taken is not None:
-                data, info = taken
-                log_ns = info["received_timestamp"] or time.time_ns()
-                if stamped and len(data) >= 12:
-                    sec, nsec = unpack(data, 4)
-                    write(channel_id, log_ns, data, sec * 1_000_000_000 + nsec)
-                else:
-                    write(channel_id, log_ns, data, log_ns)
-                seq = info["publication_sequence_number"]
-                if seq is not None:
-                    if last_seq is not None and seq > last_seq + 1:
-                        gaps += seq - last_seq - 1
-                    last_seq = seq
-                n += 1
-                taken = take(msg_type, True)
-            c.last_seq, c.gaps, c.count = last_seq, c.gaps + gaps, c.count + n
-            written += n
+            batch = _drain(c)
+            if batch:
+                written += self._write_batch(c, batch, [info["received_timestamp"] or time.time_ns()
+                                                        for _, info in batch])
         return written
 
     def _sweep_sim(self) -> int:
         """Sim time: drain every recorded queue, then /clock; log time = the sim time of the newest
         /clock received before the message (what the node clock read at its reception)."""
-        batches = []
-        for c in self.channels:
-            take, msg_type = c.take, c.msg_type
-            taken = take(msg_type, True)
-            if taken is None:
-                continue
-            batch = []
-            while taken is not None:
-                batch.append(taken)
-                taken = take(msg_type, True)
-            batches.append((c, batch))
+        batches = [(c, batch) for c in self.channels if (batch := _drain(c))]
         self._take_clock_history()  # after the data: every /clock received before a taken message is known
         self._service_others()
         if not batches:
@@ -316,28 +294,34 @@ class Recorder:
         recv, sims = self._clock_recv, self._clock_sim
         fallback = self._clock.now().nanoseconds
         written = 0
-        write = self.writer.write
-        unpack = _STAMP.unpack_from
         for c, batch in batches:
-            channel_id, stamped = c.channel_id, c.stamped
-            last_seq, gaps = c.last_seq, 0
-            for data, info in batch:
+            log_times = []
+            for _, info in batch:
                 r = info["received_timestamp"]
                 i = bisect_right(recv, r) - 1 if r else -1
-                log_ns = sims[i] if i >= 0 else (sims[0] if r and sims else fallback)
-                if stamped and len(data) >= 12:
-                    sec, nsec = unpack(data, 4)
-                    write(channel_id, log_ns, data, sec * 1_000_000_000 + nsec)
-                else:
-                    write(channel_id, log_ns, data, log_ns)
-                seq = info["publication_sequence_number"]
-                if seq is not None:
-                    if last_seq is not None and seq > last_seq + 1:
-                        gaps += seq - last_seq - 1
-                    last_seq = seq
-            c.last_seq, c.gaps, c.count = last_seq, c.gaps + gaps, c.count + len(batch)
-            written += len(batch)
+                log_times.append(sims[i] if i >= 0 else (sims[0] if r and sims else fallback))
+            written += self._write_batch(c, batch, log_times)
         return written
+
+    def _write_batch(self, c, batch: list, log_times: list[int]) -> int:
+        """Write the taken ``batch`` [(data, info)] of channel ``c`` at ``log_times`` [ns]; publish time =
+        the header stamp of stamped types, else the log time. Counts messages and publisher sequence gaps."""
+        write, unpack = self.writer.write, _STAMP.unpack_from
+        channel_id, stamped = c.channel_id, c.stamped
+        last_seq, gaps = c.last_seq, 0
+        for (data, info), log_ns in zip(batch, log_times, strict=True):
+            if stamped and len(data) >= 12:
+                sec, nsec = unpack(data, 4)
+                write(channel_id, log_ns, data, sec * 1_000_000_000 + nsec)
+            else:
+                write(channel_id, log_ns, data, log_ns)
+            seq = info["publication_sequence_number"]
+            if seq is not None:
+                if last_seq is not None and seq > last_seq + 1:
+                    gaps += seq - last_seq - 1
+                last_seq = seq
+        c.last_seq, c.gaps, c.count = last_seq, c.gaps + gaps, c.count + len(batch)
+        return len(batch)
 
     def _wake(self, timeout_ns: int) -> int:
         """``take_period_s`` = 0: wait for data, the time source first, then take everything ready;
