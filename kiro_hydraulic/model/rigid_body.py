@@ -227,16 +227,13 @@ def forward_dynamics(v, tau, f_tool, R, o, c, Iw, mass, armature, gravity):
 
 @njit(cache=True)
 def tool_velocity(v, R, o):
-    """Linear velocity [m/s] of the tool point: Σ z_i × (o_tool − o_i) q̇_i."""
+    """Linear velocity [m/s] of the tool point: Σ z_i × (o_tool − o_i) q̇_i (the linear rows of
+    :func:`tool_jacobian` times q̇)."""
+    J = tool_jacobian(R, o)
     out = np.zeros(3)
-    r = np.empty(3)
-    t = np.empty(3)
     for i in range(N):
         for k in range(3):
-            r[k] = o[N, k] - o[i, k]
-        _cross(R[i, :, 2], r, t)
-        for k in range(3):
-            out[k] += t[k] * v[i]
+            out[k] += J[k, i] * v[i]
     return out
 
 
