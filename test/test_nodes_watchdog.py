@@ -24,6 +24,7 @@ plant's physics, not the watchdog's.
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 import numpy as np
@@ -91,12 +92,12 @@ def _wait_for_sim_time(domain: int, t_s: float, timeout_s: float, alive) -> floa
     return seen["t"]
 
 
-@pytest.mark.timeout(240)
-def test_controller_killed_mid_contact_valves_centred_tool_moves_at_most_5_mm(tmp_path):
-    cfg = _config()
+@contextlib.contextmanager
+def _graph(tmp_path, cfg, bag):
+    """The four nodes and the recorder (writing ``bag``) on a domain of their own, as `kiro run` starts
+    them; yields (domain, env, params file, processes); every process is stopped on exit, recorder last."""
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump(cfg.as_params_tree(), sort_keys=False))
-    bag = tmp_path / "kill.mcap"
     rec_params = tmp_path / "recorder.yaml"
     rec_params.write_text(yaml.safe_dump({"kiro_recorder": {"ros__parameters": {
         "bag_path": str(bag), "use_sim_time": True}}}))
@@ -108,16 +109,28 @@ def test_controller_killed_mid_contact_valves_centred_tool_moves_at_most_5_mm(tm
                                            tmp_path / "kiro_recorder.log")
             for name in NODES:
                 procs[name] = start(MODULES[name], ["--params-file", str(params)], env, tmp_path / f"{name}.log")
-            t_kill = _wait_for_sim_time(domain, KILL_AT_S, 150, lambda: all(p.poll() is None for p in procs.values()))
-            procs["kiro_controller"].kill()
-            procs["kiro_controller"].wait()
-            plant = procs["kiro_plant"]
-            plant.wait(timeout=60)  # the run ends only because the watchdog lets the plant step on
-            assert plant.returncode == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
-            time.sleep(0.5)
+            yield domain, env, params, procs
         finally:
             stop({n: p for n, p in procs.items() if n != "kiro_recorder"})
             stop(procs)
+
+
+def _all_alive(procs):
+    return lambda: all(p.poll() is None for p in procs.values())
+
+
+@pytest.mark.timeout(240)
+def test_controller_killed_mid_contact_valves_centred_tool_moves_at_most_5_mm(tmp_path):
+    cfg = _config()
+    bag = tmp_path / "kill.mcap"
+    with _graph(tmp_path, cfg, bag) as (domain, _env, _params, procs):
+        t_kill = _wait_for_sim_time(domain, KILL_AT_S, 150, _all_alive(procs))
+        procs["kiro_controller"].kill()
+        procs["kiro_controller"].wait()
+        plant = procs["kiro_plant"]
+        plant.wait(timeout=60)  # the run ends only because the watchdog lets the plant step on
+        assert plant.returncode == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
+        time.sleep(0.5)
     plant_log = (tmp_path / "kiro_plant.log").read_text()
     assert "valve watchdog: no command for step" in plant_log, plant_log[-3000:]
 
@@ -163,42 +176,23 @@ def test_holding_the_last_command_instead_moves_the_tool_beyond_5_mm():
     assert moved["centred"] <= BOUND_MM < moved["held"], moved
 
 
-def _graph(tmp_path, cfg, bag):
-    params = tmp_path / "params.yaml"
-    params.write_text(yaml.safe_dump(cfg.as_params_tree(), sort_keys=False))
-    rec_params = tmp_path / "recorder.yaml"
-    rec_params.write_text(yaml.safe_dump({"kiro_recorder": {"ros__parameters": {
-        "bag_path": str(bag), "use_sim_time": True}}}))
-    return params, rec_params
-
 
 @pytest.mark.timeout(300)
 def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_tracking_recovers(tmp_path):
     over = {"scenario.duration_s": 6.0, "graph.estimate_fallback_s": 0.5}
     cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "lockstep", recorded=True))
     bag = tmp_path / "restart.mcap"
-    params, rec_params = _graph(tmp_path, cfg, bag)
-    procs = {}
-    with claim_domain() as domain:
-        env = graph_env(domain)
-        try:
-            procs["kiro_recorder"] = start(RECORDER_MODULE, ["--params-file", str(rec_params)], env,
-                                           tmp_path / "kiro_recorder.log")
-            for name in NODES:
-                procs[name] = start(MODULES[name], ["--params-file", str(params)], env, tmp_path / f"{name}.log")
-            _wait_for_sim_time(domain, KILL_AT_S, 150, lambda: all(p.poll() is None for p in procs.values()))
-            procs["kiro_estimator"].kill()
-            procs["kiro_estimator"].wait()
-            time.sleep(1.0)
-            procs["kiro_estimator"] = start(MODULES["kiro_estimator"], ["--params-file", str(params)], env,
-                                            tmp_path / "kiro_estimator.restarted.log")
-            plant = procs["kiro_plant"]
-            plant.wait(timeout=150)
-            assert plant.returncode == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
-            time.sleep(0.5)
-        finally:
-            stop({n: p for n, p in procs.items() if n != "kiro_recorder"})
-            stop(procs)
+    with _graph(tmp_path, cfg, bag) as (domain, env, params, procs):
+        _wait_for_sim_time(domain, KILL_AT_S, 150, _all_alive(procs))
+        procs["kiro_estimator"].kill()
+        procs["kiro_estimator"].wait()
+        time.sleep(1.0)
+        procs["kiro_estimator"] = start(MODULES["kiro_estimator"], ["--params-file", str(params)], env,
+                                        tmp_path / "kiro_estimator.restarted.log")
+        plant = procs["kiro_plant"]
+        plant.wait(timeout=150)
+        assert plant.returncode == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
+        time.sleep(0.5)
 
     msgs = bag_messages(bag)
     diags = [(_stamp_ns(m), st) for m in (_decode("diagnostic_msgs/msg/DiagnosticArray", b)
