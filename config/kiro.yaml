@@ -54,8 +54,10 @@
       # assumed: seal/viscous friction, N*s/m for cylinders 1-5, N*m*s/rad for the rotary actuator;
       # part of the lumped uncertainty Delta the controller does not model
       viscous_friction: [2000.0, 2000.0, 2000.0, 2000.0, 2000.0, 5.0]
-      end_stop_stiffness: 5.0e6             # assumed: N/m (N*m/rad for joint 6), penalty spring beyond the stroke
-      end_stop_damping: 2.0e4               # assumed: N*s/m (N*m*s/rad), penalty damper beyond the stroke
+      end_stop_stiffness: 5.0e6             # assumed: N/m, cylinder penalty spring beyond the stroke
+      end_stop_damping: 2.0e4               # assumed: N*s/m, cylinder penalty damper beyond the stroke
+      rotary_end_stop_stiffness: 5.0e4      # assumed: N*m/rad; with the ~0.3 kg*m^2 wrist: 400 rad/s, inside RK4's stability at 0.5 ms
+      rotary_end_stop_damping: 200.0        # assumed: N*m*s/rad; c/I ~ 650 1/s (the cylinders' 2e4 gave 6.5e4 1/s: NaN at the stop)
 
     environment:
       wall_stiffness_n_per_m: 2000.0        # paper, Table 3 (K_e)

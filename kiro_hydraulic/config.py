@@ -126,6 +126,8 @@ SCHEMA: tuple[Param, ...] = (
     _nonneg("hydraulics.viscous_friction", "actuator viscous friction [N s/m | N m s/rad]", 6),
     _pos("hydraulics.end_stop_stiffness", "stroke end-stop penalty stiffness [N/m]"),
     _nonneg("hydraulics.end_stop_damping", "stroke end-stop penalty damping [N s/m]"),
+    _pos("hydraulics.rotary_end_stop_stiffness", "rotary actuator (joint 6) end-stop penalty stiffness [N m/rad]"),
+    _nonneg("hydraulics.rotary_end_stop_damping", "rotary actuator (joint 6) end-stop penalty damping [N m s/rad]"),
     _pos("environment.wall_stiffness_n_per_m", "wall stiffness K_e [N/m]"),
     # sensors
     _nonneg("sensors.encoder_noise_rad", "joint encoder noise std [rad]"),

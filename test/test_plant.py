@@ -620,3 +620,26 @@ def test_sensor_noise_is_seeded_and_never_touches_the_true_state():
     noisy.reset()
     m_reset = _drive(noisy, 50)
     assert all(np.array_equal(x.q, y.q) for x, y in zip(m_reset, m_again, strict=True))
+
+
+def test_plant_stays_finite_under_bang_bang_saturated_valves_and_the_rotary_stop_holds(cfg):
+    """Random ±10 V / 0 V switching drives the joints into their end stops; the fixed-step integrator
+    must stay stable there (the rotary stop once had a pole at c/I ≈ 6.5e4 1/s: NaN within 2 s), and
+    joint 6 may pass its limit by no more than the static penetration of full differential pressure
+    A_r (P_s − P_t) / k plus 1°. (The cylinders' stops are softer against their forces: see docs/model.md.)"""
+    lo, hi = np.radians(cfg["robot.joint_lower_deg"][5]), np.radians(cfg["robot.joint_upper_deg"][5])
+    static = (float(cfg["hydraulics.rotary_displacement_m3_per_rad"])
+              * (float(cfg["hydraulics.supply_pressure_pa"]) - float(cfg["hydraulics.tank_pressure_pa"]))
+              / float(cfg["hydraulics.rotary_end_stop_stiffness"]))
+    for seed in range(6):
+        plant = Plant(cfg)
+        rng = np.random.default_rng(seed)
+        u = np.zeros(6)
+        worst = 0.0
+        for k in range(4000):
+            if k % int(rng.integers(1, 50)) == 0:
+                u = rng.choice([-10.0, 0.0, 10.0], 6)
+            plant.step(u)
+            assert np.isfinite(plant.y).all(), f"seed {seed}: non-finite state at step {k}"
+            worst = max(worst, lo - plant.y[5], plant.y[5] - hi)
+        assert worst <= static + np.radians(1.0), f"seed {seed}: joint 6 {np.degrees(worst):.2f} deg beyond its limit"

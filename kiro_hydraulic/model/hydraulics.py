@@ -52,8 +52,10 @@ class HydraulicParams:
     k_orifice: float  # C_d ω sqrt(2/ρ) [m²/sqrt(Pa·kg/m³)·...]: Q = k x_v sqrt(ΔP)
     P_s: float
     P_t: float
-    stop_k: float
-    stop_c: float
+    stop_k: float  # cylinder end stops [N/m]
+    stop_c: float  # [N·s/m]
+    rot_stop_k: float  # rotary actuator end stops [N·m/rad]
+    rot_stop_c: float  # [N·m·s/rad]
 
     @classmethod
     def from_config(cls, cfg) -> HydraulicParams:
@@ -92,6 +94,8 @@ class HydraulicParams:
             P_t=float(cfg["hydraulics.tank_pressure_pa"]),
             stop_k=float(cfg["hydraulics.end_stop_stiffness"]),
             stop_c=float(cfg["hydraulics.end_stop_damping"]),
+            rot_stop_k=float(cfg["hydraulics.rotary_end_stop_stiffness"]),
+            rot_stop_c=float(cfg["hydraulics.rotary_end_stop_damping"]),
         )
 
     def geometry(self) -> np.ndarray:
@@ -107,8 +111,9 @@ class HydraulicParams:
         )
 
     def scalars(self) -> np.ndarray:
-        """[u_max, β, k_orifice, P_s, P_t, stop_k, stop_c] for the compiled kernels."""
-        return np.array([self.u_max, self.beta, self.k_orifice, self.P_s, self.P_t, self.stop_k, self.stop_c])
+        """[u_max, β, k_orifice, P_s, P_t, stop_k, stop_c, rot_stop_k, rot_stop_c] for the compiled kernels."""
+        return np.array([self.u_max, self.beta, self.k_orifice, self.P_s, self.P_t, self.stop_k, self.stop_c,
+                         self.rot_stop_k, self.rot_stop_c])
 
 
 def _triangle(a, b, theta):
@@ -194,10 +199,12 @@ def actuator_force(p1, p2, chamber):
 @njit(cache=True)
 def joint_torque(p1, p2, xa, xa_dot, ja, geom, chamber, scal):
     """Joint torques [N·m] of eq. (4): J_a (y3 − friction + end stop)."""
-    stop_k, stop_c = scal[5], scal[6]
     y3 = actuator_force(p1, p2, chamber)
     tau = np.empty(N_ACT)
     for i in range(N_ACT):
+        # the rotary actuator (index 5) has its own stop: the cylinders' N/m values read as N·m/rad on a
+        # 0.3 kg·m² wrist put the stop's poles far outside the explicit integrator's stability region
+        stop_k, stop_c = (scal[7], scal[8]) if i == N_ACT - 1 else (scal[5], scal[6])
         f = y3[i] - chamber[5, i] * xa_dot[i]
         if xa[i] < 0.0:
             f += -stop_k * xa[i] - stop_c * xa_dot[i]
