@@ -104,8 +104,11 @@ def start(module: str, ros_args: list[str], env: dict, log: Path) -> subprocess.
                             preexec_fn=_die_with_parent)
 
 
-def stop(procs: dict[str, subprocess.Popen], grace_s: float = 5.0) -> None:
-    """SIGINT every live process, then SIGTERM after ``grace_s``, then SIGKILL; reap all."""
+def stop(procs: dict[str, subprocess.Popen], grace_s: float = 8.0) -> None:
+    """SIGINT every live process, then SIGTERM after ``grace_s``, then SIGKILL; reap all.
+
+    ``grace_s`` exceeds the 5 s a node waits at exit for its readers' acknowledgements
+    (GraphNode.wait_for_readers), which a killed reader makes it spend in full."""
     for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
         alive = [p for p in procs.values() if p.poll() is None]
         if not alive:

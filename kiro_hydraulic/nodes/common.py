@@ -301,13 +301,14 @@ class GraphNode:
             pass
         self.loop.close()
 
-    def wait_for_readers(self, timeout_s: float = 2.0) -> None:
+    def wait_for_readers(self, timeout_s: float = 5.0) -> None:
         """Before the writers go away, let every reliable reader (e.g. a lagging recorder) acknowledge
-        what was published: Fast DDS drops a destroyed writer's unacknowledged samples. Bounded well
-        below kiro run's SIGINT grace (5 s): a SIGKILLed reader stays matched until its lease ends
-        and never acknowledges (seen as exit -15 of the nodes that fed a killed controller)."""
+        what was published: Fast DDS drops a destroyed writer's unacknowledged samples. /diagnostics
+        first: it carries the node's final report. A SIGKILLed reader stays matched until its lease
+        ends and never acknowledges, so this can take the whole ``timeout_s``; kiro run's SIGINT grace
+        is longer (cli/run.py)."""
         deadline = time.monotonic() + timeout_s
-        for pub in list(self.pub.values()) + [self.diag_pub]:
+        for pub in [self.diag_pub] + list(self.pub.values()):
             left = deadline - time.monotonic()
             if left <= 0:
                 break
