@@ -90,8 +90,12 @@ def test_wake_per_arrival_loop_records_every_message(tmp_path):
 
 
 def test_swept_log_times_are_reception_times_not_the_sweep_time(tmp_path):
-    """The queues are drained every 5 ms, yet each message keeps its own wall-clock reception time:
-    the publisher sends one wrench per ms, so consecutive log times are ~1 ms apart, not bunched."""
+    """The queues are drained every 5 ms, yet each message keeps its own wall-clock reception time.
+
+    Stamping with the sweep's time would give every message taken in one sweep the same log time
+    (about five equal neighbours per sweep at one wrench per ms). Reception times differ by at least
+    microseconds even when a loaded machine delivers the messages in bursts, so equal neighbours must
+    be rare. (The spacing itself is not checked: on a loaded host the publisher sends in bursts.)"""
     t_before = time.time_ns()
     bag, _, _ = _record(tmp_path, 600, signal.SIGINT)
     t_after = time.time_ns()
@@ -101,9 +105,8 @@ def test_swept_log_times_are_reception_times_not_the_sweep_time(tmp_path):
     assert len(logs) == 600 and all(t_before < t < t_after for t in logs)
     steps = [b - a for a, b in zip(logs, logs[1:], strict=False)]
     assert min(steps) >= 0
-    bunched = sum(1 for d in steps if d < 200_000)  # < 0.2 ms apart: what one sweep's take times would give
-    assert bunched < len(steps) / 2
-    assert 0.5e6 < sorted(steps)[len(steps) // 2] < 2e6
+    equal = sum(1 for d in steps if d == 0)
+    assert equal < len(steps) / 20, f"{equal} of {len(steps)} neighbours share a log time"
 
 
 def test_sim_time_log_time_is_the_sim_step_the_message_was_received_in(tmp_path):
