@@ -10,7 +10,7 @@ from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Vector3, Wre
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout, String
+from std_msgs.msg import Bool, Float64, Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout, String
 
 from kiro_hydraulic.bag import cdr
 
@@ -120,6 +120,11 @@ def test_float64_multi_array_matches_rclpy(data, labels, label):
 @pytest.mark.parametrize("x", [0.0, -1.5, 1e300, math.inf, -math.inf, 5e-324])
 def test_float64_matches_rclpy(x):
     assert_same_as_rclpy(cdr.encode_float64(x), Float64(data=x))
+
+
+@pytest.mark.parametrize("x", [True, False])
+def test_bool_matches_rclpy(x):
+    assert_same_as_rclpy(cdr.encode_bool(x), Bool(data=x))
 
 
 @pytest.mark.parametrize("text", TEXTS + ["x" * 1000, "line\nbreak\ttab"])

@@ -9,6 +9,7 @@ All stamps and times are integer nanoseconds.
 """
 
 from .cdr import (
+    encode_bool,
     encode_clock,
     encode_diagnostic_array,
     encode_float64,
@@ -19,6 +20,7 @@ from .cdr import (
     encode_wrench_stamped,
 )
 from .msgdefs import (
+    BOOL,
     CLOCK,
     DIAGNOSTIC_ARRAY,
     FLOAT64,
@@ -33,6 +35,7 @@ from .reader import read_messages, read_metadata, topic_counts
 from .writer import BagWriter, qos_policies, qos_yaml, qos_yaml_from_text
 
 __all__ = [
+    "BOOL",
     "CLOCK",
     "DIAGNOSTIC_ARRAY",
     "FLOAT64",
@@ -43,6 +46,7 @@ __all__ = [
     "STRING",
     "WRENCH_STAMPED",
     "BagWriter",
+    "encode_bool",
     "encode_clock",
     "encode_diagnostic_array",
     "encode_float64",

@@ -172,6 +172,11 @@ def encode_float64(x: float) -> bytes:
     return _FLOAT64.pack(ENCAPSULATION, x)
 
 
+def encode_bool(x: bool) -> bytes:
+    """``std_msgs/msg/Bool`` (padded to 4 bytes as rmw_fastrtps does, with zeros)."""
+    return ENCAPSULATION + (b"\x01\x00\x00\x00" if x else b"\x00\x00\x00\x00")
+
+
 def encode_string(s: str) -> bytes:
     """``std_msgs/msg/String``."""
     buf = bytearray(ENCAPSULATION)

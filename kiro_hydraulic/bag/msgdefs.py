@@ -20,12 +20,13 @@ WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
 FLOAT64 = "std_msgs/msg/Float64"
+BOOL = "std_msgs/msg/Bool"
 STRING = "std_msgs/msg/String"
 DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 CLOCK = "rosgraph_msgs/msg/Clock"
 
 SCHEMA_NAMES = (
-    JOINT_STATE, WRENCH_STAMPED, POSE_STAMPED, FLOAT64_MULTI_ARRAY, FLOAT64, STRING, DIAGNOSTIC_ARRAY, CLOCK,
+    JOINT_STATE, WRENCH_STAMPED, POSE_STAMPED, FLOAT64_MULTI_ARRAY, FLOAT64, BOOL, STRING, DIAGNOSTIC_ARRAY, CLOCK,
 )
 """The schema names (``pkg/msg/Type``) of every message type kiro_hydraulic records."""
 
