@@ -79,16 +79,22 @@ class OuterLoop:
         p0, R0 = self.arm.tool_pose(q0)
         x0 = p0 * 1e3
         self.imp.reset(self.x_d0 - x0)  # Δx(0) = x_d(0) − x_ref(0), x_ref(0) = x_initial
-        T_u, T_l, margin, latch = self.tank_params
-        # disarmed (transparent) until steady contact: the free approach would look like a loss
-        T0 = T_u + margin - self.imp.potential_energy
-        self.tank = EnergyTank(T_u, T_l, T0, latch, kinetic=False, armed=False) if self.variant == "tank" else None
+        self.tank = self._disarmed_tank()
         self.arming.reset()
         self.fade.reset()
         self.ik.reset(q0, R0)
         self.x_ref = x0.copy()
         self._x_ref_at_detection: np.ndarray | None = None
-        self.state = OuterState(self.x_d0 * 1e-3, p0, p0, T0 if self.tank else float("nan"), 1, 1, 1, 1.0, False)
+        self.state = OuterState(self.x_d0 * 1e-3, p0, p0, self.tank.energy if self.tank else float("nan"),
+                                1, 1, 1, 1.0, False)
+
+    def _disarmed_tank(self) -> EnergyTank | None:
+        """A tank for the present Δx, disarmed (transparent) until steady contact: the free approach
+        would look like a loss. None for the conventional variant."""
+        if self.variant != "tank":
+            return None
+        T_u, T_l, margin, latch = self.tank_params
+        return EnergyTank(T_u, T_l, T_u + margin - self.imp.potential_energy, latch, kinetic=False, armed=False)
 
     def desired(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Task trajectory x_d(t) [mm] and ẋ_d [mm/s] (paper sec. 4.2: linear in t)."""
@@ -136,6 +142,36 @@ class OuterLoop:
             detected=detected,
         )
         return q_d, qd_d, qdd_d
+
+    def hold(self, t: float, q_meas) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Re-initialise from the measured pose and return the holding reference (q_meas, 0, 0).
+
+        For periods in which the valves are disabled (valve watchdog, ``valves_enabled`` false) and
+        for a mid-run start: nothing the arm does then is the impedance's doing, so nothing may wind
+        up. The next :meth:`step` goes on from the tool's measured position x at task time t [s]:
+        x_ref = x (Δx = x_d(t) − x, Δẋ = ẋ_d so ẋ_ref = 0, force integral 0); before a detection the
+        tank is disarmed again (it re-arms on steady contact, as at the start); after one, the fade
+        starts over from x to the same x_fade. IK restarts at q_meas with the held orientation.
+        """
+        q_meas = np.asarray(q_meas, dtype=float)
+        x_meas = rb.tool_pose(q_meas, *self._kin)[0] * 1e3
+        x_d, v_d = self.desired(t)
+        self.imp.reset(x_d - x_meas, v_d, 0.0)
+        detected = bool(self.tank is not None and self.tank.detected)
+        if detected:
+            self._x_ref_at_detection = x_meas.copy()
+            self.fade.t_detect = float(t)
+        else:
+            self.tank = self._disarmed_tank()
+            self.arming.reset()
+            self.fade.reset()
+        self.ik.reset(q_meas, self.ik.R_ref)
+        self.x_ref = x_meas.copy()
+        s = self.state
+        self.state = OuterState(x_d * 1e-3, x_meas * 1e-3, x_meas * 1e-3,
+                                self.tank.energy if self.tank else float("nan"), s.alpha, s.beta, s.gamma, s.phi,
+                                detected)
+        return q_meas.copy(), np.zeros(6), np.zeros(6)
 
     def _workspace_guard(self, x_d, v_d) -> np.ndarray:
         """Keep x_ref = x_d − Δx inside the workspace box; returns the clamped axes.

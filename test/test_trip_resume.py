@@ -1,0 +1,113 @@
+"""Valves disabled mid-contact and enabled again: the outer and inner loops re-initialise from the measured pose.
+
+The in-process loop of ``sim.engine`` (same data flow and delays as the node graph), with the valve
+watchdog's effect put in by hand: from ``T_TRIP`` to ``T_RESUME`` the valves are centred. With the
+protection (what the impedance and controller nodes do while ``valves_enabled`` is false) every
+disabled period calls ``OuterLoop.hold`` and restarts the inner law, and the task time stands
+still. Without it the loops run on as if the arm were following: the trajectory and the impedance
+move the reference on, and at the resume it is tens of millimetres from the tool (32 mm after the
+1 s here; 350 mm after a 4 s trip short of the wall in docs/decisions/0005).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from kiro_hydraulic.config import load_config
+from kiro_hydraulic.sim.engine import Engine
+
+T_TRIP, T_RESUME, T_END = 4.0, 5.0, 6.5  # in steady contact; the step wall moves at 7.62 s
+
+
+def run_with_trip(protect: bool) -> dict[str, np.ndarray]:
+    cfg = load_config(scenario="step_wall", overrides={"scenario.duration_s": T_END})
+    eng = Engine(cfg, "tank")
+    plant, soed, inner, outer, dt = eng.plant, eng.soed, eng.inner, eng.outer, eng.dt
+    m = plant.reset()
+    soed.reset(m.q)
+    inner.reset()
+    outer.reset(plant.q0)
+    ref = (plant.q0.copy(), np.zeros(6), np.zeros(6))
+    paused = 0.0
+    n = int(round(T_END / dt)) + 1
+    out = {name: np.zeros((n, 3)) for name in ("x", "x_commanded", "x_desired", "force")}
+    out["t"], out["u_max"], out["armed"] = np.arange(n) * dt, np.zeros(n), np.zeros(n, bool)
+    for k in range(n):
+        t = k * dt
+        disabled = T_TRIP <= t < T_RESUME
+        z0, z1, z2 = soed.step(m.q)
+        if disabled and protect:
+            inner.reset()
+        u = inner.step(m.q, z1, m.p1, m.p2, m.wrench, *ref)
+        if disabled and protect:
+            paused += dt
+            new_ref = outer.hold(t - paused, m.q)
+        else:
+            new_ref = outer.step(t - paused, m.wrench, m.q)
+        out["x"][k], out["force"][k] = m.tool_position, m.wrench[:3]
+        out["x_commanded"][k], out["x_desired"][k] = outer.state.x_commanded, outer.state.x_desired
+        out["u_max"][k] = np.abs(u).max()
+        out["armed"][k] = outer.tank.armed
+        ref = new_ref
+        if k + 1 < n:
+            m = plant.step(np.zeros(6) if disabled else u)
+    return out
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {protect: run_with_trip(protect) for protect in (True, False)}
+
+
+def window(r, t0, t1):
+    return (r["t"] >= t0) & (r["t"] < t1)
+
+
+def test_held_reference_follows_the_measured_tool_while_the_valves_are_disabled(runs):
+    r = runs[True]
+    w = window(r, T_TRIP + 0.01, T_RESUME)
+    gap = np.abs(r["x_commanded"][w] - r["x"][w]).max() * 1e3
+    assert gap < 0.5, f"x_ref is {gap:.2f} mm from the tool while disabled"
+    assert not r["armed"][w].any(), "the tank must be disarmed while the valves are disabled"
+
+
+def at(r, t):
+    return int(np.searchsorted(r["t"], t - 1e-9))
+
+
+def test_resume_after_disable_is_gentle_and_force_tracking_recovers(runs):
+    r, F_d, k = runs[True], 100.0, at(runs[True], T_RESUME)
+    after = window(r, T_RESUME, T_RESUME + 1.0)
+    jump = np.abs(r["x_commanded"][k] - r["x"][k]).max() * 1e3
+    lag = np.abs(r["x_commanded"][after] - r["x"][after]).max() * 1e3
+    peak = r["force"][after, 0].max()
+    f_late = r["force"][window(r, T_END - 0.5, T_END + 1.0), 0].mean()
+    print(f"protected resume: x_ref {jump:.2f} mm from the tool at the resume, tracking error after it "
+          f"<= {lag:.1f} mm, peak F_x {peak:.1f} N, F_x over the last 0.5 s {f_late:.1f} N")
+    assert jump < 1.0, "the reference starts where the tool is"
+    # the centred valves let leakage bleed the load pressure: rebuilding it, the pressure loop lifts the tool
+    # ~11 mm above the reference within 60 ms (the unprotected run: 47 mm, next test)
+    assert lag < 15.0
+    assert peak < 1.5 * F_d
+    assert abs(f_late - F_d) < 5.0, "contact force back at F_d"
+    assert r["armed"][-1], "the tank re-arms on the steady contact"
+
+
+def test_task_time_stands_still_while_the_valves_are_disabled(runs):
+    r = runs[True]
+    x_d_trip, x_d_resume = (r["x_desired"][at(r, t)] for t in (T_TRIP, T_RESUME))
+    assert np.abs(x_d_resume - x_d_trip).max() * 1e3 < 0.1
+
+
+def test_without_the_hold_the_wound_up_reference_jumps_at_the_resume(runs):
+    good, bad = runs[True], runs[False]
+    after = window(bad, T_RESUME, T_RESUME + 1.0)
+    k = at(bad, T_RESUME)
+    jump = np.abs(bad["x_commanded"][k] - bad["x"][k]).max() * 1e3
+    lag_bad = np.abs(bad["x_commanded"][after] - bad["x"][after]).max() * 1e3
+    lag_good = np.abs(good["x_commanded"][after] - good["x"][after]).max() * 1e3
+    print(f"unprotected: x_ref {jump:.0f} mm from the tool at the resume, tracking error after it {lag_bad:.0f} mm "
+          f"(protected {lag_good:.1f} mm)")
+    assert jump > 20.0
+    assert lag_bad > 3.0 * lag_good
