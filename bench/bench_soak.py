@@ -7,17 +7,20 @@ with ``--record`` also the recorder writing a bag to a temporary directory), on 
 own, for ``--minutes`` of sim time (step_wall; after the contact loss at 7.62 s the arm holds the
 faded set point and the trajectory runs into the workspace clamp). While it runs:
 
-* every 2 s, each node process's resident memory (``VmRSS`` of /proc/PID/status);
+* every 2 s, each node process's resident memory (``VmRSS`` of /proc/PID/status, and its split
+  into ``RssAnon``, ``RssFile`` and ``RssShmem``);
 * every node's 1 Hz ``<node>: timing`` status on /diagnostics (cumulative ``cycles`` and
   ``missed_deadlines``), differenced into windows of ``--window`` wall seconds: the missed-deadline
   rate per window (plant: late steps / steps; controller: skipped ticks / scheduled ticks).
 
 Printed (and with ``--json`` written): RSS per node at the end of the warm-up and at the end, the growth
-[%] (target <= 5 %), the missed-deadline rate per window for plant and controller (the nodes with a
-deadline: the estimator and impedance are event-driven), the plant's real-time factor per window
-(a plant that has fallen behind is late on every step, so its rate saturates at 1) and the drift:
-the least-squares slope [per window] and last window minus first window. Realtime at 1 kHz cannot keep up on a 2-core
-machine (controller ~520 Hz), so the absolute rate is not the figure: growth and drift are.
+[%] (target <= 5 %), the RSS curve per node every ``--curve`` s of stepping (a leak grows steadily, a
+buffer filling up or an allocator high-water mark steps and then stays flat), the missed-deadline
+rate per window for plant and controller (the nodes with a deadline: the estimator and impedance are
+event-driven), the plant's real-time factor per window (a plant that has fallen behind is late on
+every step, so its rate saturates at 1) and the drift: the least-squares slope [per window] and last
+window minus first window. Realtime at 1 kHz cannot keep up on a 2-core machine (controller ~520 Hz),
+so the absolute rate is not the figure: growth and drift are.
 """
 
 from __future__ import annotations
@@ -44,14 +47,34 @@ from kiro_hydraulic.config import load_config  # noqa: E402
 DEADLINE_NODES = ("kiro_plant", "kiro_controller")
 
 
-def rss_kb(pid: int) -> int | None:
+RSS_FIELDS = ("VmRSS", "RssAnon", "RssFile", "RssShmem")
+
+
+def rss_kb(pid: int) -> dict[str, int] | None:
+    """VmRSS and its split (RssAnon: heap, Python, numba, DDS buffers; RssFile: mapped files;
+    RssShmem: shared memory, e.g. the DDS shared-memory transport) of /proc/PID/status [kB]."""
     try:
+        out = {}
         for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1])
-    except OSError:
+            key = line.split(":", 1)[0]
+            if key in RSS_FIELDS:
+                out[key] = int(line.split()[1])
+    except (OSError, ValueError, IndexError):
         return None
-    return None
+    return out if "VmRSS" in out else None
+
+
+def rss_curve(rows: list[tuple[float, dict[str, int]]], t0: float, t_end: float, step_s: float) -> list[dict]:
+    """The last sample at or before t0, t0 + step_s, ... (and t_end): minute, VmRSS and its split [MB]."""
+    out = []
+    marks = list(np.arange(t0, t_end, step_s)) + [t_end]
+    for m in marks:
+        before = [r for r in rows if r[0] <= m]
+        if not before:
+            continue
+        t, kb = before[-1]
+        out.append({"t_min": round((m - t0) / 60.0, 2), **{k: round(v / 1024, 1) for k, v in kb.items()}})
+    return out
 
 
 def node_pids() -> dict[str, int]:
@@ -151,7 +174,7 @@ def drift(rates: list[float | None]) -> dict:
 
 
 def soak(duration_s: float, window_s: float = 60.0, warmup_s: float = 60.0, record: bool = False,
-         rss_every_s: float = 2.0, log_dir: Path | None = None) -> dict:
+         rss_every_s: float = 2.0, log_dir: Path | None = None, curve_s: float = 60.0) -> dict:
     """Run the realtime graph for ``duration_s`` of sim time; the figures (see the module docstring)."""
     bag_dir = tempfile.TemporaryDirectory(prefix="kiro_soak_")
     log_dir = Path(log_dir or bag_dir.name)
@@ -161,7 +184,7 @@ def soak(duration_s: float, window_s: float = 60.0, warmup_s: float = 60.0, reco
     cfg = load_config("step_wall", overrides=overrides)
     result: dict = {}
     error: list[BaseException] = []
-    rss: dict[str, list[tuple[float, int]]] = {}
+    rss: dict[str, list[tuple[float, dict[str, int]]]] = {}
 
     def target(domain):
         try:
@@ -193,12 +216,13 @@ def soak(duration_s: float, window_s: float = 60.0, warmup_s: float = 60.0, reco
     t_end = plant_t[-1] if plant_t else 0.0
     growth = {}
     for name, rows in sorted(rss.items()):
-        after = [kb for t, kb in rows if t >= t0 + warmup_s and t <= t_end]
+        after = [kb["VmRSS"] for t, kb in rows if t >= t0 + warmup_s and t <= t_end]
         if len(after) < 2:
             continue
         growth[name] = {"rss_after_warmup_mb": round(after[0] / 1024, 1), "rss_end_mb": round(after[-1] / 1024, 1),
                         "rss_max_mb": round(max(after) / 1024, 1),
-                        "growth_pct": round(100.0 * (after[-1] - after[0]) / after[0], 2)}
+                        "growth_pct": round(100.0 * (after[-1] - after[0]) / after[0], 2),
+                        "curve": rss_curve(rows, t0, t_end, curve_s)}
     rates = missed_rates(samples, t0, window_s)
     plant = (result.get("timing") or {}).get("kiro_plant") or {}
     ctrl = (result.get("timing") or {}).get("kiro_controller") or {}
@@ -217,15 +241,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--window", type=float, default=60.0, help="missed-deadline window [s] (default 60)")
     ap.add_argument("--warmup", type=float, default=60.0, help="RSS growth is measured from here [s] (default 60)")
     ap.add_argument("--record", action="store_true", help="also run the recorder (a bag in a temporary dir)")
+    ap.add_argument("--curve", type=float, default=60.0, help="RSS curve step [s of stepping] (default 60)")
     ap.add_argument("--json", help="write the figures to this file")
     args = ap.parse_args(argv)
-    out = soak(args.minutes * 60.0, args.window, args.warmup, args.record)
+    out = soak(args.minutes * 60.0, args.window, args.warmup, args.record, curve_s=args.curve)
     print(f"soak: {args.minutes:g} min realtime, stepping {out['stepping_wall_s']} s wall, RTF "
           f"{out['realtime_factor']}, controller {out['controller_rate_hz']} Hz, load {out['load_average']}")
     print(f"{'node':<16} {'RSS @warm-up MB':>16} {'RSS end MB':>11} {'growth %':>9}")
     for name, g in out["rss"].items():
         print(f"{name:<16} {g['rss_after_warmup_mb']:>16} {g['rss_end_mb']:>11} {g['growth_pct']:>9}"
               + ("" if g["growth_pct"] <= 5.0 else "   > 5 %"))
+    print(f"RSS curve [MB] every {args.curve:g} s of stepping (VmRSS = RssAnon + RssFile + RssShmem):")
+    for name, g in out["rss"].items():
+        print(f"  {name:<16} VmRSS    " + " ".join(f"{c['VmRSS']:7.1f}" for c in g["curve"]))
+        for k in RSS_FIELDS[1:]:
+            print(f"  {'':<16} {k:<8} " + " ".join(f"{c.get(k, float('nan')):7.1f}" for c in g["curve"]))
     for node, rates in out["missed_rate_per_window"].items():
         if node == "plant_rtf":
             print(f"kiro_plant real-time factor per {args.window:g} s: " + " ".join(
