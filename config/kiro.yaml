@@ -139,6 +139,7 @@
       mode: lockstep                        # assumed: lockstep (reproducible) unless realtime is asked for
       cmd_timeout_s: 0.005                  # assumed: 5 control periods without a fresh command centre the valves
       lockstep_cmd_timeout_s: 2.0           # assumed: a lockstep period takes ~4 ms; 2 s without a command = controller dead
+      disable_after_s: 0.1                  # assumed: 100 control periods; shorter trips are CPU hiccups on a loaded host (realtime)
       estimate_fallback_s: 1.0              # assumed: half the plant's watchdog timeout: the controller bridges a dead estimator first
       input_timeout_s: 0.05                 # assumed: 50 periods behind the newest measurement = stale (zero command)
       fault_report_period_s: 1.0            # assumed: input faults logged / sent to /diagnostics at most 1 Hz

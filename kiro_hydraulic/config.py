@@ -195,8 +195,11 @@ SCHEMA: tuple[Param, ...] = (
     _p("graph.cmd_timeout_s", F, "realtime valve watchdog: valves centred when the newest command is older [s]",
        None, 0, 1, open_lo=True),
     _p("graph.lockstep_cmd_timeout_s", F, "lockstep valve watchdog: no valve command for the awaited period within "
-       "this wall time → valves centred (latched), the plant steps on at real-time pace to the end [s]",
+       "this wall time → valves centred and disabled, the plant steps on with them centred until commands resume [s]",
        None, 0, 3600, open_lo=True),
+    _p("graph.disable_after_s", F, "realtime: a valve-watchdog trip that lasts this long disables the valves "
+       "(valves_enabled false: the outer and inner loops hold the measured pose until fresh commands) [s]",
+       None, 0, 60, open_lo=True),
     _p("graph.estimate_fallback_s", F, "lockstep: the controller waits this long (wall) for a missing estimate, "
        "then runs on backward-difference velocity until estimates return [s]", None, 0, 3600, open_lo=True),
     _p("graph.input_timeout_s", F, "realtime: a controller input older than this (sim-time stamp behind the newest "

@@ -3,11 +3,14 @@
 Names are relative (a namespace or remap moves the whole graph) except ``/clock`` and
 ``/diagnostics``, which ROS tools expect at the root. Units are SI (REP 103); poses and wrenches
 are in ``base_link`` (DH frame 0 of Table A1). QoS: sensor and command streams are
-reliable/volatile keep-last; ``robot_description`` is transient-local so late joiners get it.
+reliable/volatile keep-last; ``robot_description`` and ``valves_enabled`` are transient-local so late
+joiners (a restarted node, a user's tool) get the current value.
 
 Conventions for JointState topics that carry estimates or references: ``position`` and
 ``velocity`` are what they say, ``effort`` carries the *acceleration* [rad/s²] (there is no
-standard stamped message for a joint position/velocity/acceleration triple).
+standard stamped message for a joint position/velocity/acceleration triple). ``valve_command`` is a
+JointState too, with the valve voltages [V] in ``effort``: its stamp says which period a command is
+for, which the lockstep plant checks (an unstamped array cannot tell a late command from a current one).
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ TANK_STATE = "tank_state"
 DIAGNOSTICS = "/diagnostics"
 CLOCK = "/clock"
 ROBOT_DESCRIPTION = "robot_description"
+VALVES_ENABLED = "valves_enabled"
+LATCHED_QOS = "reliable, transient_local, keep_last 1"
 
 TANK_STATE_LABELS = ("energy_J", "alpha", "beta", "gamma", "phi", "detected", "armed")
 PRESSURE_LABELS = tuple(f"P1_joint_{i}" for i in range(1, 7)) + tuple(f"P2_joint_{i}" for i in range(1, 7))
@@ -58,8 +63,9 @@ TOPICS: tuple[Topic, ...] = (
     Topic(WALL_POSITION, msgdefs.FLOAT64, "kiro_plant", "1 kHz", "scenario wall position x_env [m] (ground truth)"),
     Topic(ESTIMATED, msgdefs.JOINT_STATE, "kiro_estimator", "1 kHz",
           "SOED estimates: `position` z0 [rad], `velocity` z1 [rad/s], `effort` z2 = acceleration [rad/s²]"),
-    Topic(VALVE_COMMAND, msgdefs.FLOAT64_MULTI_ARRAY, "kiro_controller", "1 kHz",
-          "valve voltages u of joints 1-6 [V], saturated at ±valve_voltage_limit_v"),
+    Topic(VALVE_COMMAND, msgdefs.JOINT_STATE, "kiro_controller", "1 kHz",
+          "valve voltages u of joints 1-6 in `effort` [V], saturated at ±valve_voltage_limit_v; stamped with the "
+          "period t_k of the measurement it was computed from (held over [t_k, t_k+1]); no position/velocity"),
     Topic(JOINT_REFERENCE, msgdefs.JOINT_STATE, "kiro_impedance", "1 kHz",
           "inner-loop reference q_d [rad], q̇_d [rad/s], `effort` = q̈_d [rad/s²]"),
     Topic(EE_POSE_DESIRED, msgdefs.POSE_STAMPED, "kiro_impedance", "1 kHz",
@@ -68,6 +74,10 @@ TOPICS: tuple[Topic, ...] = (
           "impedance output x_ref (faded after a detection) handed to IK [m]"),
     Topic(TANK_STATE, msgdefs.FLOAT64_MULTI_ARRAY, "kiro_impedance", "1 kHz",
           "[tank energy T (J), α, β, γ, φ, detected, armed]; NaN energy for the conventional variant"),
+    Topic(VALVES_ENABLED, msgdefs.BOOL, "kiro_plant", "on change",
+          "valve amplifier enabled (false while the valve watchdog has the valves centred for longer than a "
+          "blip: the outer and inner loops hold the measured pose and re-initialise from it on resume)",
+          LATCHED_QOS),
     Topic(DIAGNOSTICS, msgdefs.DIAGNOSTIC_ARRAY, "every node", "on change + 1 Hz",
           "contact-loss fault (impedance: ERROR once β switches, armed state); valve watchdog (plant: ERROR); "
           "dropped inputs (WARN `<node>: inputs`); loop timing (`<node>: timing`)"),

@@ -37,7 +37,7 @@ def main():
     node = rclpy.create_node("publish_bad")
     types = {"joint_states": JointState, "wrench": WrenchStamped, "joint_states_estimated": JointState,
              "joint_reference": JointState, "chamber_pressures": Float64MultiArray,
-             "valve_command": Float64MultiArray}
+             "valve_command": JointState}
     pubs = {t: node.create_publisher(c, t, 1000) for t, c in types.items()}
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and any(p.get_subscription_count() < READERS[t] for t, p in pubs.items()):
@@ -51,7 +51,7 @@ def main():
            "joint_states_estimated": [js(NAMES, [0.0] * 6, [NAN] * 6, [0.0] * 6)],
            "joint_reference": [js(NAMES, [0.0] * 6, [0.0] * 6, [0.0] * 5)],
            "chamber_pressures": [Float64MultiArray(data=[1e6] * 11)],
-           "valve_command": [Float64MultiArray(data=[NAN] * 6), Float64MultiArray(data=[10.0] * 5)]}
+           "valve_command": [js(NAMES, (), (), [NAN] * 6), js(NAMES, (), (), [10.0] * 5)]}
     for _ in range(n):
         for topic, msgs in bad.items():
             for m in msgs:

@@ -48,8 +48,9 @@ def test_golden_bag_is_complete_and_independently_readable(bag):
     assert dict(seen["mcap_ros2"]) == counts
     assert dict(seen["rosbags"]) == counts  # every message, every channel (schema parsed by both)
     assert set(seen["schemas"]) == set(counts)
-    # the engine's joint_states have an empty velocity (not measured): rosbags needs the padding trimmed
-    assert set(seen["trimmed"]) <= {"joint_states"}
+    # JointStates with empty arrays (joint_states: no velocity, not measured; valve_command: effort only):
+    # rosbags needs the padding trimmed
+    assert set(seen["trimmed"]) <= {"joint_states", "valve_command"}
 
 
 def test_golden_detection_in_window():

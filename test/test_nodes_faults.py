@@ -85,7 +85,7 @@ def test_malformed_messages_from_another_process_are_dropped_counted_and_reporte
     assert int(ctl["joint_states: wrong joint names"]) == ROUNDS and int(ctl["joint_states: wrong length"]) == ROUNDS
     assert int(ctl["chamber_pressures: wrong length"]) == ROUNDS and int(ctl["wrench: non-finite"]) == ROUNDS
     # the probe sees the injected commands too (all NaN, or 5 values): the rest are the controller's
-    cmds = [wire.float64_multi_array(b) for b, _ in probe.messages[T.VALVE_COMMAND]]
+    cmds = [wire.joint_state(b)[3] for b, _ in probe.messages[T.VALVE_COMMAND]]
     graph = [c for c in cmds if len(c) == 6 and not np.isnan(c).all()]
     assert len(cmds) - len(graph) == 2 * ROUNDS and len(graph) == steps
     u = np.array(graph)
@@ -97,7 +97,7 @@ def test_malformed_messages_from_another_process_are_dropped_counted_and_reporte
     assert ((q >= lo - 0.05) & (q <= hi + 0.05)).all()
     # nothing of the bad input reached the maths: the graph reproduces the engine's run exactly
     sim = bag_messages(simulate_to(tmp_path / "sim.mcap", cfg))
-    u_sim = np.array([wire.float64_multi_array(b) for b in sim[T.VALVE_COMMAND]])
+    u_sim = np.array([wire.joint_state(b)[3] for b in sim[T.VALVE_COMMAND]])
     assert u_sim.shape == u.shape and np.allclose(u, u_sim, rtol=1e-9, atol=1e-12)
     pose = np.array([np.frombuffer(b, "<f8", 3, len(b) - 56) for b, _ in probe.messages[T.EE_POSE]])
     pose_sim = np.array([np.frombuffer(b, "<f8", 3, len(b) - 56) for b in sim[T.EE_POSE]])
@@ -129,7 +129,7 @@ def test_lockstep_controller_holds_the_last_good_input_for_the_awaited_period(ro
     def period(k, wrench_force):
         node.on_joint_states(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, (), np.zeros(6)),
                              {"source_timestamp": time.time_ns()})
-        node.on_pressures(p, {})
+        node.on_pressures(p, {"source_timestamp": time.time_ns()})
         node.on_estimate(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, np.zeros(6), np.zeros(6)), {})
         node.on_reference(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, np.zeros(6), np.zeros(6)), {})
         node.on_wrench(cdr.encode_wrench_stamped(k * dt, "base_link", wrench_force, np.zeros(3)), {})
@@ -143,6 +143,42 @@ def test_lockstep_controller_holds_the_last_good_input_for_the_awaited_period(ro
     node.on_wrench(cdr.encode_wrench_stamped(1 * dt, "base_link", np.zeros(3), np.zeros(3)), {})  # late: ignored
     assert node.guard.counts == {"wrench: non-finite": 2, "wrench: held": 1} and 9 * dt not in node.w
     assert 1 * dt not in node.w
+    node.loop.close()
+    node.node.destroy_node()
+
+
+def test_lockstep_controller_goes_on_from_the_newest_complete_period_when_the_awaited_one_cannot_complete(
+        ros_context):
+    """A restarted impedance node (or the plant stepping on with its valves tripped): the references of
+    periods 2-4 never come; once period 6 is complete the controller computes it and goes on from there."""
+    from kiro_hydraulic.nodes.controller_node import ControllerNode
+
+    node = ControllerNode(None)
+    dt = node.dt_ns
+    q0, p1, p2 = Plant(node.cfg).initial_state().reshape(4, 6)[[0, 2, 3]]
+    sent = []
+    node.publish_u = lambda u, src: sent.append(node.t_ns // dt)
+
+    def period(k, reference=True):
+        node.on_joint_states(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, (), np.zeros(6)),
+                             {"source_timestamp": time.time_ns()})
+        node.on_pressures(cdr.encode_float64_multi_array(np.concatenate([p1, p2])),
+                          {"source_timestamp": time.time_ns()})
+        node.on_estimate(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, np.zeros(6), np.zeros(6)), {})
+        if reference:
+            node.on_reference(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, np.zeros(6), np.zeros(6)), {})
+        node.on_wrench(cdr.encode_wrench_stamped(k * dt, "base_link", np.zeros(3), np.zeros(3)), {})
+
+    period(0)
+    period(1)
+    for k in (2, 3, 4, 5):
+        period(k, reference=False)
+    assert sent == [0, 1] and node.k == 2
+    period(6)
+    period(7)
+    assert sent == [0, 1, 6, 7] and node.k == 8
+    assert node.guard.counts == {"joint_states: periods skipped": 4}
+    assert not [ns for store in (node.q, node.w, node.z, node.r) for ns in store if ns < 8 * dt]
     node.loop.close()
     node.node.destroy_node()
 

@@ -96,7 +96,8 @@ def probe_bag(path, cfg, variant, msgs: dict[str, list[bytes]]) -> None:
         for t in T.TOPICS:
             ch = w.add_topic(t.name, t.schema, qos_yaml())
             for k, buf in enumerate(msgs.get(t.name, [])):
-                stamped = t.schema not in ("std_msgs/msg/Float64MultiArray", "std_msgs/msg/Float64")
+                stamped = t.schema not in ("std_msgs/msg/Float64MultiArray", "std_msgs/msg/Float64",
+                                           "std_msgs/msg/Bool")
                 w.write(ch, wire.stamp_ns(buf) if stamped else k * dt_ns, buf)
 
 
@@ -143,6 +144,8 @@ def test_every_documented_topic_is_seen_with_its_type_and_rate(lockstep_run):
             assert "<robot" in deserialize_message(got[topic][0], _msg_class(schema)).data
         elif topic == T.DIAGNOSTICS:
             assert len(got[topic]) >= DURATION  # at least 1 Hz (sim time)
+        elif topic == T.VALVES_ENABLED:  # on change: once at start-up (latched), no trip in this run
+            assert [deserialize_message(b, _msg_class(schema)).data for b in got[topic]] == [True]
         elif topic == T.CLOCK:
             assert len(got[topic]) >= 0.5 * n  # best effort, keep_last 1: may drop when the reader lags
         else:

@@ -6,6 +6,14 @@ controller bridges a dead estimator (issue 7, items 1 and 2).
   valves, says so with an ERROR on /diagnostics (in the bag), and steps on; over the next simulated
   second the tool moves ≤ 5 mm. Without the watchdog the lockstep plant waits forever for the dead
   controller's command: the run never ends and the test fails.
+* Node graph, lockstep: the controller (or the impedance node) is SIGKILLed at 3.0 s and started again
+  once the watchdog has tripped. The first commands after that start the plant's resume: sim time
+  stands still until the command stamped with the current period arrives, then the valves are
+  enabled again (``valves_enabled``: true, false, true; OK on /diagnostics). The impedance node
+  held the measured pose while the valves were disabled, so the resume is gentle: no force peak,
+  the tool follows its reference, the task time did not run on, and the contact force returns to
+  F_d with the tank re-armed. A restarted impedance node starts from the measured pose at the
+  current sim time (it cannot know the pause: x_d has moved on).
 * In-process, same plant and same instant: holding the last command instead (what an amplifier
   without a watchdog does) moves the tool more than 5 mm in that second — the protection is what
   keeps it within the bound.
@@ -43,6 +51,7 @@ from kiro_hydraulic.cli.run import (
     claim_domain,
     graph_env,
     graph_overrides,
+    run_graph,
     start,
     stop,
 )
@@ -157,6 +166,76 @@ def test_controller_killed_mid_contact_valves_centred_tool_moves_at_most_5_mm(tm
     assert moved_mm <= BOUND_MM, moved_mm
 
 
+def _wait_for_log(path, text: str, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not (path.exists() and text in path.read_text()):
+        assert time.monotonic() < deadline, f"{text!r} not in {path.name} after {timeout_s} s"
+        time.sleep(0.05)
+
+
+def _poses(msgs, topic):
+    return {_stamp_ns(m): np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z])
+            for m in (_decode("geometry_msgs/msg/PoseStamped", b) for b in msgs[topic])}
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("node", ["kiro_controller", "kiro_impedance"])
+def test_node_restarted_after_a_trip_valves_enabled_again_and_contact_recovers(tmp_path, node):
+    duration = 10.0
+    over = {**NEW_SEALS, "scenario.duration_s": duration, "scenario.loss_time_s": 100.0,  # the wall stays
+            "graph.lockstep_cmd_timeout_s": 1.0}
+    cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "lockstep", recorded=True))
+    bag = tmp_path / "resume.mcap"
+    with _graph(tmp_path, cfg, bag) as (domain, env, params, procs):
+        _wait_for_sim_time(domain, KILL_AT_S, 150, _all_alive(procs))
+        procs[node].kill()
+        procs[node].wait()
+        _wait_for_log(tmp_path / "kiro_plant.log", "valve watchdog: no command", 30)
+        procs[node] = start(MODULES[node], ["--params-file", str(params)], env, tmp_path / f"{node}.restarted.log")
+        plant = procs["kiro_plant"]
+        plant.wait(timeout=200)
+        assert plant.returncode == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
+        time.sleep(0.5)
+
+    msgs = bag_messages(bag)
+    enabled = [_decode("std_msgs/msg/Bool", b).data for b in msgs[T.VALVES_ENABLED]]
+    assert enabled == [True, False, True], enabled
+    diags = [(_stamp_ns(m), st) for m in (_decode("diagnostic_msgs/msg/DiagnosticArray", b)
+                                            for b in msgs[T.DIAGNOSTICS]) for st in m.status]
+    wd = [(ns, st.message) for ns, st in diags if st.name == "kiro_plant: valve watchdog"]
+    assert len(wd) == 2 and "valves centred and disabled" in wd[0][1] and "valves enabled" in wd[1][1], wd
+    trip_ns, resume_ns = wd[0][0], wd[1][0]
+    imp = [st.message for _, st in diags if st.name == "kiro_impedance: valves"]
+    # a restarted impedance node may discover valves_enabled only once it is true again (it holds until then)
+    assert imp[-1].startswith("valves enabled") and [m.split(":")[0] for m in imp[:-1]] in (
+        ["valves disabled"], [] if node == "kiro_impedance" else None), imp
+
+    u = np.array([_decode("sensor_msgs/msg/JointState", b).effort for b in msgs[T.VALVE_COMMAND]])
+    limit = float(cfg["hydraulics.valve_voltage_limit_v"])
+    assert np.isfinite(u).all() and np.abs(u).max() <= limit
+    x, x_cmd, x_des = (_poses(msgs, t) for t in (T.EE_POSE, T.EE_POSE_COMMANDED, T.EE_POSE_DESIRED))
+    fx = {_stamp_ns(m): m.wrench.force.x for m in (_decode("geometry_msgs/msg/WrenchStamped", b)
+                                                    for b in msgs[T.WRENCH])}
+    fd = float(cfg["task.force_desired_n"][0])
+    after = [ns for ns in sorted(fx) if resume_ns <= ns <= resume_ns + 1_000_000_000 and ns in x_cmd]
+    assert len(after) > 900, "the run must go on for a second after the resume"
+    peak = max(fx[ns] for ns in after)
+    lag_mm = max(np.abs(x_cmd[ns] - x[ns]).max() for ns in after) * 1e3
+    jump_mm = np.abs(x_des[after[0]] - x_des[max(ns for ns in x_des if ns <= trip_ns)]).max() * 1e3
+    end = max(fx)
+    f_end = np.mean([fx[ns] for ns in fx if ns > end - 500_000_000])
+    tank = [_decode("std_msgs/msg/Float64MultiArray", b).data for b in msgs[T.TANK_STATE]]
+    print(f"trip at {trip_ns * 1e-9:.3f} s, valves enabled at {resume_ns * 1e-9:.3f} s; in the second after: "
+          f"peak F_x {peak:.1f} N, tracking error <= {lag_mm:.1f} mm; x_d moved {jump_mm:.2f} mm over the trip; "
+          f"F_x over the last 0.5 s {f_end:.1f} N")
+    assert trip_ns < resume_ns < end - 1_500_000_000
+    assert peak < 1.5 * fd
+    assert lag_mm < 15.0  # test_trip_resume.py: ~11 mm as the load pressure lost to leakage is rebuilt
+    if node == "kiro_controller":  # a restarted impedance node goes on at the current sim time
+        assert jump_mm < 1.0, "the task time stands still while the valves are disabled"
+    assert abs(f_end - fd) < 5.0 and tank[-1][6] == 1.0, "contact force back at F_d, the tank re-armed"
+
+
 def test_holding_the_last_command_instead_moves_the_tool_beyond_5_mm():
     """The same instant in-process: valves centred vs the last command held, one second each."""
     cfg = load_config("step_wall", overrides={**NEW_SEALS, "scenario.duration_s": KILL_AT_S})
@@ -203,7 +282,7 @@ def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_track
     t_fallback, t_back = est[0][0] * 1e-9, est[1][0] * 1e-9
     assert KILL_AT_S - 0.01 <= t_fallback < t_back < 5.0, (t_fallback, t_back)
 
-    u = np.array([_decode("std_msgs/msg/Float64MultiArray", b).data for b in msgs[T.VALVE_COMMAND]])
+    u = np.array([_decode("sensor_msgs/msg/JointState", b).effort for b in msgs[T.VALVE_COMMAND]])
     limit = float(cfg["hydraulics.valve_voltage_limit_v"])
     assert len(u) == int(6.0 * 1000) + 1 and np.isfinite(u).all() and np.abs(u).max() <= limit
 
@@ -223,3 +302,33 @@ def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_track
     print(f"estimate missing at {t_fallback:.3f} s, back at {t_back:.3f} s; at {end * 1e-9:.3f} s the tool is "
           f"{moved_mm:.3f} mm from the undisturbed run, F_x {fx[end]:.2f} N vs {tr.wrench[k_end, 0]:.2f} N")
     assert moved_mm <= 1.0 and df <= 5.0, (moved_mm, df)
+
+
+@pytest.mark.timeout(300)
+def test_realtime_controller_restarted_valves_disabled_then_enabled_by_its_fresh_commands(tmp_path):
+    """Realtime: the trip at the kill outlasts ``graph.disable_after_s`` (valves_enabled false); the restarted
+    controller's first fresh commands enable the valves again; every command stays finite and saturated."""
+    kill_s, duration = 2.0, 14.0  # a restarted node takes ~5 s (wall) to send commands on this loaded host
+    over = {**NEW_SEALS, "scenario.duration_s": duration, "scenario.loss_time_s": 100.0}
+    cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "realtime", recorded=True))
+    bag = tmp_path / "rt.mcap"
+    result = run_graph(cfg, str(bag), tmp_path, inject=[("kill", "kiro_controller", kill_s),
+                                                        ("start", "kiro_controller", kill_s + 0.2)])
+    assert result["returncodes"]["kiro_plant"] == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
+    msgs = bag_messages(bag)
+    diags = [(_stamp_ns(m), st) for m in (_decode("diagnostic_msgs/msg/DiagnosticArray", b)
+                                            for b in msgs[T.DIAGNOSTICS]) for st in m.status]
+    wd = [(ns * 1e-9, st.message) for ns, st in diags if st.name == "kiro_plant: valve watchdog"]
+    disabled = [t for t, m in wd if "disabled" in m and t >= kill_s]
+    assert disabled, wd
+    enabled_again = [t for t, m in wd if "valves enabled" in m and t > disabled[0]]
+    assert enabled_again and enabled_again[0] < duration - 0.5, wd
+    # (latched, keep_last 1: a slow reader may miss a transition; on this host trips longer than
+    # disable_after_s also come from CPU starvation, so the sequence itself is not asserted)
+    flags = [_decode("std_msgs/msg/Bool", b).data for b in msgs[T.VALVES_ENABLED]]
+    assert flags[0] and not all(flags) and True in flags[flags.index(False):], flags
+    assert result["timing"]["kiro_plant"]["valve_resumes"] >= 1
+    u = np.array([_decode("sensor_msgs/msg/JointState", b).effort for b in msgs[T.VALVE_COMMAND]])
+    assert np.isfinite(u).all() and np.abs(u).max() <= float(cfg["hydraulics.valve_voltage_limit_v"])
+    print(f"realtime: controller killed at {kill_s} s, valves disabled at {disabled[0]:.3f} s, "
+          f"enabled again at {enabled_again[0]:.3f} s ({len(flags)} valves_enabled messages)")

@@ -55,6 +55,7 @@ READERS: dict[str, tuple[str, ...]] = {
     T.VALVE_COMMAND: ("kiro_plant",),
     T.JOINT_REFERENCE: ("kiro_controller", "kiro_plant"),
 }
+LATCHED_TOPICS = (T.ROBOT_DESCRIPTION, T.VALVES_ENABLED)  # transient local: the newest value reaches late joiners
 STAMPED = (msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED)  # header stamp first
 PEERS = ("kiro_estimator", "kiro_controller", "kiro_impedance")
 READY = "graph: ready"
@@ -227,7 +228,7 @@ class GraphNode:
         schemas = {t.name: t.schema for t in T.TOPICS}
         schemas[T.ROBOT_DESCRIPTION] = msgdefs.STRING
         for topic in self.publishes:
-            qos = CLOCK_QOS if topic == T.CLOCK else LATCHED if topic == T.ROBOT_DESCRIPTION else RELIABLE
+            qos = CLOCK_QOS if topic == T.CLOCK else LATCHED if topic in LATCHED_TOPICS else RELIABLE
             self.pub[topic] = self.node.create_publisher(_msg_class(schemas[topic]), topic, qos)
         self.diag_pub = self.node.create_publisher(_msg_class(msgdefs.DIAGNOSTIC_ARRAY), T.DIAGNOSTICS, RELIABLE)
         self.stats = TimingStats(self.dt)
@@ -244,7 +245,7 @@ class GraphNode:
     def ready(self) -> bool:
         extra = int(self.cfg["graph.extra_subscribers"])
         for topic, pub in self.pub.items():
-            if topic in (T.CLOCK, T.ROBOT_DESCRIPTION):
+            if topic == T.CLOCK or topic in LATCHED_TOPICS:  # late readers still get a latched value
                 continue
             want = sum(1 for r in READERS.get(topic, ()) if r != self.name) + extra
             if pub.get_subscription_count() < want:

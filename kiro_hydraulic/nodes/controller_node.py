@@ -1,14 +1,21 @@
 """kiro_controller: the inner backstepping SMC (:class:`kiro_hydraulic.control.backstepping.BacksteppingController`).
 
 Subscribes to joint_states (angles [rad]), chamber_pressures [Pa], wrench [N], joint_states_estimated
-(z1 [rad/s]) and joint_reference; publishes valve_command [V].
+(z1 [rad/s]) and joint_reference; publishes valve_command [V] (``effort``), stamped with the period of the
+joint_states it was computed from.
 
 * lockstep: u_k = inner(q_k, z1_k, P_k, wrench_k, r_k) as soon as all five inputs of period k are in
-  (chamber_pressures carries no stamp: the k-th message is period k's). Estimator missing: when
+  (chamber_pressures carries no stamp: period k's is the first sent after its joint_states, by DDS
+  source time). Estimator missing: when
   the other four inputs of the awaited period have waited ``graph.estimate_fallback_s`` (wall) for
   the estimate, the controller runs on the backward-difference velocity (q_k − q_{k−1})/dt, WARN
   ``kiro_controller: estimate`` on /diagnostics, and goes on without waiting for estimates until one
-  for the current or the previous period arrives again (OK). The plant's watchdog then never trips;
+  for the current or the previous period arrives again (OK). The plant's watchdog then never trips.
+  A period that can no longer complete (this node restarted mid-run, or the plant stepping on with
+  its valves tripped) is skipped: the controller goes on from the newest complete period (counted as
+  ``periods skipped`` on ``kiro_controller: inputs``);
+* valves disabled (``valves_enabled`` false): the law restarts every period (its adaptive estimates
+  and integrators cannot wind up while the valves do not act), and goes on from there on enable;
 * realtime: its own 1 kHz timer on the steady clock runs the law on the newest data; a tick later
   than one period is a missed deadline (the schedule skips ahead). Sensor-to-command latency = publish
   time − DDS source time of the joint_states used.
@@ -16,6 +23,7 @@ Subscribes to joint_states (angles [rad]), chamber_pressures [Pa], wrench [N], j
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections import deque
 
@@ -24,12 +32,16 @@ import numpy as np
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import cdr, msgdefs
 from kiro_hydraulic.control.backstepping import BacksteppingController
-from kiro_hydraulic.model.arm import KiroArm
+from kiro_hydraulic.model.arm import JOINT_NAMES, KiroArm
 from kiro_hydraulic.model.hydraulics import HydraulicParams
 from kiro_hydraulic.model.plant import Plant
 from kiro_hydraulic.nodes import inputs
-from kiro_hydraulic.nodes.common import LATEST, RELIABLE, GraphNode, run_main
+from kiro_hydraulic.nodes.common import LATCHED, LATEST, RELIABLE, GraphNode, run_main
 
+MAX_PENDING = 2000
+"""Lockstep: periods kept per input while the awaited one cannot complete (a dead node upstream)."""
+SKIP_SCAN = 50
+"""Lockstep: how many periods below the newest reference/estimate a skip looks at for a complete one."""
 STALE_S = 0.1
 """Realtime: newest joint_states older than this [s] means the plant has stopped; the timer idles."""
 
@@ -51,7 +63,8 @@ class ControllerNode(GraphNode):
         self.w: dict[int, np.ndarray] = {}
         self.z: dict[int, np.ndarray] = {}
         self.r: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self.p: deque[np.ndarray] = deque()
+        # (DDS source time [ns], pressures); unstamped: a period's are the first sent after its joint_states
+        self.p: deque[tuple[int, np.ndarray]] = deque(maxlen=MAX_PENDING)
         self.p_wall = 0.0  # monotonic time the newest pressures arrived [s]
         self.good: dict[str, object] = {}  # last good value per stamped input (lockstep hold)
         self.input_timeout = float(self.cfg["graph.input_timeout_s"])
@@ -68,6 +81,13 @@ class ControllerNode(GraphNode):
         self.loop.subscribe(T.WRENCH, msgdefs.WRENCH_STAMPED, self.on_wrench, qos)
         self.loop.subscribe(T.ESTIMATED, msgdefs.JOINT_STATE, self.on_estimate, qos)
         self.loop.subscribe(T.JOINT_REFERENCE, msgdefs.JOINT_STATE, self.on_reference, qos)
+        self.valves_enabled = True
+        self.loop.subscribe(T.VALVES_ENABLED, msgdefs.BOOL, self.on_valves_enabled, LATCHED)
+
+    def on_valves_enabled(self, buf: bytes, _info) -> None:
+        enabled = self.guard.check(T.VALVES_ENABLED, inputs.bool_, buf)
+        if enabled is not None:
+            self.valves_enabled = enabled
 
     # --- inputs (keyed by stamp; realtime keeps only the newest) --------------------------------------
     def _put(self, topic: str, store: dict, ns: int, value) -> None:
@@ -75,6 +95,10 @@ class ControllerNode(GraphNode):
             store.clear()
         elif ns < self.k * self.dt_ns:  # lockstep: a period already computed (its input was held)
             return
+        elif len(store) >= MAX_PENDING:  # lockstep, a missing input (dead node): keep the newest half
+            keep = list(itertools.islice(store.items(), MAX_PENDING // 2, None))
+            store.clear()
+            store.update(keep)
         store[ns] = value
         self.good[topic] = value
         if self.mode == "lockstep":
@@ -99,13 +123,13 @@ class ControllerNode(GraphNode):
         if got is not None:
             self._put(T.JOINT_STATES, self.q, got[0], (got[1], info["source_timestamp"]))
 
-    def on_pressures(self, buf: bytes, _info) -> None:
+    def on_pressures(self, buf: bytes, info) -> None:
         p = self.guard.check(T.CHAMBER_PRESSURES, inputs.float64_multi_array, buf, 12)
         if p is None:
             return
         if self.mode == "realtime":
             self.p.clear()
-        self.p.append(p)
+        self.p.append((info["source_timestamp"], p))
         self.p_wall = time.monotonic()
         if self.mode == "lockstep":
             self.try_step()
@@ -132,7 +156,7 @@ class ControllerNode(GraphNode):
 
     # --- the law ---------------------------------------------------------------------------------------
     def compute(self, q, src_ns: int, p, w, z1, r) -> None:
-        if not self.started:
+        if not self.started or not self.valves_enabled:  # valves disabled: nothing may wind up
             self.inner.reset()
             self.started = True
         u = self.inner.step(q, z1, p[:6], p[6:], w, *r)
@@ -143,12 +167,15 @@ class ControllerNode(GraphNode):
         self.publish_u(u, src_ns)
 
     def publish_u(self, u: np.ndarray, src_ns: int) -> None:
-        self.pub[T.VALVE_COMMAND].publish(cdr.encode_float64_multi_array(u))
+        self.pub[T.VALVE_COMMAND].publish(cdr.encode_joint_state(self.t_ns, "", JOINT_NAMES, (), (), u))
         self.stats.latencies.append((time.time_ns() - src_ns) * 1e-9)
 
     def try_step(self) -> None:
+        """Lockstep: compute the awaited period once all its inputs are in (the newest complete one, if the
+        awaited one has been overtaken: see :meth:`skip_ahead`)."""
+        self.skip_ahead()
         ns = self.k * self.dt_ns
-        if not (ns in self.q and ns in self.w and ns in self.r and self.p):
+        if not (ns in self.q and ns in self.w and ns in self.r) or not self.has_pressures(self.q[ns][1]):
             return
         if ns not in self.z and not self.no_estimate:
             self.waiting_since = self.waiting_since or time.monotonic()
@@ -157,9 +184,41 @@ class ControllerNode(GraphNode):
         (q, src), w, r = self.q.pop(ns), self.w.pop(ns), self.r.pop(ns)
         z1 = self.z.pop(ns) if ns in self.z else self.backward_difference(q)
         self.t_ns = ns
-        self.compute(q, src, self.p.popleft(), w, z1, r)
+        while self.p[0][0] < src:  # sent before this period's joint_states: earlier periods'
+            self.p.popleft()
+        self.compute(q, src, self.p.popleft()[1], w, z1, r)
         self.q_prev, self.waiting_since = q, None
         self.k += 1
+
+    def has_pressures(self, src_ns: int) -> bool:
+        """Pressures sent at or after ``src_ns`` (a joint_states' source time) are in: the plant sends each
+        period's joint_states, then its chamber_pressures, from one thread."""
+        return bool(self.p) and self.p[-1][0] >= src_ns
+
+    def skip_ahead(self) -> None:
+        """Lockstep: a period later than the awaited one is complete -> go on from the newest such period.
+
+        Never in a running graph (the plant sends m_{k+1} only after u_k). It happens when this node
+        (re)starts mid-run, or while the plant steps on with its valves tripped: the awaited period's
+        messages were sent before this node's subscriptions matched, or a backlog is queued. The plant
+        waits for the command of its current period, so working through the backlog would only delay it.
+        """
+        k_ns = self.k * self.dt_ns
+        lagging = [self.r] if self.no_estimate else [self.r, self.z]  # the inputs computed by other nodes
+        if not all(lagging):
+            return
+        top = min(next(reversed(store)) for store in lagging)  # stamps arrive in order: the newest candidate
+        newest = next((ns for ns in range(top, max(k_ns, top - SKIP_SCAN * self.dt_ns), -self.dt_ns)
+                       if ns in self.q and ns in self.w and ns in self.r and (ns in self.z or self.no_estimate)
+                       and self.has_pressures(self.q[ns][1])), None)
+        if newest is None:
+            return
+        for store in (self.q, self.w, self.r, self.z):
+            keep = [(ns, v) for ns, v in store.items() if ns >= newest]
+            store.clear()  # (deleting from the front one by one leaves a dict slow to iterate)
+            store.update(keep)
+        self.guard.note(T.JOINT_STATES, "periods skipped", (newest - k_ns) // self.dt_ns)
+        self.k, self.waiting_since = newest // self.dt_ns, None
 
     def backward_difference(self, q: np.ndarray) -> np.ndarray:
         """Joint velocity [rad/s] from the angles of this and the last computed period."""
@@ -195,6 +254,7 @@ class ControllerNode(GraphNode):
                 if self.q and self.w and self.z and self.r and self.p:
                     self.next_tick = now
                 else:
+                    self.report_missing(now)
                     self.housekeeping()
                     continue
             if now >= self.next_tick:
@@ -209,12 +269,24 @@ class ControllerNode(GraphNode):
                 self.t_ns = next(iter(self.q))
                 if self.check_fresh():
                     (w,), (z1,), (r,) = self.w.values(), self.z.values(), self.r.values()
-                    self.compute(q, src, self.p[-1], w, z1, r)
+                    self.compute(q, src, self.p[-1][1], w, z1, r)
                 else:
                     self.publish_u(np.zeros(6), src)
             self.housekeeping()
         return 0
 
+
+    def report_missing(self, now: float) -> None:
+        """Realtime, before the first tick: say once (WARN) which inputs have not arrived after 2 s."""
+        self._waiting_since = getattr(self, "_waiting_since", now)
+        if now - self._waiting_since < 2.0 or getattr(self, "_missing_reported", False):
+            return
+        self._missing_reported = True
+        missing = [t for t, st in ((T.JOINT_STATES, self.q), (T.WRENCH, self.w), (T.ESTIMATED, self.z),
+                                   (T.JOINT_REFERENCE, self.r), (T.CHAMBER_PRESSURES, self.p)) if not st]
+        msg = f"no {', '.join(missing)} after 2 s: not started"
+        self.publish_diag([(1, f"{self.name}: inputs missing", msg, "kiro", [])])
+        self.node.get_logger().warning(msg)
 
     def check_fresh(self) -> bool:
         """Realtime: all inputs recent? On a change: /diagnostics WARN (stale) / OK, and the law restarts."""

@@ -16,6 +16,14 @@ sample of the live one gets the held reference (last good q_d, zero velocity and
 the controller holds position), a WARN ``kiro_impedance: stale input`` on /diagnostics and a count;
 when both are back the outer loop resumes where it stopped: its task time is paused for the gap
 (the trajectory x_d(t) does not jump ahead by the gap), and an OK status says so.
+
+Valves disabled (``valves_enabled`` false, the plant's watchdog): every period re-initialises the
+outer loop from the measured pose (:meth:`OuterLoop.hold`: reference = measured tool position, force
+integral zero, tank disarmed until steady contact again, or the fade restarted after a detection)
+and sends q_d = measured angles, zero velocity and acceleration; the task time stands still. When
+the valves are enabled again the loop goes on from there (WARN / OK ``kiro_impedance: valves``). A
+node started mid-run (a restart) begins the same way, from the measured pose, and holds until it
+has heard that the valves are enabled (the latched value arrives when discovery completes).
 """
 
 from __future__ import annotations
@@ -31,7 +39,7 @@ from kiro_hydraulic.control.outer import OuterLoop
 from kiro_hydraulic.model.arm import JOINT_NAMES, KiroArm
 from kiro_hydraulic.model.plant import initial_configuration
 from kiro_hydraulic.nodes import inputs
-from kiro_hydraulic.nodes.common import GraphNode, run_main
+from kiro_hydraulic.nodes.common import LATCHED, GraphNode, run_main
 from kiro_hydraulic.sim.recording import contact_loss_status
 
 
@@ -58,8 +66,27 @@ class ImpedanceNode(GraphNode):
         self.newest: dict[str, int] = {}  # newest stamp per input topic [ns]
         self.stale: str | None = None  # realtime: what is stale, while the reference is held
         self.paused_ns = 0  # task time lost to stale-input holds [ns]
+        self.valves_enabled: bool | None = None  # None: not heard yet (the latched value comes on discovery)
+        self.mid_run = False  # started after t = 0 (a restart): hold until the valves are known to be enabled
         self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states)
         self.loop.subscribe(T.WRENCH, msgdefs.WRENCH_STAMPED, self.on_wrench)
+        self.loop.subscribe(T.VALVES_ENABLED, msgdefs.BOOL, self.on_valves_enabled, LATCHED)
+
+    def on_valves_enabled(self, buf: bytes, _info) -> None:
+        enabled = self.guard.check(T.VALVES_ENABLED, inputs.bool_, buf)
+        if enabled is None or enabled == self.valves_enabled:
+            return
+        before, self.valves_enabled = self.valves_enabled, enabled
+        if before is None and enabled and not self.mid_run:  # the normal start
+            return
+        if enabled:
+            status = (0, f"{self.name}: valves", "valves enabled: the outer loop goes on from the measured pose; "
+                      f"task time paused {self.paused_ns * 1e-9:.3f} s in all", "kiro", [])
+        else:
+            status = (1, f"{self.name}: valves", "valves disabled: the outer loop holds the measured pose, "
+                      "task time paused", "kiro", [])
+        self.publish_diag([status])
+        self.node.get_logger().info(status[2])
 
     def on_joint_states(self, buf: bytes, _info) -> None:
         self._take(T.JOINT_STATES, self.q, self.guard.check(T.JOINT_STATES, inputs.joint_state, buf))
@@ -116,13 +143,21 @@ class ImpedanceNode(GraphNode):
             self.stale = None
         k = int(round(ns / self.dt_ns))
         p = self.pub
+        # valves disabled (or this node restarted mid-run): hold the measured pose, task time stands still
+        if self.last_ns < 0 and k > 0:
+            self.mid_run = True
+        hold = self.valves_enabled is False or (self.mid_run and (self.valves_enabled is None or self.last_ns < 0))
+        if hold and self.last_ns >= 0:
+            self.paused_ns += ns - self.last_ns
         if self.last_ns < 0:
-            self.outer.reset(self.q0)
             self.started = True
-            p[T.JOINT_REFERENCE].publish(cdr.encode_joint_state(0, "", JOINT_NAMES, self.q0, np.zeros(6),
-                                                                np.zeros(6)))
+            if k == 0:
+                self.outer.reset(self.q0)
+                p[T.JOINT_REFERENCE].publish(cdr.encode_joint_state(0, "", JOINT_NAMES, self.q0, np.zeros(6),
+                                                                    np.zeros(6)))
         self.last_ns = self.t_ns = ns
-        q_d, qd_d, qdd_d = self.outer.step(k * self.dt - self.paused_ns * 1e-9, w, q)
+        t = k * self.dt - self.paused_ns * 1e-9
+        q_d, qd_d, qdd_d = self.outer.hold(t, q) if hold else self.outer.step(t, w, q)
         if not (np.isfinite(q_d).all() and np.isfinite(qd_d).all() and np.isfinite(qdd_d).all()):
             self.guard.note(T.JOINT_REFERENCE, "non-finite output (reference held)")
             q_d, qd_d, qdd_d = self.q_d_good, np.zeros(6), np.zeros(6)

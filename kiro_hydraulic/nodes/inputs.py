@@ -12,13 +12,15 @@ What a node does *instead* of the dropped message (docs/architecture.md, "Faults
 
 * realtime: nothing: every loop acts on the newest *good* sample, and the staleness checks
   (controller: zero command; plant: valve watchdog) take over when good samples stop coming;
-* lockstep, stamped inputs: when the bad message carries the stamp of the period the node is
+* lockstep, valve_command (plant): dropped; the plant goes on waiting for a good command stamped with
+  the awaited period (the controller never sends a malformed one), until its watchdog trips;
+* lockstep, other stamped inputs: when the bad message carries the stamp of the period the node is
   waiting for, the node uses its last good value of that input for that period (counted as
   ``held``), so one bad sample from inside the graph cannot stall sim time; a message with any
   other stamp is only dropped (a foreign publisher cannot push the schedule around);
-* lockstep, unstamped inputs (chamber_pressures, valve_command): only dropped. Their own publishers
-  inside the graph never emit a malformed one (the controller checks its output; the plant stops
-  with an ERROR on a non-finite state), so the one-message-per-period pairing stays intact.
+* lockstep, unstamped input (chamber_pressures): only dropped. Its publisher, the plant, never sends
+  a malformed one (it stops with an ERROR on a non-finite state), so the controller's newest
+  pressures stay the current period's.
 """
 
 from __future__ import annotations
@@ -99,6 +101,13 @@ def float64_multi_array(buf: bytes, n: int) -> np.ndarray:
         raise Malformed("wrong length")
     _finite(data, None)
     return data
+
+
+def bool_(buf: bytes) -> bool:
+    """A std_msgs/Bool -> its value (the byte must be 0 or 1)."""
+    if len(buf) < 5 or buf[4] > 1:
+        raise Malformed("undecodable")
+    return bool(buf[4])
 
 
 class InputGuard:

@@ -7,14 +7,22 @@ joint_reference (only to know the outer loop has finished period k before sim ti
 
 * lockstep: after publishing m_k it waits for the command u_k (and the reference of period k+1),
   then holds u_k over [t_k, t_{k+1}]; the run ends after ``scenario.duration_s``, when u_{N−1} is in.
-  Watchdog: no command within ``graph.lockstep_cmd_timeout_s`` of wall time (a dead controller) →
-  valves centred, ERROR on /diagnostics, and the plant steps on at real-time pace (1 ms of wall time
-  per period, so the recorder keeps up) to the end of the run with the valves centred: the trip is
-  latched (a protective stop; docs/decisions/0005-lockstep-watchdog.md says why it does not resume).
+  Watchdog: no command within ``graph.lockstep_cmd_timeout_s`` of wall time (a dead controller, or a
+  dead node it waits for) → valves centred, ``valves_enabled`` false, ERROR on /diagnostics, and the
+  plant steps on: each period as soon as the impedance node has answered it (so the live nodes and
+  the recorder stay in step), or at 1 ms of wall time per period while the impedance is silent. The
+  first command after that (of any period: a restarted controller) starts the resume: sim time
+  stands still until the command stamped with the current period arrives (the restarted pipeline
+  has worked through its backlog up to m_k), then it is applied, ``valves_enabled`` goes true and
+  lockstep goes on; no u_k within the timeout → back to stepping with the valves centred
+  (docs/decisions/0005-lockstep-watchdog.md). A command stamped with another period is never applied.
 * realtime: m_k is published at wall time t0 + k·dt; the newest command at that instant is held
   over the next period unless it is older than ``graph.cmd_timeout_s`` (watchdog: valves centred,
-  ERROR on /diagnostics, until fresh commands resume: OK). Command ages are measured from the DDS
-  source timestamp.
+  ERROR on /diagnostics, until fresh commands resume: OK). A trip lasting ``graph.disable_after_s``
+  also sets ``valves_enabled`` false (the outer and inner loops then hold the measured pose); the
+  first fresh command sets it true. Command ages are measured from the DDS source timestamp.
+
+``valves_enabled`` (transient local) is published true at start-up.
 
 Faults: a malformed valve_command or joint_reference is dropped and counted (nodes/inputs.py): the
 valves keep the last good command until the watchdog centres them (realtime), or the plant waits
@@ -37,13 +45,16 @@ from kiro_hydraulic.model.plant import Measurement, Plant
 from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.common import LATEST, PEERS, READY, RELIABLE, GraphNode, Samples, run_main
 
+TRIPPED_WAIT_S = 0.05
+"""Lockstep, valves tripped: the longest wait for the impedance node's answer to a period [s]."""
+
 
 class PlantNode(GraphNode):
     """The plant node (see the module docstring)."""
 
     name = "kiro_plant"
     publishes = (T.CLOCK, T.JOINT_STATES, T.CHAMBER_PRESSURES, T.WRENCH, T.EE_POSE, T.WALL_POSITION,
-                 T.ROBOT_DESCRIPTION)
+                 T.ROBOT_DESCRIPTION, T.VALVES_ENABLED)
 
     def __init__(self, args):
         super().__init__(args)
@@ -52,14 +63,18 @@ class PlantNode(GraphNode):
         self.plant.reset()
         self.pub[T.ROBOT_DESCRIPTION].publish(cdr.encode_string(urdf_from_dh(self.plant.arm.params)))
         self.u = np.zeros(6)
-        self.cmd: tuple[np.ndarray, int] | None = None  # newest command, its source time [ns, system clock]
+        self.cmd: tuple[np.ndarray, int] | None = None  # the command to apply, its source time [ns, system clock]
+        self.heard_cmd = False  # lockstep: a good command (any period) arrived since the flag was cleared
         self.ref_ns = -1  # stamp of the newest joint reference
         self.heard: set[str] = set()
         self.k = -1
         self.rc = 0
         self.ages = Samples(seed=2)  # command ages [s] (bounded: long realtime runs)
-        self.watchdog_trips = 0
-        self.loop.subscribe(T.VALVE_COMMAND, msgdefs.FLOAT64_MULTI_ARRAY, self.on_command,
+        self.watchdog_trips = 0  # lockstep: trips; realtime: steps run with the valves centred
+        self.resumes = 0  # valves enabled again after a disable
+        self.valves_enabled = True
+        self.pub[T.VALVES_ENABLED].publish(cdr.encode_bool(True))
+        self.loop.subscribe(T.VALVE_COMMAND, msgdefs.JOINT_STATE, self.on_command,
                             LATEST if self.mode == "realtime" else RELIABLE)
         # lockstep: the barrier on the outer loop; realtime: only read (keeps the handshake mode-independent)
         self.loop.subscribe(T.JOINT_REFERENCE, msgdefs.JOINT_STATE, self.on_reference)
@@ -69,9 +84,13 @@ class PlantNode(GraphNode):
 
     # --- inputs ------------------------------------------------------------------------------------
     def on_command(self, buf: bytes, info: dict) -> None:
-        u = self.guard.check(T.VALVE_COMMAND, inputs.float64_multi_array, buf, 6)
-        if u is not None:
-            self.cmd = (u, info["source_timestamp"])
+        """Realtime: the newest command. Lockstep: only the command stamped with the awaited period t_k."""
+        got = self.guard.check(T.VALVE_COMMAND, inputs.joint_state, buf, ("effort",))
+        if got is None:
+            return
+        self.heard_cmd = True
+        if self.mode == "realtime" or got[0] == self.k * self.dt_ns:
+            self.cmd = (got[3], info["source_timestamp"])
 
     def on_reference(self, buf: bytes, _info) -> None:
         got = self.guard.check(T.JOINT_REFERENCE, inputs.joint_state, buf, ("position", "velocity", "effort"))
@@ -133,35 +152,69 @@ class PlantNode(GraphNode):
             self.stats.tick(start)
             if not self.publish(m):
                 break
-            if tripped:  # latched: valves centred, real-time pace, commands ignored (docs/decisions/0005)
-                while self.running and (left := start + self.dt - time.perf_counter()) > 0:
-                    self.loop.spin_once(left)
-                self.cmd = None
+            if tripped:  # valves centred; a command of any period means the controller is back
+                self.heard_cmd = False
+                self.pace_tripped(start)
                 self.housekeeping()
+                if self.heard_cmd and self.cmd is None:  # resume: sim time stands still until u_k comes
+                    self.await_command(time.perf_counter() + wait_s)
+                if self.cmd is not None:
+                    tripped = False
+                    self.enable_valves(True, time.perf_counter() - start)
             else:
-                want_ref = (self.k + 1) * self.dt_ns if self.k + 1 < self.n_steps else -1
-                deadline = start + wait_s
-                while self.running and (self.cmd is None or self.ref_ns < want_ref) and time.perf_counter() < deadline:
-                    self.loop.spin_once(min(0.1, max(0.0, deadline - time.perf_counter())))
-                    self.housekeeping()
-            if self.cmd is None and not tripped:
-                tripped = True
-                self.watchdog_trips += 1
-                self.publish_diag([self.watchdog_status(True, time.perf_counter() - start)])
-                self.node.get_logger().error(f"valve watchdog: no command for step {self.k} within {wait_s} s: "
-                                             "valves centred for the rest of the run (latched)")
+                self.await_command(start + wait_s)
+                if self.cmd is None and self.running:
+                    tripped = True
+                    self.watchdog_trips += 1
+                    self.enable_valves(False, time.perf_counter() - start)
+                    self.node.get_logger().error(f"valve watchdog: no command for step {self.k} within {wait_s} s: "
+                                                 "valves centred until commands resume")
             if not self.running or self.k + 1 >= self.n_steps:
                 break
             m = self.plant.step(self.cmd[0] if self.cmd is not None else np.zeros(6))
             self.k += 1
         self.wall_s = self.stats.periods.total
 
+    def pace_tripped(self, start: float) -> None:
+        """Tripped: step when the impedance node has answered m_k, at most ``TRIPPED_WAIT_S`` (the live
+        nodes stay in step, so a restarted one finds no backlog to work through); without an answer to
+        the previous period (impedance dead) at 1 ms of wall time per period. A u_k ends the wait."""
+        with_impedance = self.ref_ns >= self.k * self.dt_ns
+        want_ref = (self.k + 1) * self.dt_ns
+        deadline = start + (TRIPPED_WAIT_S if with_impedance else self.dt)
+        while self.running and self.cmd is None and (left := deadline - time.perf_counter()) > 0:
+            if with_impedance and self.ref_ns >= want_ref:
+                break
+            self.loop.spin_once(left)
+
+    def await_command(self, deadline: float) -> None:
+        """Lockstep: spin until u_k (stamped t_k) and the reference of period k+1 are in, or ``deadline``.
+
+        After a trip the restarted pipeline works through its backlog while sim time stands still here;
+        its commands for earlier periods are not taken (their stamps say so), so the loop closes on u_k
+        without delay (docs/decisions/0005).
+        """
+        want_ref = (self.k + 1) * self.dt_ns if self.k + 1 < self.n_steps else -1
+        while self.running and (self.cmd is None or self.ref_ns < want_ref) and time.perf_counter() < deadline:
+            self.loop.spin_once(min(0.1, max(0.0, deadline - time.perf_counter())))
+            self.housekeeping()
+
+    def enable_valves(self, enabled: bool, age: float) -> None:
+        """Publish valves_enabled (latched) and the watchdog status on /diagnostics."""
+        self.valves_enabled = enabled
+        if enabled:
+            self.resumes += 1
+        self.pub[T.VALVES_ENABLED].publish(cdr.encode_bool(enabled))
+        self.publish_diag([self.watchdog_status(not enabled, age)])
+
     def run_realtime(self) -> None:
         timeout = float(self.cfg["graph.cmd_timeout_s"])
+        disable_after = float(self.cfg["graph.disable_after_s"])
         self.k = 0
         m = self.plant.reset()
         t0 = time.perf_counter()
         tripped = False
+        trip_since = 0.0
         while self.running:
             deadline = t0 + self.k * self.dt
             while self.running and (now := time.perf_counter()) < deadline:
@@ -180,7 +233,13 @@ class PlantNode(GraphNode):
                 self.watchdog_trips += 1
             if fresh != (not tripped):
                 tripped = not fresh
-                self.publish_diag([self.watchdog_status(tripped, age)])
+                trip_since = now
+                if fresh and not self.valves_enabled:
+                    self.enable_valves(True, age)
+                else:
+                    self.publish_diag([self.watchdog_status(tripped, age)])
+            elif tripped and self.valves_enabled and now - trip_since >= disable_after:
+                self.enable_valves(False, age)
             u = self.cmd[0] if fresh else np.zeros(6)
             m = self.plant.step(u)
             self.k += 1
@@ -188,11 +247,15 @@ class PlantNode(GraphNode):
         self.wall_s = time.perf_counter() - t0
 
     def watchdog_status(self, tripped: bool, age: float):
+        counts = [("trips", str(self.watchdog_trips)), ("resumes", str(self.resumes)), ("step", str(self.k)),
+                  ("valves_enabled", str(self.valves_enabled).lower())]
         if tripped:
             limit = "lockstep_cmd_timeout" if self.mode == "lockstep" else "cmd_timeout"
+            state = "centred and disabled" if not self.valves_enabled else "centred"
             return (2, "kiro_plant: valve watchdog", f"no command newer than {limit} ({age * 1e3:.2f} ms): "
-                    "valves centred", "kiro", [("trips", str(self.watchdog_trips)), ("step", str(self.k))])
-        return (0, "kiro_plant: valve watchdog", "commands fresh", "kiro", [("trips", str(self.watchdog_trips))])
+                    f"valves {state}", "kiro", counts)
+        msg = "commands resumed: valves enabled" if self.resumes else "commands fresh"
+        return (0, "kiro_plant: valve watchdog", msg, "kiro", counts)
 
     def timing_status(self):
         level, name, msg, hw, values = super().timing_status()
@@ -204,9 +267,10 @@ class PlantNode(GraphNode):
         if wall:
             out["wall_time_s"] = round(wall, 4)
             out["realtime_factor"] = round(max(self.k, 0) * self.dt / wall, 4)
+        out.update({"watchdog_trips": self.watchdog_trips, "valve_resumes": self.resumes})
         if self.mode == "realtime" and self.ages:
             a = self.ages.values()
-            out.update({"watchdog_trips": self.watchdog_trips,
+            out.update({
                         "cmd_age_p50_ms": round(float(np.median(a[np.isfinite(a)])) * 1e3, 4)
                         if np.isfinite(a).any() else None,
                         "cmd_older_than_2ms_fraction": round(float(np.mean(a > 0.002)), 5)})

@@ -18,7 +18,7 @@ from rclpy.node import Node
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import msgdefs
-from kiro_hydraulic.nodes.common import CLOCK_QOS, LATCHED, RELIABLE, WaitLoop
+from kiro_hydraulic.nodes.common import CLOCK_QOS, LATCHED, LATCHED_TOPICS, RELIABLE, WaitLoop
 
 
 def topic_schemas() -> dict[str, str]:
@@ -39,7 +39,7 @@ class Probe:
         self.messages: dict[str, list] = {}
         self.types: dict[str, list[str]] = {}
         for topic, schema in (topics or topic_schemas()).items():
-            qos = CLOCK_QOS if topic == T.CLOCK else LATCHED if topic == T.ROBOT_DESCRIPTION else RELIABLE
+            qos = CLOCK_QOS if topic == T.CLOCK else LATCHED if topic in LATCHED_TOPICS else RELIABLE
             if depth and topic != T.CLOCK:
                 qos = type(qos)(history=qos.history, depth=depth, reliability=qos.reliability,
                                 durability=qos.durability)

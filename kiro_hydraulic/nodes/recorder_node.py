@@ -54,7 +54,7 @@ from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import BagWriter, msgdefs, qos_policies, qos_yaml
 
 METADATA_NAME = "kiro_run"
-ROBOT_DESCRIPTION_QOS = "reliable, transient_local, keep_last 1"
+ROBOT_DESCRIPTION_QOS = T.LATCHED_QOS
 RECORD_DEPTH = 1000
 """Subscription history depth: a reliable writer is never made to overwrite what we have not taken."""
 

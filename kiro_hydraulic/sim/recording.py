@@ -54,6 +54,8 @@ class BagSink:
         held = getattr(tr, "held_quat", None)
         held = tr.quat[0] if held is None else held  # desired/commanded poses carry the held orientation
         w(ch[T.CLOCK], ns, cdr.encode_clock(ns))
+        if self._last_diag is None:  # the first period recorded: the engine has no valve watchdog
+            w(ch[T.VALVES_ENABLED], ns, cdr.encode_bool(True))
         w(ch[T.JOINT_STATES], ns, cdr.encode_joint_state(ns, "", JOINT_NAMES, tr.q[k], (), tr.actuator_force[k]))
         w(ch[T.CHAMBER_PRESSURES], ns, cdr.encode_float64_multi_array(
             np.concatenate([tr.p1[k], tr.p2[k]]), T.PRESSURE_LABELS))
@@ -61,7 +63,7 @@ class BagSink:
         w(ch[T.EE_POSE], ns, cdr.encode_pose_stamped(ns, T.BASE_FRAME, tr.x[k], quat))
         w(ch[T.WALL_POSITION], ns, cdr.encode_float64(tr.wall_x[k]))
         w(ch[T.ESTIMATED], ns, cdr.encode_joint_state(ns, "", JOINT_NAMES, tr.q_est[k], tr.qd_est[k], tr.qdd_est[k]))
-        w(ch[T.VALVE_COMMAND], ns, cdr.encode_float64_multi_array(tr.valve[k]))
+        w(ch[T.VALVE_COMMAND], ns, cdr.encode_joint_state(ns, "", JOINT_NAMES, (), (), tr.valve[k]))
         w(ch[T.JOINT_REFERENCE], ns, cdr.encode_joint_state(ns, "", JOINT_NAMES, tr.q_ref[k], tr.qd_ref[k],
                                                              tr.qdd_ref[k]))
         w(ch[T.EE_POSE_DESIRED], ns, cdr.encode_pose_stamped(ns, T.BASE_FRAME, tr.x_desired[k], held))
