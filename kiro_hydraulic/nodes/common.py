@@ -40,9 +40,16 @@ DEPTH = 1000  # 1 s of 1 kHz samples: a reader (recorder, probe) may stall that 
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                     durability=DurabilityPolicy.VOLATILE)
-"""Realtime readers that act on the newest sample only (controller, the plant's valve input): no backlog."""
+"""Realtime readers that act on the newest sample only (controller, the plant's valve input): no backlog.
+
+Best effort, not reliable: a reliable reader delivers in order, so after a stall it holds every sample
+behind a gap (up to the writer's depth, 1000 per topic) until the writer's repairs fill it, and acts on
+samples up to seconds old meanwhile; Fast DDS grows its change and payload pools to that backlog and
+never shrinks them (the controller's RSS steps of bench_soak.py: ~12 MB in StatefulReader::processDataMsg).
+A best-effort reader keeps only the newest sample and drops what it missed, which is what these
+readers want (the staleness checks and the valve watchdog handle losses). It matches the reliable writers."""
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
