@@ -35,7 +35,9 @@ def test_signal_stops_every_node_and_closes_the_bag(tmp_path, sig, code):
     assert len(kids) >= 4, "the nodes did not start"
     time.sleep(4.0)
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=30)
+    # kiro run's escalation may take 2 x (8 + 2 + 2) s (nodes, then the recorder) on a loaded host: 60 s is
+    # above that, below a hang (one fresh-clone run at 30 s timed out while every later run took < 10 s)
+    _, err = proc.communicate(timeout=60)
     assert proc.returncode == code, err
     time.sleep(0.5)
     alive = [k for k in kids if os.path.exists(f"/proc/{k}") and "Z" not in open(f"/proc/{k}/stat").read().split()[2]]
