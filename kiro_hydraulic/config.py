@@ -321,6 +321,10 @@ def _cross_checks(v: Mapping[str, Any]) -> None:
     for i, (a, b) in enumerate(zip(v["hydraulics.mount_a_mm"], v["hydraulics.mount_b_mm"], strict=True)):
         if a == b:
             fail("hydraulics.mount_a_mm", f"element {i} must differ from mount_b_mm (zero-length cylinder)")
+    if v["graph.estimate_fallback_s"] >= v["graph.lockstep_cmd_timeout_s"]:
+        fail("graph.estimate_fallback_s", f"must be < graph.lockstep_cmd_timeout_s = "
+             f"{v['graph.lockstep_cmd_timeout_s']:g} (the controller must bridge a dead estimator before the "
+             "plant's watchdog trips)")
     try:
         faults = parse_faults(v["graph.inject"])
     except ConfigError as err:

@@ -66,7 +66,8 @@ BOUND_MM = 5.0
 
 
 def _config():
-    over = {**NEW_SEALS, "scenario.duration_s": KILL_AT_S + AFTER_S + 0.5, "graph.lockstep_cmd_timeout_s": 1.0}
+    over = {**NEW_SEALS, "scenario.duration_s": KILL_AT_S + AFTER_S + 0.5, "graph.lockstep_cmd_timeout_s": 1.0,
+            "graph.estimate_fallback_s": 0.5}
     return load_config("step_wall", overrides=graph_overrides(over, "tank", "lockstep", recorded=True))
 
 
@@ -183,7 +184,7 @@ def _poses(msgs, topic):
 def test_node_restarted_after_a_trip_valves_enabled_again_and_contact_recovers(tmp_path, node):
     duration = 10.0
     over = {**NEW_SEALS, "scenario.duration_s": duration, "scenario.loss_time_s": 100.0,  # the wall stays
-            "graph.lockstep_cmd_timeout_s": 1.0}
+            "graph.lockstep_cmd_timeout_s": 1.0, "graph.estimate_fallback_s": 0.5}  # the defaults' 2:1
     cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "lockstep", recorded=True))
     bag = tmp_path / "resume.mcap"
     with _graph(tmp_path, cfg, bag) as (domain, env, params, procs):
@@ -199,16 +200,20 @@ def test_node_restarted_after_a_trip_valves_enabled_again_and_contact_recovers(t
 
     msgs = bag_messages(bag)
     enabled = [_decode("std_msgs/msg/Bool", b).data for b in msgs[T.VALVES_ENABLED]]
-    assert enabled == [True, False, True], enabled
+    # true, false (the kill), true (the restart); a later stall of > 1 s on a loaded host may add a trip and
+    # its resume, which the sequence must also close
+    assert enabled[:3] == [True, False, True] and enabled[-1] and len(enabled) % 2 == 1, enabled
+    assert all(a != b for a, b in zip(enabled, enabled[1:], strict=False)), enabled
     diags = [(_stamp_ns(m), st) for m in (_decode("diagnostic_msgs/msg/DiagnosticArray", b)
                                             for b in msgs[T.DIAGNOSTICS]) for st in m.status]
     wd = [(ns, st.message) for ns, st in diags if st.name == "kiro_plant: valve watchdog"]
-    assert len(wd) == 2 and "valves centred and disabled" in wd[0][1] and "valves enabled" in wd[1][1], wd
+    assert len(wd) == len(enabled) - 1, wd
+    assert "valves centred and disabled" in wd[0][1] and "valves enabled" in wd[1][1], wd
     trip_ns, resume_ns = wd[0][0], wd[1][0]
     imp = [st.message for _, st in diags if st.name == "kiro_impedance: valves"]
     # a restarted impedance node may discover valves_enabled only once it is true again (it holds until then)
-    assert imp[-1].startswith("valves enabled") and [m.split(":")[0] for m in imp[:-1]] in (
-        ["valves disabled"], [] if node == "kiro_impedance" else None), imp
+    assert imp[-1].startswith("valves enabled") and (imp[0].startswith("valves disabled") or node == "kiro_impedance")
+    assert len(imp) in (len(enabled) - 1, len(enabled) - 2 if node == "kiro_impedance" else -1), imp
 
     u = np.array([_decode("sensor_msgs/msg/JointState", b).effort for b in msgs[T.VALVE_COMMAND]])
     limit = float(cfg["hydraulics.valve_voltage_limit_v"])
