@@ -9,7 +9,7 @@ A grid point is one in-process engine run (what ``kiro sim`` does) with some par
     <key>.json   the summary plus the point's spec — written last, atomically: its presence means done
 
 so an interrupted sweep keeps its finished points and a re-run skips them (a point whose spec changed
-is recomputed). Backends: ``local`` (process pool, ``jobs`` workers, spawn context; the default) and
+is recomputed). Backends: ``local`` (process pool, ``jobs`` workers, fork context on Linux; the default) and
 ``dask`` (an existing ``distributed`` scheduler at ``address``; the bag bytes come back to the client,
 so workers need no shared filesystem).
 
@@ -282,12 +282,15 @@ def run_sweep(points: list[dict], out_dir: str | Path, jobs: int = 2, backend: s
     return result
 
 
+POOL_START = "fork" if sys.platform.startswith("linux") else "spawn"
+
+
 def _run_local(todo: list[dict], out: Path, jobs: int, address=None):
     if jobs <= 1:
         for spec in todo:
             yield spec, run_point(spec, str(out))
         return
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_worker_init)
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context(POOL_START), initializer=_worker_init)
     try:
         pending = {pool.submit(run_point, spec, str(out)): spec for spec in todo}
         while pending:
