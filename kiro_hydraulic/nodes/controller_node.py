@@ -71,6 +71,8 @@ class ControllerNode(GraphNode):
         self.stale: str | None = None  # realtime: the stale input, while the command is held at zero
         self.k = 0
         self.next_tick: float | None = None
+        self.first_wait: float | None = None  # realtime: when the node began waiting for its first inputs
+        self.missing_reported = False
         self.fallback_s = float(self.cfg["graph.estimate_fallback_s"])
         self.no_estimate = False  # lockstep: running on backward differences (estimator missing)
         self.waiting_since: float | None = None  # lockstep: when the awaited period lacked only z [monotonic s]
@@ -96,9 +98,7 @@ class ControllerNode(GraphNode):
         elif ns < self.k * self.dt_ns:  # lockstep: a period already computed (its input was held)
             return
         elif len(store) >= MAX_PENDING:  # lockstep, a missing input (dead node): keep the newest half
-            keep = list(itertools.islice(store.items(), MAX_PENDING // 2, None))
-            store.clear()
-            store.update(keep)
+            _replace(store, list(itertools.islice(store.items(), MAX_PENDING // 2, None)))
         store[ns] = value
         self.good[topic] = value
         if self.mode == "lockstep":
@@ -175,7 +175,7 @@ class ControllerNode(GraphNode):
         awaited one has been overtaken: see :meth:`skip_ahead`)."""
         self.skip_ahead()
         ns = self.k * self.dt_ns
-        if not (ns in self.q and ns in self.w and ns in self.r) or not self.has_pressures(self.q[ns][1]):
+        if not self.complete(ns, with_estimate=False):
             return
         if ns not in self.z and not self.no_estimate:
             self.waiting_since = self.waiting_since or time.monotonic()
@@ -189,6 +189,11 @@ class ControllerNode(GraphNode):
         self.compute(q, src, self.p.popleft()[1], w, z1, r)
         self.q_prev, self.waiting_since = q, None
         self.k += 1
+
+    def complete(self, ns: int, with_estimate: bool = True) -> bool:
+        """Lockstep: every input of period ``ns`` is in (the estimate too, unless running without it)."""
+        return (ns in self.q and ns in self.w and ns in self.r and self.has_pressures(self.q[ns][1])
+                and (not with_estimate or self.no_estimate or ns in self.z))
 
     def has_pressures(self, src_ns: int) -> bool:
         """Pressures sent at or after ``src_ns`` (a joint_states' source time) are in: the plant sends each
@@ -209,14 +214,11 @@ class ControllerNode(GraphNode):
             return
         top = min(next(reversed(store)) for store in lagging)  # stamps arrive in order: the newest candidate
         newest = next((ns for ns in range(top, max(k_ns, top - SKIP_SCAN * self.dt_ns), -self.dt_ns)
-                       if ns in self.q and ns in self.w and ns in self.r and (ns in self.z or self.no_estimate)
-                       and self.has_pressures(self.q[ns][1])), None)
+                       if self.complete(ns)), None)
         if newest is None:
             return
         for store in (self.q, self.w, self.r, self.z):
-            keep = [(ns, v) for ns, v in store.items() if ns >= newest]
-            store.clear()  # (deleting from the front one by one leaves a dict slow to iterate)
-            store.update(keep)
+            _replace(store, [(ns, v) for ns, v in store.items() if ns >= newest])
         self.guard.note(T.JOINT_STATES, "periods skipped", (newest - k_ns) // self.dt_ns)
         self.k, self.waiting_since = newest // self.dt_ns, None
 
@@ -275,13 +277,14 @@ class ControllerNode(GraphNode):
             self.housekeeping()
         return 0
 
-
     def report_missing(self, now: float) -> None:
         """Realtime, before the first tick: say once (WARN) which inputs have not arrived after 2 s."""
-        self._waiting_since = getattr(self, "_waiting_since", now)
-        if now - self._waiting_since < 2.0 or getattr(self, "_missing_reported", False):
+        if self.missing_reported:
             return
-        self._missing_reported = True
+        self.first_wait = self.first_wait or now
+        if now - self.first_wait < 2.0:
+            return
+        self.missing_reported = True
         missing = [t for t, st in ((T.JOINT_STATES, self.q), (T.WRENCH, self.w), (T.ESTIMATED, self.z),
                                    (T.JOINT_REFERENCE, self.r), (T.CHAMBER_PRESSURES, self.p)) if not st]
         msg = f"no {', '.join(missing)} after 2 s: not started"
@@ -308,6 +311,13 @@ class ControllerNode(GraphNode):
                 self.publish_diag([(0, f"{self.name}: stale input", "inputs fresh", "kiro", [])])
         self.stale = stale
         return stale is None
+
+
+def _replace(store: dict, items: list) -> None:
+    """Rebuild ``store`` from ``items``: deleting entries one by one from the front leaves a dict whose
+    iteration slows down with every deleted slot."""
+    store.clear()
+    store.update(items)
 
 
 def main(argv: list[str] | None = None) -> int:
