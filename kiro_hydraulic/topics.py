@@ -4,9 +4,7 @@ Names are relative (a namespace or remap moves the whole graph) except ``/clock`
 ``/diagnostics``, which ROS tools expect at the root. Units are SI (REP 103); poses and wrenches
 are in ``base_link`` (DH frame 0 of Table A1). QoS: sensor and command streams are
 reliable/volatile keep-last; ``robot_description`` and ``valves_enabled`` are transient-local so late
-joiners (a restarted node, a user's tool) get the current value. ``/diagnostics`` is transient-local
-too (1000 deep): a node restarted mid-run publishes its first statuses before the recorder has
-discovered it, and a transient-local reader still gets them (volatile readers, e.g. rqt, match as usual).
+joiners (a restarted node, a user's tool) get the current value.
 
 Conventions for JointState topics that carry estimates or references: ``position`` and
 ``velocity`` are what they say, ``effort`` carries the *acceleration* [rad/s²] (there is no
@@ -82,7 +80,6 @@ TOPICS: tuple[Topic, ...] = (
           LATCHED_QOS),
     Topic(DIAGNOSTICS, msgdefs.DIAGNOSTIC_ARRAY, "every node", "on change + 1 Hz",
           "contact-loss fault (impedance: ERROR once β switches, armed state); valve watchdog (plant: ERROR); "
-          "dropped inputs (WARN `<node>: inputs`); loop timing (`<node>: timing`)",
-          "reliable, transient_local, keep_last 1000"),
+          "dropped inputs (WARN `<node>: inputs`); loop timing (`<node>: timing`)"),
     Topic(CLOCK, msgdefs.CLOCK, "kiro_plant", "1 kHz (lockstep)", "sim time", "best_effort, volatile, keep_last 1"),
 )

@@ -52,9 +52,6 @@ A best-effort reader keeps only the newest sample and drops what it missed, whic
 readers want (the staleness checks and the valve watchdog handle losses). It matches the reliable writers."""
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-DIAG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""/diagnostics writers: a reader that discovers a (restarted) node late still gets its first statuses."""
 
 # who reads what inside the graph (the handshake waits for these matches)
 READERS: dict[str, tuple[str, ...]] = {
@@ -240,7 +237,7 @@ class GraphNode:
         for topic in self.publishes:
             qos = CLOCK_QOS if topic == T.CLOCK else LATCHED if topic in LATCHED_TOPICS else RELIABLE
             self.pub[topic] = self.node.create_publisher(_msg_class(schemas[topic]), topic, qos)
-        self.diag_pub = self.node.create_publisher(_msg_class(msgdefs.DIAGNOSTIC_ARRAY), T.DIAGNOSTICS, DIAG_QOS)
+        self.diag_pub = self.node.create_publisher(_msg_class(msgdefs.DIAGNOSTIC_ARRAY), T.DIAGNOSTICS, RELIABLE)
         self.stats = TimingStats(self.dt)
         self.guard = InputGuard(self, float(self.cfg["graph.fault_report_period_s"]))
         self.t_ns = 0  # newest sim time this node has seen [ns]
