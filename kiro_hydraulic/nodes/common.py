@@ -257,8 +257,6 @@ class GraphNode:
             want = sum(1 for r in READERS.get(topic, ()) if r != self.name) + extra
             if pub.get_subscription_count() < want:
                 return False
-        if self.diag_pub.get_subscription_count() < extra:
-            return False
         return all(s.get_publisher_count() >= 1 for s in self.loop.raw_subscriptions())
 
     def publish_diag(self, statuses) -> None:
@@ -283,18 +281,7 @@ class GraphNode:
             self.publish_diag([self.timing_status()])
 
     # --- main loop ------------------------------------------------------------------------------
-    def wait_until_ready(self) -> None:
-        """Take no input before every expected reader has matched this node's writers (:meth:`ready`).
-
-        At the start of a run the plant steps only once all nodes are ready, so this returns at once.
-        A node restarted mid-run would otherwise publish before e.g. the recorder has discovered it,
-        and those messages would be lost; its inputs queue meanwhile. Discovery runs in the middleware's
-        threads, so this only polls."""
-        while self.running and not self.ready():
-            time.sleep(0.02)
-
     def spin(self) -> int:
-        self.wait_until_ready()
         while self.running:
             self.loop.spin_once(self.timeout())
             self.housekeeping()

@@ -243,7 +243,6 @@ class ControllerNode(GraphNode):
         return max(0.0, self.next_tick - time.perf_counter())
 
     def spin(self) -> int:
-        self.wait_until_ready()
         if self.mode == "lockstep":
             while self.running:
                 self.loop.spin_once(0.05)
