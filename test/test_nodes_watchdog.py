@@ -13,7 +13,9 @@ controller bridges a dead estimator (issue 7, items 1 and 2).
   held the measured pose while the valves were disabled, so the resume is gentle: no force peak,
   the tool follows its reference, the task time did not run on, and the contact force returns to
   F_d with the tank re-armed. A restarted impedance node starts from the measured pose at the
-  current sim time (it cannot know the pause: x_d has moved on).
+  current sim time (it cannot know the pause: x_d has moved on). The restarted node's first status
+  ("joined a running graph") and every output from its first period on are in the bag: a node takes no
+  input before the recorder has matched its writers (``GraphNode.wait_for_extra_readers``).
 * In-process, same plant and same instant: holding the last command instead (what an amplifier
   without a watchdog does) moves the tool more than 5 mm in that second — the protection is what
   keeps it within the bound.
@@ -22,7 +24,8 @@ controller bridges a dead estimator (issue 7, items 1 and 2).
   controller waits ``graph.estimate_fallback_s`` for the missing estimate, then runs on
   backward-difference velocity (WARN), and takes the restarted estimator's output again (OK); the
   plant's watchdog never trips, every valve command is finite and within saturation, the contact
-  holds, and at the end the tool is where the undisturbed in-process run has it.
+  holds, and at the end the tool is where the undisturbed in-process run has it; the restarted
+  estimator's outputs are in the bag from its first period on.
 
 Leakage: the watchdog tests use new-seal internal leakage (1e-14 m³/(s·Pa), ~6 mL/min at 100 bar). With the
 package's worn-seal default (2e-13) the single-rod cylinders creep with centred valves until their
@@ -174,6 +177,27 @@ def _wait_for_log(path, text: str, timeout_s: float) -> None:
         time.sleep(0.05)
 
 
+OUTPUT = {"kiro_estimator": (T.ESTIMATED, "sensor_msgs/msg/JointState"),
+          "kiro_controller": (T.VALVE_COMMAND, "sensor_msgs/msg/JointState"),
+          "kiro_impedance": (T.EE_POSE_DESIRED, "geometry_msgs/msg/PoseStamped")}
+
+
+def _restarted_output_recorded_from_its_first_period(msgs, diags, node: str, after_ns: int, dt_ns: int) -> int:
+    """The restarted ``node``'s "joined a running graph" status and every output it sent from its first
+    period on are in the bag (it takes no input before the recorder has matched its writers); returns
+    that first period [ns]. The controller may skip periods when it catches up, so its outputs are only
+    checked to begin there."""
+    joined = [ns for ns, st in diags if st.name == f"{node}: graph" and st.message.startswith("joined a running")]
+    assert len(joined) == 1, f"the restarted {node}'s first status is not in the bag"
+    topic, schema = OUTPUT[node]
+    stamps = sorted(s for s in (_stamp_ns(_decode(schema, b)) for b in msgs[topic]) if s > after_ns)
+    assert stamps and stamps[0] == joined[0], (stamps[:3], joined)
+    if node != "kiro_controller":
+        gaps = [(a, b) for a, b in zip(stamps, stamps[1:], strict=False) if b - a != dt_ns]
+        assert not gaps, f"{len(gaps)} gaps in the restarted {node}'s {topic}, first {gaps[0]}"
+    return joined[0]
+
+
 def _poses(msgs, topic):
     return {_stamp_ns(m): np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z])
             for m in (_decode("geometry_msgs/msg/PoseStamped", b) for b in msgs[topic])}
@@ -182,7 +206,7 @@ def _poses(msgs, topic):
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize("node", ["kiro_controller", "kiro_impedance"])
 def test_node_restarted_after_a_trip_valves_enabled_again_and_contact_recovers(tmp_path, node):
-    duration = 10.0
+    duration = 13.0  # while the restarted node starts (~2 s) and waits for the recorder (~3 s), the plant steps on
     over = {**NEW_SEALS, "scenario.duration_s": duration, "scenario.loss_time_s": 100.0,  # the wall stays
             "graph.lockstep_cmd_timeout_s": 1.0, "graph.estimate_fallback_s": 0.5}  # the defaults' 2:1
     cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "lockstep", recorded=True))
@@ -210,6 +234,9 @@ def test_node_restarted_after_a_trip_valves_enabled_again_and_contact_recovers(t
     assert len(wd) == len(enabled) - 1, wd
     assert "valves centred and disabled" in wd[0][1] and "valves enabled" in wd[1][1], wd
     trip_ns, resume_ns = wd[0][0], wd[1][0]
+    join_ns = _restarted_output_recorded_from_its_first_period(msgs, diags, node, trip_ns,
+                                                               int(round(float(cfg["plant.dt_s"]) * 1e9)))
+    assert trip_ns < join_ns <= resume_ns, (trip_ns, join_ns, resume_ns)
     imp = [st.message for _, st in diags if st.name == "kiro_impedance: valves"]
     # a restarted impedance node may discover valves_enabled only once it is true again (it holds until then)
     assert imp[-1].startswith("valves enabled") and (imp[0].startswith("valves disabled") or node == "kiro_impedance")
@@ -263,7 +290,8 @@ def test_holding_the_last_command_instead_moves_the_tool_beyond_5_mm():
 
 @pytest.mark.timeout(300)
 def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_tracking_recovers(tmp_path):
-    over = {"scenario.duration_s": 6.0, "graph.estimate_fallback_s": 0.5}
+    duration = 8.0  # the restarted estimator waits up to ~3 s for the recorder (GraphNode.wait_for_extra_readers)
+    over = {"scenario.duration_s": duration, "scenario.loss_time_s": 100.0, "graph.estimate_fallback_s": 0.5}
     cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "lockstep", recorded=True))
     bag = tmp_path / "restart.mcap"
     with _graph(tmp_path, cfg, bag) as (domain, env, params, procs):
@@ -285,11 +313,14 @@ def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_track
     est = [(ns, st.message) for ns, st in diags if st.name == "kiro_controller: estimate"]
     assert len(est) == 2 and "backward-difference" in est[0][1] and "back at step" in est[1][1], est
     t_fallback, t_back = est[0][0] * 1e-9, est[1][0] * 1e-9
-    assert KILL_AT_S - 0.01 <= t_fallback < t_back < 5.0, (t_fallback, t_back)
+    join_ns = _restarted_output_recorded_from_its_first_period(msgs, diags, "kiro_estimator", est[0][0],
+                                                                int(round(float(cfg["plant.dt_s"]) * 1e9)))
+    assert est[0][0] < join_ns <= est[1][0], (est, join_ns)
+    assert KILL_AT_S - 0.01 <= t_fallback < t_back < duration - 1.0, (t_fallback, t_back)
 
     u = np.array([_decode("sensor_msgs/msg/JointState", b).effort for b in msgs[T.VALVE_COMMAND]])
     limit = float(cfg["hydraulics.valve_voltage_limit_v"])
-    assert len(u) == int(6.0 * 1000) + 1 and np.isfinite(u).all() and np.abs(u).max() <= limit
+    assert len(u) == int(duration * 1000) + 1 and np.isfinite(u).all() and np.abs(u).max() <= limit
 
     poses = {_stamp_ns(m): np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z])
              for m in (_decode("geometry_msgs/msg/PoseStamped", b) for b in msgs[T.EE_POSE])}

@@ -65,7 +65,16 @@ READERS: dict[str, tuple[str, ...]] = {
 LATCHED_TOPICS = (T.ROBOT_DESCRIPTION, T.VALVES_ENABLED)  # transient local: the newest value reaches late joiners
 STAMPED = (msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED)  # header stamp first
 PEERS = ("kiro_estimator", "kiro_controller", "kiro_impedance")
+GRAPH_NODES = ("kiro_plant",) + PEERS
 READY = "graph: ready"
+JOIN_TIMEOUT_S = 10.0
+"""[s] The longest a node waits for the extra readers to match its writers and acknowledge its first
+status (:meth:`GraphNode.wait_for_extra_readers`; measured: up to ~3 s); a reader that never matches or
+acknowledges (incompatible QoS, killed but matched until its lease ends) costs this much once, with a
+WARN, and the node goes on."""
+JOINED_AFTER_S = 0.1
+"""[s of sim time] A first input later than this joined a running graph; at a normal start it is period 0
+(lockstep) or within a few periods (realtime: the controller's best-effort inputs may skip the first)."""
 TIMING_LINE = "KIRO_TIMING "
 
 
@@ -207,6 +216,19 @@ class WaitLoop:
             if got is not None and got[1] is not None:
                 srv.send_response(srv.callback(got[0], srv.srv_type.Response()), got[1])
 
+    def drain(self, keep: tuple[str, ...] = ()) -> int:
+        """Take and drop every queued message, except on the topics in ``keep`` (handled as usual);
+        returns how many were dropped."""
+        dropped, kept = 0, {self.node.resolve_topic_name(t) for t in keep}
+        for sub in self.raw_subscriptions():
+            handler = self.raw_handlers[sub.handle] if sub.topic_name in kept else None
+            while (got := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+                if handler is None:
+                    dropped += 1
+                else:
+                    handler(got[0], got[1])
+        return dropped
+
     def raw_subscriptions(self) -> list:
         return [s for s in self.node.subscriptions if s.handle in self.raw_handlers]
 
@@ -280,8 +302,71 @@ class GraphNode:
             self._next_diag = now + 1.0
             self.publish_diag([self.timing_status()])
 
+    def extra_readers_matched(self) -> bool:
+        """Each writer (/diagnostics included) has matched ``graph.extra_subscribers`` readers outside the
+        graph's own nodes (the recorder, tools), counted by node name (a reader whose node is not known
+        yet does not count), and every reader discovered on its topic is matched (discovery lists a
+        reader before the writer has matched it)."""
+        extra = int(self.cfg["graph.extra_subscribers"])
+        for topic, pub in [*self.pub.items(), (T.DIAGNOSTICS, self.diag_pub)]:
+            if topic == T.CLOCK or topic in LATCHED_TOPICS or not extra:
+                continue
+            names = [i.node_name for i in self.node.get_subscriptions_info_by_topic(pub.topic_name)]
+            outside = sum(1 for n in names if n not in GRAPH_NODES and not n.startswith("_NODE_NAME_UNKNOWN"))
+            if outside < extra or pub.get_subscription_count() < len(names):
+                return False
+        return True
+
+    def wait_for_extra_readers(self) -> None:
+        """Take no input before the extra readers (:meth:`extra_readers_matched`) can receive this node's
+        output, at most :data:`JOIN_TIMEOUT_S`; then drop the inputs queued meanwhile.
+
+        A node restarted mid-run would otherwise publish before e.g. the recorder has matched its
+        writers. A reliable writer repairs a reader that matched late only from its history (1 s of
+        periods) and only at its next heartbeat (Fast DDS: every 3 s), so up to a second of the node's
+        first outputs would not be in the bag. Both sides must have matched: this side by the endpoint
+        counts, the readers' side by an acknowledged /diagnostics status ("extra readers matched"; the
+        acknowledgement comes with that heartbeat, so a restart waits up to ~3 s). /diagnostics is this
+        node's last writer, and a participant announces its writers in creation order, so a reader that
+        has matched it has matched the others. The inputs queued meanwhile (up to DEPTH periods old) are
+        dropped: a joining node starts from the newest period. At the start of a run nothing is queued
+        yet (the plant steps once every node has said it is ready). Discovery runs in the middleware's
+        threads, so this polls."""
+        if not int(self.cfg["graph.extra_subscribers"]):
+            return
+        t0 = time.monotonic()
+        deadline = t0 + JOIN_TIMEOUT_S
+        while self.running and not self.extra_readers_matched() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        if not self.running:
+            return
+        t1 = time.monotonic()
+        matched = t1 < deadline
+        self.publish_diag([(0 if matched else 1, f"{self.name}: graph",
+                            "extra readers matched" if matched else "extra readers not matched: going on", "kiro", [])])
+        acked = self.diag_pub.wait_for_all_acked(Duration(seconds=max(0.1, deadline - t1)))
+        dropped = self.loop.drain(keep=LATCHED_TOPICS)
+        line = (f"extra readers (graph.extra_subscribers) matched after {t1 - t0:.3f} s"
+                f"{'' if matched else ' (timed out)'}, acknowledged after {time.monotonic() - t1:.3f} s"
+                f"{'' if acked else ' (timed out)'}; {dropped} queued input message(s) dropped")
+        if matched and acked:
+            if dropped or time.monotonic() - t0 > 0.5:
+                self.node.get_logger().info(line)
+        else:
+            self.node.get_logger().warning(line)
+
+    def mark_started(self) -> None:
+        """The first input has been taken (period ``t_ns``). A first input more than
+        :data:`JOINED_AFTER_S` into the run means this node joined a running graph (a restart): say so."""
+        self.started = True
+        if self.t_ns > JOINED_AFTER_S * 1e9:
+            msg = f"joined a running graph at sim time {self.t_ns * 1e-9:.3f} s"
+            self.publish_diag([(0, f"{self.name}: graph", msg, "kiro", [])])
+            self.node.get_logger().info(msg)
+
     # --- main loop ------------------------------------------------------------------------------
     def spin(self) -> int:
+        self.wait_for_extra_readers()
         while self.running:
             self.loop.spin_once(self.timeout())
             self.housekeeping()

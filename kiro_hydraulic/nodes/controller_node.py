@@ -158,7 +158,8 @@ class ControllerNode(GraphNode):
     def compute(self, q, src_ns: int, p, w, z1, r) -> None:
         if not self.started or not self.valves_enabled:  # valves disabled: nothing may wind up
             self.inner.reset()
-            self.started = True
+            if not self.started:
+                self.mark_started()
         u = self.inner.step(q, z1, p[:6], p[6:], w, *r)
         if not np.isfinite(u).all():  # never command a non-finite voltage: centre, restart the law
             self.guard.note(T.VALVE_COMMAND, "non-finite output")
@@ -243,6 +244,7 @@ class ControllerNode(GraphNode):
         return max(0.0, self.next_tick - time.perf_counter())
 
     def spin(self) -> int:
+        self.wait_for_extra_readers()
         if self.mode == "lockstep":
             while self.running:
                 self.loop.spin_once(0.05)

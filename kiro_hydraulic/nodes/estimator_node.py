@@ -71,11 +71,12 @@ class EstimatorNode(GraphNode):
             self.last_ns = self.t_ns = ns
             if self.mode == "realtime":
                 return
+        self.last_q = q
         if self.last_ns < 0:
             self.soed.reset(q)
-            self.started = True
-        self.last_q = q
         self.last_ns = self.t_ns = ns
+        if not self.started:
+            self.mark_started()
         z0, z1, z2 = self.soed.step(q)
         self.pub[T.ESTIMATED].publish(cdr.encode_joint_state(ns, "", JOINT_NAMES, z0, z1, z2))
 

@@ -150,7 +150,8 @@ class ImpedanceNode(GraphNode):
         if hold and self.last_ns >= 0:
             self.paused_ns += ns - self.last_ns
         if self.last_ns < 0:
-            self.started = True
+            self.t_ns = ns
+            self.mark_started()
             if k == 0:
                 self.outer.reset(self.q0)
                 p[T.JOINT_REFERENCE].publish(cdr.encode_joint_state(0, "", JOINT_NAMES, self.q0, np.zeros(6),
