@@ -7,7 +7,8 @@ running lockstep graph waits for):
 joint_states: NaN position, 5 positions, wrong joint names; wrench: +Inf force;
 joint_states_estimated: NaN velocity; joint_reference: 5 accelerations; chamber_pressures: 11
 values; valve_command: NaN, 5 values. Waits (≤ 60 s) until every topic has its graph readers
-matched (argument counts below), then prints one JSON line with what it sent per topic.
+matched (argument counts below), then, once every reader has acknowledged them (≤ 10 s per topic),
+prints one JSON line with what it sent per topic and whether all was acknowledged.
 """
 
 import json
@@ -57,9 +58,8 @@ def main():
             for m in msgs:
                 pubs[topic].publish(m)
         time.sleep(period)
-    for p in pubs.values():
-        p.wait_for_all_acked(Duration(seconds=10))
-    print(json.dumps({"sent": {t: n * len(m) for t, m in bad.items()}}), flush=True)
+    acked = all([p.wait_for_all_acked(Duration(seconds=10)) for p in pubs.values()])
+    print(json.dumps({"sent": {t: n * len(m) for t, m in bad.items()}, "acked": acked}), flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
 

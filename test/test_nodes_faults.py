@@ -54,7 +54,10 @@ def _diag_values(bufs) -> dict[str, list[dict]]:
 
 
 def test_malformed_messages_from_another_process_are_dropped_counted_and_reported(tmp_path):
-    cfg = load_config("step_wall", overrides={"scenario.duration_s": 2.5, "graph.extra_subscribers": 1,
+    # long enough that the graph still runs when every bad message is acknowledged (a reader that matches the
+    # publisher late gets its messages by repair, at the writer's next heartbeat: up to 3 s later)
+    duration = 6.0
+    cfg = load_config("step_wall", overrides={"scenario.duration_s": duration, "graph.extra_subscribers": 1,
                                               "graph.fault_report_period_s": 0.2})
     result: dict = {}
     with claim_domain() as domain, Probe(domain) as probe:
@@ -67,14 +70,15 @@ def test_malformed_messages_from_another_process_are_dropped_counted_and_reporte
             time.sleep(0.1)
         pub = start([str(ROOT / "test" / "publish_bad.py"), str(ROUNDS), "0.05"], ros_env(domain))
         out, err = finish(pub, 90)
-        assert pub.returncode == 0 and '"sent"' in out, err
+        assert pub.returncode == 0 and '"sent"' in out and '"acked": true' in out, (out, err)
+        assert th.is_alive(), "the run ended before every reader had acknowledged the bad messages"
         th.join(timeout=120)
         assert not th.is_alive() and result, "the graph did not finish (deadlock?)"
         time.sleep(0.3)
     assert result["returncodes"]["kiro_plant"] == 0
     # the run reached its end: every period was stepped despite the bad input
     steps = result["timing"]["kiro_plant"]["steps"]
-    assert steps == int(round(2.5 / cfg["plant.dt_s"])) + 1
+    assert steps == int(round(duration / cfg["plant.dt_s"])) + 1
     reports = _diag_values(probe.messages[T.DIAGNOSTICS])
     for node, per_round in EXPECTED.items():
         assert node in reports, f"{node}: no inputs status on /diagnostics"
