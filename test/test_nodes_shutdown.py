@@ -3,6 +3,7 @@ behind, and the recorder's bag is closed properly (`kiro bag check` exit 0)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -24,9 +25,10 @@ def _children(pid: int) -> set[int]:
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["ctrl-c", "sigterm"])
 def test_signal_stops_every_node_and_closes_the_bag(tmp_path, sig, code):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    logs = tmp_path / "logs"
     proc = subprocess.Popen([sys.executable, "-m", "kiro_hydraulic.cli.main", "run", "--duration", "60",
-                             "--bag", str(tmp_path / "run.mcap")], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                             "--bag", str(tmp_path / "run.mcap"), "--log-dir", str(logs)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     kids: set[int] = set()
     while time.monotonic() < deadline and len(kids) < 4:
@@ -37,7 +39,19 @@ def test_signal_stops_every_node_and_closes_the_bag(tmp_path, sig, code):
     proc.send_signal(sig)
     # kiro run's escalation may take 2 x (8 + 2 + 2) s (nodes, then the recorder) on a loaded host: 60 s is
     # above that, below a hang (one fresh-clone run at 30 s timed out while every later run took < 10 s)
-    _, err = proc.communicate(timeout=60)
+    try:
+        _, err = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:  # say what hangs (one fresh-clone run out of many), then clean up
+        alive = sorted(k for k in kids if os.path.exists(f"/proc/{k}"))
+        stacks = subprocess.run(["ps", "-o", "pid,stat,etime,args", "-p", ",".join(map(str, [proc.pid, *kids]))],
+                                capture_output=True, text=True).stdout
+        for k in [proc.pid, *kids]:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(k, signal.SIGKILL)
+        _, err = proc.communicate(timeout=10)
+        tails = {f.name: f.read_text(errors="replace").splitlines()[-5:] for f in sorted(logs.glob("*.log"))}
+        pytest.fail(f"kiro run still running 60 s after the signal; children alive {alive}\n{stacks}\n"
+                    f"kiro run stderr: {err[-2000:]}\nnode logs: {tails}")
     assert proc.returncode == code, err
     time.sleep(0.5)
     alive = [k for k in kids if os.path.exists(f"/proc/{k}") and "Z" not in open(f"/proc/{k}/stat").read().split()[2]]

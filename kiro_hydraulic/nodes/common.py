@@ -344,7 +344,11 @@ class GraphNode:
         matched = t1 < deadline
         self.publish_diag([(0 if matched else 1, f"{self.name}: graph",
                             "extra readers matched" if matched else "extra readers not matched: going on", "kiro", [])])
-        acked = self.diag_pub.wait_for_all_acked(Duration(seconds=max(0.1, deadline - t1)))
+        acked = self.diag_pub.wait_for_all_acked(Duration(seconds=0.1))  # in slices: a stop is not held up
+        while self.running and not acked and time.monotonic() < deadline:
+            acked = self.diag_pub.wait_for_all_acked(Duration(seconds=0.1))
+        if not self.running:
+            return
         dropped = self.loop.drain(keep=LATCHED_TOPICS)
         line = (f"extra readers (graph.extra_subscribers) matched after {t1 - t0:.3f} s"
                 f"{'' if matched else ' (timed out)'}, acknowledged after {time.monotonic() - t1:.3f} s"
