@@ -26,9 +26,13 @@ def _children(pid: int) -> set[int]:
 def test_signal_stops_every_node_and_closes_the_bag(tmp_path, sig, code):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     logs = tmp_path / "logs"
+    # as a terminal's foreground job: SIGINT not ignored (a test run started as a background job of a shell
+    # without job control, e.g. `make test &` in a script, passes SIGINT ignored down to every child, and kiro
+    # run then rightly ignores the Ctrl-C: two fresh-clone failures)
     proc = subprocess.Popen([sys.executable, "-m", "kiro_hydraulic.cli.main", "run", "--duration", "60",
                              "--bag", str(tmp_path / "run.mcap"), "--log-dir", str(logs)], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     kids: set[int] = set()
     while time.monotonic() < deadline and len(kids) < 4:
@@ -41,7 +45,7 @@ def test_signal_stops_every_node_and_closes_the_bag(tmp_path, sig, code):
     # above that, below a hang (one fresh-clone run at 30 s timed out while every later run took < 10 s)
     try:
         _, err = proc.communicate(timeout=60)
-    except subprocess.TimeoutExpired:  # say what hangs (one fresh-clone run out of many), then clean up
+    except subprocess.TimeoutExpired:  # say what hangs, then clean up
         alive = sorted(k for k in kids if os.path.exists(f"/proc/{k}"))
         stacks = subprocess.run(["ps", "-o", "pid,stat,etime,args", "-p", ",".join(map(str, [proc.pid, *kids]))],
                                 capture_output=True, text=True).stdout
