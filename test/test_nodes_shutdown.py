@@ -42,7 +42,7 @@ def test_signal_stops_every_node_and_closes_the_bag(tmp_path, sig, code):
     time.sleep(4.0)
     proc.send_signal(sig)
     # kiro run's escalation may take 2 x (8 + 2 + 2) s (nodes, then the recorder) on a loaded host: 60 s is
-    # above that, below a hang (one fresh-clone run at 30 s timed out while every later run took < 10 s)
+    # above that, below a hang (runs here take 7-10 s)
     try:
         _, err = proc.communicate(timeout=60)
     except subprocess.TimeoutExpired:  # say what hangs, then clean up

@@ -202,10 +202,7 @@ class WaitLoop:
         for ptr in ws.get_ready_entities("subscription"):
             sub = self._sub_by_ptr[ptr]
             handler = self.raw_handlers.get(sub.handle)
-            while True:
-                got = sub.handle.take_message(sub.msg_type, sub.raw)
-                if got is None:
-                    break
+            for got in _taken(sub):
                 if handler is not None:
                     handler(got[0], got[1])
                 else:
@@ -222,7 +219,7 @@ class WaitLoop:
         dropped, kept = 0, {self.node.resolve_topic_name(t) for t in keep}
         for sub in self.raw_subscriptions():
             handler = self.raw_handlers[sub.handle] if sub.topic_name in kept else None
-            while (got := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+            for got in _taken(sub):
                 if handler is None:
                     dropped += 1
                 else:
@@ -234,6 +231,12 @@ class WaitLoop:
 
     def close(self) -> None:
         self._stack.close()
+
+
+def _taken(sub):
+    """Every message queued on ``sub``, taken one by one: ``(message, info)``."""
+    while (got := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+        yield got
 
 
 class GraphNode:
@@ -271,11 +274,15 @@ class GraphNode:
         self._next_diag = time.monotonic() + 1.0
 
     # --- start-up handshake ---------------------------------------------------------------------
+    def handshake_writers(self, with_diagnostics: bool = False) -> list:
+        """``(topic, publisher)`` of the writers whose readers must have matched before this node
+        publishes: not /clock, not the latched topics (late readers still get their newest value)."""
+        writers = [*self.pub.items()] + ([(T.DIAGNOSTICS, self.diag_pub)] if with_diagnostics else [])
+        return [(topic, pub) for topic, pub in writers if topic != T.CLOCK and topic not in LATCHED_TOPICS]
+
     def ready(self) -> bool:
         extra = int(self.cfg["graph.extra_subscribers"])
-        for topic, pub in self.pub.items():
-            if topic == T.CLOCK or topic in LATCHED_TOPICS:  # late readers still get a latched value
-                continue
+        for topic, pub in self.handshake_writers():
             want = sum(1 for r in READERS.get(topic, ()) if r != self.name) + extra
             if pub.get_subscription_count() < want:
                 return False
@@ -308,9 +315,9 @@ class GraphNode:
         yet does not count), and every reader discovered on its topic is matched (discovery lists a
         reader before the writer has matched it)."""
         extra = int(self.cfg["graph.extra_subscribers"])
-        for topic, pub in [*self.pub.items(), (T.DIAGNOSTICS, self.diag_pub)]:
-            if topic == T.CLOCK or topic in LATCHED_TOPICS or not extra:
-                continue
+        if not extra:
+            return True
+        for _topic, pub in self.handshake_writers(with_diagnostics=True):
             names = [i.node_name for i in self.node.get_subscriptions_info_by_topic(pub.topic_name)]
             outside = sum(1 for n in names if n not in GRAPH_NODES and not n.startswith("_NODE_NAME_UNKNOWN"))
             if outside < extra or pub.get_subscription_count() < len(names):
@@ -344,9 +351,10 @@ class GraphNode:
         matched = t1 < deadline
         self.publish_diag([(0 if matched else 1, f"{self.name}: graph",
                             "extra readers matched" if matched else "extra readers not matched: going on", "kiro", [])])
-        acked = self.diag_pub.wait_for_all_acked(Duration(seconds=0.1))  # in slices: a stop is not held up
-        while self.running and not acked and time.monotonic() < deadline:
-            acked = self.diag_pub.wait_for_all_acked(Duration(seconds=0.1))
+        # in slices, so that a stop is not held up; at least one try even after a timed-out match
+        while (not (acked := self.diag_pub.wait_for_all_acked(Duration(seconds=0.1)))
+               and self.running and time.monotonic() < deadline):
+            pass
         if not self.running:
             return
         dropped = self.loop.drain(keep=LATCHED_TOPICS)
