@@ -11,7 +11,7 @@
       dh_a_mm: [0.0, 200.0, 765.0, 582.0, 340.0, 0.0]       # paper, Table A1 (a_{i-1})
       dh_d_mm: [0.0, 0.0, 0.0, 0.0, 0.0, 400.0]             # paper, Table A1 (d_i)
       dh_theta_offset_deg: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # paper, Table A1 (theta_i = q_i)
-      tool_d_mm: 300.0                                      # paper, Table A1 tool row, read as d = 300 (EQUATIONS.md sec. 1)
+      tool_d_mm: 300.0                                      # paper, Table A1 tool row, read as d = 300 (docs/equations.md §1)
       gravity_m_s2: [0.0, 0.0, -9.81]                       # assumed: base z axis vertical, up
       link_mass_kg: [60.0, 45.0, 30.0, 15.0, 10.0, 8.0]      # assumed: not in paper; a ~170 kg, 2.6 m hydraulic arm (KIRO class)
       # assumed: COM at mid-link along the DH link direction (x_i for links 1-4, -y_5 for link 5, z_6 for link 6 + tool)
@@ -99,10 +99,10 @@
       eta_delta: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]             # assumed: not given (eq. 19)
       K_cleak: [4.0e-33, 4.0e-33, 4.0e-33, 4.0e-33, 4.0e-33, 4.0e-33]  # assumed: not given (eq. 27); Psi*e3 ~ 1e19-1e20, so C_hat moves ~1e-13 m^3/(s Pa) per s
       eta_cleak: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]             # assumed: not given (eq. 27)
-      y3d_derivative_cutoff_hz: 50.0                        # assumed: filtered derivative of y3d (EQUATIONS.md sec. 3, open)
+      y3d_derivative_cutoff_hz: 50.0                        # assumed: filtered derivative of y3d (docs/equations.md §3, open)
 
     impedance:
-      # units N, mm, s inside the impedance law (EQUATIONS.md sec. 8)
+      # units N, mm, s inside the impedance law (docs/equations.md §8)
       D_m: [1.0e-3, 1.0e-3, 1.0e-3]         # paper, Table 3 (N*s^2/mm)
       B_m: [0.1, 0.1, 0.1]                  # paper, Table 3 (N*s/mm)
       K_m: [0.2, 0.2, 0.2]                  # paper, Table 3 (N/mm)

@@ -2,7 +2,7 @@
 
 :func:`independent_counts` decodes every message of a bag with both and returns per-topic counts.
 rosbags 0.11 rejects a JointState whose float64 arrays end in Fast CDR's unwritten estimate padding
-(an empty array, see DESIGN.md / docs/recording.md); for those messages only, the trailing padding
+(an empty array, see docs/recording.md); for those messages only, the trailing padding
 (at most 7 bytes) is trimmed and the message must then decode to the same values mcap_ros2 gives.
 """
 

@@ -1,6 +1,6 @@
 """Verification of the KIRO arm model (kiro_hydraulic/model/arm.py) against independent references.
 
-The references are written here from the paper (EQUATIONS.md §1, Table A1) and from textbook
+The references are written here from the paper (docs/equations.md §1, Table A1) and from textbook
 identities, not from arm.py: a hand-written modified-DH product for the kinematics, finite
 differences for the Jacobian, Ṁ and the gravity gradient, and the URDF re-loaded by Pinocchio's
 own parser. Units: SI (m, rad) as in arm.py; Table A1 is typed here in mm / deg.
@@ -34,7 +34,7 @@ TABLE_A1 = (
     (90.0, 340.0, 0.0),
     (90.0, 0.0, 400.0),
 )
-TOOL_D_MM = 300.0  # Table A1 tool row, read as d = 300 mm (EQUATIONS.md §1)
+TOOL_D_MM = 300.0  # Table A1 tool row, read as d = 300 mm (docs/equations.md §1)
 
 N_RANDOM = 50
 

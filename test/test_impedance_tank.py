@@ -301,7 +301,7 @@ def test_contact_arming_needs_an_unbroken_dwell():
     assert arm.update([0.0, 0, 0], 1.0)  # latched
 
 
-# ---------------------------------------------------------------- 1-D end-to-end (EQUATIONS.md §8)
+# ---------------------------------------------------------------- 1-D end-to-end (docs/equations.md §8)
 K_E = 2.0  # N/mm (2000 N/m)
 X_D, X_START = 2300.0, 2000.0
 F_D = np.array([100.0, 0.0, 0.0])

@@ -6,7 +6,7 @@ References are independent of the code under test wherever possible:
   the compiled RNEA / mass matrix / forward dynamics must reproduce it;
 - integrator: ``scipy.integrate.solve_ivp(method="Radau")`` on the same right-hand side, restarted on each
   1 ms period with the valve input held (the amplifier's zero-order hold);
-- hydraulics: eq. (4)–(8) of EQUATIONS.md §2 evaluated here from the paper's Table 1 / Table 2 numbers,
+- hydraulics: eq. (4)–(8) (docs/equations.md §2) evaluated here from the paper's Table 1 / Table 2 numbers,
   which are typed in this file (not read from config/kiro.yaml); the dead volumes and the leakage
   coefficient are not in the paper and come from the config;
 - environment: eq. (50)–(52) with the wall numbers typed here (mm, as in the paper).

@@ -47,7 +47,7 @@ F_D = np.array([100.0, 0.0, 0.0])
 
 
 def desired(t):
-    """x: wavy along the force axis, y: fixed, z: 20 mm/s ramp (EQUATIONS §6)."""
+    """x: wavy along the force axis, y: fixed, z: 20 mm/s ramp (docs/equations.md §6)."""
     x = np.array([2300.0 + 5.0 * np.sin(3.0 * t), 0.0, 200.0 + 20.0 * t])
     xd = np.array([15.0 * np.cos(3.0 * t), 0.0, 20.0])
     xdd = np.array([-45.0 * np.sin(3.0 * t), 0.0, 0.0])

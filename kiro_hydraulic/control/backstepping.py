@@ -5,13 +5,13 @@ chamber pressures P1, P2 [Pa], the measured tool wrench F_ext [N, N·m] (base fr
 reference (q_d, q̇_d, q̈_d) from the outer loop. Output: six valve voltages [V], saturated.
 
 Step 1 (joint level) gives the desired joint torque τ_d (eq. 16). Convention for the actuator
-level (EQUATIONS.md §3, open point): with J_a = diag(∂x_ai/∂q_i), τ = J_a y3, so the desired
+level (docs/equations.md §3, open point): with J_a = diag(∂x_ai/∂q_i), τ = J_a y3, so the desired
 actuator force is ``y3d = τ_d / J_a`` (N for cylinders, N·m for the rotary actuator, J_a6 = 1).
 Step 2 inverts the pressure dynamics (eq. 24). ``ẏ3d`` comes from a first-order filtered
 derivative of y3d (cut-off ``inner.y3d_derivative_cutoff_hz``), since differentiating τ_d
 analytically would need q⃛.
 
-Adaptive laws (restored signs, EQUATIONS.md §3): dΔ̂/dt = −K_Δ s1 − η_Δ sign(s1) and
+Adaptive laws (restored signs, docs/equations.md §3): dΔ̂/dt = −K_Δ s1 − η_Δ sign(s1) and
 dĈ/dt = K_C Ψ e3 + η_C Ψ sign(e3), integrated with forward Euler. Two deployment guards the
 paper does not need in simulation but a real controller has (docs/control.md): adaptation is
 frozen on a joint while its valve command saturates (anti-windup), and Δ̂ and Ĉ are projected

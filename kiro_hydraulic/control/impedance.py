@@ -5,7 +5,7 @@ Per Cartesian axis i (base frame, x, y, z)::
     D_m Δẍ + B_m Δẋ + K_m Δx = u_cl,        Δx = x_d − x_ref                           (29)
     u_imp = K_pf e + K_if ∫e dt + η_f sign(e),   e = F_ext − F_d                        (30)
 
-Units (decision of EQUATIONS.md §8): Δx in mm, Δẋ in mm/s, Δẍ in mm/s², forces in N, so D_m is in
+Units (docs/equations.md §8): Δx in mm, Δẋ in mm/s, Δẍ in mm/s², forces in N, so D_m is in
 N·s²/mm, B_m in N·s/mm, K_m in N/mm and Table 3's numbers are used as they are. Energies reported by
 this module are in joules (N·mm / 1000).
 

@@ -13,7 +13,7 @@ One period, at time t_k, from the measured wrench and joint angles:
    no longer moves the reference — docs/control.md);
 6. closed-loop IK turns x_ref (orientation held) into (q_d, q̇_d, q̈_d) for the inner loop.
 
-The impedance works in mm and N (EQUATIONS.md §8); everything crossing this class's boundary is SI.
+The impedance works in mm and N (docs/equations.md §8); everything crossing this class's boundary is SI.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Positions in mm, velocities in mm/s, accelerations in mm/s², Cartesian base frame, 3 axes; forces in N.
 
-Shaping (reading of eq. 48, EQUATIONS.md §5; the paper's ψ is read as ζ)::
+Shaping (reading of eq. 48, docs/equations.md §5; the paper's ψ is read as ζ)::
 
     ζ_i = (Δp_i − Δx_s,i) sign(F_d,i),       Δp = x_c − x   (set point minus measured position)
     φ_i = 1                              if F_d,i ζ_i ≥ 0

@@ -1,6 +1,6 @@
 """Levant second-order exact differentiator (SOED, paper eq. 28), discretised after Livne & Levant.
 
-Continuous law (recursive form, signs restored, EQUATIONS.md §3), per joint::
+Continuous law (recursive form, signs restored, docs/equations.md §3), per joint::
 
     ż0 = v0,  v0 = −κ0 |z0 − q|^{2/3} sign(z0 − q) + z1
     ż1 = v1,  v1 = −κ1 |z1 − v0|^{1/2} sign(z1 − v0) + z2

@@ -1,6 +1,6 @@
 """Energy tank on the impedance force port, used as contact-loss detector (paper eq. 31–40, 43–47).
 
-Power-balanced form (EQUATIONS.md §4; derivation and decisions in docs/decisions/0003-energy-tank.md).
+Power-balanced form (docs/equations.md §4; derivation and decisions in docs/decisions/0003-energy-tank.md).
 With P_u = Δẋᵀu_imp/1000 and P_B = Δẋᵀ B_m Δẋ/1000 [W] (Δẋ in mm/s, u in N)::
 
     γ = 1 if P_u ≤ 0 else 0,   α = 1 if T > T_l else 0,   β = 0 if T ≥ T_u else 1 (latched)

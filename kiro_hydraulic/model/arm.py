@@ -70,7 +70,7 @@ class ArmParams:
 
 
 def dh_transform(alpha: float, a: float, d: float, theta: float) -> np.ndarray:
-    """Modified-DH homogeneous transform T_i^{i−1} (Craig), EQUATIONS.md §1."""
+    """Modified-DH homogeneous transform T_i^{i−1} (Craig), docs/equations.md §1."""
     ca, sa, ct, st = np.cos(alpha), np.sin(alpha), np.cos(theta), np.sin(theta)
     return np.array(
         [

@@ -6,7 +6,7 @@ Joints 1–5 are driven by differential cylinders mounted as a triangle: the cyl
 Joint 6 is a rotary actuator with ``x_a6 = q_6 − q_lower,6``. ``J_a = diag(∂x_ai/∂q_i)``.
 
 Pressures are gauge pressures in Pa; flows in m³/s; chamber 1 is the cap (head) side, chamber 2
-the rod side; ``Q1`` flows into chamber 1 and ``Q2`` out of chamber 2 (EQUATIONS.md §2):
+the rod side; ``Q1`` flows into chamber 1 and ``Q2`` out of chamber 2 (docs/equations.md §2):
 
     Ṗ1 = β / V1 · ( Q1 − A1 ẋ_a − C_leak (P1 − P2))
     Ṗ2 = β / V2 · (−Q2 + A2 ẋ_a + C_leak (P1 − P2))
