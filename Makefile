@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.kiro-installed
-PKG_SOURCES := $(shell find kiro_hydraulic config scripts urdf -type f -not -name '*.pyc' 2>/dev/null) \
+PKG_SOURCES := $(shell find kiro_hydraulic config launch scripts urdf -type f -not -name '*.pyc' 2>/dev/null) \
                setup.py setup.cfg package.xml resource/kiro_hydraulic
 
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
@@ -32,13 +32,13 @@ demo: $(STAMP)
 	$(VENV)/bin/kiro demo
 
 test: $(STAMP)
-	$(PY) -m ruff check kiro_hydraulic test bench
+	$(PY) -m ruff check kiro_hydraulic launch test bench
 	@set +e; $(PY) -m pytest -q test; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests -- treating as a failure"; exit 1; fi; \
 	exit $$rc
 
 lint: $(STAMP)
-	$(PY) -m ruff check kiro_hydraulic test bench
+	$(PY) -m ruff check kiro_hydraulic launch test bench
 
 bench: $(STAMP)
 	@for f in bench/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done

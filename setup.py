@@ -34,6 +34,7 @@ data_files = [
     (f"share/{PACKAGE}/config", glob("config/*.yaml")),
     (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
     (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
+    (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
 ]
 if any(cmd in sys.argv for cmd in ("bdist_wheel", "editable_wheel", "dist_info")):
     data_files.append((f"lib/{PACKAGE}", [f"scripts/{name}" for name in EXECUTABLES]))

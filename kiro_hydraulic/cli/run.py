@@ -5,8 +5,10 @@
 
 1. the configuration is loaded and validated here first (a bad ``--param`` exits 2 before any
    process starts) and written as one params-file every node reads (``--ros-args --params-file``);
-2. a ROS_DOMAIN_ID no other ``kiro run`` on this machine holds is claimed (a lock file per id),
-   discovery is kept on localhost;
+2. the ROS_DOMAIN_ID is ``--domain-id``, else the environment's ``ROS_DOMAIN_ID``, else a free one of
+   1..29; a lock file per id keeps two ``kiro run`` on this machine off one domain (a chosen id another
+   run holds is refused, exit 2); discovery is kept on localhost. One line on stderr names the domain,
+   the nodes, the layout and the bag, and the summary repeats them;
 3. the recorder (``kiro_hydraulic.nodes.recorder_node``, when installed) and the four nodes start,
    each its own process group, each killed with the parent if ``kiro run`` dies (PR_SET_PDEATHSIG);
 4. the run ends when the plant exits (after ``scenario.duration_s`` of sim time); the rest get
@@ -46,32 +48,59 @@ from pathlib import Path
 
 import yaml
 
+from kiro_hydraulic import graph
 from kiro_hydraulic.config import FAULT_KINDS, ConfigError, load_config, parse_faults, parse_override
-from kiro_hydraulic.sim.recording import run_metadata
 
-NODES = ("kiro_impedance", "kiro_controller", "kiro_estimator", "kiro_plant")
-MODULES = {n: f"kiro_hydraulic.nodes.{n.removeprefix('kiro_')}_node" for n in NODES}
-RECORDER_MODULE = "kiro_hydraulic.nodes.recorder_node"
+NODES = tuple(s.name for s in graph.GRAPH)
+MODULES = {s.name: s.module for s in graph.graph_nodes(recorded=True)}
+RECORDER_MODULE = graph.RECORDER.module
 TIMING_LINE = "KIRO_TIMING "
 DOMAIN_RANGE = range(1, 30)
 """1..29: other tools here pick ids in 30..229 at random without a lock (test/ros_procs.py, bench_recorder)."""
+DOMAIN_MAX = 232
+"""The largest ROS_DOMAIN_ID whose DDS ports are valid (ROS 2 docs: 0..232 on Linux)."""
 
 
 def recorder_available() -> bool:
     return importlib.util.find_spec(RECORDER_MODULE) is not None
 
 
+def domain_lock_path(domain: int) -> Path:
+    return Path(tempfile.gettempdir()) / f"kiro_ros_domain_{domain}.lock"
+
+
+def requested_domain(option: int | None, environ=os.environ) -> tuple[int | None, str]:
+    """The domain the user asked for and where it came from: ``--domain-id``, else ``ROS_DOMAIN_ID``;
+    ``(None, "free")`` without either. Raises :class:`ConfigError` for an id outside 0..232."""
+    if option is not None:
+        value, source = option, "--domain-id"
+    elif environ.get("ROS_DOMAIN_ID", "").strip():
+        text = environ["ROS_DOMAIN_ID"].strip()
+        if not text.isdigit():
+            raise ConfigError(f"ROS_DOMAIN_ID '{text}' in the environment is not an integer 0..{DOMAIN_MAX}")
+        value, source = int(text), "ROS_DOMAIN_ID"
+    else:
+        return None, "free"
+    if not 0 <= value <= DOMAIN_MAX:
+        raise ConfigError(f"{source} {value} is outside 0..{DOMAIN_MAX}")
+    return value, source
+
+
 @contextlib.contextmanager
-def claim_domain():
-    """A ROS_DOMAIN_ID of DOMAIN_RANGE that no other holder of this lock uses; released on exit."""
-    ids = list(DOMAIN_RANGE)
-    random.shuffle(ids)
+def claim_domain(requested: int | None = None):
+    """``requested``, or a ROS_DOMAIN_ID of DOMAIN_RANGE, that no other holder of this lock uses;
+    released on exit. A ``requested`` id another holder has is refused (:class:`ConfigError`): two
+    graphs on one domain would read each other's topics."""
+    ids = [requested] if requested is not None else random.sample(DOMAIN_RANGE, len(DOMAIN_RANGE))
     for i in ids:
-        f = open(Path(tempfile.gettempdir()) / f"kiro_ros_domain_{i}.lock", "w")  # noqa: SIM115
+        f = open(domain_lock_path(i), "w")  # noqa: SIM115
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             f.close()
+            if requested is not None:
+                raise ConfigError(f"ROS_DOMAIN_ID {requested} is in use by another kiro run on this machine "
+                                  f"(lock {domain_lock_path(requested)}): choose another with --domain-id") from None
             continue
         try:
             yield i
@@ -98,6 +127,7 @@ def _die_with_parent() -> None:
 
 
 def start(module: str, ros_args: list[str], env: dict, log: Path) -> subprocess.Popen:
+    """``python -m module --ros-args ...`` (the entry point of the executable of the same name)."""
     out = open(log, "w")  # noqa: SIM115 - closed by the child's exit / stop()
     return subprocess.Popen([sys.executable, "-m", module, "--ros-args", *ros_args], env=env, stdout=out,
                             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
@@ -231,15 +261,14 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
     with contextlib.nullcontext(domain) if domain is not None else claim_domain() as domain_id:
         env = graph_env(domain_id)
         try:
-            if recorder:
-                meta = log_dir / "recorder.yaml"
-                meta.write_text(yaml.safe_dump({"kiro_recorder": {"ros__parameters": {
-                    "bag_path": str(Path(bag).resolve()), "use_sim_time": True,
-                    "run_metadata_json": json.dumps(run_metadata(cfg, cfg["controller.variant"]))}}}))
-                procs["kiro_recorder"] = start(RECORDER_MODULE, ["--params-file", str(meta)], env,
-                                               log_dir / "kiro_recorder.log")
-            for name in NODES:
-                procs[name] = start(MODULES[name], ["--params-file", str(params)], env, log_dir / f"{name}.log")
+            for spec in graph.graph_nodes(recorder):
+                own = graph.node_parameters(spec, str(Path(bag).resolve()) if recorder else None)
+                files = [params]
+                if own:  # a params file, not -p: a value is then never re-typed by YAML (a bag named 1.mcap)
+                    files.append(log_dir / f"{spec.name}.yaml")
+                    files[-1].write_text(yaml.safe_dump({spec.name: {"ros__parameters": own}}))
+                procs[spec.name] = start(spec.module, [a for f in files for a in ("--params-file", str(f))], env,
+                                         log_dir / f"{spec.name}.log")
             plant = procs["kiro_plant"]
             if pending:
                 diag = _DiagOut(domain_id)
@@ -308,12 +337,15 @@ def _on_sigterm(_signum, _frame):
 
 
 def graph_overrides(overrides: dict, controller: str, mode: str, recorded: bool) -> dict:
-    """The overrides of one graph run: variant and mode, and the recorder as an extra subscriber the
-    publishers wait for before the run starts."""
-    out = {**overrides, "controller.variant": controller, "graph.mode": mode}
-    if recorded:
-        out["graph.extra_subscribers"] = int(out.get("graph.extra_subscribers", 0)) + 1
-    return out
+    """The overrides of one graph run (:func:`kiro_hydraulic.graph.run_overrides`, the scenario given apart)."""
+    return graph.run_overrides(None, controller, mode, recorded, overrides)
+
+
+def start_line(domain: int, source: str, nodes: list[str], layout: str, bag: Path | None) -> str:
+    """The one line ``kiro run`` prints before the nodes start: what a user needs to look at the graph."""
+    how = {"free": "a free one", "--domain-id": "--domain-id", "ROS_DOMAIN_ID": "from the environment"}[source]
+    return (f"kiro run: ROS_DOMAIN_ID={domain} ({how}); nodes {' '.join(nodes)}; layout {layout}; "
+            f"bag {bag.resolve() if bag else 'none'} -- e.g. ROS_DOMAIN_ID={domain} ros2 topic hz /joint_states")
 
 
 def cmd_run(args) -> int:
@@ -327,15 +359,20 @@ def cmd_run(args) -> int:
     bag = Path(args.bag) if args.bag else None
     overrides = graph_overrides(overrides, args.controller, args.mode, bag is not None and recorder_available())
     cfg = load_config(args.scenario, base=args.config, overrides=overrides)
+    requested, source = requested_domain(args.domain_id)
+    recorded = bag is not None and recorder_available()
+    layout = graph.LAYOUT
+    nodes = [s.name for s in graph.graph_nodes(recorded)]
     if bag is not None:
         bag.parent.mkdir(parents=True, exist_ok=True)
         bag.unlink(missing_ok=True)
-    with tempfile.TemporaryDirectory(prefix="kiro_run_") as tmp:
+    with tempfile.TemporaryDirectory(prefix="kiro_run_") as tmp, claim_domain(requested) as domain:
+        print(start_line(domain, source, nodes, layout, bag), file=sys.stderr, flush=True)
         log_dir = Path(args.log_dir) if args.log_dir else Path(tmp)
         log_dir.mkdir(parents=True, exist_ok=True)
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
         try:
-            result = run_graph(cfg, str(bag) if bag else None, log_dir, inject=inject)
+            result = run_graph(cfg, str(bag) if bag else None, log_dir, domain=domain, inject=inject)
         except RuntimeError as err:
             print(f"kiro run: {err}", file=sys.stderr)
             return 1
@@ -355,6 +392,7 @@ def cmd_run(args) -> int:
         summary["bag"] = None
         summary["summary_error"] = "no bag written (recorder node not installed)"
     plant = result["timing"].get("kiro_plant") or {}
+    summary.update({"domain_id": domain, "nodes": nodes, "layout": layout})
     summary.update({"mode": args.mode, "sim_time_s": plant.get("sim_time_s"), "wall_time_s": plant.get("wall_time_s"),
                     "realtime_factor": plant.get("realtime_factor"), "timing": result["timing"],
                     "wall_time_total_s": result["wall_time_total_s"]})
@@ -391,4 +429,6 @@ def add_parser(sub) -> None:
                    "the plant starts); drop:TOPIC@T[:FRACTION[:DUR]], delay:TOPIC@T:SECONDS[:DUR] (realtime only), "
                    "freeze:TOPIC@T[:DUR] (T, DUR: sim time s)")
     p.add_argument("--log-dir", help="keep each node's log here (default: a temporary directory)")
+    p.add_argument("--domain-id", type=int, metavar="N", help="ROS_DOMAIN_ID of the graph, 0..232 (default: the "
+                   "environment's ROS_DOMAIN_ID, else a free one of 1..29); refused if another kiro run holds it")
     p.set_defaults(func=cmd_run)

@@ -1,0 +1,62 @@
+"""The node graph as one list: which nodes, which executables, which parameters.
+
+`kiro run` (cli/run.py) and the launch file (launch/kiro.launch.py) both build their processes from
+:func:`graph_nodes`, so the two start the same graph. No rclpy here: the launch file imports it.
+
+Every node reads the same parameters (the schema of :mod:`kiro_hydraulic.config`): a params file
+(config/kiro.yaml, or the effective config `kiro run` writes) plus :func:`run_overrides`; the
+recorder reads them too (its run metadata: scenario, controller, ...) and adds ``bag_path``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+PACKAGE = "kiro_hydraulic"
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node process: its node name, the executable installed under ``lib/kiro_hydraulic/`` and
+    the module ``python -m`` runs (the same entry point)."""
+
+    name: str
+    executable: str
+    module: str
+
+
+def _spec(short: str) -> NodeSpec:
+    return NodeSpec(f"kiro_{short}", f"kiro_{short}", f"kiro_hydraulic.nodes.{short}_node")
+
+
+RECORDER = _spec("recorder")
+GRAPH = tuple(_spec(s) for s in ("impedance", "controller", "estimator", "plant"))
+"""The four graph nodes in start order: the plant last (it steps once the others said they are ready)."""
+
+LAYOUT = "processes"
+"""How the nodes are placed: one process per node."""
+
+
+def graph_nodes(recorded: bool) -> tuple[NodeSpec, ...]:
+    """The processes of one run: the recorder first (when recorded), then :data:`GRAPH`."""
+    return ((RECORDER,) if recorded else ()) + GRAPH
+
+
+def run_overrides(scenario: str | None, controller: str, mode: str, recorded: bool,
+                  overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The schema parameters of one run on top of the params file: scenario (None: the file's),
+    controller variant, clock mode, and the recorder as an extra subscriber every publisher waits for
+    before the run starts (so the bag has every message from period 0 on)."""
+    out = {**(overrides or {}), "controller.variant": controller, "graph.mode": mode}
+    if scenario is not None:
+        out["scenario.name"] = scenario
+    if recorded:
+        out["graph.extra_subscribers"] = int(out.get("graph.extra_subscribers", 0)) + 1
+    return out
+
+
+def node_parameters(spec: NodeSpec, bag: str | None) -> dict[str, Any]:
+    """Parameters of ``spec`` besides the shared ones: the recorder's ``bag_path``, and sim time for its
+    log times (the graph nodes run on /clock by themselves)."""
+    return {"bag_path": bag, "use_sim_time": True} if spec == RECORDER and bag else {}

@@ -1,0 +1,68 @@
+"""ros2 launch kiro_hydraulic kiro.launch.py [mode:=lockstep|realtime] [scenario:=step_wall] [controller:=tank]
+[bag:=run.mcap] [params_file:=<share>/config/kiro.yaml]
+
+The node graph `kiro run` starts, for a ROS 2 Jazzy install: the same nodes, executables and
+parameters (kiro_hydraulic/graph.py is the one list both use). Each node reads ``params_file`` and
+the run's overrides (scenario, controller variant, clock mode; with ``bag``: the kiro_recorder, which
+every node waits for before the first step). The run ends when the plant has stepped
+``scenario.duration_s`` of sim time; the plant's exit ends the launch (the others get SIGINT, the
+recorder closes the bag), and ``kiro summary <bag>`` gives the figures.
+
+:func:`graph_processes` needs neither ``launch`` nor ``launch_ros``, so the node list can be checked
+without a ROS install (test/test_launch.py).
+"""
+
+from __future__ import annotations
+
+from kiro_hydraulic import graph
+
+ARGUMENTS = {
+    "mode": ("lockstep", "clock of the graph: lockstep (sim time, the plant waits for each command) or realtime"),
+    "scenario": ("step_wall", "scenario: step_wall, rippled_wall or friction (config/scenarios/)"),
+    "controller": ("tank", "controller variant: tank or conventional"),
+    "bag": ("", "record the run to this MCAP bag with kiro_recorder (empty: no recorder)"),
+    "params_file": ("", "params file of every node (empty: the package's config/kiro.yaml)"),
+}
+
+
+def graph_processes(mode: str, scenario: str, controller: str, bag: str, params_file: str) -> list[dict]:
+    """One dict per node process: ``name``, ``executable``, ``parameters`` (params file, then overrides)."""
+    recorded = bool(bag)
+    shared = graph.run_overrides(scenario, controller, mode, recorded)
+    return [{"name": s.name, "executable": s.executable,
+             "parameters": [params_file, {**shared, **graph.node_parameters(s, bag or None)}]}
+            for s in graph.graph_nodes(recorded)]
+
+
+def _nodes(context):
+    import os
+
+    from ament_index_python.packages import get_package_share_directory
+    from launch.actions import EmitEvent, RegisterEventHandler
+    from launch.event_handlers import OnProcessExit
+    from launch.events import Shutdown
+    from launch.substitutions import LaunchConfiguration
+    from launch_ros.actions import Node
+
+    value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    params_file = value["params_file"] or os.path.join(get_package_share_directory(graph.PACKAGE), "config",
+                                                      "kiro.yaml")
+    if value["bag"]:
+        value["bag"] = os.path.abspath(value["bag"])
+    actions = []
+    for p in graph_processes(value["mode"], value["scenario"], value["controller"], value["bag"], params_file):
+        node = Node(package=graph.PACKAGE, executable=p["executable"], name=p["name"], output="screen",
+                    parameters=p["parameters"], sigterm_timeout="15")
+        actions.append(node)
+        if p["name"] == "kiro_plant":  # the run is over when the plant has stepped its duration
+            actions.append(RegisterEventHandler(OnProcessExit(target_action=node, on_exit=[
+                EmitEvent(event=Shutdown(reason="kiro_plant finished the run"))])))
+    return actions
+
+
+def generate_launch_description():
+    from launch import LaunchDescription
+    from launch.actions import DeclareLaunchArgument, OpaqueFunction
+
+    return LaunchDescription([DeclareLaunchArgument(name, default_value=default, description=text)
+                              for name, (default, text) in ARGUMENTS.items()] + [OpaqueFunction(function=_nodes)])
