@@ -118,7 +118,8 @@ def _graph(tmp_path, cfg, bag):
     with claim_domain() as domain:
         env = graph_env(domain)
         try:
-            procs["kiro_recorder"] = start(RECORDER_MODULE, ["--params-file", str(rec_params)], env,
+            procs["kiro_recorder"] = start(RECORDER_MODULE, ["--params-file", str(params), "--params-file",
+                                                             str(rec_params)], env,
                                            tmp_path / "kiro_recorder.log")
             for name in NODES:
                 procs[name] = start(MODULES[name], ["--params-file", str(params)], env, tmp_path / f"{name}.log")

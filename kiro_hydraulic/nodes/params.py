@@ -65,11 +65,14 @@ def _declare(node, p, default) -> None:
         raise ConfigError(f"parameter '{p.name}': {err}") from None
 
 
-def declare_config(node) -> Config:
-    """Declare every schema parameter on ``node``; return the validated :class:`Config`."""
+def declare_config(node, own: tuple[str, ...] = ()) -> Config:
+    """Declare every schema parameter on ``node``; return the validated :class:`Config`.
+
+    ``own``: the node's parameters outside the schema (declared by the node itself, e.g. the
+    recorder's ``bag_path``); any other unknown name is refused."""
     _coerce_overrides(node)
     unknown = [n for n in node._parameter_overrides
-               if n not in BY_NAME and n not in ROS_OWN and not n.startswith("qos_overrides.")]
+               if n not in BY_NAME and n not in ROS_OWN and n not in own and not n.startswith("qos_overrides.")]
     scen = BY_NAME["scenario.name"]
     _declare(node, scen, "step_wall")
     name = node.get_parameter(scen.name).value

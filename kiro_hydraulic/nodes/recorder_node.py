@@ -6,10 +6,13 @@ Parameters:
 * ``topics`` (string array): topics to record; empty (default) = every topic of
   :data:`kiro_hydraulic.topics.TOPICS`. A topic not in that table is recorded too if its type is
   discovered on the graph within ``discovery_timeout_s``;
-* ``run_metadata_json`` (string): a JSON object written as the ``kiro_run`` Metadata record
+* the parameters of the schema (kiro_hydraulic/config.py), read from the same params file(s) and
+  ``-p`` overrides the graph's nodes get: the ``kiro_run`` Metadata record a summary needs
   (``scenario``, ``controller``, ``contact_loss_time_s``, ``force_desired_n``, ``dt_s``,
-  ``config_yaml`` -- see :func:`kiro_hydraulic.sim.recording.run_metadata`); string values are
-  stored as they are, other values as JSON text. Empty (default) = no record;
+  ``config_yaml`` -- :func:`kiro_hydraulic.sim.recording.run_metadata`) is made from them, so
+  ``kiro summary`` works on a bag of nodes started one by one. A bad value stops start-up (exit 2);
+* ``run_metadata_json`` (string): instead, a JSON object written as that record (tools that record
+  something else than the graph); string values are stored as they are, other values as JSON text;
 * ``diagnostics_period_s`` (double, 1.0): period of the recorder's own /diagnostics status
   (received counts); 0 disables it;
 * ``flush_period_s`` (double, 0.5): a chunk is closed at least this often, so a crash (SIGKILL)
@@ -31,7 +34,8 @@ costs far more per message (see docs/recording.md for the numbers). On the wall 
 every queue each ``take_period_s`` (5 ms) instead of waking per arrival: one wake-up per ~60
 messages instead of per ~9; the queues (1000 deep) hold 1 s. ``take_period_s`` = 0 restores the
 loop that waits on a wait set and takes after each arrival (log time = the clock at the take).
-SIGINT/SIGTERM stop the loop and close the bag properly (summary, indexes, statistics).
+SIGINT/SIGTERM stop the loop and close the bag properly (summary, indexes, statistics). The
+parameter services are served from the same loop (``ros2 param get /kiro_recorder bag_path``).
 """
 
 from __future__ import annotations
@@ -52,6 +56,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import BagWriter, msgdefs, qos_policies, qos_yaml
+from kiro_hydraulic.config import ConfigError
 
 METADATA_NAME = "kiro_run"
 ROBOT_DESCRIPTION_QOS = T.LATCHED_QOS
@@ -63,6 +68,11 @@ WAIT_TIMEOUT_NS = 50_000_000
 
 TAKE_PERIOD_S = 0.005
 """Wall clock: the queues are drained this often (5 ms = 5 messages per 1 kHz topic of the 1000-deep queues)."""
+
+OWN_PARAMETERS = {"bag_path": "", "topics": [""], "run_metadata_json": "", "diagnostics_period_s": 1.0,
+                  "flush_period_s": 0.5, "discovery_timeout_s": 5.0, "writer_backend": "chunk",
+                  "take_period_s": TAKE_PERIOD_S}
+"""The recorder's parameters besides the schema, with their defaults."""
 
 CLOCK_HISTORY = 256
 """/clock messages kept to map reception times to sim time (256 ms at 1 kHz, > any sweep)."""
@@ -366,6 +376,18 @@ class Recorder:
         publisher per topic; several publishers on one topic interleave sequences and can inflate it)."""
         return {c.topic: c.gaps for c in self.channels}
 
+    def serve(self) -> int:
+        """Answer the node's pending service requests (the parameter services); returns how many.
+
+        Not in the wait set: polled once per loop pass (at least every WAIT_TIMEOUT_NS), which costs a
+        few µs and keeps the take loop as it is."""
+        served = 0
+        for srv in self.node.services:
+            while (got := srv.handle.service_take_request(srv.srv_type.Request)) is not None and got[1] is not None:
+                srv.send_response(srv.callback(got[0], srv.srv_type.Response()), got[1])
+                served += 1
+        return served
+
     def close(self) -> None:
         """Take what is still queued, then close the bag (idempotent)."""
         if self.closed:
@@ -412,24 +434,17 @@ def main(args: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, stop)
     node = Node("kiro_recorder")
     log = node.get_logger()
-    node.declare_parameter("bag_path", "")
-    node.declare_parameter("topics", [""])
-    node.declare_parameter("run_metadata_json", "")
-    node.declare_parameter("diagnostics_period_s", 1.0)
-    node.declare_parameter("flush_period_s", 0.5)
-    node.declare_parameter("discovery_timeout_s", 5.0)
-    node.declare_parameter("writer_backend", "chunk")
-    node.declare_parameter("take_period_s", TAKE_PERIOD_S)
-    p = {name: node.get_parameter(name).value for name in
-         ("bag_path", "topics", "run_metadata_json", "diagnostics_period_s", "flush_period_s", "discovery_timeout_s",
-          "writer_backend", "take_period_s")}
+    for name, default in OWN_PARAMETERS.items():
+        node.declare_parameter(name, default)
+    p = {name: node.get_parameter(name).value for name in OWN_PARAMETERS}
     try:
         if not p["bag_path"]:
             raise ValueError("parameter 'bag_path' is required (-p bag_path:=run.mcap)")
+        metadata = metadata_record(p["run_metadata_json"]) or graph_metadata(node)
         topics = [t for t in p["topics"] if t]
-        recorder = Recorder(node, p["bag_path"], topics, metadata_record(p["run_metadata_json"]),
+        recorder = Recorder(node, p["bag_path"], topics, metadata,
                             p["discovery_timeout_s"], p["flush_period_s"], p["writer_backend"], p["take_period_s"])
-    except (ValueError, OSError) as err:
+    except (ValueError, OSError, ConfigError) as err:
         print(f"kiro_recorder: {err}", file=sys.stderr)
         node.destroy_node()
         rclpy.try_shutdown()
@@ -440,6 +455,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         while not stop.requested and rclpy.ok():
             recorder.spin_once()
+            recorder.serve()
             if diag_pub is not None and time.monotonic() >= next_diag:
                 diag_pub.publish(_diagnostics(node, recorder))
                 next_diag += p["diagnostics_period_s"]
@@ -452,6 +468,15 @@ def main(args: list[str] | None = None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def graph_metadata(node: Node) -> dict[str, str]:
+    """The ``kiro_run`` record from the schema parameters (declared on ``node``, as every graph node does)."""
+    from kiro_hydraulic.nodes.params import declare_config
+    from kiro_hydraulic.sim.recording import run_metadata
+
+    cfg = declare_config(node, own=tuple(OWN_PARAMETERS))
+    return run_metadata(cfg, cfg["controller.variant"])
 
 
 def _diag_type():
