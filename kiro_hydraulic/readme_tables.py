@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from kiro_hydraulic.config import SCHEMA, load_config
-from kiro_hydraulic.topics import TOPICS
+from kiro_hydraulic.topics import PUBLISHED
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 
@@ -21,7 +21,7 @@ README = Path(__file__).resolve().parent.parent / "README.md"
 def topic_table() -> str:
     rows = ["| topic | type | publisher | rate | QoS | content (SI units, frame base_link) |",
             "|---|---|---|---|---|---|"]
-    for t in TOPICS:
+    for t in PUBLISHED:
         rows.append(f"| `{t.name}` | `{t.schema}` | {t.publisher} | {t.rate} | {t.qos} | {t.content} |")
     return "\n".join(rows)
 

@@ -83,3 +83,12 @@ TOPICS: tuple[Topic, ...] = (
           "dropped inputs (WARN `<node>: inputs`); loop timing (`<node>: timing`)"),
     Topic(CLOCK, msgdefs.CLOCK, "kiro_plant", "1 kHz (lockstep)", "sim time", "best_effort, volatile, keep_last 1"),
 )
+"""The streams of a run: what the engine's bags and the recorder (by default) hold."""
+
+ROBOT_DESCRIPTION_TOPIC = Topic(
+    ROBOT_DESCRIPTION, msgdefs.STRING, "kiro_plant", "once, at start",
+    "URDF of the arm generated from the DH table (as urdf/kiro.urdf), for RViz / Foxglove / robot_state_publisher; "
+    "recorded only when asked for (recorder `topics`)", LATCHED_QOS)
+
+PUBLISHED: tuple[Topic, ...] = TOPICS + (ROBOT_DESCRIPTION_TOPIC,)
+"""Every topic the graph publishes: the README's topic table."""

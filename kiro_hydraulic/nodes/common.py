@@ -10,7 +10,9 @@ Start-up: a node is *ready* when each of its publishers has matched the graph's 
 topic (+ ``graph.extra_subscribers``, e.g. the recorder) and each of its subscriptions has a
 publisher. Until the first measurement arrives it says so on /diagnostics every 0.1 s; the plant
 starts stepping only after it has heard "ready" from the other three, so no message of step 0 is
-published before its readers exist (reliable, volatile QoS would drop it otherwise).
+published before its readers exist (reliable, volatile QoS would drop it otherwise). A node that is
+not ready after :data:`WAIT_REPORT_S` says what it waits for (log WARN and /diagnostics), again
+every :data:`WAIT_REPORT_S` (:meth:`GraphNode.report_waiting`).
 """
 
 from __future__ import annotations
@@ -76,6 +78,9 @@ JOINED_AFTER_S = 0.1
 """[s of sim time] A first input later than this joined a running graph; at a normal start it is period 0
 (lockstep) or within a few periods (realtime: the controller's best-effort inputs may skip the first)."""
 TIMING_LINE = "KIRO_TIMING "
+WAIT_REPORT_S = 5.0
+"""[s, wall] How often a node still waiting for its graph says what it waits for (a normal start,
+all nodes launched together, is ready within 1-3 s here)."""
 
 
 def _msg_class(schema: str):
@@ -272,6 +277,7 @@ class GraphNode:
         self.started = False
         self.running = True
         self._next_diag = time.monotonic() + 1.0
+        self._next_wait_report = time.monotonic() + WAIT_REPORT_S
 
     # --- start-up handshake ---------------------------------------------------------------------
     def handshake_writers(self, with_diagnostics: bool = False) -> list:
@@ -287,6 +293,31 @@ class GraphNode:
             if pub.get_subscription_count() < want:
                 return False
         return all(s.get_publisher_count() >= 1 for s in self.loop.raw_subscriptions())
+
+    def waiting_for(self) -> list[str]:
+        """What :meth:`ready` still lacks, in words: readers of a writer, a publisher of an input."""
+        extra = int(self.cfg["graph.extra_subscribers"])
+        out = []
+        for topic, pub in self.handshake_writers():
+            graph_readers = [r for r in READERS.get(topic, ()) if r != self.name]
+            want, have = len(graph_readers) + extra, pub.get_subscription_count()
+            if have < want:
+                who = graph_readers + ([f"{extra} more (graph.extra_subscribers, e.g. kiro_recorder)"] if extra else [])
+                out.append(f"readers of {pub.topic_name}: {have} of {want} ({', '.join(who)})")
+        out += [f"a publisher of {s.topic_name}" for s in self.loop.raw_subscriptions() if s.get_publisher_count() < 1]
+        return out
+
+    def report_waiting(self) -> None:
+        """Every :data:`WAIT_REPORT_S` while not started: WARN what the node waits for (log, /diagnostics)."""
+        now = time.monotonic()
+        if now < self._next_wait_report:
+            return
+        self._next_wait_report = now + WAIT_REPORT_S
+        missing = self.waiting_for()
+        if missing:
+            msg = "waiting for " + "; ".join(missing)
+            self.publish_diag([(1, f"{self.name}: graph", msg, "kiro", [])])
+            self.node.get_logger().warning(msg)
 
     def publish_diag(self, statuses) -> None:
         self.diag_pub.publish(cdr.encode_diagnostic_array(self.t_ns, statuses))
@@ -304,6 +335,7 @@ class GraphNode:
             if now >= self._next_diag - 0.9 and self.ready():
                 self._next_diag = now + 1.0
                 self.publish_diag([(0, f"{self.name}: graph", READY, "kiro", [])])
+            self.report_waiting()
             return
         if now >= self._next_diag:
             self._next_diag = now + 1.0

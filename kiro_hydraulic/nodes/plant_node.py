@@ -127,9 +127,13 @@ class PlantNode(GraphNode):
     def graph_ready(self) -> bool:
         return self.ready() and set(PEERS) <= self.heard
 
+    def waiting_for(self) -> list[str]:
+        return super().waiting_for() + [f"'{READY}' on {T.DIAGNOSTICS} from {n}" for n in PEERS if n not in self.heard]
+
     def spin(self) -> int:
         while self.running and not self.graph_ready():
             self.loop.spin_once(0.05)
+            self.report_waiting()
         if not self.running:
             return 0
         self.node.destroy_subscription(self._diag_sub)
