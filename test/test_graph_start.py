@@ -1,0 +1,83 @@
+"""Starting nodes by hand: the recorder answers `ros2 param get` and takes its run metadata from the
+graph's parameters; a node started without its graph says, every few seconds, what it waits for."""
+
+from __future__ import annotations
+
+import signal
+import time
+
+from rcl_interfaces.srv import GetParameters
+from rclpy.executors import SingleThreadedExecutor
+from ros_procs import node_args, ros_env, start, stop
+
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag import read_metadata
+from kiro_hydraulic.nodes.common import WAIT_REPORT_S
+
+
+def _context(domain: int):
+    import rclpy
+    from rclpy.node import Node
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    return rclpy, ctx, Node("kiro_test_client", context=ctx, start_parameter_services=False)
+
+
+def test_recorder_serves_its_parameters_and_records_the_graph_metadata(tmp_path):
+    env = ros_env()
+    bag = tmp_path / "rec.mcap"
+    rec = start(node_args("kiro_hydraulic.nodes.recorder_node", {
+        "bag_path": str(bag), "topics": "[wrench]", "scenario.name": "rippled_wall",
+        "controller.variant": "conventional", "scenario.duration_s": "3.5"}), env)
+    rclpy, ctx, node = _context(int(env["ROS_DOMAIN_ID"]))
+    try:
+        client = node.create_client(GetParameters, "/kiro_recorder/get_parameters")
+        assert client.wait_for_service(timeout_sec=60), "no /kiro_recorder/get_parameters"
+        future = client.call_async(GetParameters.Request(names=["bag_path", "scenario.name"]))
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        deadline = time.monotonic() + 30  # the recorder answers from its take loop (< 0.1 s when idle)
+        while not future.done() and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.1)
+        ex.shutdown()
+        assert future.done(), "the recorder did not answer get_parameters within 30 s"
+        values = [v.string_value for v in future.result().values]
+        assert values == [str(bag), "rippled_wall"]
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    rc, _out, err = stop(rec, signal.SIGINT)
+    assert rc == 0, err
+    meta = read_metadata(bag, "kiro_run")
+    assert (meta["scenario"], meta["controller"]) == ("rippled_wall", "conventional")
+    assert meta["contact_loss_time_s"] == "7.62" and "duration_s: 3.5" in meta["config_yaml"]
+
+
+def test_plant_alone_says_what_it_waits_for_on_diagnostics():
+    env = ros_env()
+    rclpy, ctx, node = _context(int(env["ROS_DOMAIN_ID"]))
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    seen: list[tuple[float, int, str]] = []
+    node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, lambda m: seen.extend(
+        (time.monotonic(), s.level[0] if isinstance(s.level, bytes) else s.level, s.message)
+        for s in m.status if s.name == "kiro_plant: graph"), 100)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    plant = start(node_args("kiro_hydraulic.nodes.plant_node", {}), env)
+    try:
+        deadline = time.monotonic() + 120 + 3 * WAIT_REPORT_S
+        while len([s for s in seen if s[1] == 1]) < 2 and time.monotonic() < deadline and plant.poll() is None:
+            ex.spin_once(timeout_sec=0.1)
+    finally:
+        rc, _out, err = stop(plant, signal.SIGINT)
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    warns = [s for s in seen if s[1] == 1]
+    assert len(warns) >= 2, (seen, err[-2000:])
+    assert "readers of /joint_states: 0 of 3 (kiro_estimator, kiro_controller, kiro_impedance)" in warns[0][2]
+    assert "a publisher of /valve_command" in warns[0][2] and "'graph: ready'" in warns[0][2]
+    assert warns[1][0] - warns[0][0] >= 0.8 * WAIT_REPORT_S  # repeated, not a flood
+    assert "waiting for readers of /joint_states" in err  # and as a WARN in the log
