@@ -1,0 +1,92 @@
+"""The project's docs stand alone and match the code: no reference outside the repository, every cited
+section of docs/equations.md exists and every equation the code cites is in it, docs/architecture.md's
+QoS table is the profiles of nodes/common.py, the README topic table lists every published topic."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.nodes import common
+
+ROOT = Path(__file__).resolve().parents[1]
+TREES = ("kiro_hydraulic", "config", "docs", "test", "bench", "launch", "scripts")
+OUTSIDE = ("EQUATIONS" + ".md", "DESIGN" + ".md", "../" + "shared", "/work/" + "shared")  # split: not a hit here
+
+
+def _texts():
+    files = [ROOT / "README.md"] + [p for t in TREES for p in (ROOT / t).rglob("*")
+                                    if p.is_file() and p.suffix in (".py", ".md", ".yaml", ".txt", "") and
+                                    "__pycache__" not in p.parts]
+    return {p: p.read_text(errors="replace") for p in files}
+
+
+def test_no_reference_points_outside_the_repository():
+    hits = [f"{p.relative_to(ROOT)}: {word}" for p, text in _texts().items() for word in OUTSIDE if word in text]
+    assert not hits, hits
+
+
+def test_every_cited_section_of_the_equations_exists():
+    headings = set(re.findall(r"^## (§\d+)", (ROOT / "docs/equations.md").read_text(), re.M))
+    cited = {(p.relative_to(ROOT), s) for p, text in _texts().items()
+             for s in re.findall(r"docs/equations\.md (§\d+)", text)}
+    assert cited, "nothing cites docs/equations.md"
+    assert not [c for c in cited if c[1] not in headings], headings
+
+
+def _numbers(text: str) -> set[int]:
+    out = set()
+    for a, b in re.findall(r"eq\. ?\(?(\d+)\)?(?:\s*[–-]\s*\(?(\d+)\)?)?", text):
+        out |= set(range(int(a), int(b or a) + 1))
+    return out
+
+
+def test_every_equation_the_code_cites_is_in_equations_md():
+    doc = (ROOT / "docs/equations.md").read_text()
+    covered = set()
+    for heading in re.findall(r"^## §\d+ .*$", doc, re.M):
+        covered |= _numbers(heading)
+    code = set()
+    for p in (ROOT / "kiro_hydraulic").rglob("*.py"):
+        code |= _numbers(p.read_text())
+    assert code and code <= covered, sorted(code - covered)
+    assert covered >= set(range(1, 53))  # the paper's equations 1-52, each under a section
+
+
+def _qos_text(profile) -> str:
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+
+    rel = {ReliabilityPolicy.RELIABLE: "reliable", ReliabilityPolicy.BEST_EFFORT: "best_effort"}[profile.reliability]
+    dur = {DurabilityPolicy.VOLATILE: "volatile", DurabilityPolicy.TRANSIENT_LOCAL: "transient_local"}[
+        profile.durability]
+    hist = {HistoryPolicy.KEEP_LAST: f"keep_last {profile.depth}", HistoryPolicy.KEEP_ALL: "keep_all"}[profile.history]
+    return f"{rel}, {dur}, {hist}"
+
+
+def test_architecture_qos_table_is_the_code():
+    text = (ROOT / "docs/architecture.md").read_text()
+    table = text[text.index("## QoS per topic"):].split("\n## ")[0]
+    rows = [r.split("|")[1:-1] for r in table.splitlines() if r.startswith("| ") and "`" in r]
+    assert len(rows) >= 5
+    for _topic, const, qos, _why in rows:
+        name = const.strip().strip("`")
+        assert _qos_text(getattr(common, name)) == qos.strip(), name
+    realtime = [r for r in rows if "realtime" in r[0]]
+    assert realtime and all(r[1].strip() == "`LATEST`" for r in realtime)
+
+
+@pytest.mark.parametrize("module", ["plant_node", "estimator_node", "controller_node", "impedance_node"])
+def test_readme_topic_table_lists_every_published_topic(module):
+    import importlib
+
+    mod = importlib.import_module(f"kiro_hydraulic.nodes.{module}")
+    node_classes = [c for c in vars(mod).values() if isinstance(c, type) and issubclass(c, common.GraphNode)
+                    and c is not common.GraphNode]
+    published = {t.name for t in T.PUBLISHED}
+    readme = (ROOT / "README.md").read_text()
+    for cls in node_classes:
+        for topic in (*cls.publishes, T.DIAGNOSTICS):
+            assert topic in published and f"| `{topic}` |" in readme, (cls.name, topic)
