@@ -5,8 +5,8 @@ The node graph `kiro run` starts, for a ROS 2 Jazzy install: the same nodes, exe
 parameters (kiro_hydraulic/graph.py is the one list both use). Each node reads ``params_file`` and
 the run's overrides (scenario, controller variant, clock mode; with ``bag``: the kiro_recorder, which
 every node waits for before the first step). The run ends when the plant has stepped
-``scenario.duration_s`` of sim time; the plant's exit ends the launch (the others get SIGINT, the
-recorder closes the bag), and ``kiro summary <bag>`` gives the figures.
+``scenario.duration_s`` of sim time; then, as in kiro run, the other graph nodes get SIGINT and, once
+they have exited, the launch ends (the recorder closes the bag); ``kiro summary <bag>`` gives the figures.
 
 :func:`graph_processes` needs neither ``launch`` nor ``launch_ros``, so the node list can be checked
 without a ROS install (test/test_launch.py).
@@ -36,11 +36,14 @@ def graph_processes(mode: str, scenario: str, controller: str, bag: str, params_
 
 def _nodes(context):
     import os
+    import signal
 
     from ament_index_python.packages import get_package_share_directory
     from launch.actions import EmitEvent, RegisterEventHandler
     from launch.event_handlers import OnProcessExit
     from launch.events import Shutdown
+    from launch.events.matchers import matches_action
+    from launch.events.process import SignalProcess
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
@@ -49,15 +52,24 @@ def _nodes(context):
                                                       "kiro.yaml")
     if value["bag"]:
         value["bag"] = os.path.abspath(value["bag"])
-    actions = []
-    for p in graph_processes(value["mode"], value["scenario"], value["controller"], value["bag"], params_file):
-        node = Node(package=graph.PACKAGE, executable=p["executable"], name=p["name"], output="screen",
-                    parameters=p["parameters"], sigterm_timeout="15")
-        actions.append(node)
-        if p["name"] == "kiro_plant":  # the run is over when the plant has stepped its duration
-            actions.append(RegisterEventHandler(OnProcessExit(target_action=node, on_exit=[
-                EmitEvent(event=Shutdown(reason="kiro_plant finished the run"))])))
-    return actions
+    nodes = {p["name"]: Node(package=graph.PACKAGE, executable=p["executable"], name=p["name"], output="screen",
+                             parameters=p["parameters"], sigterm_timeout="15")
+             for p in graph_processes(value["mode"], value["scenario"], value["controller"], value["bag"],
+                                      params_file)}
+    # the run is over when the plant has stepped its duration; then, as kiro run does, SIGINT to the other
+    # graph nodes first (they wait for the recorder to acknowledge their last samples), the end of the
+    # launch (SIGINT to the recorder, which closes the bag) once they have exited
+    peers = [n for name, n in nodes.items() if name not in ("kiro_plant", graph.RECORDER.name)]
+    left = set(map(id, peers))
+
+    def _peer_exited(event, _context):
+        left.discard(id(event.action))
+        return [EmitEvent(event=Shutdown(reason="kiro_plant finished the run"))] if not left else []
+
+    stop_peers = [EmitEvent(event=SignalProcess(signal_number=signal.SIGINT, process_matcher=matches_action(n)))
+                  for n in peers]
+    return [*nodes.values(), RegisterEventHandler(OnProcessExit(target_action=nodes["kiro_plant"], on_exit=stop_peers)),
+            *[RegisterEventHandler(OnProcessExit(target_action=n, on_exit=_peer_exited)) for n in peers]]
 
 
 def generate_launch_description():
