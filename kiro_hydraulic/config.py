@@ -363,7 +363,7 @@ def fault_topics() -> tuple[str, ...]:
     """The topics a fault may be injected on: every data topic a graph node publishes."""
     from kiro_hydraulic import topics as T
 
-    return tuple(t.name for t in T.TOPICS if t.name not in (T.CLOCK, T.DIAGNOSTICS))
+    return tuple(t.name for t in T.TOPICS if t.name not in (T.CLOCK, T.DIAGNOSTICS, T.PARAMETER_EVENTS))
 
 
 def parse_faults(text: str) -> tuple[Fault, ...]:
@@ -484,3 +484,57 @@ def load_config(
         values.update(read_params_file(f))
     values.update(overrides or {})
     return validate(values, [str(f) for f in files] + (["overrides"] if overrides else []))
+
+
+# --- live tuning (``ros2 param set`` on a running graph; docs/decisions/0007-live-tuning.md) ---------------
+LIVE: dict[str, tuple[str, ...]] = {
+    "kiro_impedance": ("impedance.D_m", "impedance.B_m", "impedance.K_m", "impedance.K_pf", "impedance.K_if",
+                       "impedance.eta_f", "tank.", "shaping."),
+}
+"""Node -> the parameters (a trailing '.' = every parameter of that group) it takes at run time: the
+outer loop's gains, the whole tank group and shaping. It re-creates the objects they configure from
+the validated config at the next period boundary (control/outer.py: OuterLoop.retune)."""
+
+READ_ONLY_WHY: tuple[tuple[str, str], ...] = (
+    ("inner.", "inner-loop gains: a change steps the desired actuator force y3d, which the y3d derivative "
+     "filter turns into a valve-command spike, and the adaptive estimates were learnt under the old gains; "
+     "set them between runs"),
+    ("impedance.", "IK gain, joint speed limits and workspace box are safety limits of the run"),
+    ("graph.", "graph wiring and watchdogs: read once at start-up"),
+    ("controller.", "the variant defines the run (bag metadata, comparison with kiro sim)"),
+    ("scenario.", "the scenario defines the run (bag metadata, comparison with kiro sim)"),
+    ("task.", "the task trajectory and F_d define the run (bag metadata, comparison with kiro sim)"),
+    ("", "structural: the model, plant and estimator are built from it at start-up"),
+)
+"""Why a parameter is read-only (first matching prefix); shown in its ParameterDescriptor."""
+
+
+def live_names(node: str) -> frozenset[str]:
+    """The schema parameters ``node`` accepts from ``ros2 param set`` while it runs."""
+    groups = LIVE.get(node, ())
+    return frozenset(p.name for p in SCHEMA if any(p.name == g or (g.endswith(".") and p.name.startswith(g))
+                                                    for g in groups))
+
+
+def read_only_reason(name: str, node: str) -> str:
+    """Why ``name`` is read-only on ``node`` (a live parameter of another node names that node)."""
+    for other in LIVE:
+        if other != node and name in live_names(other):
+            return f"live on {other} only: set it there (this node does not use it)"
+    return next(why for prefix, why in READ_ONLY_WHY if name.startswith(prefix))
+
+
+def parse_param_at(text: str) -> tuple[float, str, Any]:
+    """``T:name=value`` -> (T [s], name, value) for a live parameter of the outer loop; ConfigError otherwise."""
+    at, sep, rest = text.partition(":")
+    try:
+        t = float(at)
+    except ValueError:
+        t = math.nan
+    if not sep or not math.isfinite(t) or t < 0:
+        raise ConfigError(f"--param-at '{text}' is not of the form T:name=value (T: sim time >= 0 s)")
+    name, value = parse_override(rest)
+    if name not in live_names("kiro_impedance"):
+        raise ConfigError(f"--param-at '{text}': '{name}' is not live-tunable: allowed "
+                          f"{', '.join(sorted(live_names('kiro_impedance')))}")
+    return t, name, value

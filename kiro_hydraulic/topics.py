@@ -1,7 +1,7 @@
 """The graph's topics: one table that the engine's bags, the nodes and the README share.
 
-Names are relative (a namespace or remap moves the whole graph) except ``/clock`` and
-``/diagnostics``, which ROS tools expect at the root. Units are SI (REP 103); poses and wrenches
+Names are relative (a namespace or remap moves the whole graph) except ``/clock``,
+``/diagnostics`` and ``/parameter_events``, which ROS tools expect at the root. Units are SI (REP 103); poses and wrenches
 are in ``base_link`` (DH frame 0 of Table A1). QoS: sensor and command streams are
 reliable/volatile keep-last; ``robot_description`` and ``valves_enabled`` are transient-local so late
 joiners (a restarted node, a user's tool) get the current value.
@@ -43,6 +43,7 @@ EE_POSE_COMMANDED = "ee_pose_commanded"
 TANK_STATE = "tank_state"
 DIAGNOSTICS = "/diagnostics"
 CLOCK = "/clock"
+PARAMETER_EVENTS = "/parameter_events"
 ROBOT_DESCRIPTION = "robot_description"
 VALVES_ENABLED = "valves_enabled"
 LATCHED_QOS = "reliable, transient_local, keep_last 1"
@@ -82,4 +83,7 @@ TOPICS: tuple[Topic, ...] = (
           "contact-loss fault (impedance: ERROR once β switches, armed state); valve watchdog (plant: ERROR); "
           "dropped inputs (WARN `<node>: inputs`); loop timing (`<node>: timing`)"),
     Topic(CLOCK, msgdefs.CLOCK, "kiro_plant", "1 kHz (lockstep)", "sim time", "best_effort, volatile, keep_last 1"),
+    Topic(PARAMETER_EVENTS, msgdefs.PARAMETER_EVENT, "every node (rclpy)", "on change",
+          "parameter declarations at start-up and every accepted `ros2 param set` (live tuning; the change is "
+          "applied at the next period, announced as `<node>: parameters` on /diagnostics with its sim time)"),
 )

@@ -69,6 +69,9 @@ def assert_same(expected: dict[str, list[bytes]], got: dict[str, list[bytes]], w
             seen = [wire.stamp_ns(b) for b in got.get(topic, [])]
             assert seen and set(seen) <= exp, f"{where}: /clock stamps not those of the engine"
             continue
+        if topic == T.PARAMETER_EVENTS:  # the nodes' start-up declarations; no change in this run
+            assert not [p for b in got.get(topic, []) for p in decode(topic, b).changed_parameters], where
+            continue
         if topic == T.DIAGNOSTICS:
             assert contact_loss(got.get(topic, [])) == contact_loss(expected[topic]), f"{where}: contact-loss status"
             continue

@@ -24,9 +24,11 @@ BOOL = "std_msgs/msg/Bool"
 STRING = "std_msgs/msg/String"
 DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 CLOCK = "rosgraph_msgs/msg/Clock"
+PARAMETER_EVENT = "rcl_interfaces/msg/ParameterEvent"
 
 SCHEMA_NAMES = (
     JOINT_STATE, WRENCH_STAMPED, POSE_STAMPED, FLOAT64_MULTI_ARRAY, FLOAT64, BOOL, STRING, DIAGNOSTIC_ARRAY, CLOCK,
+    PARAMETER_EVENT,
 )
 """The schema names (``pkg/msg/Type``) of every message type kiro_hydraulic records."""
 

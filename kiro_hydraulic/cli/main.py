@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from kiro_hydraulic.config import SCENARIOS, VARIANTS, ConfigError, load_config, parse_override
+from kiro_hydraulic.config import SCENARIOS, VARIANTS, ConfigError, load_config, parse_override, parse_param_at
 
 
 def _gain_overrides(args) -> dict:
@@ -31,13 +31,19 @@ def _gain_overrides(args) -> dict:
 
 
 def simulate(scenario: str, controller: str, overrides: dict | None = None, out: str | None = None,
-             config: str | None = None, progress: bool = False, record_window=None) -> dict:
-    """Run the in-process engine; write the bag if ``out``; return the summary with timing."""
+             config: str | None = None, progress: bool = False, record_window=None, param_at=()) -> dict:
+    """Run the in-process engine; write the bag if ``out``; return the summary with timing.
+
+    ``param_at``: live changes ``[(t_s, name, value), ...]`` (``--param-at``), checked against the schema first."""
     from kiro_hydraulic.sim.engine import Engine
     from kiro_hydraulic.sim.recording import BackgroundBagSink, run_metadata
     from kiro_hydraulic.sim.summary import signals_from_trace, summarize
 
     cfg = load_config(scenario, base=config, overrides=overrides)
+    changes, later = [], cfg
+    for t_s, name, value in sorted(param_at, key=lambda c: c[0]):
+        later = later.with_overrides({name: value})  # a bad value stops here, before the run
+        changes.append((t_s, {name: value}))
     engine = Engine(cfg, controller)
     window = tuple(record_window) if record_window else None  # (t0, t1) [s]: write only that span
     sink = BackgroundBagSink(out, run_metadata(cfg, controller), window=window) if out else None
@@ -46,7 +52,7 @@ def simulate(scenario: str, controller: str, overrides: dict | None = None, out:
         print(f"\r  {scenario}/{controller}: {100 * k / n:5.1f} %", end="", file=sys.stderr, flush=True)
 
     try:
-        tr, timing = engine.run(sink=sink, progress=report if progress else None)
+        tr, timing = engine.run(sink=sink, progress=report if progress else None, param_at=changes)
     finally:
         if sink is not None:
             sink.close(engine.trace, engine.steps_done)
@@ -62,7 +68,8 @@ def simulate(scenario: str, controller: str, overrides: dict | None = None, out:
 def cmd_sim(args) -> int:
     t0 = time.perf_counter()
     summary = simulate(args.scenario, args.controller, _gain_overrides(args), args.out, args.config,
-                       progress=not args.quiet, record_window=args.record_window)
+                       progress=not args.quiet, record_window=args.record_window,
+                       param_at=[parse_param_at(x) for x in args.param_at or []])
     summary["wall_time_total_s"] = round(time.perf_counter() - t0, 3)
     _emit(summary, args.summary_json)
     return 0
@@ -155,6 +162,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--summary-json", help="also write the summary to this file")
     p.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a parameter (repeatable)")
     p.add_argument("--config", help="base params file instead of the package's config/kiro.yaml")
+    p.add_argument("--param-at", action="append", metavar="T:NAME=VALUE",
+                   help="change a live parameter at sim time T [s], as `ros2 param set` on kiro_impedance does at "
+                   "the period it announces (repeatable)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=cmd_sim)
 

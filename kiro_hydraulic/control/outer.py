@@ -59,21 +59,64 @@ class OuterLoop:
         self.F_d = np.asarray(cfg["task.force_desired_n"], dtype=float)
         self.x_d0 = np.asarray(cfg["task.x_desired_start_mm"], dtype=float)
         self.v_d = np.asarray(cfg["task.x_desired_velocity_mm_s"], dtype=float)
-        self.imp = ForceImpedance(cfg["impedance.D_m"], cfg["impedance.B_m"], cfg["impedance.K_m"],
-                                  cfg["impedance.K_pf"], cfg["impedance.K_if"], cfg["impedance.eta_f"], self.dt)
-        self.tank_params = (float(cfg["tank.T_u_j"]), float(cfg["tank.T_l_j"]),
-                            float(cfg["tank.detection_margin_j"]), bool(cfg["tank.latch"]))
-        self.arming = ContactArming(self.F_d, float(cfg["tank.arm_dwell_s"]), tuple(cfg["tank.arm_band"]))
+        self._configure(cfg)
         self.ws_min = np.asarray(cfg["impedance.workspace_min_mm"], dtype=float)
         self.ws_max = np.asarray(cfg["impedance.workspace_max_mm"], dtype=float)
-        self.shaping = (float(cfg["shaping.dx_s_mm"]), float(cfg["shaping.d_max_mm"]))
-        self.fade = FadingSetpoint(self.F_d, float(cfg["shaping.eps_set_mm"]), float(cfg["shaping.fade_time_s"]),
-                                   self.dt, float(cfg["shaping.delay_s"]))
         self.ik = ClosedLoopIK(arm, float(cfg["impedance.ik_gain"]), self.dt, cfg["impedance.joint_speed_limit_rad_s"])
         Rp, pp, *_, tool = rb.rigid_body_arrays(arm.model, arm.tool_id)
         self._kin = (Rp, pp, tool)  # compiled forward kinematics of the same model (rigid_body.tool_pose)
         self._phi_open = np.ones(3)  # φ of an open port (never written: the tank kernel copies it)
         self.reset(q0)
+
+    def _configure(self, cfg) -> None:
+        """Build the objects of the live-tunable parameters (impedance gains, tank, shaping) from ``cfg``."""
+        self.imp = ForceImpedance(cfg["impedance.D_m"], cfg["impedance.B_m"], cfg["impedance.K_m"],
+                                  cfg["impedance.K_pf"], cfg["impedance.K_if"], cfg["impedance.eta_f"], self.dt)
+        self.tank_params = (float(cfg["tank.T_u_j"]), float(cfg["tank.T_l_j"]),
+                            float(cfg["tank.detection_margin_j"]), bool(cfg["tank.latch"]))
+        self.arming = ContactArming(self.F_d, float(cfg["tank.arm_dwell_s"]), tuple(cfg["tank.arm_band"]))
+        self.shaping = (float(cfg["shaping.dx_s_mm"]), float(cfg["shaping.d_max_mm"]))
+        self.fade = FadingSetpoint(self.F_d, float(cfg["shaping.eps_set_mm"]), float(cfg["shaping.fade_time_s"]),
+                                   self.dt, float(cfg["shaping.delay_s"]))
+
+    def retune(self, cfg, t: float, dry_run: bool = False) -> None:
+        """Take the live-tunable parameters of a validated ``cfg`` at the period boundary t [s], keeping the state.
+
+        The impedance, tank, arming and fade objects are built again by :meth:`_configure` (the
+        constructor's own code, so whatever parameters they read today is what a change reaches), and
+        the state moves across: the impedance's Δx, Δẋ, Δẍ and ∫e carry over (x_ref is continuous); IK
+        and the workspace box are untouched. The tank: after a detection the tripped tank and its fade
+        are kept (the fault stays latched); an armed tank is armed again at once from the present
+        state under the new parameters, as at arming (T = T_u + margin − ½ΔxᵀK_mΔx: a new K_m changes
+        the spring energy the old level was balanced against); a disarmed one is re-created disarmed
+        and the arming dwell starts over. The fade's position delay line (``shaping.delay_s``) refills
+        within that delay.
+
+        Raises ValueError, with nothing changed, when the re-armed tank would be outside its bounds
+        (e.g. a K_m whose spring energy exceeds the tank's budget). ``dry_run``: check only.
+        """
+        saved = dict(self.__dict__)  # retune rebinds attributes and never mutates the old objects
+        try:
+            imp, tank, fade = self.imp, self.tank, self.fade
+            self._configure(cfg)
+            self.imp.reset(imp.dx, imp.dxdot, imp.integral)
+            self.imp.dxddot = imp.dxddot.copy()
+            if tank is not None and tank.detected:
+                self.fade = fade
+            elif tank is not None:
+                self.tank = self._disarmed_tank()
+                if tank.armed:
+                    self._arm_tank(t)
+        except ValueError:
+            self.__dict__.update(saved)
+            raise
+        if dry_run:
+            self.__dict__.update(saved)
+
+    def _arm_tank(self, t: float) -> None:
+        """Arm the tank at t [s] with the budget of the present impedance state (ValueError if out of bounds)."""
+        T_u, T_l, margin, _ = self.tank_params
+        self.tank.arm(initial_tank_energy(T_u, margin, self.imp.dx, self.imp.dxdot, 0.0, self.imp.K_m, T_l), t)
 
     def reset(self, q0: np.ndarray) -> None:
         p0, R0 = self.arm.tool_pose(q0)
@@ -110,8 +153,7 @@ class OuterLoop:
         alpha = beta = gamma = 1
         phi = self._phi_open
         if self.tank is not None and not self.tank.armed and self.arming.update(F_ext, t):
-            T_u, T_l, margin, _ = self.tank_params
-            self.tank.arm(initial_tank_energy(T_u, margin, self.imp.dx, self.imp.dxdot, 0.0, self.imp.K_m, T_l), t)
+            self._arm_tank(t)
         if self.tank is None:
             self.imp.integrate(u_imp)
         else:

@@ -24,6 +24,10 @@ and sends q_d = measured angles, zero velocity and acceleration; the task time s
 the valves are enabled again the loop goes on from there (WARN / OK ``kiro_impedance: valves``). A
 node started mid-run (a restart) begins the same way, from the measured pose, and holds until it
 has heard that the valves are enabled (the latched value arrives when discovery completes).
+
+Live tuning (nodes/live.py): ``ros2 param set /kiro_impedance impedance.K_pf "[1.5, 1.5, 1.5]"`` (the
+impedance gains, the tank group, shaping) is validated at once and applied at the start of the next
+period (:meth:`OuterLoop.retune`), announced as OK ``kiro_impedance: parameters`` "applied at sim time …".
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ from kiro_hydraulic.model.arm import JOINT_NAMES, KiroArm
 from kiro_hydraulic.model.plant import initial_configuration
 from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.common import LATCHED, GraphNode, run_main
+from kiro_hydraulic.nodes.live import LiveParams
 from kiro_hydraulic.sim.recording import contact_loss_status
 
 
@@ -68,6 +73,8 @@ class ImpedanceNode(GraphNode):
         self.paused_ns = 0  # task time lost to stale-input holds [ns]
         self.valves_enabled: bool | None = None  # None: not heard yet (the latched value comes on discovery)
         self.mid_run = False  # started after t = 0 (a restart): hold until the valves are known to be enabled
+        self.task_t = 0.0  # task time of the newest period [s]
+        self.live = LiveParams(self, lambda cfg: self.outer.retune(cfg, self.task_t, dry_run=True))
         self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states)
         self.loop.subscribe(T.WRENCH, msgdefs.WRENCH_STAMPED, self.on_wrench)
         self.loop.subscribe(T.VALVES_ENABLED, msgdefs.BOOL, self.on_valves_enabled, LATCHED)
@@ -157,7 +164,8 @@ class ImpedanceNode(GraphNode):
                 p[T.JOINT_REFERENCE].publish(cdr.encode_joint_state(0, "", JOINT_NAMES, self.q0, np.zeros(6),
                                                                     np.zeros(6)))
         self.last_ns = self.t_ns = ns
-        t = k * self.dt - self.paused_ns * 1e-9
+        t = self.task_t = k * self.dt - self.paused_ns * 1e-9
+        self.live.apply(ns, lambda cfg: self.outer.retune(cfg, t))  # ros2 param set, at this period boundary
         q_d, qd_d, qdd_d = self.outer.hold(t, q) if hold else self.outer.step(t, w, q)
         if not (np.isfinite(q_d).all() and np.isfinite(qd_d).all() and np.isfinite(qdd_d).all()):
             self.guard.note(T.JOINT_REFERENCE, "non-finite output (reference held)")
@@ -175,6 +183,9 @@ class ImpedanceNode(GraphNode):
             self.last_diag = diag
         if self.mode == "realtime" or k + 1 < self.n_steps:
             p[T.JOINT_REFERENCE].publish(cdr.encode_joint_state(ns + self.dt_ns, "", JOINT_NAMES, q_d, qd_d, qdd_d))
+
+    def extra_stats(self) -> dict:
+        return {"parameter_changes": self.live.applied} if self.live.applied else {}
 
 
 def main(argv: list[str] | None = None) -> int:

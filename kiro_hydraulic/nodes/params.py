@@ -16,7 +16,8 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException, ParameterException
 from rclpy.parameter import Parameter
 
-from kiro_hydraulic.config import BY_NAME, SCHEMA, Config, ConfigError, check_value, load_config, validate
+from kiro_hydraulic.config import (BY_NAME, SCHEMA, Config, ConfigError, check_value, live_names, load_config,
+                                   read_only_reason, validate)
 
 # parameters rclpy itself declares or reads; not part of the schema
 ROS_OWN = ("use_sim_time", "start_type_description_service", "start_parameter_event_publisher")
@@ -26,12 +27,16 @@ _ARRAY_TYPES = {float: ParameterType.PARAMETER_DOUBLE_ARRAY, int: ParameterType.
                 bool: ParameterType.PARAMETER_BOOL_ARRAY, str: ParameterType.PARAMETER_STRING_ARRAY}
 
 
-def descriptor(p) -> ParameterDescriptor:
-    """ParameterDescriptor of one schema entry (read-only: the nodes read their parameters once)."""
+def descriptor(p, node: str = "") -> ParameterDescriptor:
+    """ParameterDescriptor of one schema entry on ``node``: live (``ros2 param set`` applies it at the next
+    period boundary) or read-only, and then the description says why (config.read_only_reason)."""
     length = "" if p.length is None else f", array of {p.length}"
+    live = p.name in live_names(node)
+    how = ("live: ros2 param set applies it at the next period boundary" if live
+           else f"read-only: {read_only_reason(p.name, node)}")
     d = ParameterDescriptor(name=p.name, type=(_TYPES if p.length is None else _ARRAY_TYPES)[p.kind],
-                            description=f"{p.description} (allowed {p.range_text()}{length})",
-                            additional_constraints=f"allowed {p.range_text()}", read_only=True)
+                            description=f"{p.description} (allowed {p.range_text()}{length}; {how})",
+                            additional_constraints=f"allowed {p.range_text()}", read_only=not live)
     if p.kind in (int, float) and math.isfinite(p.lo) and math.isfinite(p.hi):
         if p.kind is float:
             d.floating_point_range = [FloatingPointRange(from_value=float(p.lo), to_value=float(p.hi), step=0.0)]
@@ -57,7 +62,7 @@ def _coerce_overrides(node) -> None:
 def _declare(node, p, default) -> None:
     value = list(default) if isinstance(default, tuple) else default
     try:
-        node.declare_parameter(p.name, value, descriptor(p))
+        node.declare_parameter(p.name, value, descriptor(p, node.get_name()))
     except (InvalidParameterValueException, InvalidParameterTypeException, ParameterException) as err:
         raw = node._parameter_overrides.get(p.name)
         if raw is not None:

@@ -90,8 +90,18 @@ class Engine:
         self.inner.step(m.q, np.zeros(6), m.p1, m.p2, m.wrench, self.plant.q0, np.zeros(6), np.zeros(6))
         self.outer.step(0.0, m.wrench, m.q)
 
-    def run(self, sink=None, progress=None) -> tuple[Trace, dict]:
-        """Run the scenario; return the trace and timing info (wall time, real-time factor)."""
+    def run(self, sink=None, progress=None, param_at=()) -> tuple[Trace, dict]:
+        """Run the scenario; return the trace and timing info (wall time, real-time factor).
+
+        ``param_at``: live parameter changes ``[(t_s, {name: value}), ...]``, each applied to the outer
+        loop (:meth:`OuterLoop.retune`) at the start of the period t_s [s] (rounded to a period), as
+        kiro_impedance applies a ``ros2 param set`` at the period boundary it announces on /diagnostics.
+        """
+        changes = {}
+        cfg = self.cfg
+        for t_s, values in param_at:
+            k = int(round(float(t_s) / self.dt))
+            changes.setdefault(k, {}).update(values)
         m: Measurement = self.plant.reset()
         self.soed.reset(m.q)
         self.inner.reset()
@@ -104,6 +114,9 @@ class Engine:
             t = k * self.dt
             z0, z1, z2 = self.soed.step(m.q)
             u = self.inner.step(m.q, z1, m.p1, m.p2, m.wrench, *ref)
+            if k in changes:
+                cfg = cfg.with_overrides(changes[k])
+                self.outer.retune(cfg, t)
             new_ref = self.outer.step(t, m.wrench, m.q)
             self._record(tr, k, t, m, (z0, z1, z2), ref, u)
             self.steps_done = k + 1
