@@ -26,6 +26,7 @@ EXECUTABLES = {
     "kiro_controller": "kiro_hydraulic.nodes.controller_node:main",
     "kiro_impedance": "kiro_hydraulic.nodes.impedance_node:main",
     "kiro_recorder": "kiro_hydraulic.nodes.recorder_node:main",
+    "kiro_foxglove": "kiro_hydraulic.nodes.foxglove_node:main",
 }
 
 data_files = [
@@ -33,6 +34,7 @@ data_files = [
     (f"share/{PACKAGE}", ["package.xml"]),
     (f"share/{PACKAGE}/config", glob("config/*.yaml")),
     (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
+    (f"share/{PACKAGE}/config/foxglove", glob("config/foxglove/*.json")),
     (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
 ]
 if any(cmd in sys.argv for cmd in ("bdist_wheel", "editable_wheel", "dist_info")):

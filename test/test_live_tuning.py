@@ -26,7 +26,7 @@ from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import read_messages
 from kiro_hydraulic.cli.main import simulate
 from kiro_hydraulic.cli.run import claim_domain, graph_overrides, run_graph
-from kiro_hydraulic.config import ConfigError, live_names, load_config, parse_param_at, read_only_reason
+from kiro_hydraulic.config import BY_NAME, ConfigError, live_names, load_config, parse_param_at, read_only_reason
 from kiro_hydraulic.nodes.common import CLOCK_QOS, _msg_class
 from kiro_hydraulic.sim.engine import Engine
 from kiro_hydraulic.sim.recording import load_signals
@@ -172,7 +172,8 @@ def test_set_parameters_on_a_running_lockstep_graph(tmp_path):
             applied += [(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, st.message) for st in msg.status
                         if st.name == "kiro_impedance: parameters"]
         else:
-            events += [(msg.node, p.name, list(p.value.double_array_value)) for p in msg.changed_parameters]
+            events += [(msg.node, p.name, list(p.value.double_array_value)) for p in msg.changed_parameters
+                       if p.name in BY_NAME]  # not rclpy's own (use_sim_time, set by each node at start-up)
     assert events == [("/kiro_impedance", "impedance.K_m", K_M_NEW)]
     assert len(applied) == 1 and "applied at sim time" in applied[0][1] and "impedance.K_m" in applied[0][1]
     t_applied = applied[0][0]

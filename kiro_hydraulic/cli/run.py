@@ -52,6 +52,8 @@ from kiro_hydraulic.sim.recording import run_metadata
 NODES = ("kiro_impedance", "kiro_controller", "kiro_estimator", "kiro_plant")
 MODULES = {n: f"kiro_hydraulic.nodes.{n.removeprefix('kiro_')}_node" for n in NODES}
 RECORDER_MODULE = "kiro_hydraulic.nodes.recorder_node"
+FOXGLOVE_MODULE = "kiro_hydraulic.nodes.foxglove_node"
+FOXGLOVE_LINE = "KIRO_FOXGLOVE "
 TIMING_LINE = "KIRO_TIMING "
 DOMAIN_RANGE = range(1, 30)
 """1..29: other tools here pick ids in 30..229 at random without a lock (test/ros_procs.py, bench_recorder)."""
@@ -121,11 +123,11 @@ def stop(procs: dict[str, subprocess.Popen], grace_s: float = 8.0) -> None:
             time.sleep(0.02)
 
 
-def timing_lines(log: Path) -> dict | None:
+def timing_lines(log: Path, prefix: str = TIMING_LINE) -> dict | None:
     found = None
     for line in log.read_text(errors="replace").splitlines():
-        if line.startswith(TIMING_LINE):
-            found = json.loads(line[len(TIMING_LINE):])
+        if line.startswith(prefix):
+            found = json.loads(line[len(prefix):])
     return found
 
 
@@ -211,11 +213,13 @@ def _stepping(log: Path) -> bool:
 
 
 def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = None, domain: int | None = None,
-              inject: list[tuple[str, str, float]] | None = None) -> dict:
+              inject: list[tuple[str, str, float]] | None = None, foxglove: list[str] | None = None) -> dict:
     """Start the graph for ``cfg``; return {'timing': ..., 'returncodes': ..., 'wall_time_total_s': ...}.
 
     ``domain``: use this ROS_DOMAIN_ID (already claimed by the caller) instead of claiming one.
     ``inject``: fault injections (:func:`parse_injections`), done at their time after the plant starts.
+    ``foxglove``: start the kiro_foxglove bridge with these ROS arguments (``["-p", "port:=8765"]``); it
+    must be one of ``graph.extra_subscribers`` so the run waits for it.
     """
     pending = list(inject or [])
     done: list[dict] = []
@@ -238,6 +242,8 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
                     "run_metadata_json": json.dumps(run_metadata(cfg, cfg["controller.variant"]))}}}))
                 procs["kiro_recorder"] = start(RECORDER_MODULE, ["--params-file", str(meta)], env,
                                                log_dir / "kiro_recorder.log")
+            if foxglove is not None:
+                procs["kiro_foxglove"] = start(FOXGLOVE_MODULE, foxglove, env, log_dir / "kiro_foxglove.log")
             for name in NODES:
                 procs[name] = start(MODULES[name], ["--params-file", str(params)], env, log_dir / f"{name}.log")
             plant = procs["kiro_plant"]
@@ -280,6 +286,8 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
             if diag is not None:
                 diag.close()
     timing = {n: timing_lines(log_dir / f"{n}.log") for n in NODES}
+    if foxglove is not None:
+        timing["kiro_foxglove"] = timing_lines(log_dir / "kiro_foxglove.log", FOXGLOVE_LINE)
     return {"timing": timing, "returncodes": {n: p.returncode for n, p in procs.items()},
             "recorder": recorder, "injections": done, "wall_time_total_s": round(time.perf_counter() - t0, 3)}
 
@@ -326,6 +334,12 @@ def cmd_run(args) -> int:
         overrides["scenario.duration_s"] = args.duration
     bag = Path(args.bag) if args.bag else None
     overrides = graph_overrides(overrides, args.controller, args.mode, bag is not None and recorder_available())
+    foxglove = None
+    if args.foxglove is not None:
+        if not 0 <= args.foxglove <= 65535:
+            raise ConfigError(f"--foxglove {args.foxglove}: the port must be in [0, 65535]")
+        foxglove = ["-p", f"port:={args.foxglove}"]
+        overrides["graph.extra_subscribers"] = int(overrides.get("graph.extra_subscribers", 0)) + 1
     cfg = load_config(args.scenario, base=args.config, overrides=overrides)
     if bag is not None:
         bag.parent.mkdir(parents=True, exist_ok=True)
@@ -335,7 +349,10 @@ def cmd_run(args) -> int:
         log_dir.mkdir(parents=True, exist_ok=True)
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
         try:
-            result = run_graph(cfg, str(bag) if bag else None, log_dir, inject=inject)
+            if foxglove is not None:
+                print(f"kiro run: live view on ws://127.0.0.1:{args.foxglove} (Foxglove: open connection; layout "
+                      "share/kiro_hydraulic/config/foxglove/kiro_layout.json)", file=sys.stderr, flush=True)
+            result = run_graph(cfg, str(bag) if bag else None, log_dir, inject=inject, foxglove=foxglove)
         except RuntimeError as err:
             print(f"kiro run: {err}", file=sys.stderr)
             return 1
@@ -391,4 +408,7 @@ def add_parser(sub) -> None:
                    "the plant starts); drop:TOPIC@T[:FRACTION[:DUR]], delay:TOPIC@T:SECONDS[:DUR] (realtime only), "
                    "freeze:TOPIC@T[:DUR] (T, DUR: sim time s)")
     p.add_argument("--log-dir", help="keep each node's log here (default: a temporary directory)")
+    p.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
+                   help="serve the graph's topics live over the Foxglove WebSocket protocol (kiro_foxglove) on PORT "
+                   "(default 8765)")
     p.set_defaults(func=cmd_run)

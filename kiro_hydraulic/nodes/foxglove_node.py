@@ -1,0 +1,170 @@
+"""kiro_foxglove: the graph's topics, live, over the Foxglove WebSocket protocol (``foxglove-sdk``).
+
+    kiro run --foxglove [PORT]                                  # starts it with the graph (default 8765)
+    ros2 run kiro_hydraulic kiro_foxglove --ros-args -p port:=8765 -p rate_hz:=50.0
+
+Open Foxglove, "Open connection" → ``ws://localhost:8765``, and import the layout
+``share/kiro_hydraulic/config/foxglove/kiro_layout.json`` (x/y/z vs desired and wall, F_x vs F_d,
+tank energy with β and φ, the URDF driven by joint_states, /diagnostics).
+
+Raw CDR passthrough: every topic is forwarded as the bytes the graph sent (message encoding ``cdr``,
+schema ``ros2msg`` = the same complete definition the recorder writes into a bag), so nothing is
+deserialised here; Foxglove decodes it. Log time = sim time (the header stamp, else the newest
+/clock); the server's time follows /clock (Capability.Time).
+
+Cost on the 1 kHz graph (bench/bench_foxglove.py): the data topics are read best effort with a
+history of 1 and swept ``rate_hz`` times a second, so the Python work scales with ``rate_hz``, not with
+the graph's rate, and a slow bridge never holds back a writer (no acknowledgements, no repairs).
+Low-rate topics (/diagnostics, /parameter_events, robot_description, valves_enabled) are read
+reliably and forwarded in full. ``kiro run --foxglove`` counts the bridge as one of
+``graph.extra_subscribers``, so the run starts only once it has matched (it sees period 0).
+
+Parameters: ``port`` (int, 8765; 0 = any free port, printed), ``host`` ("127.0.0.1"), ``rate_hz``
+(double, 50.0: sweeps per second, ≤ 1000), ``topics`` (string array; empty = every documented topic).
+It serves no ROS parameter services (parameters come from the command line).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import time
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag import msgdefs
+from kiro_hydraulic.nodes.common import LATCHED, LATCHED_TOPICS, _msg_class
+from kiro_hydraulic.nodes.probe import topic_schemas
+
+NAME = "kiro_foxglove"
+DEFAULT_PORT = 8765
+NEWEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                    durability=DurabilityPolicy.VOLATILE)
+"""Data topics: only the newest sample is kept between two sweeps; the rest is dropped by DDS, not by Python."""
+EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
+LOW_RATE = (T.DIAGNOSTICS, T.PARAMETER_EVENTS)
+STAMPED = (msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED, msgdefs.DIAGNOSTIC_ARRAY,
+           msgdefs.CLOCK)
+READY_LINE = "kiro_foxglove: serving ws://"
+
+
+def _stamp_ns(buf: bytes) -> int:
+    sec, nsec = int.from_bytes(buf[4:8], "little", signed=True), int.from_bytes(buf[8:12], "little")
+    return sec * 1_000_000_000 + nsec
+
+
+class FoxgloveBridge:
+    """Raw subscriptions to the graph's topics and one Foxglove WebSocket server (see the module docstring)."""
+
+    def __init__(self, args: list[str] | None = None):
+        import foxglove
+        from foxglove.websocket import Capability
+
+        self.node = Node(NAME, cli_args=args, start_parameter_services=False)
+        port = self.node.declare_parameter("port", DEFAULT_PORT).value
+        host = self.node.declare_parameter("host", "127.0.0.1").value
+        rate = float(self.node.declare_parameter("rate_hz", 50.0).value)
+        wanted = list(self.node.declare_parameter("topics", [""]).value or [])
+        if not 0 < rate <= 1000:
+            raise ValueError(f"parameter 'rate_hz' = {rate:g} is out of range: allowed (0, 1000]")
+        if not 0 <= int(port) <= 65535:
+            raise ValueError(f"parameter 'port' = {port} is out of range: allowed [0, 65535]")
+        schemas = topic_schemas()
+        wanted = [t for t in wanted if t] or list(schemas)
+        unknown = [t for t in wanted if t not in schemas]
+        if unknown:
+            raise ValueError(f"parameter 'topics': unknown topic '{unknown[0]}': allowed {', '.join(schemas)}")
+        self.period = 1.0 / rate
+        self.server = foxglove.start_server(name="kiro_hydraulic", host=host, port=int(port),
+                                            capabilities=[Capability.Time], supported_encodings=["cdr"])
+        self.host, self.port = host, self.server.port
+        self.subs = []
+        for topic in wanted:
+            schema = schemas[topic]
+            qos = LATCHED if topic in LATCHED_TOPICS else EVENTS if topic in LOW_RATE else NEWEST
+            sub = self.node.create_subscription(_msg_class(schema), topic, lambda _m: None, qos, raw=True)
+            channel = foxglove.Channel(sub.topic_name, message_encoding="cdr", schema=foxglove.Schema(
+                name=schema, encoding="ros2msg", data=msgdefs.definition(schema).encode()))
+            self.subs.append((sub, channel, schema in STAMPED, topic == T.CLOCK))
+        self.forwarded = dict.fromkeys((s.topic_name for s, *_ in self.subs), 0)
+        self.sim_ns = 0
+        self.sweeps = 0
+        self.busy_s = 0.0
+        self.running = True
+
+    def sweep(self) -> None:
+        """Forward what arrived since the last sweep (the newest sample of each data topic)."""
+        for sub, channel, stamped, is_clock in self.subs:
+            take = sub.handle.take_message
+            while (got := take(sub.msg_type, True)) is not None:
+                buf = got[0]
+                ns = _stamp_ns(buf) if stamped else self.sim_ns
+                if is_clock:
+                    self.sim_ns = max(self.sim_ns, ns)
+                channel.log(buf, log_time=ns)
+                self.forwarded[sub.topic_name] += 1
+        self.server.broadcast_time(self.sim_ns)
+
+    def spin(self) -> int:
+        print(f"{READY_LINE}{self.host}:{self.port} ({1 / self.period:g} sweeps/s)", flush=True)
+        next_t = time.monotonic()
+        while self.running:
+            now = time.monotonic()
+            if now < next_t:
+                time.sleep(min(next_t - now, 0.1))
+                continue
+            next_t = max(next_t + self.period, now)  # a late sweep is not caught up
+            t0 = time.perf_counter()
+            self.sweep()
+            self.busy_s += time.perf_counter() - t0
+            self.sweeps += 1
+        return 0
+
+    def finish(self) -> None:
+        print("KIRO_FOXGLOVE " + json.dumps({"node": NAME, "sweeps": self.sweeps, "busy_s": round(self.busy_s, 3),
+                                             "forwarded": self.forwarded}), flush=True)
+        self.server.stop()
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv if argv is None else argv
+    if any(a in ("-h", "--help") for a in rclpy.utilities.remove_ros_args(argv)[1:]):
+        print(f"usage: {NAME} [--ros-args -p port:=8765 -p rate_hz:=50.0 -p host:=127.0.0.1 -p topics:=[...]]\n\n"
+              f"{__doc__}")
+        return 0
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    holder: dict = {}
+
+    def stop(_signum, _frame):
+        if "bridge" in holder:
+            holder["bridge"].running = False
+        else:
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        try:
+            bridge = holder["bridge"] = FoxgloveBridge(None)
+        except (ValueError, RuntimeError, OSError) as err:  # a bad parameter, the port taken
+            print(f"{NAME}: {str(err).splitlines()[0]}", file=sys.stderr, flush=True)
+            return 2
+        try:
+            return bridge.spin()
+        finally:
+            bridge.finish()
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
