@@ -1,8 +1,8 @@
 """The graph's topics: one table that the engine's bags, the nodes and the README share.
 
 Names are relative (a namespace or remap moves the whole graph) except ``/clock``,
-``/diagnostics`` and ``/parameter_events``, which ROS tools expect at the root. Units are SI (REP 103); poses and wrenches
-are in ``base_link`` (DH frame 0 of Table A1). QoS: sensor and command streams are
+``/diagnostics`` and ``/parameter_events``, which ROS tools expect at the root. Units are SI
+(REP 103); poses and wrenches are in ``base_link`` (DH frame 0 of Table A1). QoS: sensor and command streams are
 reliable/volatile keep-last; ``robot_description`` and ``valves_enabled`` are transient-local so late
 joiners (a restarted node, a user's tool) get the current value.
 

@@ -28,6 +28,8 @@ from kiro_hydraulic.cli.main import simulate
 from kiro_hydraulic.cli.run import claim_domain, graph_overrides, run_graph
 from kiro_hydraulic.config import BY_NAME, ConfigError, live_names, load_config, parse_param_at, read_only_reason
 from kiro_hydraulic.nodes.common import CLOCK_QOS, _msg_class
+from kiro_hydraulic.report.data import run_from_bag
+from kiro_hydraulic.report.figures import _mark_loss, plt, run_styles
 from kiro_hydraulic.sim.engine import Engine
 from kiro_hydraulic.sim.recording import load_signals
 
@@ -194,3 +196,11 @@ def test_set_parameters_on_a_running_lockstep_graph(tmp_path):
     np.testing.assert_array_equal(fx[before], fx_plain[before])  # unchanged up to the period it applies
     assert np.abs(fx[~before] - fx_plain[~before]).max() > 1.0  # a force response from that period [N]
     np.testing.assert_allclose(fx, fx_replay, rtol=1e-9, atol=1e-9)  # reproduced by kiro sim --param-at
+
+    run = run_from_bag(bag)  # kiro report marks the change on every figure
+    assert run.param_changes == [(t_applied, "impedance.K_m = [0.4, 0.4, 0.4]")]
+    fig, axs = plt.subplots(1, 2)
+    _mark_loss(axs, [run], run_styles([run]))
+    assert [ln for ln in axs[0].lines if list(ln.get_xdata()) == [t_applied, t_applied]]
+    assert any("impedance.K_m" in a.get_text() for a in axs[0].texts)
+    plt.close(fig)

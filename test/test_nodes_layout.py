@@ -14,7 +14,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 VENV = ROOT / ".venv"
-EXECUTABLES = ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance", "kiro_recorder")
+EXECUTABLES = ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance", "kiro_recorder", "kiro_foxglove")
 NODES = EXECUTABLES[:4]
 
 pytestmark = pytest.mark.skipif(not (VENV / "bin" / "python").exists(), reason="no .venv: run make venv")

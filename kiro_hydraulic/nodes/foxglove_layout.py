@@ -67,8 +67,9 @@ def layout() -> fl.Layout:
     urdf = fl.BaseRendererUrdfTopicSettings(visible=True, control_mode="jointStates",
                                             joint_states_topic=f"/{T.JOINT_STATES}", label="KIRO arm")
     scene = fl.SplitContainer(direction="column", items=[
-        fl.SplitItem(proportion=2, content=fl.ThreeDeePanel(title="KIRO arm (URDF, joint_states)", config=fl.ThreeDeeConfig(
-            fixed_frame=T.BASE_FRAME, topics={f"/{T.ROBOT_DESCRIPTION}": urdf}))),
+        fl.SplitItem(proportion=2, content=fl.ThreeDeePanel(
+            title="KIRO arm (URDF, joint_states)",
+            config=fl.ThreeDeeConfig(fixed_frame=T.BASE_FRAME, topics={f"/{T.ROBOT_DESCRIPTION}": urdf}))),
         fl.SplitItem(proportion=1, content=fl.DiagnosticsSummaryPanel(title="/diagnostics")),
     ])
     return fl.Layout(

@@ -16,7 +16,8 @@ Cost on the 1 kHz graph (bench/bench_foxglove.py): the data topics are read best
 history of 1 and swept ``rate_hz`` times a second, so the Python work scales with ``rate_hz``, not with
 the graph's rate, and a slow bridge never holds back a writer (no acknowledgements, no repairs).
 Low-rate topics (/diagnostics, /parameter_events, robot_description, valves_enabled) are read
-reliably and forwarded in full. ``kiro run --foxglove`` counts the bridge as one of
+reliably and forwarded in full; a client subscribing to a latched one (robot_description,
+valves_enabled) gets its newest message again. ``kiro run --foxglove`` counts the bridge as one of
 ``graph.extra_subscribers``, so the run starts only once it has matched (it sees period 0).
 
 Parameters: ``port`` (int, 8765; 0 = any free port, printed), ``host`` ("127.0.0.1"), ``rate_hz``
@@ -81,8 +82,11 @@ class FoxgloveBridge:
         if unknown:
             raise ValueError(f"parameter 'topics': unknown topic '{unknown[0]}': allowed {', '.join(schemas)}")
         self.period = 1.0 / rate
+        self.latest: dict[str, tuple[bytes, int]] = {}  # latched topics: the newest message and its log time
+        self.resend: set[str] = set()  # latched topics a client subscribed to since the last sweep
         self.server = foxglove.start_server(name="kiro_hydraulic", host=host, port=int(port),
-                                            capabilities=[Capability.Time], supported_encodings=["cdr"])
+                                            capabilities=[Capability.Time], supported_encodings=["cdr"],
+                                            server_listener=self)
         self.host, self.port = host, self.server.port
         self.subs = []
         for topic in wanted:
@@ -91,25 +95,37 @@ class FoxgloveBridge:
             sub = self.node.create_subscription(_msg_class(schema), topic, lambda _m: None, qos, raw=True)
             channel = foxglove.Channel(sub.topic_name, message_encoding="cdr", schema=foxglove.Schema(
                 name=schema, encoding="ros2msg", data=msgdefs.definition(schema).encode()))
-            self.subs.append((sub, channel, schema in STAMPED, topic == T.CLOCK))
+            self.subs.append((sub, channel, schema in STAMPED, topic == T.CLOCK, topic in LATCHED_TOPICS))
         self.forwarded = dict.fromkeys((s.topic_name for s, *_ in self.subs), 0)
         self.sim_ns = 0
         self.sweeps = 0
         self.busy_s = 0.0
+        self.t0 = time.monotonic()
         self.running = True
 
     def sweep(self) -> None:
         """Forward what arrived since the last sweep (the newest sample of each data topic)."""
-        for sub, channel, stamped, is_clock in self.subs:
+        resend, self.resend = self.resend, set()
+        for sub, channel, stamped, is_clock, latched in self.subs:
             take = sub.handle.take_message
+            if latched and sub.topic_name in resend and sub.topic_name in self.latest:
+                buf, ns = self.latest[sub.topic_name]
+                channel.log(buf, log_time=ns)
             while (got := take(sub.msg_type, True)) is not None:
                 buf = got[0]
                 ns = _stamp_ns(buf) if stamped else self.sim_ns
                 if is_clock:
                     self.sim_ns = max(self.sim_ns, ns)
+                elif latched:
+                    self.latest[sub.topic_name] = (buf, ns)
                 channel.log(buf, log_time=ns)
                 self.forwarded[sub.topic_name] += 1
         self.server.broadcast_time(self.sim_ns)
+
+    def on_subscribe(self, _client, channel) -> None:
+        """A client subscribed (a server thread): latched topics are sent again at the next sweep, as
+        a transient-local reader would get them (the URDF is published once, at start-up)."""
+        self.resend.add(channel.topic)
 
     def spin(self) -> int:
         print(f"{READY_LINE}{self.host}:{self.port} ({1 / self.period:g} sweeps/s)", flush=True)
@@ -127,8 +143,11 @@ class FoxgloveBridge:
         return 0
 
     def finish(self) -> None:
-        print("KIRO_FOXGLOVE " + json.dumps({"node": NAME, "sweeps": self.sweeps, "busy_s": round(self.busy_s, 3),
-                                             "forwarded": self.forwarded}), flush=True)
+        wall = time.monotonic() - self.t0
+        print("KIRO_FOXGLOVE " + json.dumps({
+            "node": NAME, "sweeps": self.sweeps, "busy_s": round(self.busy_s, 3), "wall_s": round(wall, 3),
+            "cpu_s": round(time.process_time(), 3),  # every thread of the process: DDS, the server, the sweeps
+            "forwarded": self.forwarded}), flush=True)
         self.server.stop()
 
 

@@ -16,8 +16,17 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException, ParameterException
 from rclpy.parameter import Parameter
 
-from kiro_hydraulic.config import (BY_NAME, SCHEMA, Config, ConfigError, check_value, live_names, load_config,
-                                   read_only_reason, validate)
+from kiro_hydraulic.config import (
+    BY_NAME,
+    SCHEMA,
+    Config,
+    ConfigError,
+    check_value,
+    live_names,
+    load_config,
+    read_only_reason,
+    validate,
+)
 
 # parameters rclpy itself declares or reads; not part of the schema
 ROS_OWN = ("use_sim_time", "start_type_description_service", "start_parameter_event_publisher")

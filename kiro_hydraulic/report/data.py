@@ -36,6 +36,7 @@ class Run:
     T_l_j: float
     gains: tuple[float, float] = (float("nan"), float("nan"))  # (K_pf, K_if)
     summary: dict = field(default_factory=dict)
+    param_changes: list[tuple[float, str]] = field(default_factory=list)  # live changes: (sim time [s], what)
 
     @property
     def detection_time_s(self) -> float | None:
@@ -94,7 +95,21 @@ def run_from_bag(path: str | Path, label: str | None = None) -> Run:
         T_l_j=float(tank_p.get("T_l_j", np.nan)),
         gains=gains,
         summary=summarize(sig, meta),
+        param_changes=param_changes(path),
     )
+
+
+def param_changes(path: str | Path) -> list[tuple[float, str]]:
+    """Live parameter changes of a graph bag: (sim time of the period it took effect [s], "name = value, ...")
+    from the ``<node>: parameters`` statuses on /diagnostics (nodes/live.py)."""
+    from kiro_hydraulic.bag import read_messages
+
+    out = []
+    for _, _, _, _, msg in read_messages(path, topics=[T.DIAGNOSTICS]):
+        for st in msg.status:
+            if st.name.endswith(": parameters") and st.message.startswith("applied at sim time"):
+                out.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, st.message.split(": ", 1)[-1]))
+    return out
 
 
 def run_from_point(npz: str | Path, summary: dict, label: str) -> Run:

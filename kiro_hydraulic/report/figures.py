@@ -61,10 +61,18 @@ def _frame(rows: int, title: str, height: float = 3.0):
     return fig, axs
 
 
+CHANGE_STYLE = {"linewidth": 1.0, "linestyle": (0, (1, 1.5)), "zorder": 1}
+
+
 def _mark_loss(axs_row, runs: list[Run], styles: list[dict], series=None) -> None:
     t_loss = runs[0].loss_time_s
     for ax in axs_row:
         ax.axvline(t_loss, color="0.45", linewidth=1.0, linestyle=(0, (2, 2)), zorder=0)
+        for r, st in zip(runs, styles, strict=True):  # live parameter changes (ros2 param set) of a graph run
+            for t, what in r.param_changes:
+                ax.axvline(t, color=st["color"], **CHANGE_STYLE)
+                ax.annotate(what, xy=(t, 0.98), xycoords=("data", "axes fraction"), rotation=90, fontsize=6.5,
+                            va="top", ha="right", color=st["color"], annotation_clip=True)
         if series is not None:
             for r, st in zip(runs, styles, strict=True):
                 td = r.detection_time_s
@@ -97,6 +105,9 @@ def _legend(fig, axs, runs: list[Run]) -> None:
     labels.append(f"contact loss ({runs[0].loss_time_s:g} s)")
     handles.append(plt.Line2D([], [], color="0.2", marker="o", markerfacecolor="white", linestyle=""))
     labels.append("detection (β → 0)")
+    if any(r.param_changes for r in runs):
+        handles.append(plt.Line2D([], [], color="0.2", **CHANGE_STYLE))
+        labels.append("parameter change (ros2 param set)")
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 5), fontsize=9, frameon=False)
 
 
