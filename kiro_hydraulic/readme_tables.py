@@ -12,7 +12,7 @@ import re
 import sys
 from pathlib import Path
 
-from kiro_hydraulic.config import SCHEMA, load_config
+from kiro_hydraulic.config import SCHEMA, live_names, load_config
 from kiro_hydraulic.topics import TOPICS
 
 README = Path(__file__).resolve().parent.parent / "README.md"
@@ -36,7 +36,8 @@ def parameter_table() -> str:
             f"{value:g}" if isinstance(value, float) else str(value))
         if len(shown) > 60:
             shown = shown[:57] + "..."
-        rows.append(f"| `{p.name}` | {kind} | {p.range_text()} | {shown} | {p.description} |")
+        live = " **live** (`ros2 param set /kiro_impedance`)" if p.name in live_names("kiro_impedance") else ""
+        rows.append(f"| `{p.name}` | {kind} | {p.range_text()} | {shown} | {p.description}{live} |")
     return "\n".join(rows)
 
 
