@@ -123,3 +123,18 @@ def test_websocket_client_subscribes_and_decodes_live_messages(tmp_path):
     fox = out["r"]["timing"]["kiro_foxglove"]
     print(f"kiro_foxglove: {fox['sweeps']} sweeps, {fox['busy_s']} s busy, forwarded {fox['forwarded']}")
     assert fox["forwarded"]["/wrench"] >= len(got[T.WRENCH])
+
+
+@pytest.mark.parametrize("arg, says", [("rate_hz:=0.0", "'rate_hz' = 0 is out of range"),
+                                       ("topics:=[wrench, no_such_topic]", "unknown topic 'no_such_topic'")])
+def test_bad_bridge_parameter_is_one_line_and_exit_2(arg, says):
+    import subprocess
+    import sys
+
+    from kiro_hydraulic.cli.run import graph_env
+
+    with claim_domain() as domain:
+        proc = subprocess.run([sys.executable, "-m", "kiro_hydraulic.nodes.foxglove_node", "--ros-args", "-p", arg,
+                               "-p", "port:=0"], env=graph_env(domain), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and says in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
