@@ -5,9 +5,9 @@ round-off: the re-armed tank's budget T_u + margin − ½ΔxᵀK_mΔx equals the
 T + ½ΔxᵀK_mΔx is the tank's invariant), a change alters the run from its period on and not before, an
 infeasible change is refused with nothing changed. On a lockstep graph: the SetParameters service
 refuses an out-of-range value, a broken relation and a read-only parameter with the schema's reason,
-accepts a change in range, and the bag holds /parameter_events, the /diagnostics announcement with
-its sim time and a force response equal to `kiro sim --param-at` at that time (and to the unchanged
-run before it).
+accepts a change in range (and an integer for a float, as `ros2 param set` sends "32"), and the bag
+holds /parameter_events, the /diagnostics announcements with their sim times and a force response
+equal to `kiro sim --param-at` at those times (and to the unchanged run before the change).
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ from kiro_hydraulic.sim.recording import load_signals
 
 CHANGE_AT_S = 3.0  # in steady contact, the tank armed (engine: contact from ~0.9 s, armed ~1 s later)
 K_M_NEW = [0.4, 0.4, 0.4]
+T_U_NOW = 32  # tank.T_u_j of config/kiro.yaml, sent as an integer
 
 
 def _engine(duration: float, param_at=()):
@@ -156,6 +157,8 @@ def test_set_parameters_on_a_running_lockstep_graph(tmp_path):
             read_only = client.set("kiro_controller", _array("inner.K1", [1.0] * 6))
             desc = client.call("kiro_controller", DescribeParameters,
                                DescribeParameters.Request(names=["inner.K1"])).descriptors[0]
+            as_int = client.set("kiro_impedance", Parameter(name="tank.T_u_j", value=ParameterValue(
+                type=ParameterType.PARAMETER_INTEGER, integer_value=T_U_NOW)))  # an int for a float: taken as 32.0
             client.wait_sim(CHANGE_AT_S, 240, runner.is_alive)
             good = client.set("kiro_impedance", _array("impedance.K_m", K_M_NEW))
         finally:
@@ -166,6 +169,7 @@ def test_set_parameters_on_a_running_lockstep_graph(tmp_path):
     assert not relation.successful and "must be < tank.T_u_j" in relation.reason
     assert not read_only.successful and desc.read_only and "y3d" in desc.description
     assert good.successful, good.reason
+    assert as_int.successful, as_int.reason
 
     applied = []
     events = []
@@ -174,18 +178,20 @@ def test_set_parameters_on_a_running_lockstep_graph(tmp_path):
             applied += [(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, st.message) for st in msg.status
                         if st.name == "kiro_impedance: parameters"]
         else:
-            events += [(msg.node, p.name, list(p.value.double_array_value)) for p in msg.changed_parameters
+            events += [(msg.node, p.name, list(p.value.double_array_value) or p.value.double_value)
+                       for p in msg.changed_parameters
                        if p.name in BY_NAME]  # not rclpy's own (use_sim_time, set by each node at start-up)
-    assert events == [("/kiro_impedance", "impedance.K_m", K_M_NEW)]
-    assert len(applied) == 1 and "applied at sim time" in applied[0][1] and "impedance.K_m" in applied[0][1]
-    t_applied = applied[0][0]
+    assert events == [("/kiro_impedance", "tank.T_u_j", float(T_U_NOW)), ("/kiro_impedance", "impedance.K_m", K_M_NEW)]
+    assert len(applied) == 2 and all("applied at sim time" in a[1] for a in applied), applied
+    assert "tank.T_u_j = 32.0" in applied[0][1] and "impedance.K_m" in applied[1][1]
+    t_same, t_applied = applied[0][0], applied[1][0]
     assert CHANGE_AT_S <= t_applied < duration - 0.5
     print(f"K_m change requested at sim >= {CHANGE_AT_S} s, applied at {t_applied:.3f} s")
 
     graph, _ = load_signals(bag)
     plain = simulate("step_wall", "tank", {"scenario.duration_s": duration}, out=str(tmp_path / "plain.mcap"))
     replay = simulate("step_wall", "tank", {"scenario.duration_s": duration}, out=str(tmp_path / "replay.mcap"),
-                      param_at=[(t_applied, "impedance.K_m", K_M_NEW)])
+                      param_at=[(t_same, "tank.T_u_j", float(T_U_NOW)), (t_applied, "impedance.K_m", K_M_NEW)])
     assert plain and replay
     sig_plain, _ = load_signals(tmp_path / "plain.mcap")
     sig_replay, _ = load_signals(tmp_path / "replay.mcap")
@@ -198,7 +204,7 @@ def test_set_parameters_on_a_running_lockstep_graph(tmp_path):
     np.testing.assert_allclose(fx, fx_replay, rtol=1e-9, atol=1e-9)  # reproduced by kiro sim --param-at
 
     run = run_from_bag(bag)  # kiro report marks the change on every figure
-    assert run.param_changes == [(t_applied, "impedance.K_m = [0.4, 0.4, 0.4]")]
+    assert run.param_changes == [(t_same, "tank.T_u_j = 32.0"), (t_applied, "impedance.K_m = [0.4, 0.4, 0.4]")]
     fig, axs = plt.subplots(1, 2)
     _mark_loss(axs, [run], run_styles([run]))
     assert [ln for ln in axs[0].lines if list(ln.get_xdata()) == [t_applied, t_applied]]

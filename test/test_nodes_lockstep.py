@@ -15,7 +15,7 @@ from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import BagWriter, qos_yaml
 from kiro_hydraulic.cli.main import simulate
 from kiro_hydraulic.cli.run import claim_domain, recorder_available, run_graph
-from kiro_hydraulic.config import load_config
+from kiro_hydraulic.config import BY_NAME, load_config
 from kiro_hydraulic.nodes import wire
 from kiro_hydraulic.nodes.common import _msg_class
 from kiro_hydraulic.nodes.probe import Probe, topic_schemas
@@ -69,8 +69,9 @@ def assert_same(expected: dict[str, list[bytes]], got: dict[str, list[bytes]], w
             seen = [wire.stamp_ns(b) for b in got.get(topic, [])]
             assert seen and set(seen) <= exp, f"{where}: /clock stamps not those of the engine"
             continue
-        if topic == T.PARAMETER_EVENTS:  # the nodes' start-up declarations; no change in this run
-            assert not [p for b in got.get(topic, []) for p in decode(topic, b).changed_parameters], where
+        if topic == T.PARAMETER_EVENTS:  # the nodes' start-up declarations; no schema parameter changed
+            assert not [p for b in got.get(topic, []) for p in decode(topic, b).changed_parameters
+                        if p.name in BY_NAME], where
             continue
         if topic == T.DIAGNOSTICS:
             assert contact_loss(got.get(topic, [])) == contact_loss(expected[topic]), f"{where}: contact-loss status"
@@ -147,6 +148,9 @@ def test_every_documented_topic_is_seen_with_its_type_and_rate(lockstep_run):
             assert "<robot" in deserialize_message(got[topic][0], _msg_class(schema)).data
         elif topic == T.DIAGNOSTICS:
             assert len(got[topic]) >= DURATION  # at least 1 Hz (sim time)
+        elif topic == T.PARAMETER_EVENTS:  # on change: the nodes' declarations at start-up (the probe is up first)
+            names = {p.name for b in got[topic] for p in deserialize_message(b, _msg_class(schema)).new_parameters}
+            assert "impedance.K_pf" in names
         elif topic == T.VALVES_ENABLED:  # on change: once at start-up (latched), no trip in this run
             assert [deserialize_message(b, _msg_class(schema)).data for b in got[topic]] == [True]
         elif topic == T.CLOCK:

@@ -15,14 +15,20 @@ change too. Both go into the bag, so a run with a live change is reproduced by
 from __future__ import annotations
 
 import json
+from array import array
 from collections.abc import Callable
 
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.parameter import Parameter
 
-from kiro_hydraulic.config import Config, ConfigError, live_names, read_only_reason
+from kiro_hydraulic.config import BY_NAME, Config, ConfigError, live_names, read_only_reason
 from kiro_hydraulic.nodes.params import ROS_OWN, _value
 
 STATUS = "parameters"
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
 
 
 def _text(value) -> str:
@@ -42,7 +48,22 @@ class LiveParams:
         self.pending: Config | None = None
         self.changed: dict = {}
         self.applied: list[dict] = []  # {"sim_time_s", name: value ...} per applied change (timing line)
+        graph_node.node.add_pre_set_parameters_callback(self._as_declared)
         graph_node.node.add_on_set_parameters_callback(self._on_set)
+
+    def _as_declared(self, params: list[Parameter]) -> list[Parameter]:
+        """``ros2 param set … "[1, 1, 1]"`` sends integers for a float parameter: make them doubles (as ``-p`` does)."""
+        out = []
+        for p in params:
+            spec = BY_NAME.get(p.name)
+            v = list(p.value) if isinstance(p.value, array) else p.value  # rclpy's integer arrays: array('q')
+            if spec is not None and spec.kind is float and p.name in self.names:
+                if _is_int(v):
+                    p = Parameter(p.name, value=float(v))
+                elif isinstance(v, list | tuple) and v and all(_is_int(x) for x in v):
+                    p = Parameter(p.name, value=[float(x) for x in v])
+            out.append(p)
+        return out
 
     def _on_set(self, params) -> SetParametersResult:
         changes = {}
