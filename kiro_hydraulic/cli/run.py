@@ -350,7 +350,8 @@ def cmd_run(args) -> int:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
         try:
             if foxglove is not None:
-                print(f"kiro run: live view on ws://127.0.0.1:{args.foxglove} (Foxglove: open connection; layout "
+                where = f"ws://127.0.0.1:{args.foxglove}" if args.foxglove else "a free port (kiro_foxglove's log)"
+                print(f"kiro run: live view on {where} (Foxglove: open connection; layout "
                       "share/kiro_hydraulic/config/foxglove/kiro_layout.json)", file=sys.stderr, flush=True)
             result = run_graph(cfg, str(bag) if bag else None, log_dir, inject=inject, foxglove=foxglove)
         except RuntimeError as err:
