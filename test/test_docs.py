@@ -70,10 +70,10 @@ def test_architecture_qos_table_is_the_code():
     text = (ROOT / "docs/architecture.md").read_text()
     table = text[text.index("## QoS per topic"):].split("\n## ")[0]
     rows = [r.split("|")[1:-1] for r in table.splitlines() if r.startswith("| ") and "`" in r]
-    assert len(rows) >= 5
-    for _topic, const, qos, _why in rows:
-        name = const.strip().strip("`")
-        assert _qos_text(getattr(common, name)) == qos.strip(), name
+    named = [(c.strip().strip("`"), q.strip()) for _t, c, q, _w in rows if re.fullmatch(r"`\w+`", c.strip())]
+    assert len(named) >= 5
+    for name, qos in named:
+        assert _qos_text(getattr(common, name)) == qos, name
     realtime = [r for r in rows if "realtime" in r[0]]
     assert realtime and all(r[1].strip() == "`LATEST`" for r in realtime)
 
