@@ -56,15 +56,15 @@ def test_kiro_run_on_a_held_domain_exits_2_with_one_line():
     assert len(lines) == 1 and f"ROS_DOMAIN_ID {held} is in use" in lines[0] and "Traceback" not in p.stderr
 
 
-def _node_names(domain: int, proc: subprocess.Popen, timeout_s: float = 90.0) -> set[str]:
-    """The node names discovered on ``domain`` while ``proc`` runs (once the plant is among them)."""
+def _node_names(domain: int, proc: subprocess.Popen, want: set[str], timeout_s: float = 90.0) -> set[str]:
+    """The node names discovered on ``domain`` while ``proc`` runs (until ``want`` are among them)."""
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
     node = Node("kiro_domain_check", context=ctx, start_parameter_services=False)
     names: set[str] = set()
     try:
         deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline and proc.poll() is None and "kiro_plant" not in names:
+        while time.monotonic() < deadline and proc.poll() is None and not want <= names:
             names |= set(node.get_node_names())
             time.sleep(0.1)
         names |= set(node.get_node_names())
@@ -74,21 +74,26 @@ def _node_names(domain: int, proc: subprocess.Popen, timeout_s: float = 90.0) ->
     return names
 
 
+NODES = ("kiro_recorder", "kiro_impedance", "kiro_controller", "kiro_estimator", "kiro_plant")
+
+
 def test_kiro_run_honours_ros_domain_id_and_says_so(tmp_path):
     domain = random.randrange(30, 200)  # as test/ros_procs.py: outside the range kiro run picks from
     bag = tmp_path / "run.mcap"
+    logs = tmp_path / "logs"
     proc = subprocess.Popen([sys.executable, "-m", "kiro_hydraulic.cli.main", "run", "--duration", "2.0", "--bag",
-                             str(bag)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=ros_env(domain), cwd=ROOT)
+                             str(bag), "--log-dir", str(logs)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=ros_env(domain), cwd=ROOT)
     try:
-        names = _node_names(domain, proc)
+        names = _node_names(domain, proc, set(NODES))
         out, err = proc.communicate(timeout=300)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-    assert proc.returncode == 0, err
-    nodes = ["kiro_recorder", "kiro_impedance", "kiro_controller", "kiro_estimator", "kiro_plant"]
+    tails = {f.name: f.read_text(errors="replace").splitlines()[-4:] for f in sorted(logs.glob("*.log"))}
+    assert proc.returncode == 0, (err, tails)
+    nodes = list(NODES)
     assert set(nodes) <= names, names  # the graph ran on the user's domain
     line = err.strip().splitlines()[0]
     assert line.startswith(f"kiro run: ROS_DOMAIN_ID={domain} (from the environment); nodes {' '.join(nodes)}; "
