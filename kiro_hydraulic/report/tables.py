@@ -1,7 +1,9 @@
 """Run summaries as tables: Markdown for people, CSV for tools.
 
 Columns (units in the headers): detection time and its delay after the contact loss, re-contact
-time, position shift after detection, force RMSE in steady contact, y/z tracking RMSE, peak force.
+time, position shift after detection, force RMSE in steady contact, y/z tracking RMSE, peak force;
+then the physical contact metrics: when contact was really lost (F/T), the detection lag after it, the
+tool's forward travel after it, false detection, the first-contact peak force and the arming time.
 """
 
 from __future__ import annotations
@@ -21,6 +23,13 @@ METRIC_COLUMNS = [
     ("tracking_rmse_y_mm", lambda s: (s.get("tracking_rmse_mm") or {}).get("y")),
     ("tracking_rmse_z_mm", lambda s: (s.get("tracking_rmse_mm") or {}).get("z")),
     ("max_force_N", lambda s: s.get("max_force_N")),
+    # physical contact metrics (kiro_hydraulic.sim.contact_metrics)
+    ("contact_lost_time_s", lambda s: s.get("contact_lost_time_s")),
+    ("detection_lag_ms", lambda s: s.get("detection_lag_ms")),
+    ("forward_travel_after_loss_mm", lambda s: s.get("forward_travel_after_loss_mm")),
+    ("false_detection", lambda s: s.get("false_detection")),
+    ("first_contact_peak_force_N", lambda s: s.get("first_contact_peak_force_N")),
+    ("arm_time_s", lambda s: s.get("arm_time_s")),
 ]
 
 
