@@ -179,7 +179,10 @@ SCHEMA: tuple[Param, ...] = (
     _pos("scenario.duration_s", "run length [s]"),
     _p("scenario.wall_x_mm", F, "wall position along x before the loss [mm]", None, 0, 5000),
     _nonneg("scenario.loss_time_s", "time of the contact loss [s]"),
-    _p("scenario.wall_x_after_mm", F, "wall position after the loss [mm]", None, 0, 5000),
+    _p("scenario.wall_x_after_mm", F, "wall position after the wall event at loss_time_s [mm] (> wall_x_mm: "
+       "moves away, < wall_x_mm: towards the tool)", None, 0, 5000),
+    _p("scenario.wall_ramp_s", F, "the wall moves to wall_x_after_mm linearly over this time from loss_time_s "
+       "[s] (0: a step)", None, 0, 60),
     _nonneg("scenario.ripple_amplitude_mm", "wall ripple amplitude [mm]"),
     _pos("scenario.ripple_period_s", "wall ripple period [s]"),
     _nonneg("scenario.ripple_end_s", "ripple ends at this time [s]"),

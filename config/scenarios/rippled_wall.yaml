@@ -7,6 +7,7 @@
       wall_x_mm: 2200.0                     # paper, eq. 51
       loss_time_s: 7.62                     # paper, eq. 51
       wall_x_after_mm: 2535.0               # paper, eq. 51
+      wall_ramp_s: 0.0                      # paper: the wall steps (no ramp)
       ripple_amplitude_mm: 20.0             # paper, eq. 51
       ripple_period_s: 1.75                 # paper, eq. 51
       ripple_end_s: 7.0                     # paper, eq. 51

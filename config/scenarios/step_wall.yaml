@@ -7,6 +7,7 @@
       wall_x_mm: 2200.0                     # paper, eq. 50
       loss_time_s: 7.62                     # paper, eq. 50
       wall_x_after_mm: 2530.0               # paper, eq. 50
+      wall_ramp_s: 0.0                      # paper: the wall steps (no ramp)
       ripple_amplitude_mm: 0.0              # paper, eq. 50 (no ripple)
       ripple_period_s: 1.75                 # unused without ripple
       ripple_end_s: 0.0                     # unused without ripple

@@ -1,10 +1,15 @@
 """The environment of each scenario: a spring wall normal to +x, optionally rippled, with friction.
 
-Wall position (paper eq. 50–51), SI units (m, s)::
+Wall position (paper eq. 50–51, plus a ramp), SI units (m, s)::
 
-    x_env(t) = x_w + A sin(2π t / T)   for t < t_ripple_end   (A = 0 for the step wall)
+    x_env(t) = x_w + A sin(2π t / T)   for t < min(t_ripple_end, t_loss)   (A = 0 for the step wall)
              = x_w                     for t_ripple_end ≤ t < t_loss
-             = x_after                 for t ≥ t_loss
+             = x_w + (x_after − x_w) s(t)   for t ≥ t_loss,  s(t) = min(1, (t − t_loss) / T_ramp)
+             = x_after                 for t ≥ t_loss + T_ramp   (T_ramp = 0: the paper's step)
+
+``x_after > x_w`` moves the wall away from the tool (a contact loss if far enough: a step, or a
+recession over ``T_ramp``); ``x_after < x_w`` moves it towards the tool (an impact). The ripple stops at
+the wall event.
 
 The wall is a spring acting only in contact (Table 3: K_e = 2000 N/m). ``contact_force`` returns
 F_ext, the force the tool exerts on the wall, in the base frame: ``F_x = K_e (x − x_env)`` when
@@ -20,7 +25,7 @@ from numba import njit
 
 V_FRICTION = 1e-3  # m/s: regularisation speed of the Coulomb friction
 # layout of the packed parameter vector used by the compiled kernels
-WALL_X, LOSS_T, WALL_AFTER, RIPPLE_A, RIPPLE_T, RIPPLE_END, K_E, MU = range(8)
+WALL_X, LOSS_T, WALL_AFTER, RIPPLE_A, RIPPLE_T, RIPPLE_END, K_E, MU, RAMP_T = range(9)
 
 
 def environment_vector(cfg) -> np.ndarray:
@@ -35,6 +40,7 @@ def environment_vector(cfg) -> np.ndarray:
             cfg["scenario.ripple_end_s"],
             cfg["environment.wall_stiffness_n_per_m"],
             cfg["scenario.friction_ratio"],
+            cfg["scenario.wall_ramp_s"],
         ]
     )
 
@@ -43,7 +49,10 @@ def environment_vector(cfg) -> np.ndarray:
 def wall_position(t, env):
     """x_env(t) [m]. ``t`` is compared with a 1e-9 s tolerance so a loss at 7.62 s acts at that tick."""
     if t >= env[LOSS_T] - 1e-9:
-        return env[WALL_AFTER]
+        since = t - env[LOSS_T]
+        if since >= env[RAMP_T] - 1e-9:
+            return env[WALL_AFTER]
+        return env[WALL_X] + (env[WALL_AFTER] - env[WALL_X]) * max(since, 0.0) / env[RAMP_T]
     if t < env[RIPPLE_END] - 1e-9:
         return env[WALL_X] + env[RIPPLE_A] * np.sin(2.0 * np.pi * t / env[RIPPLE_T])
     return env[WALL_X]
