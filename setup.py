@@ -33,6 +33,7 @@ data_files = [
     (f"share/{PACKAGE}", ["package.xml"]),
     (f"share/{PACKAGE}/config", glob("config/*.yaml")),
     (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
+    (f"share/{PACKAGE}/config/matrix", glob("config/matrix/*.yaml")),
     (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
 ]
 if any(cmd in sys.argv for cmd in ("bdist_wheel", "editable_wheel", "dist_info")):

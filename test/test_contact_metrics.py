@@ -110,6 +110,7 @@ def test_false_detection_means_beta_switched_while_20_percent_of_F_d_was_held(le
     t, F, x = trace(f)
     m = contact_metrics(t, F, x, F_D, detection_time_s=7.5, arm_time_s=2.0)
     assert m["false_detection"] is expected
+    assert m["force_at_detection_frac"] == pytest.approx(level / 100.0)
 
 
 def test_recontact_is_reported_only_after_a_real_loss():

@@ -22,6 +22,7 @@ own state (except its β and armed flag, to time the detection and the arming). 
 * ``forward_travel_after_loss_mm``: max over t ≥ t_lost of (x(t) − x(t_lost))·u [mm], ≥ 0;
 * ``false_detection``: β switched while contact was held: r at the sample of the first switch is
   ≥ ``HELD_FRACTION`` (20 %; the F/T noise is far below 20 % of any allowed F_d, no averaging);
+  ``force_at_detection_frac`` is that r;
 * ``recontact_time_s``: first sample in contact after ``contact_lost_time_s`` (null without a loss);
 * ``first_contact_peak_force_N``: max f over ``[first contact, first contact + 2 s]``, cut at the
   scenario's wall event (``scenario.loss_time_s``) when that comes earlier;
@@ -41,7 +42,7 @@ MEAN_WINDOW_S = 0.020  # averaging window of r for "held" (noise)
 
 KEYS = ("first_contact_time_s", "steady_contact_time_s", "arm_time_s", "contact_lost_time_s",
         "contact_lost_duration_ms", "detection_lag_ms", "forward_travel_after_loss_mm", "false_detection",
-        "recontact_time_s", "first_contact_peak_force_N", "min_contact_force_frac")
+        "recontact_time_s", "first_contact_peak_force_N", "min_contact_force_frac", "force_at_detection_frac")
 
 
 def contact_metrics(t, F, x_mm, F_d, detection_time_s=None, arm_time_s=None, arm_band=(0.5, 1.5),
@@ -78,6 +79,7 @@ def contact_metrics(t, F, x_mm, F_d, detection_time_s=None, arm_time_s=None, arm
     t_det = None if detection_time_s is None else float(detection_time_s)
     if t_det is not None:
         k = min(int(np.searchsorted(t, t_det - 1e-9)), len(t) - 1)
+        out["force_at_detection_frac"] = float(r[k])
         out["false_detection"] = bool(r[k] >= HELD_FRACTION)
 
     if t_fc is not None:
