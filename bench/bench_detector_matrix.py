@@ -32,10 +32,9 @@ README = ROOT / "README.md"
 BEGIN, END = "<!-- BEGIN detector-matrix -->", "<!-- END detector-matrix -->"
 
 
-def readme_block(results, wall_s: float, commit: str) -> str:
+def readme_block(results, commit: str) -> str:
     return (f"Measured on commit `{commit}` with `python bench/bench_detector_matrix.py --fresh --readme` "
-            f"({len(results)} runs, {wall_s / 60:.0f} min on 2 cores). "
-            f"**{acceptance.pass_line(results)}.**\n\n" + acceptance.table(results))
+            f"({len(results)} runs). **{acceptance.pass_line(results)}.**\n\n" + acceptance.table(results))
 
 
 def write_readme(block: str) -> None:
@@ -79,7 +78,7 @@ def main() -> int:
 
         commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
                                 text=True).stdout.strip() or "?"
-        write_readme(readme_block(results, wall, commit))
+        write_readme(readme_block(results, commit))
         print(f"README.md: 'Where the detector holds' rewritten ({len(results)} runs)", file=sys.stderr)
     return 0
 

@@ -97,7 +97,8 @@ def sweep_table(summaries: list[dict], param_names: list[str], out_dir: str | Pa
         row += [s.get("wall_time_s"), s.get("bag")]
     csv_path = tables.write_atomic(out / "sweep.csv", tables.csv_text(header, body))
     s0 = summaries[0] if summaries else {}
-    md = (f"# Sweep: {s0.get('scenario', '?')} / {s0.get('controller', '?')}\n\n"
+    ctl = " + ".join(dict.fromkeys(str(s.get("controller", "?")) for s in summaries)) or "?"
+    md = (f"# Sweep: {s0.get('scenario', '?')} / {ctl}\n\n"
           f"{len(summaries)} points; contact loss at {s0.get('contact_loss_time_s', '?')} s; "
           "detection = first sample with β = 0.\n\n" + tables.markdown(header, body))
     md_path = tables.write_atomic(out / "sweep.md", md)

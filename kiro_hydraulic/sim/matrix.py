@@ -29,6 +29,7 @@ from pathlib import Path
 import yaml
 
 from kiro_hydraulic.config import BY_NAME, SCENARIOS, VARIANTS, ConfigError, load_config, package_config_dir
+from kiro_hydraulic.config import _Loader as ParamsLoader  # YAML 1.1 + "1.5e9" as a float, as params files
 
 
 @dataclass(frozen=True)
@@ -47,7 +48,7 @@ def load_matrix(path: str | Path | None = None) -> Matrix:
     """Read and check a matrix file (:class:`ConfigError` naming the problem)."""
     path = Path(path) if path else default_matrix_path()
     try:
-        doc = yaml.safe_load(path.read_text())
+        doc = yaml.load(path.read_text(), Loader=ParamsLoader)
     except FileNotFoundError:
         raise ConfigError(f"matrix file not found: {path}") from None
     except yaml.YAMLError as exc:
