@@ -88,6 +88,28 @@ def test_acceptance_classifies_by_the_physics_and_applies_the_limits(summary, cl
     assert (j["class"], j["passed"]) == (cls, passed), j
 
 
+def test_acceptance_takes_the_class_from_the_conventional_run_of_the_case():
+    # the tank tripped while the contact was held and retracted, losing contact: still a held case
+    conv = result("conventional", min_contact_force_frac=0.47)
+    tank = result(detection_time_s=7.66, false_detection=True, force_at_detection_frac=0.79,
+                  contact_loss_time_s=7.62, **{**LOST, "contact_lost_time_s": 7.70})
+    assert acceptance.judge(tank)["class"] == "lost"  # on its own physics
+    j = acceptance.judge(tank, conv)
+    assert (j["class"], j["passed"]) == ("held", False), j
+    assert acceptance.references([tank, conv]) == [conv, conv]
+
+
+def test_a_detection_before_the_loss_counts_only_once_the_force_is_below_20_percent():
+    conv = result("conventional", **{**LOST, "contact_lost_time_s": 7.80})  # a receding wall from 7.62 s
+    early = result(detection_time_s=7.79, force_at_detection_frac=0.1, false_detection=False,
+                   contact_loss_time_s=7.62, forward_travel_after_loss_mm=0.0)
+    j = acceptance.judge(early, conv)
+    assert (j["class"], j["passed"]) == ("lost", True), j
+    held = {**early, "detection_time_s": 7.70, "force_at_detection_frac": 0.6, "false_detection": True}
+    j = acceptance.judge(held, conv)
+    assert (j["class"], j["passed"]) == ("lost", False) and "still held" in j["why"], j
+
+
 def test_acceptance_of_impacts_refusals_and_errors():
     assert acceptance.judge(result(after=2150.0))["class"] == "impact"
     assert acceptance.judge(result(after=2150.0))["passed"]

@@ -91,8 +91,9 @@ def cmd_matrix(args) -> int:
     out = Path(args.out)
     text = acceptance.table(results) + "\n" + acceptance.pass_line(results) + "\n"
     (out / "matrix.md").write_text("# Detector matrix\n\n" + text)
-    (out / "matrix.json").write_text(json.dumps([{**r, "acceptance": acceptance.judge(r)} for r in results],
-                                                indent=2) + "\n")
+    refs = acceptance.references(results)
+    (out / "matrix.json").write_text(json.dumps([{**r, "acceptance": acceptance.judge(r, ref)}
+                                                 for r, ref in zip(results, refs, strict=True)], indent=2) + "\n")
     print(text)
     print(out / "matrix.md", file=sys.stderr)
     return 0
