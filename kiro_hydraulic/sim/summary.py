@@ -76,7 +76,7 @@ def summarize(sig: dict[str, np.ndarray], meta: dict[str, str]) -> dict:
 
 
 def _arming_rule(meta: dict[str, str]) -> tuple[tuple[float, float], float]:
-    """(tank.arm_band, tank.arm_dwell_s) of the run's configuration (the schema's defaults if absent)."""
+    """(tank.arm_band, tank.arm_dwell_s) of the run's configuration (config/kiro.yaml's values if the bag has none)."""
     try:
         tank = yaml.safe_load(meta["config_yaml"])["/**"]["ros__parameters"]["tank"]
         return (float(tank["arm_band"][0]), float(tank["arm_band"][1])), float(tank["arm_dwell_s"])
