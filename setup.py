@@ -37,6 +37,7 @@ data_files = [
     (f"share/{PACKAGE}/config/matrix", glob("config/matrix/*.yaml")),
     (f"share/{PACKAGE}/config/foxglove", glob("config/foxglove/*.json")),
     (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
+    (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
 ]
 if any(cmd in sys.argv for cmd in ("bdist_wheel", "editable_wheel", "dist_info")):
     data_files.append((f"lib/{PACKAGE}", [f"scripts/{name}" for name in EXECUTABLES]))

@@ -87,3 +87,12 @@ TOPICS: tuple[Topic, ...] = (
           "parameter declarations at start-up and every accepted `ros2 param set` (live tuning; the change is "
           "applied at the next period, announced as `<node>: parameters` on /diagnostics with its sim time)"),
 )
+"""The streams of a run: what the engine's bags and the recorder (by default) hold."""
+
+ROBOT_DESCRIPTION_TOPIC = Topic(
+    ROBOT_DESCRIPTION, msgdefs.STRING, "kiro_plant", "once, at start",
+    "URDF of the arm generated from the DH table (as urdf/kiro.urdf), for RViz / Foxglove / robot_state_publisher; "
+    "recorded only when asked for (recorder `topics`)", LATCHED_QOS)
+
+PUBLISHED: tuple[Topic, ...] = TOPICS + (ROBOT_DESCRIPTION_TOPIC,)
+"""Every topic the graph publishes: the README's topic table."""
