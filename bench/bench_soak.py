@@ -38,6 +38,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))  # the probe
 
 from kiro_hydraulic import topics as T  # noqa: E402
 from kiro_hydraulic.bag import msgdefs  # noqa: E402
@@ -105,7 +106,7 @@ class TimingListener:
     """Every ``<node>: timing`` status on /diagnostics: (monotonic s, node, cycles, missed, sim time s or nan)."""
 
     def __init__(self, domain: int):
-        from kiro_hydraulic.nodes.probe import Probe
+        from probe import Probe
 
         self.probe = Probe(domain, topics={T.DIAGNOSTICS: msgdefs.DIAGNOSTIC_ARRAY})
 
@@ -119,9 +120,7 @@ class TimingListener:
     def samples(self) -> list[tuple[float, str, int, int]]:
         from rclpy.serialization import deserialize_message
 
-        from kiro_hydraulic.nodes.common import _msg_class
-
-        cls = _msg_class(msgdefs.DIAGNOSTIC_ARRAY)
+        cls = msgdefs.message_class(msgdefs.DIAGNOSTIC_ARRAY)
         out = []
         for buf, t in list(self.probe.messages[T.DIAGNOSTICS]):
             for st in deserialize_message(buf, cls).status:

@@ -83,3 +83,14 @@ TOPICS: tuple[Topic, ...] = (
           "dropped inputs (WARN `<node>: inputs`); loop timing (`<node>: timing`)"),
     Topic(CLOCK, msgdefs.CLOCK, "kiro_plant", "1 kHz (lockstep)", "sim time", "best_effort, volatile, keep_last 1"),
 )
+
+
+def contact_loss_status(detected: int, armed: int):
+    """The contact-loss detector's /diagnostics status (level ERROR once a loss is detected), as a
+    ``(level, name, message, hardware_id, [(key, value), ...])`` tuple for ``cdr.encode_diagnostic_array``;
+    the engine's bags and the impedance node publish the same."""
+    if detected:
+        return (2, "kiro_impedance: contact loss", "contact loss detected: force regulation cut, set point faded",
+                "kiro", [("detected", "true"), ("armed", str(bool(armed)).lower())])
+    return (0, "kiro_impedance: contact loss", "armed" if armed else "not armed (no steady contact yet)",
+            "kiro", [("detected", "false"), ("armed", str(bool(armed)).lower())])

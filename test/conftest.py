@@ -1,9 +1,25 @@
-"""Shared fixtures: the shipped configuration and the arm model built from it."""
+"""Shared fixtures (the shipped configuration and the arm model built from it) and the tier guard.
+
+Two tiers (README, "The two commands"): ``make test`` runs every test, ``make test-fast`` only those
+marked neither ``graph`` nor ``slow`` (pyproject.toml registers the markers). A test that starts a
+ROS node process or an rclpy context must be marked ``graph``, or the fast tier would silently grow
+DDS discovery waits: :func:`_unmarked_tests_start_no_graph` fails such a test. It sees what the test's
+own process starts (directly, through ``run_graph`` or a forked worker); a grandchild started by a
+CLI subprocess (``kiro sweep --mode lockstep``) is beyond it, and those tests are marked by hand.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.model.arm import KiroArm
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))  # probe, readme_tables: not installed
 
 
 @pytest.fixture(scope="session")
@@ -14,3 +30,39 @@ def cfg():
 @pytest.fixture(scope="session")
 def arm(cfg):
     return KiroArm.from_config(cfg)
+
+
+def starts_ros(args) -> bool:
+    """Whether a command line starts a ROS node: ROS arguments, a node module, ``kiro run``/``replay``, ros2."""
+    words = args.split() if isinstance(args, str | bytes) else [str(a) for a in args]
+    words = [w.decode() if isinstance(w, bytes) else w for w in words]
+    if "--ros-args" in words or any(w.startswith("kiro_hydraulic.nodes") or w.endswith("/ros2") or w == "ros2"
+                                    for w in words):
+        return True
+    for i, w in enumerate(words[:-1]):
+        if (w == "kiro_hydraulic.cli.main" or w.endswith("/kiro") or w == "kiro") and words[i + 1] in ("run", "replay"):
+            return True
+    return False
+
+
+@pytest.fixture(autouse=True)
+def _unmarked_tests_start_no_graph(request, monkeypatch):
+    if request.node.get_closest_marker("graph"):
+        yield
+        return
+    name = request.node.nodeid
+
+    class GuardedPopen(subprocess.Popen):
+        def __init__(self, args, *a, **kw):
+            if starts_ros(args):
+                pytest.fail(f"{name} starts a ROS node process ({args!r}) but is not marked graph", pytrace=False)
+            super().__init__(args, *a, **kw)
+
+    def no_rclpy_init(*_a, **_kw):
+        pytest.fail(f"{name} creates an rclpy context but is not marked graph", pytrace=False)
+
+    monkeypatch.setattr(subprocess, "Popen", GuardedPopen)
+    import rclpy  # what a graph test would use; imported once per session
+
+    monkeypatch.setattr(rclpy, "init", no_rclpy_init)
+    yield

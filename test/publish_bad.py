@@ -18,6 +18,7 @@ import time
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rclpy.duration import Duration
+from ros_procs import acknowledged
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -43,7 +44,6 @@ def main():
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and any(p.get_subscription_count() < READERS[t] for t, p in pubs.items()):
         time.sleep(0.05)
-    time.sleep(1.5)  # the readers must discover us too (writer-side match comes first)
     w = WrenchStamped()
     w.wrench.force.x = float("inf")
     bad = {"joint_states": [js(NAMES, [NAN] + [0.0] * 5, (), [0.0] * 6), js(NAMES, [0.0] * 5, (), [0.0] * 6),
@@ -53,10 +53,12 @@ def main():
            "joint_reference": [js(NAMES, [0.0] * 6, [0.0] * 6, [0.0] * 5)],
            "chamber_pressures": [Float64MultiArray(data=[1e6] * 11)],
            "valve_command": [js(NAMES, (), (), [NAN] * 6), js(NAMES, (), (), [10.0] * 5)]}
-    for _ in range(n):
+    for i in range(n):
         for topic, msgs in bad.items():
             for m in msgs:
                 pubs[topic].publish(m)
+        if i == 0 and not acknowledged(pubs.values()):  # the readers must have matched us too
+            sys.exit("publish_bad: the first messages were not acknowledged within 30 s")
         time.sleep(period)
     acked = all([p.wait_for_all_acked(Duration(seconds=10)) for p in pubs.values()])
     print(json.dumps({"sent": {t: n * len(m) for t, m in bad.items()}, "acked": acked}), flush=True)

@@ -16,6 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile
+from ros_procs import acknowledged
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
@@ -34,7 +35,6 @@ def main():
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and not all(p.get_subscription_count() for p in pubs.values()):
         time.sleep(0.02)
-    time.sleep(1.5)  # the readers must discover us too (writer-side match comes first)
     t0 = time.perf_counter()
     for k in range(n):
         stamp = rclpy.time.Time(nanoseconds=k * 1_000_000).to_msg()
@@ -48,6 +48,10 @@ def main():
         d = DiagnosticArray(status=[DiagnosticStatus(name="test", message=str(k))])
         d.header.stamp = stamp
         pubs["/diagnostics"].publish(d)
+        if k == 0:  # the readers must have matched us too before the rest is sent
+            if not acknowledged([desc, *pubs.values()]):
+                sys.exit("publish_known: the first messages were not acknowledged within 30 s")
+            t0 = time.perf_counter() - 1 / rate
         delay = t0 + (k + 1) / rate - time.perf_counter()
         if delay > 0:
             time.sleep(delay)

@@ -13,6 +13,7 @@ import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rclpy.duration import Duration
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from ros_procs import acknowledged
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
@@ -27,7 +28,6 @@ def main():
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and not all(p.get_subscription_count() for p in (clock, tank, wrench)):
         time.sleep(0.02)
-    time.sleep(1.5)  # the readers must discover us too (writer-side match comes first)
     t0 = time.perf_counter()
     for k in range(n):
         stamp = rclpy.time.Time(nanoseconds=k * 1_000_000).to_msg()
@@ -36,6 +36,10 @@ def main():
         w = WrenchStamped()
         w.header.stamp = stamp
         wrench.publish(w)
+        if k == 0:  # the readers must have matched us too before the rest is sent
+            if not acknowledged([tank, wrench]):
+                sys.exit("publish_sim_steps: the first messages were not acknowledged within 30 s")
+            t0 = time.perf_counter() - period
         delay = t0 + (k + 1) * period - time.perf_counter()
         if delay > 0:
             time.sleep(delay)

@@ -79,11 +79,41 @@ def stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 20.0) -> tu
 
 
 def wait_for_line(path_or_proc, needle: str, timeout: float) -> bool:
-    """Poll a file until it contains ``needle``."""
+    """Poll a file, or a process started by :func:`start` (its stdout and stderr), until it contains ``needle``."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        p = Path(path_or_proc)
-        if p.exists() and needle in p.read_text(errors="replace"):
-            return True
+        if isinstance(path_or_proc, subprocess.Popen):
+            if any(needle in text for text in output(path_or_proc)):
+                return True
+            if path_or_proc.poll() is not None:
+                return False
+        else:
+            p = Path(path_or_proc)
+            if p.exists() and needle in p.read_text(errors="replace"):
+                return True
         time.sleep(0.05)
     return False
+
+
+def wait_until(condition, timeout: float, period: float = 0.05) -> bool:
+    """Poll ``condition()`` until it is true (True) or ``timeout`` [s] has passed (False)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(period)
+    return True
+
+
+def acknowledged(publishers, timeout: float = 30.0) -> bool:
+    """Wait until every reader each of ``publishers`` has matched acknowledged what it has published.
+
+    Call it after the first message: a reader acknowledges only once it has matched the writer too
+    (``get_subscription_count`` sees the writer's side of the match first, and a message sent before the
+    reader's side would be repaired only at a later heartbeat), the two-sided match the nodes' join
+    handshake also waits for. A best-effort writer has nothing to acknowledge and returns at once.
+    """
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout
+    return all([p.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic()))) for p in publishers])

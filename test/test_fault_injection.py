@@ -10,20 +10,19 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from probe import Probe
 from rclpy.serialization import deserialize_message
 from ros_procs import ROOT, ros_env
 
 from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.run import claim_domain, graph_overrides, recorder_available, run_graph
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.nodes import wire
-from kiro_hydraulic.nodes.common import _msg_class
-from kiro_hydraulic.nodes.probe import Probe
 
 pytestmark = pytest.mark.skipif(not recorder_available(), reason="needs the recorder node")
 MS = 1_000_000
@@ -38,15 +37,11 @@ def run(tmp_path, spec: str, mode: str = "realtime", duration: float = 3.0, prob
                                                              "tank", mode, True))
     msgs: dict[str, list[tuple[int, bytes]]] = {}
     if probe:
-        with claim_domain() as domain, Probe(domain) as pr:
-            for sub in pr.node.subscriptions:
-                if sub.handle in pr.loop.raw_handlers:
-                    box = msgs.setdefault(sub.topic_name.lstrip("/") if sub.topic_name not in (T.CLOCK, T.DIAGNOSTICS)
-                                          else sub.topic_name, [])
-                    pr.loop.raw_handlers[sub.handle] = lambda buf, info, box=box: box.append(
-                        (info["source_timestamp"], buf))
+        with claim_domain() as domain, Probe(domain, source_times=True) as pr:
             result = run_graph(cfg, None, tmp_path, domain=domain)
-            time.sleep(0.5)
+            assert pr.settle(), "the probe did not take its last messages"  # the nodes acknowledged them at exit
+        for topic, got in pr.messages.items():
+            msgs[topic if topic in (T.CLOCK, T.DIAGNOSTICS) else topic.lstrip("/")] = [(ns, buf) for buf, ns in got]
         assert result["returncodes"]["kiro_plant"] == 0
         return result, msgs
     bag = tmp_path / "run.mcap"
@@ -61,7 +56,7 @@ def run(tmp_path, spec: str, mode: str = "realtime", duration: float = 3.0, prob
 
 def statuses(msgs, name_end: str) -> list[tuple[int, str, dict]]:
     """(level, message, values) of every /diagnostics status whose name ends with ``name_end``."""
-    cls = _msg_class("diagnostic_msgs/msg/DiagnosticArray")
+    cls = message_class("diagnostic_msgs/msg/DiagnosticArray")
     out = []
     for _, buf in msgs.get(T.DIAGNOSTICS, []):
         for st in deserialize_message(buf, cls).status:

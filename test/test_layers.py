@@ -1,30 +1,143 @@
-"""The layering rule: the pure maths (model/, control/) never imports rclpy or the node layer."""
+"""The layering rule, checked on the source: who may import whom (docs/architecture.md, "Layers").
+
+Lowest first; a module imports only from its own layer unit and from units listed before it.
+Units that share a rank are siblings and import nothing from each other: the engine (``sim``) and the
+deployment (``nodes``) are two runtimes of the same maths, and what both put on the wire lives below
+them (``topics``, ``bag``). The pure maths (``model``, ``control``) never imports rclpy. Across units
+only public names are imported (no ``_name``). The runtime package never imports tools/ (the probe,
+the README table generator), which is not installed.
+"""
+
+from __future__ import annotations
 
 import ast
 from pathlib import Path
 
 import pytest
 
-PKG = Path(__file__).resolve().parent.parent / "kiro_hydraulic"
-PURE = sorted((PKG / "model").glob("*.py")) + sorted((PKG / "control").glob("*.py"))
-FORBIDDEN = ("rclpy", "kiro_hydraulic.nodes", "kiro_hydraulic.cli")
+ROOT = Path(__file__).resolve().parent.parent
+PKG = ROOT / "kiro_hydraulic"
+
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("bag",),  # MCAP/CDR formats and the ROS message definitions: nothing of the project
+    ("topics",),  # the topic table: names, schemas, QoS (and what /diagnostics says on contact loss)
+    ("config",),  # the one parameter schema
+    ("model",),  # arm, hydraulics, environment, plant
+    ("control",),  # SOED, backstepping, impedance, energy tank, IK
+    ("sim", "nodes"),  # the engine and the rclpy nodes: siblings
+    ("report",),  # figures and tables from bags and sweep points
+    ("cli",),  # the kiro command
+)
+RANK = {unit: rank for rank, units in enumerate(LAYERS) for unit in units}
+
+EXCEPTIONS: dict[tuple[str, str], str] = {
+    # (module, imported unit): why the upward edge stays for now
+    ("sim/sweep.py", "cli"): "a lockstep sweep point runs the node graph with run_graph, which lives in cli/run.py "
+                             "(moving it out of cli/ is part of the reshaping of nodes/ and cli/, issue 16 item 2)",
+}
+PURE = ("model", "control")
+SOURCES = sorted(p for p in PKG.rglob("*.py") if "__pycache__" not in p.parts)
+OUTSIDE = sorted([*(ROOT / "test").glob("*.py"), *(ROOT / "bench").glob("*.py"), *(ROOT / "tools").glob("*.py")])
+TOOLS = {p.stem for p in (ROOT / "tools").glob("*.py")}
 
 
-def imported(path: Path) -> set[str]:
-    names = set()
+def rel(path: Path) -> str:
+    return path.relative_to(PKG).as_posix()
+
+
+def unit_of(module: str) -> str | None:
+    """``kiro_hydraulic.sim.engine`` -> ``sim``; ``kiro_hydraulic.topics`` -> ``topics``; the bare package -> None."""
+    parts = module.split(".")
+    return parts[1] if parts[0] == "kiro_hydraulic" and len(parts) > 1 else None
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports(path: Path) -> list[tuple[str, list[str]]]:
+    """Every import in ``path`` (in functions too), as (absolute module, [imported names])."""
+    package = module_name(path) if path.name == "__init__.py" else module_name(path).rpartition(".")[0]
+    found = []
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
-            names.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            names.add(node.module)
-    return names
+            found += [(a.name, []) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(anchor + ([base] if base else []))
+            found.append((base, [a.name for a in node.names]))
+    return found
 
 
-@pytest.mark.parametrize("path", PURE, ids=lambda p: f"{p.parent.name}/{p.name}")
-def test_pure_layers_do_not_import_ros_or_the_node_layer(path):
-    bad = [n for n in imported(path) if any(n == f or n.startswith(f + ".") for f in FORBIDDEN)]
-    assert not bad, f"{path.name} imports {bad}"
+def _id(p: Path) -> str:
+    return p.relative_to(ROOT).as_posix()
 
 
-def test_the_pure_layers_are_not_empty():
-    assert len(PURE) >= 10
+@pytest.mark.parametrize("path", SOURCES, ids=rel)
+def test_modules_import_only_their_own_unit_and_the_layers_below(path):
+    own = unit_of(module_name(path))
+    bad = []
+    for module, names in imports(path):
+        targets = {unit_of(module)} if unit_of(module) else set()
+        if module == "kiro_hydraulic":  # from kiro_hydraulic import topics
+            targets = {n for n in names if n in RANK}
+        for unit in targets:
+            if own is None or unit == own or (rel(path), unit) in EXCEPTIONS:
+                continue
+            if RANK[unit] >= RANK[own]:
+                bad.append(f"{module} ({unit}: {'a sibling' if RANK[unit] == RANK[own] else 'above'} {own})")
+    assert not bad, f"{rel(path)} imports upwards or sideways: {bad}"
+
+
+@pytest.mark.parametrize("path", SOURCES + OUTSIDE, ids=_id)
+def test_only_public_names_are_imported_from_another_unit(path):
+    own = unit_of(module_name(path)) if path.is_relative_to(PKG) else "outside"
+    bad = []
+    for module, names in imports(path):
+        unit = unit_of(module)
+        if unit is None or unit == own:
+            continue
+        private = [n for n in names if n.startswith("_")]
+        private += [m for m in module.split(".") if m.startswith("_") and m != "__init__"]
+        bad += [f"{module}.{n}" for n in private]
+    assert not bad, f"{_id(path)} imports private names of another unit: {bad}"
+
+
+@pytest.mark.parametrize("path", [p for p in SOURCES if p.relative_to(PKG).parts[0] in PURE], ids=rel)
+def test_pure_layers_do_not_import_ros(path):
+    bad = [m for m, _ in imports(path) if m == "rclpy" or m.startswith("rclpy.")]
+    assert not bad, f"{rel(path)} imports {bad}"
+
+
+@pytest.mark.parametrize("path", SOURCES, ids=rel)
+def test_the_runtime_package_does_not_import_tools(path):
+    bad = [m for m, _ in imports(path) if m.split(".")[0] in TOOLS]
+    assert not bad, f"{rel(path)} imports {bad} from tools/ (not installed)"
+
+
+def test_every_unit_of_the_package_has_a_layer_and_the_exceptions_are_still_needed():
+    units = {unit_of(module_name(p)) for p in SOURCES} - {None}
+    assert units == set(RANK), (units, set(RANK))
+    assert len([p for p in SOURCES if unit_of(module_name(p)) in PURE]) >= 10
+    for (path, unit), _why in EXCEPTIONS.items():
+        assert any(unit_of(m) == unit for m, _ in imports(PKG / path)), f"{path} no longer imports {unit}: drop it"
+
+
+def test_the_checker_sees_an_upward_import_a_sibling_and_a_private_name(tmp_path, monkeypatch):
+    """The rule can fail: a control module importing sim, a sim module importing nodes, a private name."""
+    pkg = tmp_path / "kiro_hydraulic"
+    (pkg / "control").mkdir(parents=True)
+    (pkg / "sim").mkdir()
+    (pkg / "control" / "x.py").write_text("from kiro_hydraulic.sim.engine import Engine\n")
+    (pkg / "sim" / "y.py").write_text("def f():\n    from kiro_hydraulic.nodes import common\n")
+    (pkg / "sim" / "z.py").write_text("from ..model.plant import _kernel\n")
+    monkeypatch.setitem(globals(), "ROOT", tmp_path)
+    monkeypatch.setitem(globals(), "PKG", pkg)
+    for path in (pkg / "control" / "x.py", pkg / "sim" / "y.py"):
+        with pytest.raises(AssertionError, match="upwards or sideways"):
+            test_modules_import_only_their_own_unit_and_the_layers_below(path)
+    with pytest.raises(AssertionError, match="private"):
+        test_only_public_names_are_imported_from_another_unit(pkg / "sim" / "z.py")

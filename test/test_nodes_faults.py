@@ -17,20 +17,20 @@ import time
 import numpy as np
 import pytest
 import rclpy
+from probe import Probe
 from rclpy.serialization import deserialize_message
 from ros_procs import ROOT, finish, ros_env, start
 from test_nodes_lockstep import bag_messages
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import cdr
+from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.main import simulate
 from kiro_hydraulic.cli.run import claim_domain, run_graph
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.model.arm import JOINT_NAMES
 from kiro_hydraulic.model.plant import Plant
 from kiro_hydraulic.nodes import wire
-from kiro_hydraulic.nodes.common import _msg_class
-from kiro_hydraulic.nodes.probe import Probe
 
 ROUNDS = 4
 EXPECTED = {  # node -> malformed messages it subscribes to per round (publish_bad.py)
@@ -43,7 +43,7 @@ EXPECTED = {  # node -> malformed messages it subscribes to per round (publish_b
 
 def _diag_values(bufs) -> dict[str, list[dict]]:
     out: dict[str, list[dict]] = {}
-    cls = _msg_class("diagnostic_msgs/msg/DiagnosticArray")
+    cls = message_class("diagnostic_msgs/msg/DiagnosticArray")
     for buf, _ in bufs:
         for st in deserialize_message(buf, cls).status:
             if st.name.endswith(": inputs"):
@@ -74,7 +74,7 @@ def test_malformed_messages_from_another_process_are_dropped_counted_and_reporte
         assert th.is_alive(), "the run ended before every reader had acknowledged the bad messages"
         th.join(timeout=120)
         assert not th.is_alive() and result, "the graph did not finish (deadlock?)"
-        time.sleep(0.3)
+        assert probe.settle(), "the probe did not take its last messages"  # the nodes' final reports
     assert result["returncodes"]["kiro_plant"] == 0
     # the run reached its end: every period was stepped despite the bad input
     steps = result["timing"]["kiro_plant"]["steps"]

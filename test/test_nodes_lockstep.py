@@ -9,16 +9,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from probe import Probe, topic_schemas
 from rclpy.serialization import deserialize_message
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import BagWriter, qos_yaml
+from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.main import simulate
 from kiro_hydraulic.cli.run import claim_domain, recorder_available, run_graph
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.nodes import wire
-from kiro_hydraulic.nodes.common import _msg_class
-from kiro_hydraulic.nodes.probe import Probe, topic_schemas
 from kiro_hydraulic.sim.recording import load_signals, run_metadata
 from kiro_hydraulic.sim.summary import summarize
 
@@ -38,7 +38,7 @@ def flat(v) -> list:
 
 
 def decode(topic: str, buf: bytes):
-    return deserialize_message(buf, _msg_class(SCHEMAS[topic]))
+    return deserialize_message(buf, message_class(SCHEMAS[topic]))
 
 
 def bag_messages(path) -> dict[str, list[bytes]]:
@@ -139,13 +139,13 @@ def test_every_documented_topic_is_seen_with_its_type_and_rate(lockstep_run):
     for topic, schema in topic_schemas().items():
         assert got.get(topic), f"no message on {topic}"
         for buf in got[topic][:3]:
-            deserialize_message(buf, _msg_class(schema))  # decodes as the documented type
+            deserialize_message(buf, message_class(schema))  # decodes as the documented type
         if topic == T.ROBOT_DESCRIPTION:
-            assert "<robot" in deserialize_message(got[topic][0], _msg_class(schema)).data
+            assert "<robot" in deserialize_message(got[topic][0], message_class(schema)).data
         elif topic == T.DIAGNOSTICS:
             assert len(got[topic]) >= DURATION  # at least 1 Hz (sim time)
         elif topic == T.VALVES_ENABLED:  # on change: once at start-up (latched), no trip in this run
-            assert [deserialize_message(b, _msg_class(schema)).data for b in got[topic]] == [True]
+            assert [deserialize_message(b, message_class(schema)).data for b in got[topic]] == [True]
         elif topic == T.CLOCK:
             assert len(got[topic]) >= 0.5 * n  # best effort, keep_last 1: may drop when the reader lags
         else:

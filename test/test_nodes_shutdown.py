@@ -12,8 +12,16 @@ import time
 from pathlib import Path
 
 import pytest
+from ros_procs import wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _text(path: Path, missing: str = "") -> str:
+    try:
+        return path.read_text(errors="replace")
+    except OSError:
+        return missing
 
 
 def _children(pid: int) -> set[int]:
@@ -39,7 +47,8 @@ def test_signal_stops_every_node_and_closes_the_bag(tmp_path, sig, code):
         kids = _children(proc.pid)
         time.sleep(0.2)
     assert len(kids) >= 4, "the nodes did not start"
-    time.sleep(4.0)
+    # signal a graph that is stepping (the plant logs "graph ready" once every node is)
+    assert wait_until(lambda: "graph ready" in _text(logs / "kiro_plant.log"), 90), _text(logs / "kiro_plant.log")
     proc.send_signal(sig)
     # kiro run's escalation may take 2 x (8 + 2 + 2) s (nodes, then the recorder) on a loaded host: 60 s is
     # above that, below a hang (runs here take 7-10 s)
@@ -57,9 +66,11 @@ def test_signal_stops_every_node_and_closes_the_bag(tmp_path, sig, code):
         pytest.fail(f"kiro run still running 60 s after the signal; children alive {alive}\n{stacks}\n"
                     f"kiro run stderr: {err[-2000:]}\nnode logs: {tails}")
     assert proc.returncode == code, err
-    time.sleep(0.5)
-    alive = [k for k in kids if os.path.exists(f"/proc/{k}") and "Z" not in open(f"/proc/{k}/stat").read().split()[2]]
-    assert not alive, f"orphan node processes {alive}"
+
+    def alive():
+        return [k for k in kids if "Z" not in _text(Path(f"/proc/{k}/stat"), "0 (gone) Z").split()[2]]
+    wait_until(lambda: not alive(), 10)  # a node that is just exiting; an orphan stays
+    assert not alive(), f"orphan node processes {alive()}"
     bag_check = [sys.executable, "-m", "kiro_hydraulic.cli.main", "bag", "check", str(tmp_path / "run.mcap")]
     check = subprocess.run(bag_check,
                            env=env, capture_output=True, text=True, timeout=60)

@@ -47,6 +47,7 @@ from rclpy.serialization import deserialize_message
 from test_nodes_lockstep import bag_messages
 
 from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.run import (
     MODULES,
     NODES,
@@ -59,7 +60,7 @@ from kiro_hydraulic.cli.run import (
     stop,
 )
 from kiro_hydraulic.config import load_config
-from kiro_hydraulic.nodes.common import CLOCK_QOS, _msg_class
+from kiro_hydraulic.nodes.common import CLOCK_QOS
 from kiro_hydraulic.sim.engine import Engine
 
 NEW_SEALS = {"hydraulics.leakage_m3_per_s_pa": [1.0e-14] * 6}
@@ -75,7 +76,7 @@ def _config():
 
 
 def _decode(schema: str, buf: bytes):
-    return deserialize_message(buf, _msg_class(schema))
+    return deserialize_message(buf, message_class(schema))
 
 
 def _stamp_ns(msg) -> int:
@@ -88,7 +89,7 @@ def _wait_for_sim_time(domain: int, t_s: float, timeout_s: float, alive) -> floa
     rclpy.init(context=ctx, domain_id=domain)
     node = Node("watchdog_test_clock", context=ctx, start_parameter_services=False)
     seen = {"t": -1.0}
-    node.create_subscription(_msg_class("rosgraph_msgs/msg/Clock"), T.CLOCK,
+    node.create_subscription(message_class("rosgraph_msgs/msg/Clock"), T.CLOCK,
                              lambda m: seen.__setitem__("t", m.clock.sec + m.clock.nanosec * 1e-9), CLOCK_QOS)
     ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
@@ -108,7 +109,8 @@ def _wait_for_sim_time(domain: int, t_s: float, timeout_s: float, alive) -> floa
 @contextlib.contextmanager
 def _graph(tmp_path, cfg, bag):
     """The four nodes and the recorder (writing ``bag``) on a domain of their own, as `kiro run` starts
-    them; yields (domain, env, params file, processes); every process is stopped on exit, recorder last."""
+    them; yields (domain, env, params file, processes); every process is stopped on exit, recorder last (a
+    node waits at exit for the recorder's acknowledgements, the recorder takes what is queued at its stop)."""
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump(cfg.as_params_tree(), sort_keys=False))
     rec_params = tmp_path / "recorder.yaml"
@@ -143,7 +145,6 @@ def test_controller_killed_mid_contact_valves_centred_tool_moves_at_most_5_mm(tm
         plant = procs["kiro_plant"]
         plant.wait(timeout=60)  # the run ends only because the watchdog lets the plant step on
         assert plant.returncode == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
-        time.sleep(0.5)
     plant_log = (tmp_path / "kiro_plant.log").read_text()
     assert "valve watchdog: no command for step" in plant_log, plant_log[-3000:]
 
@@ -220,7 +221,6 @@ def test_node_restarted_after_a_trip_valves_enabled_again_and_contact_recovers(t
         plant = procs["kiro_plant"]
         plant.wait(timeout=200)
         assert plant.returncode == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
-        time.sleep(0.5)
 
     msgs = bag_messages(bag)
     enabled = [_decode("std_msgs/msg/Bool", b).data for b in msgs[T.VALVES_ENABLED]]
@@ -298,13 +298,12 @@ def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_track
         _wait_for_sim_time(domain, KILL_AT_S, 150, _all_alive(procs))
         procs["kiro_estimator"].kill()
         procs["kiro_estimator"].wait()
-        time.sleep(1.0)
+        _wait_for_log(tmp_path / "kiro_controller.log", "backward-difference velocity", 30)  # it noticed
         procs["kiro_estimator"] = start(MODULES["kiro_estimator"], ["--params-file", str(params)], env,
                                         tmp_path / "kiro_estimator.restarted.log")
         plant = procs["kiro_plant"]
         plant.wait(timeout=150)
         assert plant.returncode == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
-        time.sleep(0.5)
 
     msgs = bag_messages(bag)
     diags = [(_stamp_ns(m), st) for m in (_decode("diagnostic_msgs/msg/DiagnosticArray", b)

@@ -13,7 +13,7 @@ import yaml
 from bag_independent import independent_counts
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from ros_procs import ROOT, finish, node_args, ros_env, start, stop
+from ros_procs import ROOT, finish, node_args, output, ros_env, start, stop, wait_for_line, wait_until
 
 from kiro_hydraulic.bag import read_metadata, topic_counts
 from kiro_hydraulic.bag.check import OK, TRUNCATED, check, recover
@@ -30,14 +30,16 @@ def _record(tmp_path, n, sig, extra=None):
               "run_metadata_json": f"'{RUN_META}'",  # quoted: a YAML string, else rcl parses a mapping
               **(extra or {})}
     rec = start(node_args("kiro_hydraulic.nodes.recorder_node", params), env)
-    time.sleep(1.0)  # let the recorder's subscriptions exist so robot_description is matched late-joiner-free
+    assert wait_for_line(rec, "recording 5 topics", 60), output(rec)[1][-2000:]  # its subscriptions exist
     pub = start([str(ROOT / "test" / "publish_known.py"), str(n), "1000"], env)
     out, err = finish(pub, 120)
     assert pub.returncode == 0, err
     published = json.loads(out.strip().splitlines()[-1])["published"]
-    time.sleep(0.5)
+    # every message is acknowledged, so it is in the recorder's queues: a stop takes them before closing
     if sig == signal.SIGKILL:
-        time.sleep(1.0)  # > flush_period_s: the last chunk is closed
+        total = sum(published.values())
+        # the flush timer closes the chunk holding the last message (flush_period_s after it arrived)
+        wait_until(lambda: getattr(check(bag).scan, "messages", 0) >= total, 30)
         rec.kill()
         rec.wait(timeout=20)
         return bag, published, None
@@ -117,12 +119,11 @@ def test_sim_time_log_time_is_the_sim_step_the_message_was_received_in(tmp_path)
     rec = start(node_args("kiro_hydraulic.nodes.recorder_node", {
         "bag_path": str(bag), "topics": "[tank_state, wrench]", "use_sim_time": "true",
         "diagnostics_period_s": "0.0"}), env)
-    time.sleep(1.0)
+    assert wait_for_line(rec, "recording 2 topics", 60), output(rec)[1][-2000:]
     n = 500
     pub = start([str(ROOT / "test" / "publish_sim_steps.py"), str(n), "2"], env)
     out, err = finish(pub, 120)
     assert pub.returncode == 0, err
-    time.sleep(0.5)
     rc, _, rerr = stop(rec, signal.SIGINT)
     assert rc == 0, rerr
     with open(bag, "rb") as f:

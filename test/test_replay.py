@@ -16,9 +16,10 @@ import time
 
 import numpy as np
 import pytest
-from ros_procs import ROOT, node_args, output, ros_env, start, stop
+from ros_procs import ROOT, node_args, output, ros_env, start, stop, wait_until
 
 from kiro_hydraulic.bag import read_messages, topic_counts
+from kiro_hydraulic.bag.check import check
 from kiro_hydraulic.bag.replay import open_bag, parse_remaps, qos_from_yaml, select_topics
 from kiro_hydraulic.sim.recording import METADATA_NAME, read_metadata
 
@@ -66,22 +67,25 @@ def test_replayed_sensors_reproduce_estimator_and_impedance_outputs(tmp_path):
         "est": start(["-m", "kiro_hydraulic.nodes.estimator_node", "--ros-args", "--params-file", str(params)], env),
         "imp": start(["-m", "kiro_hydraulic.nodes.impedance_node", "--ros-args", "--params-file", str(params)], env),
     }
+    n = topic_counts(GOLDEN)["joint_states"]
     try:
-        time.sleep(2.0)
-        for name, p in procs.items():
-            assert p.poll() is None, f"{name} exited early: {output(p)[1][-2000:]}"
         r = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "replay", str(GOLDEN),
                             "--topics", "joint_states", "wrench", "--clock", "--rate", "0.25",
                             "--wait-for-subscribers", "60", "--subscribers", "3", "--delay", "2.0"],
                            capture_output=True, text=True, timeout=250, env=env)
+        for name, p in procs.items():
+            assert p.poll() is None, f"{name} exited early: {output(p)[1][-2000:]}"
         assert r.returncode == 0, r.stderr
         assert "not every topic matched" not in r.stderr
-        time.sleep(1.0)
+        # the replay's inputs are acknowledged; the nodes' last outputs are in the bag's closed chunks
+        # (the recorder closes one every flush period) once they are computed and recorded
+        wait_until(lambda: all(getattr(check(out_bag).scan, "per_topic", {}).get("/" + t, 0) >= n
+                               for t in OUTPUTS[:3]), 60)
     finally:
-        results = {name: stop(p) for name, p in procs.items()}
+        # the nodes first (at exit they wait for the recorder's acknowledgements), the recorder last
+        results = {name: stop(procs[name]) for name in ("est", "imp", "rec")}
     assert results["rec"][0] == 0, results["rec"][2]
 
-    n = topic_counts(GOLDEN)["joint_states"]
     got_counts = topic_counts(out_bag)
     ref_stamps = sorted(_by_stamp(GOLDEN, "ee_pose_commanded"))
     missing_ms = [(s - ref_stamps[0]) // 1_000_000 for s in sorted(set(ref_stamps) - set(_by_stamp(out_bag,
@@ -147,8 +151,7 @@ def test_replay_rate_offset_remap_into_recorder(tmp_path):
         r = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "replay", str(GOLDEN),
                             "--topics", "wall_position", "--start-offset", "4.5", "--wait-for-subscribers", "20"],
                            capture_output=True, text=True, timeout=60, env=env)
-        assert r.returncode == 0, r.stderr
-        time.sleep(0.5)
+        assert r.returncode == 0, r.stderr  # its messages are acknowledged: the recorder takes them at its stop
     finally:
         rc, out, err = stop(rec)
     assert rc == 0, err

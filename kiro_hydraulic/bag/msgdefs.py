@@ -8,6 +8,7 @@ packages, found through ``AMENT_PREFIX_PATH``, ``sys.prefix`` and the install pr
 ``rclpy`` / ``ament_index_python``. This mirrors ``rosbag2_cpp::LocalMessageDefinitionSource``.
 """
 
+import importlib
 import importlib.util
 import os
 import re
@@ -38,6 +39,16 @@ _PRIMITIVES = frozenset({
     "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32",
     "int64", "uint64", "string", "wstring",
 })
+
+
+def message_class(schema_name: str):
+    """``pkg/msg/Type`` -> the generated Python message class (``sensor_msgs.msg.JointState``).
+
+    The one lookup of a class by schema name (nodes, recorder, replay, ``kiro run``, tests); it imports
+    the ROS message package, not rclpy itself.
+    """
+    package, type_name = _split(schema_name)
+    return getattr(importlib.import_module(f"{package}.msg"), type_name)
 
 
 @cache

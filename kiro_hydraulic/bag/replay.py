@@ -24,7 +24,7 @@ import yaml
 from mcap.reader import make_reader
 
 from .check import OK, TRUNCATED, BagError, check
-from .msgdefs import CLOCK
+from .msgdefs import CLOCK, message_class
 
 CLOCK_TOPIC = "/clock"
 PRELOAD_MAX_BYTES = 256 * 1024 * 1024
@@ -150,7 +150,6 @@ class Player:
                  clock: bool = False):
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-        from kiro_hydraulic.nodes.recorder_node import message_class
 
         self.node, self.info, self.clock = node, info, clock
         remaps = remaps or {}

@@ -184,13 +184,13 @@ class _DiagOut:
         from rclpy.node import Node
 
         from kiro_hydraulic.bag import msgdefs
-        from kiro_hydraulic.nodes.common import RELIABLE, _msg_class
+        from kiro_hydraulic.nodes.common import RELIABLE
 
         self.rclpy = rclpy
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=domain)
         self.node = Node("kiro_run", context=self.ctx, start_parameter_services=False)
-        self.pub = self.node.create_publisher(_msg_class(msgdefs.DIAGNOSTIC_ARRAY), "/diagnostics", RELIABLE)
+        self.pub = self.node.create_publisher(msgdefs.message_class(msgdefs.DIAGNOSTIC_ARRAY), "/diagnostics", RELIABLE)
 
     def publish(self, t_s: float, message: str) -> None:
         from kiro_hydraulic.bag import cdr

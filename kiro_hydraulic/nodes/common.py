@@ -78,10 +78,7 @@ JOINED_AFTER_S = 0.1
 TIMING_LINE = "KIRO_TIMING "
 
 
-def _msg_class(schema: str):
-    pkg, _, name = schema.split("/")
-    module = __import__(f"{pkg}.msg", fromlist=[name])
-    return getattr(module, name)
+_msg_class = msgdefs.message_class
 
 
 class Samples:

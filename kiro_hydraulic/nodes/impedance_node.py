@@ -40,7 +40,6 @@ from kiro_hydraulic.model.arm import JOINT_NAMES, KiroArm
 from kiro_hydraulic.model.plant import initial_configuration
 from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.common import LATCHED, GraphNode, run_main
-from kiro_hydraulic.sim.recording import contact_loss_status
 
 
 class ImpedanceNode(GraphNode):
@@ -171,7 +170,7 @@ class ImpedanceNode(GraphNode):
         p[T.TANK_STATE].publish(cdr.encode_float64_multi_array(row, T.TANK_STATE_LABELS))
         diag = (int(s.detected), int(armed))
         if diag != self.last_diag or k % 1000 == 0:
-            self.publish_diag([contact_loss_status(*diag)])
+            self.publish_diag([T.contact_loss_status(*diag)])
             self.last_diag = diag
         if self.mode == "realtime" or k + 1 < self.n_steps:
             p[T.JOINT_REFERENCE].publish(cdr.encode_joint_state(ns + self.dt_ns, "", JOINT_NAMES, q_d, qd_d, qdd_d))

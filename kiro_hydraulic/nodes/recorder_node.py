@@ -36,7 +36,6 @@ SIGINT/SIGTERM stop the loop and close the bag properly (summary, indexes, stati
 
 from __future__ import annotations
 
-import importlib
 import json
 import signal
 import struct
@@ -82,12 +81,6 @@ def parse_qos(text: str) -> tuple[QoSProfile, str]:
         history=HistoryPolicy.KEEP_LAST if history == "keep_last" else HistoryPolicy.KEEP_ALL,
         depth=depth)
     return profile, qos_yaml(reliability, durability, history, depth)
-
-
-def message_class(schema_name: str):
-    """``pkg/msg/Type`` -> the rclpy message class."""
-    package, _, type_name = schema_name.split("/")
-    return getattr(importlib.import_module(f"{package}.msg"), type_name)
 
 
 def table_entries() -> dict[str, tuple[str, str]]:
@@ -163,7 +156,7 @@ class Recorder:
             profile.depth = max(profile.depth, RECORD_DEPTH)
             if profile.history == HistoryPolicy.KEEP_LAST and profile.reliability == ReliabilityPolicy.BEST_EFFORT:
                 profile.depth = RECORD_DEPTH
-            sub = node.create_subscription(message_class(schema), name, lambda _msg: None, profile, raw=True)
+            sub = node.create_subscription(msgdefs.message_class(schema), name, lambda _msg: None, profile, raw=True)
             channel_id = self.writer.add_topic(sub.topic_name, schema, offered)
             self.channels.append(_Channel(sub.topic_name, schema, sub, channel_id))
         raw = {id(c.sub) for c in self.channels}
@@ -181,7 +174,7 @@ class Recorder:
         self._clock_sim: list[int] = []  # ... and their sim times [ns]
         if self._sweeping and self._sim_time:  # after _others: not dispatched, not in the wait set
             self._clock_sub = node.create_subscription(
-                message_class(msgdefs.CLOCK), "/clock", lambda _msg: None,
+                msgdefs.message_class(msgdefs.CLOCK), "/clock", lambda _msg: None,
                 QoSProfile(depth=RECORD_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
         self._next_sweep = time.monotonic()
         self._last_flush = time.monotonic()

@@ -71,7 +71,7 @@ class BagSink:
         w(ch[T.TANK_STATE], ns, cdr.encode_float64_multi_array(tank_row(tr, k), T.TANK_STATE_LABELS))
         diag = (int(tr.tank_flags[k, 0]), int(tr.tank_flags[k, 1]))
         if diag != self._last_diag or ns % 1_000_000_000 == 0:
-            w(ch[T.DIAGNOSTICS], ns, cdr.encode_diagnostic_array(ns, [contact_loss_status(*diag)]))
+            w(ch[T.DIAGNOSTICS], ns, cdr.encode_diagnostic_array(ns, [T.contact_loss_status(*diag)]))
             self._last_diag = diag
 
     def close(self) -> None:
@@ -146,15 +146,6 @@ def _writer_process(conn, path: str, metadata: dict[str, str], window=None) -> N
 
 def tank_row(tr, k: int) -> np.ndarray:
     return np.array([tr.tank_energy[k], *tr.switches[k], *tr.tank_flags[k]])
-
-
-def contact_loss_status(detected: int, armed: int):
-    """DiagnosticStatus tuple for the contact-loss detector (level ERROR once a loss is detected)."""
-    if detected:
-        return (2, "kiro_impedance: contact loss", "contact loss detected: force regulation cut, set point faded",
-                "kiro", [("detected", "true"), ("armed", str(bool(armed)).lower())])
-    return (0, "kiro_impedance: contact loss", "armed" if armed else "not armed (no steady contact yet)",
-            "kiro", [("detected", "false"), ("armed", str(bool(armed)).lower())])
 
 
 

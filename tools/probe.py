@@ -2,7 +2,10 @@
 
     with Probe(domain_id) as probe:      # its own rclpy context on that ROS domain, a thread spinning it
         ...run the graph...
-    probe.messages[topic] -> [(bytes, received_monotonic_s), ...]
+        probe.settle()                   # everything delivered so far is in probe.messages
+    probe.messages[topic] -> [(bytes, received_monotonic_s), ...]   # or source_times=True: (bytes, stamp_ns)
+
+Not part of the installed package: tests and bench/ put tools/ on ``sys.path``.
 
 It counts as one of ``graph.extra_subscribers``. Messages are kept as bytes; decode them with
 :mod:`kiro_hydraulic.nodes.wire` or ``rclpy.serialization.deserialize_message``.
@@ -31,7 +34,13 @@ def topic_schemas() -> dict[str, str]:
 class Probe:
     """Subscribes (raw) to ``topics`` (default: all documented) on ROS domain ``domain_id``."""
 
-    def __init__(self, domain_id: int, topics: dict[str, str] | None = None, depth: int | None = None):
+    def __init__(self, domain_id: int, topics: dict[str, str] | None = None, depth: int | None = None,
+                 source_times: bool = False):
+        """``source_times``: keep each message's DDS source timestamp [ns] instead of its reception time."""
+        self.source_times = source_times
+        self.taken = 0  # messages handed to :attr:`messages`, all topics
+        self._passes = 0  # spin passes finished
+        self._idle_pass = -1  # the last pass that took nothing
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)
         self.node = Node("kiro_probe", context=self.ctx, start_parameter_services=False)
@@ -51,13 +60,31 @@ class Probe:
     def _keep(self, topic):
         box = self.messages[topic]
 
-        def handler(buf, _info):
-            box.append((buf, time.monotonic()))
+        def handler(buf, info):
+            box.append((buf, info["source_timestamp"] if self.source_times else time.monotonic()))
+            self.taken += 1
         return handler
 
     def _spin(self) -> None:
         while not self._stop.is_set():
+            before = self.taken
             self.loop.spin_once(0.05)
+            if self.taken == before:
+                self._idle_pass = self._passes
+            self._passes += 1
+
+    def settle(self, timeout_s: float = 10.0) -> bool:
+        """Wait until a spin pass that began after this call found nothing to take (False after ``timeout_s``).
+
+        Once the writers have had their messages acknowledged (a node does so before it exits), they are
+        in this probe's queues; an idle pass then means every one of them is in :attr:`messages`."""
+        first = self._passes + 1  # the pass under way may have begun before the call
+        deadline = time.monotonic() + timeout_s
+        while self._idle_pass < first:
+            if time.monotonic() > deadline or not self._thread.is_alive():
+                return False
+            time.sleep(0.01)
+        return True
 
     def graph_types(self) -> dict[str, list[str]]:
         """Topic name -> types, as the ROS graph reports them (discovery)."""
