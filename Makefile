@@ -1,4 +1,4 @@
-# The two commands of the README:  make demo   |   make test
+# The two commands of the README:  make demo   |   make test   (and the quick tier: make test-fast)
 # Both bootstrap .venv from requirements.txt (pinned, PyPI) when it is missing or stale.
 
 PYTHON ?= python3
@@ -14,7 +14,7 @@ export PYTHONDONTWRITEBYTECODE :=
 export OPENBLAS_NUM_THREADS := 1
 export OMP_NUM_THREADS := 1
 
-.PHONY: demo test lint bench clean venv
+.PHONY: demo test test-fast lint bench readme clean venv
 
 venv: $(STAMP)
 
@@ -31,14 +31,27 @@ $(STAMP): $(VENV)/.deps-installed $(PKG_SOURCES)
 demo: $(STAMP)
 	$(VENV)/bin/kiro demo
 
-test: $(STAMP)
-	$(PY) -m ruff check kiro_hydraulic test bench
-	@set +e; $(PY) -m pytest -q test; rc=$$?; \
-	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests -- treating as a failure"; exit 1; fi; \
+# pytest exit 5 = no test collected: a failure, not a pass (a broken collection must not look green)
+define run_pytest
+	@set +e; $(PY) -m pytest -q $(1) test; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "make $@: pytest collected no tests -- treating as a failure"; exit 1; fi; \
 	exit $$rc
+endef
+
+test: $(STAMP)
+	$(PY) -m ruff check kiro_hydraulic test bench tools
+	$(call run_pytest,)
+
+# pure maths, engine, bags, CLI: no ROS node process (markers in pyproject.toml, guard in test/conftest.py)
+test-fast: $(STAMP)
+	$(PY) -m ruff check kiro_hydraulic test bench tools
+	$(call run_pytest,-m "not graph and not slow")
 
 lint: $(STAMP)
-	$(PY) -m ruff check kiro_hydraulic test bench
+	$(PY) -m ruff check kiro_hydraulic test bench tools
+
+readme: $(STAMP)
+	$(PY) tools/readme_tables.py
 
 bench: $(STAMP)
 	@for f in bench/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done

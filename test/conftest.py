@@ -4,8 +4,9 @@ Two tiers (README, "The two commands"): ``make test`` runs every test, ``make te
 marked neither ``graph`` nor ``slow`` (pyproject.toml registers the markers). A test that starts a
 ROS node process or an rclpy context must be marked ``graph``, or the fast tier would silently grow
 DDS discovery waits: :func:`_unmarked_tests_start_no_graph` fails such a test. It sees what the test's
-own process starts (directly, through ``run_graph`` or a forked worker); a grandchild started by a
-CLI subprocess (``kiro sweep --mode lockstep``) is beyond it, and those tests are marked by hand.
+own process starts (directly, through ``run_graph`` or a forked worker); what a CLI subprocess starts
+(``kiro run``, ``kiro replay``, ``kiro sweep --mode lockstep``) is beyond it: those tests are marked
+by hand, and the fast tier's time shows a miss.
 """
 
 from __future__ import annotations
@@ -22,6 +23,9 @@ from kiro_hydraulic.model.arm import KiroArm
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))  # probe, readme_tables: not installed
 
 
+NODE_EXECUTABLES = ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance", "kiro_recorder")
+
+
 @pytest.fixture(scope="session")
 def cfg():
     return load_config()
@@ -33,16 +37,14 @@ def arm(cfg):
 
 
 def starts_ros(args) -> bool:
-    """Whether a command line starts a ROS node: ROS arguments, a node module, ``kiro run``/``replay``, ros2."""
+    """Whether a command line starts a ROS node: ROS arguments, a node module or executable, ros2.
+
+    ``kiro run`` and ``kiro replay`` are not caught here: their error paths (the CLI tests) start no node.
+    """
     words = args.split() if isinstance(args, str | bytes) else [str(a) for a in args]
     words = [w.decode() if isinstance(w, bytes) else w for w in words]
-    if "--ros-args" in words or any(w.startswith("kiro_hydraulic.nodes") or w.endswith("/ros2") or w == "ros2"
-                                    for w in words):
-        return True
-    for i, w in enumerate(words[:-1]):
-        if (w == "kiro_hydraulic.cli.main" or w.endswith("/kiro") or w == "kiro") and words[i + 1] in ("run", "replay"):
-            return True
-    return False
+    return "--ros-args" in words or any(
+        w.startswith("kiro_hydraulic.nodes") or w.rsplit("/", 1)[-1] in ("ros2", *NODE_EXECUTABLES) for w in words)
 
 
 @pytest.fixture(autouse=True)

@@ -40,6 +40,7 @@ def ideal():
     return track({"hydraulics.leakage_m3_per_s_pa": [0.0] * 6, "hydraulics.viscous_friction": [0.0] * 6})
 
 
+@pytest.mark.slow
 def test_adaptive_estimates_stay_bounded_without_uncertainty_or_leakage(ideal):
     _, dhat, chat = ideal
     assert np.all(np.isfinite(dhat)) and np.all(np.isfinite(chat))
@@ -50,6 +51,7 @@ def test_adaptive_estimates_stay_bounded_without_uncertainty_or_leakage(ideal):
     assert np.abs(dhat[-1000:]).max() <= np.abs(dhat[:1000]).max() + 1.0
 
 
+@pytest.mark.slow
 def test_inner_loop_tracks_joint_sinusoids_within_a_milliradian(ideal):
     err, _, _ = ideal
     rms = np.sqrt(np.mean(err[-1000:] ** 2, axis=0))

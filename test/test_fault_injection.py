@@ -24,7 +24,7 @@ from kiro_hydraulic.cli.run import claim_domain, graph_overrides, recorder_avail
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.nodes import wire
 
-pytestmark = pytest.mark.skipif(not recorder_available(), reason="needs the recorder node")
+pytestmark = [pytest.mark.graph, pytest.mark.skipif(not recorder_available(), reason="needs the recorder node")]
 MS = 1_000_000
 
 

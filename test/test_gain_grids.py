@@ -6,6 +6,8 @@ import pytest
 
 from kiro_hydraulic.sim.sweep import run_grid
 
+pytestmark = pytest.mark.slow  # full engine runs of every gain pair
+
 KPF = [1.0, 1.75, 2.0]
 KIF = [1.0, 2.0, 3.0]
 LOSS = 7.62

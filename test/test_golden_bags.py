@@ -38,6 +38,7 @@ def test_summary_equals_stored_json(bag, tmp_path, capsys):
     assert json.loads(out.read_text()) == json.loads(bag.with_suffix(".json").read_text())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("bag", GOLDEN, ids=lambda p: p.name)
 def test_golden_bag_is_complete_and_independently_readable(bag):
     assert check(bag).status == OK

@@ -32,6 +32,8 @@ from kiro_hydraulic.model.arm import JOINT_NAMES
 from kiro_hydraulic.model.plant import Plant
 from kiro_hydraulic.nodes import wire
 
+pytestmark = pytest.mark.graph  # starts ROS node processes
+
 ROUNDS = 4
 EXPECTED = {  # node -> malformed messages it subscribes to per round (publish_bad.py)
     "kiro_estimator": 3,  # joint_states x3

@@ -17,7 +17,8 @@ VENV = ROOT / ".venv"
 EXECUTABLES = ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance", "kiro_recorder")
 NODES = EXECUTABLES[:4]
 
-pytestmark = pytest.mark.skipif(not (VENV / "bin" / "python").exists(), reason="no .venv: run make venv")
+pytestmark = [pytest.mark.graph,  # starts the installed node executables
+              pytest.mark.skipif(not (VENV / "bin" / "python").exists(), reason="no .venv: run make venv")]
 
 
 def sourced(cmd: str) -> subprocess.CompletedProcess:

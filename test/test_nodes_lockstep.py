@@ -22,6 +22,8 @@ from kiro_hydraulic.nodes import wire
 from kiro_hydraulic.sim.recording import load_signals, run_metadata
 from kiro_hydraulic.sim.summary import summarize
 
+pytestmark = pytest.mark.graph  # starts ROS node processes
+
 DURATION = 0.6
 RTOL, ATOL = 1e-9, 1e-12
 CONTACT_LOSS = "kiro_impedance: contact loss"

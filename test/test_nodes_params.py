@@ -16,6 +16,8 @@ from rclpy.node import Node
 from kiro_hydraulic.cli.run import MODULES, claim_domain, graph_env
 from kiro_hydraulic.config import load_config
 
+pytestmark = pytest.mark.graph  # starts ROS node processes
+
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = str(ROOT / "config" / "kiro.yaml")
 

@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 from ros_procs import wait_until
 
+pytestmark = pytest.mark.graph  # starts ROS node processes
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -63,6 +63,8 @@ from kiro_hydraulic.config import load_config
 from kiro_hydraulic.nodes.common import CLOCK_QOS
 from kiro_hydraulic.sim.engine import Engine
 
+pytestmark = pytest.mark.graph  # starts ROS node processes
+
 NEW_SEALS = {"hydraulics.leakage_m3_per_s_pa": [1.0e-14] * 6}
 KILL_AT_S = 3.0
 AFTER_S = 1.0

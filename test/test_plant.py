@@ -288,6 +288,7 @@ def integrator_errors(radau_reference, cfg):
     return out
 
 
+@pytest.mark.slow
 def test_radau_reference_run_exercises_motion_and_contact(radau_reference):
     ref, n_contact = radau_reference
     assert np.abs(ref[:, 0:6] - ref[0, 0:6]).max() > 0.05  # the arm really moves (rad)
@@ -296,12 +297,14 @@ def test_radau_reference_run_exercises_motion_and_contact(radau_reference):
     assert np.all(ref[:, 12:24] > P_T) and np.all(ref[:, 12:24] < P_S)
 
 
+@pytest.mark.slow
 def test_plant_integrator_matches_radau_at_configured_substeps(integrator_errors, cfg):
     err_q, err_p = integrator_errors[int(cfg["plant.substeps"])]
     assert err_q <= 1e-4, f"joint angle error {err_q:.3e} rad"
     assert err_p <= 0.5e5, f"chamber pressure error {err_p / 1e5:.3e} bar"
 
 
+@pytest.mark.slow
 def test_plant_integrator_error_shrinks_fourth_order_with_substeps(integrator_errors):
     (q2, p2), (q4, p4), (q8, p8) = integrator_errors[2], integrator_errors[4], integrator_errors[8]
     # RK4: halving the step divides the error by ~16 while it stays well above the Radau tolerance
@@ -622,6 +625,7 @@ def test_sensor_noise_is_seeded_and_never_touches_the_true_state():
     assert all(np.array_equal(x.q, y.q) for x, y in zip(m_reset, m_again, strict=True))
 
 
+@pytest.mark.slow
 def test_plant_stays_finite_under_bang_bang_saturated_valves_and_the_rotary_stop_holds(cfg):
     """Random ±10 V / 0 V switching drives the joints into their end stops; the fixed-step integrator
     must stay stable there (the rotary stop once had a pole at c/I ≈ 6.5e4 1/s: NaN within 2 s), and

@@ -1,11 +1,11 @@
 """The README's tables are generated from the code; this fails when they are stale."""
 
-from kiro_hydraulic import readme_tables
+import readme_tables  # tools/, on sys.path through conftest
 
 
 def test_readme_topic_and_parameter_tables_match_the_code():
     text = readme_tables.README.read_text()
-    assert readme_tables.render(text) == text, "run: python -m kiro_hydraulic.readme_tables"
+    assert readme_tables.render(text) == text, "run: make readme"
 
 
 def test_readme_names_exactly_the_two_setup_commands():

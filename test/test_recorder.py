@@ -49,6 +49,7 @@ def _record(tmp_path, n, sig, extra=None):
     return bag, published, json.loads(line.split(" ", 2)[2])
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_every_message_recorded_and_bag_closed(tmp_path, sig):
     n = 400
@@ -83,6 +84,7 @@ def test_every_message_recorded_and_bag_closed(tmp_path, sig):
     assert dict(seen["mcap_ros2"]) == expected
 
 
+@pytest.mark.graph
 def test_wake_per_arrival_loop_records_every_message(tmp_path):
     """take_period_s = 0: the wait-set loop that wakes on every arrival (the sim-time path) loses nothing."""
     bag, published, report = _record(tmp_path, 300, signal.SIGINT, {"take_period_s": "0.0"})
@@ -91,6 +93,7 @@ def test_wake_per_arrival_loop_records_every_message(tmp_path):
     assert check(bag).status == OK and topic_counts(bag) == expected
 
 
+@pytest.mark.graph
 def test_swept_log_times_are_reception_times_not_the_sweep_time(tmp_path):
     """The queues are drained every 5 ms, yet each message keeps its own wall-clock reception time.
 
@@ -111,6 +114,7 @@ def test_swept_log_times_are_reception_times_not_the_sweep_time(tmp_path):
     assert equal < len(steps) / 20, f"{equal} of {len(steps)} neighbours share a log time"
 
 
+@pytest.mark.graph
 def test_sim_time_log_time_is_the_sim_step_the_message_was_received_in(tmp_path):
     """use_sim_time: a message published after /clock = k ms (and before k+1) is logged at k ms, also
     when the queues are drained only every 5 ms (2.5 steps) -- an unstamped topic's time axis."""
@@ -135,6 +139,7 @@ def test_sim_time_log_time_is_the_sim_step_the_message_was_received_in(tmp_path)
     assert len(off) <= n // 100, f"{len(off)} of {n} tank_state logged off their step (steps: {steps_off})"
 
 
+@pytest.mark.graph
 def test_sigkill_leaves_a_recoverable_bag(tmp_path):
     n = 1500
     bag, published, _ = _record(tmp_path, n, signal.SIGKILL, {"flush_period_s": "0.2"})
@@ -149,6 +154,7 @@ def test_sigkill_leaves_a_recoverable_bag(tmp_path):
     assert read_metadata(fixed, "kiro_run")["controller"] == "tank"
 
 
+@pytest.mark.graph
 def test_missing_bag_path_is_refused(tmp_path):
     proc = start(node_args("kiro_hydraulic.nodes.recorder_node", {}), ros_env())
     out, err = finish(proc, 60)

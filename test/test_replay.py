@@ -55,6 +55,7 @@ def kiro(*args, timeout=120):
                           timeout=timeout, env=ros_env())
 
 
+@pytest.mark.graph
 @pytest.mark.timeout(300)
 def test_replayed_sensors_reproduce_estimator_and_impedance_outputs(tmp_path):
     env = ros_env()
@@ -132,6 +133,7 @@ def test_replay_topic_selection_and_errors(tmp_path):
     assert r.returncode == 2 and "truncated" in r.stderr and "kiro bag recover" in r.stderr
 
 
+@pytest.mark.graph
 def test_replay_rate_offset_remap_into_recorder(tmp_path):
     env = ros_env()
     out_bag = tmp_path / "o.mcap"

@@ -44,6 +44,7 @@ def _is_drawn(path) -> bool:
     return px.shape[0] > 300 and px.shape[1] > 600 and grey.std() > 0.05 and len(np.unique(grey.round(2))) > 20
 
 
+@pytest.mark.slow
 def test_every_figure_is_written_and_has_content(report):
     for name in FIGS:
         path = report / name
@@ -53,6 +54,7 @@ def test_every_figure_is_written_and_has_content(report):
         assert _is_drawn(path), name
 
 
+@pytest.mark.slow
 def test_metrics_json_and_markdown_hold_both_runs_with_the_bag_summaries(bags, report):
     """The report's own metrics are those of ``kiro summary BAG``, one table row per bag."""
     metrics = json.loads((report / "metrics.json").read_text())
@@ -68,6 +70,7 @@ def test_metrics_json_and_markdown_hold_both_runs_with_the_bag_summaries(bags, r
     assert "| - |" in table[2]  # no detection for the conventional run
 
 
+@pytest.mark.slow
 def test_runs_read_from_bags_are_in_plot_units_and_labelled_like_the_paper(built):
     runs = built[1]["runs"]
     run = runs[0]
@@ -80,12 +83,14 @@ def test_runs_read_from_bags_are_in_plot_units_and_labelled_like_the_paper(built
     assert runs[1].detection_time_s is None and np.all(runs[1].beta == 1.0)
 
 
+@pytest.mark.slow
 def test_the_same_controller_twice_is_labelled_by_bag_name(built, bags):
     runs = [copy.copy(built[1]["runs"][0]), copy.copy(built[1]["runs"][0])]
     label_runs(runs, [bags["tank"], bags["tank"].with_name("other.mcap")])
     assert [r.label for r in runs] == ["tank (step_wall_tank)", "tank (other)"]
 
 
+@pytest.mark.slow
 def test_a_single_bag_gives_the_figures_too(bags, tmp_path):
     assert main(["report", str(bags["tank"]), "--out", str(tmp_path)]) == 0
     assert all(_is_drawn(tmp_path / name) for name in FIGS)
@@ -100,6 +105,7 @@ def test_missing_or_unreadable_bag_is_one_line_and_exit_2(tmp_path, capsys):
     assert len(err) == 2 and all(line.startswith("kiro report: ") for line in err), err
 
 
+@pytest.mark.slow
 def test_figures_are_drawn_for_the_golden_bags(tmp_path):
     """The committed golden bags (windows around the loss) report like full runs."""
     from pathlib import Path

@@ -31,30 +31,35 @@ def kiro(*args, timeout=120):
                           text=True, timeout=timeout)
 
 
+@pytest.mark.slow
 def test_tank_detects_the_contact_loss_within_40_ms_and_not_before(case1):
     s, _ = case1["tank"]
     assert s["detection_time_s"] is not None, s
     assert 0.0 < s["detection_time_s"] - LOSS <= 0.04, s
 
 
+@pytest.mark.slow
 def test_tank_holds_position_after_detection(case1):
     s, _ = case1["tank"]
     assert s["max_shift_after_detection_mm"] <= 15.0, s
     assert s["recontact_time_s"] is None, s
 
 
+@pytest.mark.slow
 def test_force_regulation_in_steady_contact_is_within_5_N_rms(case1):
     for controller in ("tank", "conventional"):
         s, _ = case1[controller]
         assert s["force_rmse_contact_N"] <= 5.0, (controller, s)
 
 
+@pytest.mark.slow
 def test_conventional_impedance_runs_on_and_recontacts_the_moved_wall(case1):
     s, _ = case1["conventional"]
     assert s["detection_time_s"] is None
     assert 8.0 <= s["recontact_time_s"] <= 8.5, s
 
 
+@pytest.mark.slow
 def test_summary_from_the_bag_equals_the_summary_of_the_run(case1):
     for controller in ("tank", "conventional"):
         s, bag = case1[controller]

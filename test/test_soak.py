@@ -17,6 +17,7 @@ import importlib.util
 import sys
 
 import numpy as np
+import pytest
 from ros_procs import ROOT
 
 from kiro_hydraulic.nodes.common import Samples, TimingStats
@@ -52,6 +53,7 @@ def test_timing_statistics_keep_bounded_memory_and_exact_count_sum_and_max_over_
     assert abs(s["period_p99_ms"] - np.percentile(x[1:], 99) * 1e3) < 0.2
 
 
+@pytest.mark.graph
 def test_a_short_realtime_soak_grows_no_node_memory_and_its_missed_deadline_rate_does_not_drift():
     bench = _bench()
     out = bench.soak(45.0, window_s=10.0, warmup_s=10.0)

@@ -70,6 +70,7 @@ def _table(out: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_killed_sweep_kept_its_finished_points_and_left_no_workers(killed):
     out, done, alive = killed
     assert 2 <= len(done) < 9, sorted(done)
@@ -80,6 +81,7 @@ def test_killed_sweep_kept_its_finished_points_and_left_no_workers(killed):
         assert json.loads((out / name).read_text())["detection_time_s"] is not None
 
 
+@pytest.mark.slow
 def test_rerun_skips_finished_points_and_completes_the_nine_row_table(killed, resumed):
     out, rc, before, _ = resumed
     assert rc == 0
@@ -99,6 +101,7 @@ def test_rerun_skips_finished_points_and_completes_the_nine_row_table(killed, re
         assert (out / fig).stat().st_size > 20_000, fig
 
 
+@pytest.mark.slow
 def test_a_third_run_computes_nothing(resumed, capsys):
     out = resumed[0]
     before = _done(out)
@@ -107,6 +110,7 @@ def test_a_third_run_computes_nothing(resumed, capsys):
     assert "0 points computed, 9 already done" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_dask_backend_gives_the_same_rows_as_the_local_one(resumed, tmp_path):
     distributed = pytest.importorskip("distributed")
     local_out = resumed[0]
@@ -158,6 +162,7 @@ def test_bad_parameter_is_refused_before_any_point_runs(tmp_path, capsys):
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.graph
 def test_lockstep_points_in_parallel_each_have_their_own_domain_and_no_cross_talk(tmp_path):
     """Two node-graph points at once (different K_pf): each bag is its own engine run, number for number.
 

@@ -17,6 +17,8 @@ import pytest
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.sim.engine import Engine
 
+pytestmark = pytest.mark.slow  # full engine runs with a valve trip
+
 T_TRIP, T_RESUME, T_END = 4.0, 5.0, 6.5  # in steady contact; the step wall moves at 7.62 s
 
 

@@ -1,9 +1,10 @@
 """Render the README's topic and parameter tables from the code that defines them.
 
-    python -m kiro_hydraulic.readme_tables          # rewrite README.md in place
-    python -m kiro_hydraulic.readme_tables --check  # exit 1 if README.md is stale (a test runs this)
+    make readme                                     # rewrite README.md in place
+    .venv/bin/python tools/readme_tables.py --check # exit 1 if README.md is stale (test/test_readme.py)
 
-The tables sit between ``<!-- BEGIN name -->`` / ``<!-- END name -->`` markers.
+The tables sit between ``<!-- BEGIN name -->`` / ``<!-- END name -->`` markers. A developer tool, not
+part of the installed package: it imports the installed kiro_hydraulic.
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     new = render(text)
     if "--check" in argv:
         if new != text:
-            print("README.md tables are stale: run `python -m kiro_hydraulic.readme_tables`", file=sys.stderr)
+            print("README.md tables are stale: run `make readme`", file=sys.stderr)
             return 1
         return 0
     README.write_text(new)
