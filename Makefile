@@ -24,8 +24,15 @@ $(VENV)/.deps-installed: requirements.txt
 	$(PY) -m pip install -q -r requirements.txt
 	@touch $@
 
+# after a reinstall, drop the compiled-kernel caches of earlier sources (kiro_hydraulic/model/__init__.py)
+PRUNE_KERNELS := import shutil; from kiro_hydraulic.model import kernel_cache_dir; d = kernel_cache_dir(); \
+	[shutil.rmtree(p) for p in (d.parent.iterdir() if d.parent.is_dir() else ()) if p != d]; \
+	[f.unlink() for s in ("model", "control") for f in (d.parents[2] / s / "__pycache__").glob("*.nb[ic]")]
+
 $(STAMP): $(VENV)/.deps-installed $(PKG_SOURCES)
+	@rm -rf build  # setuptools would copy a deleted or moved module from an old build/lib into the wheel
 	$(PY) -m pip install -q --no-deps --force-reinstall .
+	@cd / && env -u NUMBA_CACHE_DIR $(abspath $(PY)) -c '$(PRUNE_KERNELS)'
 	@touch $@
 
 demo: $(STAMP)
@@ -57,4 +64,4 @@ bench: $(STAMP)
 	@for f in bench/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info kiro_hydraulic/__pycache__/kernels
