@@ -111,8 +111,7 @@ def _wait_for_sim_time(domain: int, t_s: float, timeout_s: float, alive) -> floa
 @contextlib.contextmanager
 def _graph(tmp_path, cfg, bag):
     """The four nodes and the recorder (writing ``bag``) on a domain of their own, as `kiro run` starts
-    them; yields (domain, env, params file, processes); every process is stopped on exit, recorder last (a
-    node waits at exit for the recorder's acknowledgements, the recorder takes what is queued at its stop)."""
+    them; yields (domain, env, params file, processes); every process is stopped on exit, recorder last."""
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump(cfg.as_params_tree(), sort_keys=False))
     rec_params = tmp_path / "recorder.yaml"
@@ -147,6 +146,7 @@ def test_controller_killed_mid_contact_valves_centred_tool_moves_at_most_5_mm(tm
         plant = procs["kiro_plant"]
         plant.wait(timeout=60)  # the run ends only because the watchdog lets the plant step on
         assert plant.returncode == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
+        time.sleep(0.5)  # the other nodes' last periods (no end-of-run signal to wait on yet)
     plant_log = (tmp_path / "kiro_plant.log").read_text()
     assert "valve watchdog: no command for step" in plant_log, plant_log[-3000:]
 
@@ -223,6 +223,7 @@ def test_node_restarted_after_a_trip_valves_enabled_again_and_contact_recovers(t
         plant = procs["kiro_plant"]
         plant.wait(timeout=200)
         assert plant.returncode == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
+        time.sleep(0.5)  # the other nodes' last periods (no end-of-run signal to wait on yet)
 
     msgs = bag_messages(bag)
     enabled = [_decode("std_msgs/msg/Bool", b).data for b in msgs[T.VALVES_ENABLED]]
@@ -306,6 +307,7 @@ def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_track
         plant = procs["kiro_plant"]
         plant.wait(timeout=150)
         assert plant.returncode == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
+        time.sleep(0.5)  # the other nodes' last periods (no end-of-run signal to wait on yet)
 
     msgs = bag_messages(bag)
     diags = [(_stamp_ns(m), st) for m in (_decode("diagnostic_msgs/msg/DiagnosticArray", b)
