@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from probe import Probe, topic_schemas
+from probe import Probe
 from rclpy.serialization import deserialize_message
 
 from kiro_hydraulic import topics as T
@@ -17,7 +17,7 @@ from kiro_hydraulic.bag import BagWriter, qos_yaml
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.main import simulate
 from kiro_hydraulic.cli.run import claim_domain, recorder_available, run_graph
-from kiro_hydraulic.config import load_config
+from kiro_hydraulic.config import BY_NAME, load_config
 from kiro_hydraulic.nodes import wire
 from kiro_hydraulic.sim.recording import load_signals, run_metadata
 from kiro_hydraulic.sim.summary import summarize
@@ -70,6 +70,10 @@ def assert_same(expected: dict[str, list[bytes]], got: dict[str, list[bytes]], w
             exp = {wire.stamp_ns(b) for b in expected[topic]}
             seen = [wire.stamp_ns(b) for b in got.get(topic, [])]
             assert seen and set(seen) <= exp, f"{where}: /clock stamps not those of the engine"
+            continue
+        if topic == T.PARAMETER_EVENTS:  # the nodes' start-up declarations; no schema parameter changed
+            assert not [p for b in got.get(topic, []) for p in decode(topic, b).changed_parameters
+                        if p.name in BY_NAME], where
             continue
         if topic == T.DIAGNOSTICS:
             assert contact_loss(got.get(topic, [])) == contact_loss(expected[topic]), f"{where}: contact-loss status"
@@ -138,7 +142,7 @@ def test_lockstep_graph_reproduces_the_engine(lockstep_run):
 def test_every_documented_topic_is_seen_with_its_type_and_rate(lockstep_run):
     """The probe subscribed with the documented types: a message only arrives if the types match."""
     got, n = lockstep_run["got"], int(round(DURATION / 0.001)) + 1
-    for topic, schema in topic_schemas().items():
+    for topic, schema in T.topic_schemas().items():
         assert got.get(topic), f"no message on {topic}"
         for buf in got[topic][:3]:
             deserialize_message(buf, message_class(schema))  # decodes as the documented type
@@ -146,6 +150,9 @@ def test_every_documented_topic_is_seen_with_its_type_and_rate(lockstep_run):
             assert "<robot" in deserialize_message(got[topic][0], message_class(schema)).data
         elif topic == T.DIAGNOSTICS:
             assert len(got[topic]) >= DURATION  # at least 1 Hz (sim time)
+        elif topic == T.PARAMETER_EVENTS:  # on change: the nodes' declarations at start-up (the probe is up first)
+            names = {p.name for b in got[topic] for p in deserialize_message(b, message_class(schema)).new_parameters}
+            assert "impedance.K_pf" in names
         elif topic == T.VALVES_ENABLED:  # on change: once at start-up (latched), no trip in this run
             assert [deserialize_message(b, message_class(schema)).data for b in got[topic]] == [True]
         elif topic == T.CLOCK:

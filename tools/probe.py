@@ -20,15 +20,7 @@ import rclpy
 from rclpy.node import Node
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import msgdefs
 from kiro_hydraulic.nodes.common import CLOCK_QOS, LATCHED, LATCHED_TOPICS, RELIABLE, WaitLoop
-
-
-def topic_schemas() -> dict[str, str]:
-    """Every documented topic and its type, robot_description included."""
-    schemas = {t.name: t.schema for t in T.TOPICS}
-    schemas[T.ROBOT_DESCRIPTION] = msgdefs.STRING
-    return schemas
 
 
 class Probe:
@@ -47,7 +39,7 @@ class Probe:
         self.loop = WaitLoop(self.node)
         self.messages: dict[str, list] = {}
         self.types: dict[str, list[str]] = {}
-        for topic, schema in (topics or topic_schemas()).items():
+        for topic, schema in (topics or T.topic_schemas()).items():
             qos = CLOCK_QOS if topic == T.CLOCK else LATCHED if topic in LATCHED_TOPICS else RELIABLE
             if depth and topic != T.CLOCK:
                 qos = type(qos)(history=qos.history, depth=depth, reliability=qos.reliability,

@@ -61,10 +61,18 @@ def _frame(rows: int, title: str, height: float = 3.0):
     return fig, axs
 
 
-def _mark_loss(axs_row, runs: list[Run], styles: list[dict], series=None) -> None:
+CHANGE_STYLE = {"linewidth": 1.0, "linestyle": (0, (1, 1.5)), "zorder": 1}
+
+
+def mark_loss(axs_row, runs: list[Run], styles: list[dict], series=None) -> None:
     t_loss = runs[0].loss_time_s
     for ax in axs_row:
         ax.axvline(t_loss, color="0.45", linewidth=1.0, linestyle=(0, (2, 2)), zorder=0)
+        for r, st in zip(runs, styles, strict=True):  # live parameter changes (ros2 param set) of a graph run
+            for t, what in r.param_changes:
+                ax.axvline(t, color=st["color"], **CHANGE_STYLE)
+                ax.annotate(what, xy=(t, 0.98), xycoords=("data", "axes fraction"), rotation=90, fontsize=6.5,
+                            va="top", ha="right", color=st["color"], annotation_clip=True)
         if series is not None:
             for r, st in zip(runs, styles, strict=True):
                 td = r.detection_time_s
@@ -97,6 +105,9 @@ def _legend(fig, axs, runs: list[Run]) -> None:
     labels.append(f"contact loss ({runs[0].loss_time_s:g} s)")
     handles.append(plt.Line2D([], [], color="0.2", marker="o", markerfacecolor="white", linestyle=""))
     labels.append("detection (β → 0)")
+    if any(r.param_changes for r in runs):
+        handles.append(plt.Line2D([], [], color="0.2", **CHANGE_STYLE))
+        labels.append("parameter change (ros2 param set)")
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 5), fontsize=9, frameon=False)
 
 
@@ -125,7 +136,7 @@ def position_figure(runs: list[Run], axis: int, path: Path, styles: list[dict] |
     axs[0, 0].set_ylabel(f"{name} position [mm]")
     axs[0, 0].set_title("whole run", fontsize=10)
     axs[0, 1].set_title("around the contact loss", fontsize=10)
-    _mark_loss(axs[0], runs, styles, lambda r: r.x[:, axis])
+    mark_loss(axs[0], runs, styles, lambda r: r.x[:, axis])
     series = [lambda r: r.x[:, axis]] + ([lambda r: r.wall_x] if axis == 0 and len(runs) == 1 else [])
     _zoom_ylim(axs[0, 1], runs, series + [lambda r: r.x_desired[:, axis]] * (axis != 0))
     _legend(fig, axs, runs)
@@ -147,7 +158,7 @@ def force_figure(runs: list[Run], path: Path, styles: list[dict] | None = None) 
     axs[0, 0].set_ylabel("contact force F_x [N]")
     axs[0, 0].set_title("whole run", fontsize=10)
     axs[0, 1].set_title("around the contact loss", fontsize=10)
-    _mark_loss(axs[0], runs, styles, lambda r: r.force)
+    mark_loss(axs[0], runs, styles, lambda r: r.force)
     _zoom_ylim(axs[0, 1], runs, [lambda r: r.force])
     _legend(fig, axs, runs)
     return _finish(fig, path, bottom=0.05 + 0.035 * (1 + len(runs) // 5))
@@ -166,7 +177,7 @@ def tank_figure(runs: list[Run], path: Path, styles: list[dict] | None = None,
                 ax.plot(r.t, series(r), label=r.label, **st)
             ax.grid(alpha=0.3)
         axs[i, 0].set_ylabel(ylabel)
-        _mark_loss(axs[i], runs, styles, series)
+        mark_loss(axs[i], runs, styles, series)
         if i > 0:
             for ax in axs[i]:
                 ax.set_ylim(-0.15, 1.15)
@@ -208,7 +219,7 @@ def gain_overlay(runs: list[Run], quantity: str, path: Path, title: str) -> Path
         ax.set_xlabel("time t [s]")
         ax.grid(alpha=0.3)
     axs[0, 0].set_ylabel(ylabel)
-    _mark_loss(axs[0], runs, styles, series)
+    mark_loss(axs[0], runs, styles, series)
     if quantity == "energy":
         _energy_limits(axs[0], runs)
         _zoom_ylim(axs[0, 1], runs, [series, lambda r: np.full_like(r.t, r.T_u_j)])
