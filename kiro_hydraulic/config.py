@@ -25,11 +25,11 @@ import yaml
 INF = math.inf
 
 
-class _Loader(yaml.SafeLoader):
+class ParamsLoader(yaml.SafeLoader):
     """YAML 1.1 loader that also reads ``1.5e9`` as a float, as ROS 2's params parser does."""
 
 
-_Loader.add_implicit_resolver(
+ParamsLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
     list("-+0123456789."),
@@ -238,7 +238,7 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
     """Flattened ``ros__parameters`` of every node section of a ROS 2 params-file."""
     path = Path(path)
     try:
-        doc = yaml.load(path.read_text(), Loader=_Loader)
+        doc = yaml.load(path.read_text(), Loader=ParamsLoader)
     except FileNotFoundError:
         raise ConfigError(f"params file not found: {path}") from None
     except yaml.YAMLError as exc:
@@ -468,7 +468,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     if not sep or not name:
         raise ConfigError(f"override '{text}' is not of the form name=value")
     try:
-        return name.strip(), yaml.load(raw, Loader=_Loader)
+        return name.strip(), yaml.load(raw, Loader=ParamsLoader)
     except yaml.YAMLError:
         raise ConfigError(f"override '{text}': value is not valid YAML") from None
 

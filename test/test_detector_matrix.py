@@ -135,6 +135,7 @@ def subset():
     return {(r["point"]["case"], r["point"]["controller"]): r for r in run_matrix(points, jobs=2, progress=False)}
 
 
+@pytest.mark.slow  # the subset: engine runs of several cases
 @pytest.mark.timeout(600)
 def test_a_step_loss_is_lost_at_the_wall_event_and_the_conventional_runs_to_the_moved_wall(subset):
     for ctl in ("tank", "conventional"):
@@ -150,6 +151,7 @@ def test_a_step_loss_is_lost_at_the_wall_event_and_the_conventional_runs_to_the_
     assert tank["arm_time_s"] - tank["first_contact_time_s"] <= 2.0 and not tank["false_detection"]
 
 
+@pytest.mark.slow  # the subset: engine runs of several cases
 @pytest.mark.timeout(600)
 def test_small_steps_keep_contact_and_impacts_are_impacts(subset):
     held = subset[("step away 5 mm", "conventional")]

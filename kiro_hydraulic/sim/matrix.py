@@ -28,8 +28,15 @@ from pathlib import Path
 
 import yaml
 
-from kiro_hydraulic.config import BY_NAME, SCENARIOS, VARIANTS, ConfigError, load_config, package_config_dir
-from kiro_hydraulic.config import _Loader as ParamsLoader  # YAML 1.1 + "1.5e9" as a float, as params files
+from kiro_hydraulic.config import (
+    BY_NAME,
+    SCENARIOS,
+    VARIANTS,
+    ConfigError,
+    ParamsLoader,  # YAML 1.1 + "1.5e9" as a float, as params files
+    load_config,
+    package_config_dir,
+)
 
 
 @dataclass(frozen=True)
