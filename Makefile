@@ -1,4 +1,4 @@
-# The two commands of the README:  make demo   |   make test
+# The two commands of the README:  make demo   |   make test   (and the quick tier: make test-fast)
 # Both bootstrap .venv from requirements.txt (pinned, PyPI) when it is missing or stale.
 
 PYTHON ?= python3
@@ -14,7 +14,7 @@ export PYTHONDONTWRITEBYTECODE :=
 export OPENBLAS_NUM_THREADS := 1
 export OMP_NUM_THREADS := 1
 
-.PHONY: demo test lint bench clean venv
+.PHONY: demo test test-fast lint bench readme clean venv
 
 venv: $(STAMP)
 
@@ -24,24 +24,44 @@ $(VENV)/.deps-installed: requirements.txt
 	$(PY) -m pip install -q -r requirements.txt
 	@touch $@
 
+# after a reinstall, drop the compiled-kernel caches of earlier sources (kiro_hydraulic/model/__init__.py)
+PRUNE_KERNELS := import shutil; from kiro_hydraulic.model import kernel_cache_dir; d = kernel_cache_dir(); \
+	[shutil.rmtree(p) for p in (d.parent.iterdir() if d.parent.is_dir() else ()) if p != d]; \
+	[f.unlink() for s in ("model", "control") for f in (d.parents[2] / s / "__pycache__").glob("*.nb[ic]")]
+
 $(STAMP): $(VENV)/.deps-installed $(PKG_SOURCES)
+	@rm -rf build  # setuptools would copy a deleted or moved module from an old build/lib into the wheel
 	$(PY) -m pip install -q --no-deps --force-reinstall .
+	@cd / && env -u NUMBA_CACHE_DIR $(abspath $(PY)) -c '$(PRUNE_KERNELS)'
 	@touch $@
 
 demo: $(STAMP)
 	$(VENV)/bin/kiro demo
 
-test: $(STAMP)
-	$(PY) -m ruff check kiro_hydraulic launch test bench
-	@set +e; $(PY) -m pytest -q test; rc=$$?; \
-	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests -- treating as a failure"; exit 1; fi; \
+# pytest exit 5 = no test collected: a failure, not a pass (a broken collection must not look green)
+define run_pytest
+	@set +e; $(PY) -m pytest -q $(1) test; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "make $@: pytest collected no tests -- treating as a failure"; exit 1; fi; \
 	exit $$rc
+endef
+
+test: $(STAMP)
+	$(PY) -m ruff check kiro_hydraulic launch test bench tools
+	$(call run_pytest,)
+
+# pure maths, engine, bags, CLI: no ROS node process (markers in pyproject.toml, guard in test/conftest.py)
+test-fast: $(STAMP)
+	$(PY) -m ruff check kiro_hydraulic launch test bench tools
+	$(call run_pytest,-m "not graph and not slow")
 
 lint: $(STAMP)
-	$(PY) -m ruff check kiro_hydraulic launch test bench
+	$(PY) -m ruff check kiro_hydraulic launch test bench tools
+
+readme: $(STAMP)
+	$(PY) tools/readme_tables.py
 
 bench: $(STAMP)
 	@for f in bench/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info kiro_hydraulic/__pycache__/kernels

@@ -96,3 +96,19 @@ ROBOT_DESCRIPTION_TOPIC = Topic(
 
 PUBLISHED: tuple[Topic, ...] = TOPICS + (ROBOT_DESCRIPTION_TOPIC,)
 """Every topic the graph publishes: the README's topic table."""
+
+
+def contact_loss_status(detected: int, armed: int):
+    """The contact-loss detector's /diagnostics status (level ERROR once a loss is detected), as a
+    ``(level, name, message, hardware_id, [(key, value), ...])`` tuple for ``cdr.encode_diagnostic_array``;
+    the engine's bags and the impedance node publish the same."""
+    if detected:
+        return (2, "kiro_impedance: contact loss", "contact loss detected: force regulation cut, set point faded",
+                "kiro", [("detected", "true"), ("armed", str(bool(armed)).lower())])
+    return (0, "kiro_impedance: contact loss", "armed" if armed else "not armed (no steady contact yet)",
+            "kiro", [("detected", "false"), ("armed", str(bool(armed)).lower())])
+
+
+def topic_schemas() -> dict[str, str]:
+    """Every documented topic and its type, robot_description included."""
+    return {t.name: t.schema for t in PUBLISHED}

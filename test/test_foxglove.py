@@ -22,12 +22,11 @@ import websockets
 from rclpy.serialization import deserialize_message
 
 from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.run import claim_domain, graph_overrides, run_graph
 from kiro_hydraulic.config import load_config, package_config_dir
-from kiro_hydraulic.nodes.common import _msg_class
 from kiro_hydraulic.nodes.foxglove_layout import FORCE_SCRIPT_TOPIC, layout_json
 from kiro_hydraulic.nodes.foxglove_node import READY_LINE
-from kiro_hydraulic.nodes.probe import topic_schemas
 
 ROOT = Path(__file__).resolve().parents[1]
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
@@ -43,13 +42,13 @@ def test_layout_file_is_the_generators_output_and_names_graph_topics():
     layout = json.loads(text)
     values = re.findall(r'"value": "([^"]+)"', text)
     assert len(values) >= 11
-    schemas = topic_schemas()
+    schemas = T.topic_schemas()
     for v in values:
         topic = v.split(".")[0].lstrip("/")
         assert topic in schemas or "/" + topic == FORCE_SCRIPT_TOPIC, v
         if topic in schemas:  # the first field exists in the message type
             field = v.split(".")[1].split("[")[0]
-            assert field in _msg_class(schemas[topic]).get_fields_and_field_types(), v
+            assert field in message_class(schemas[topic]).get_fields_and_field_types(), v
     script = layout["userScripts"]["force"]["sourceCode"]
     assert f'output = "{FORCE_SCRIPT_TOPIC}"' in script and "F_d: 100.0" in script
     assert f'"/{T.ROBOT_DESCRIPTION}"' in text and '"controlMode": "jointStates"' in text
@@ -85,10 +84,12 @@ async def _client(port: int, n_each: int, timeout_s: float) -> dict:
             sid, log_ns = struct.unpack_from("<IQ", frame, 1)
             c = subs[sid]
             assert c["encoding"] == "cdr" and c["schemaEncoding"] == "ros2msg"
-            got[c["topic"].lstrip("/")].append((log_ns, deserialize_message(frame[13:], _msg_class(c["schemaName"]))))
+            msg = deserialize_message(frame[13:], message_class(c["schemaName"]))
+            got[c["topic"].lstrip("/")].append((log_ns, msg))
     return got
 
 
+@pytest.mark.graph
 @pytest.mark.timeout(300)
 def test_websocket_client_subscribes_and_decodes_live_messages(tmp_path):
     duration = 4.0
@@ -125,6 +126,7 @@ def test_websocket_client_subscribes_and_decodes_live_messages(tmp_path):
     assert fox["forwarded"]["/wrench"] >= len(got[T.WRENCH])
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("arg, says", [("rate_hz:=0.0", "'rate_hz' = 0 is out of range"),
                                        ("topics:=[wrench, no_such_topic]", "unknown topic 'no_such_topic'")])
 def test_bad_bridge_parameter_is_one_line_and_exit_2(arg, says):

@@ -24,12 +24,13 @@ from rclpy.node import Node
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import read_messages
+from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.main import simulate
 from kiro_hydraulic.cli.run import claim_domain, graph_overrides, run_graph
 from kiro_hydraulic.config import BY_NAME, ConfigError, live_names, load_config, parse_param_at, read_only_reason
-from kiro_hydraulic.nodes.common import CLOCK_QOS, _msg_class
+from kiro_hydraulic.nodes.common import CLOCK_QOS
 from kiro_hydraulic.report.data import run_from_bag
-from kiro_hydraulic.report.figures import _mark_loss, plt, run_styles
+from kiro_hydraulic.report.figures import mark_loss, plt, run_styles
 from kiro_hydraulic.sim.engine import Engine
 from kiro_hydraulic.sim.recording import load_signals
 
@@ -110,7 +111,7 @@ class _Client:
         self.ex = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self.sim_s = -1.0
-        self.node.create_subscription(_msg_class("rosgraph_msgs/msg/Clock"), T.CLOCK, self._clock, CLOCK_QOS)
+        self.node.create_subscription(message_class("rosgraph_msgs/msg/Clock"), T.CLOCK, self._clock, CLOCK_QOS)
 
     def _clock(self, m) -> None:
         self.sim_s = m.clock.sec + m.clock.nanosec * 1e-9
@@ -138,6 +139,7 @@ class _Client:
         rclpy.try_shutdown(context=self.ctx)
 
 
+@pytest.mark.graph
 @pytest.mark.timeout(300)
 def test_set_parameters_on_a_running_lockstep_graph(tmp_path):
     duration = CHANGE_AT_S + 1.5
@@ -206,7 +208,7 @@ def test_set_parameters_on_a_running_lockstep_graph(tmp_path):
     run = run_from_bag(bag)  # kiro report marks the change on every figure
     assert run.param_changes == [(t_same, "tank.T_u_j = 32.0"), (t_applied, "impedance.K_m = [0.4, 0.4, 0.4]")]
     fig, axs = plt.subplots(1, 2)
-    _mark_loss(axs, [run], run_styles([run]))
+    mark_loss(axs, [run], run_styles([run]))
     assert [ln for ln in axs[0].lines if list(ln.get_xdata()) == [t_applied, t_applied]]
     assert any("impedance.K_m" in a.get_text() for a in axs[0].texts)
     plt.close(fig)

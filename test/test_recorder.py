@@ -13,7 +13,7 @@ import yaml
 from bag_independent import independent_counts
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from ros_procs import ROOT, finish, node_args, ros_env, start, stop
+from ros_procs import ROOT, finish, node_args, output, ros_env, start, stop, wait_for_line, wait_until
 
 from kiro_hydraulic.bag import read_metadata, topic_counts
 from kiro_hydraulic.bag.check import OK, TRUNCATED, check, recover
@@ -30,14 +30,16 @@ def _record(tmp_path, n, sig, extra=None):
               "run_metadata_json": f"'{RUN_META}'",  # quoted: a YAML string, else rcl parses a mapping
               **(extra or {})}
     rec = start(node_args("kiro_hydraulic.nodes.recorder_node", params), env)
-    time.sleep(1.0)  # let the recorder's subscriptions exist so robot_description is matched late-joiner-free
+    assert wait_for_line(rec, "recording 5 topics", 60), output(rec)[1][-2000:]  # its subscriptions exist
     pub = start([str(ROOT / "test" / "publish_known.py"), str(n), "1000"], env)
     out, err = finish(pub, 120)
     assert pub.returncode == 0, err
     published = json.loads(out.strip().splitlines()[-1])["published"]
-    time.sleep(0.5)
+    # every message is acknowledged, so it is in the recorder's queues: a stop takes them before closing
     if sig == signal.SIGKILL:
-        time.sleep(1.0)  # > flush_period_s: the last chunk is closed
+        total = sum(published.values())
+        # the flush timer closes the chunk holding the last message (flush_period_s after it arrived)
+        wait_until(lambda: getattr(check(bag).scan, "messages", 0) >= total, 30)
         rec.kill()
         rec.wait(timeout=20)
         return bag, published, None
@@ -47,6 +49,7 @@ def _record(tmp_path, n, sig, extra=None):
     return bag, published, json.loads(line.split(" ", 2)[2])
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_every_message_recorded_and_bag_closed(tmp_path, sig):
     n = 400
@@ -81,6 +84,7 @@ def test_every_message_recorded_and_bag_closed(tmp_path, sig):
     assert dict(seen["mcap_ros2"]) == expected
 
 
+@pytest.mark.graph
 def test_wake_per_arrival_loop_records_every_message(tmp_path):
     """take_period_s = 0: the wait-set loop that wakes on every arrival (the sim-time path) loses nothing."""
     bag, published, report = _record(tmp_path, 300, signal.SIGINT, {"take_period_s": "0.0"})
@@ -89,6 +93,7 @@ def test_wake_per_arrival_loop_records_every_message(tmp_path):
     assert check(bag).status == OK and topic_counts(bag) == expected
 
 
+@pytest.mark.graph
 def test_swept_log_times_are_reception_times_not_the_sweep_time(tmp_path):
     """The queues are drained every 5 ms, yet each message keeps its own wall-clock reception time.
 
@@ -109,6 +114,7 @@ def test_swept_log_times_are_reception_times_not_the_sweep_time(tmp_path):
     assert equal < len(steps) / 20, f"{equal} of {len(steps)} neighbours share a log time"
 
 
+@pytest.mark.graph
 def test_sim_time_log_time_is_the_sim_step_the_message_was_received_in(tmp_path):
     """use_sim_time: a message published after /clock = k ms (and before k+1) is logged at k ms, also
     when the queues are drained only every 5 ms (2.5 steps) -- an unstamped topic's time axis."""
@@ -117,12 +123,11 @@ def test_sim_time_log_time_is_the_sim_step_the_message_was_received_in(tmp_path)
     rec = start(node_args("kiro_hydraulic.nodes.recorder_node", {
         "bag_path": str(bag), "topics": "[tank_state, wrench]", "use_sim_time": "true",
         "diagnostics_period_s": "0.0"}), env)
-    time.sleep(1.0)
+    assert wait_for_line(rec, "recording 2 topics", 60), output(rec)[1][-2000:]
     n = 500
     pub = start([str(ROOT / "test" / "publish_sim_steps.py"), str(n), "2"], env)
     out, err = finish(pub, 120)
     assert pub.returncode == 0, err
-    time.sleep(0.5)
     rc, _, rerr = stop(rec, signal.SIGINT)
     assert rc == 0, rerr
     with open(bag, "rb") as f:
@@ -134,6 +139,7 @@ def test_sim_time_log_time_is_the_sim_step_the_message_was_received_in(tmp_path)
     assert len(off) <= n // 100, f"{len(off)} of {n} tank_state logged off their step (steps: {steps_off})"
 
 
+@pytest.mark.graph
 def test_sigkill_leaves_a_recoverable_bag(tmp_path):
     n = 1500
     bag, published, _ = _record(tmp_path, n, signal.SIGKILL, {"flush_period_s": "0.2"})
@@ -148,6 +154,7 @@ def test_sigkill_leaves_a_recoverable_bag(tmp_path):
     assert read_metadata(fixed, "kiro_run")["controller"] == "tank"
 
 
+@pytest.mark.graph
 def test_missing_bag_path_is_refused(tmp_path):
     proc = start(node_args("kiro_hydraulic.nodes.recorder_node", {}), ros_env())
     out, err = finish(proc, 60)

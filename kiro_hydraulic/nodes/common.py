@@ -83,10 +83,7 @@ WAIT_REPORT_S = 5.0
 all nodes launched together, is ready within 1-3 s here)."""
 
 
-def _msg_class(schema: str):
-    pkg, _, name = schema.split("/")
-    module = __import__(f"{pkg}.msg", fromlist=[name])
-    return getattr(module, name)
+_msg_class = msgdefs.message_class
 
 
 class Samples:

@@ -39,8 +39,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import msgdefs
-from kiro_hydraulic.nodes.common import LATCHED, LATCHED_TOPICS, _msg_class
-from kiro_hydraulic.nodes.probe import topic_schemas
+from kiro_hydraulic.nodes.common import LATCHED, LATCHED_TOPICS
 
 NAME = "kiro_foxglove"
 DEFAULT_PORT = 8765
@@ -76,7 +75,7 @@ class FoxgloveBridge:
             raise ValueError(f"parameter 'rate_hz' = {rate:g} is out of range: allowed (0, 1000]")
         if not 0 <= int(port) <= 65535:
             raise ValueError(f"parameter 'port' = {port} is out of range: allowed [0, 65535]")
-        schemas = topic_schemas()
+        schemas = T.topic_schemas()
         wanted = [t for t in wanted if t] or list(schemas)
         unknown = [t for t in wanted if t not in schemas]
         if unknown:
@@ -92,7 +91,7 @@ class FoxgloveBridge:
         for topic in wanted:
             schema = schemas[topic]
             qos = LATCHED if topic in LATCHED_TOPICS else EVENTS if topic in LOW_RATE else NEWEST
-            sub = self.node.create_subscription(_msg_class(schema), topic, lambda _m: None, qos, raw=True)
+            sub = self.node.create_subscription(msgdefs.message_class(schema), topic, lambda _m: None, qos, raw=True)
             channel = foxglove.Channel(sub.topic_name, message_encoding="cdr", schema=foxglove.Schema(
                 name=schema, encoding="ros2msg", data=msgdefs.definition(schema).encode()))
             self.subs.append((sub, channel, schema in STAMPED, topic == T.CLOCK, topic in LATCHED_TOPICS))
