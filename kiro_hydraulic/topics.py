@@ -15,7 +15,10 @@ for, which the lockstep plant checks (an unstamped array cannot tell a late comm
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+
+import yaml
 
 from kiro_hydraulic.bag import msgdefs
 
@@ -112,3 +115,20 @@ def contact_loss_status(detected: int, armed: int):
 def topic_schemas() -> dict[str, str]:
     """Every documented topic and its type, robot_description included."""
     return {t.name: t.schema for t in PUBLISHED}
+
+
+RUN_METADATA = "kiro_run"
+"""Name of the MCAP Metadata record that says what a bag's run was (written by the engine and the recorder)."""
+
+
+def run_metadata(cfg, variant: str) -> dict[str, str]:
+    """The ``kiro_run`` record of a run: what a summary needs besides the messages (strings, as MCAP
+    metadata requires). ``cfg``: the validated configuration (``kiro_hydraulic.config.Config``)."""
+    return {
+        "scenario": cfg["scenario.name"],
+        "controller": variant,
+        "contact_loss_time_s": repr(float(cfg["scenario.loss_time_s"])),
+        "force_desired_n": json.dumps(list(cfg["task.force_desired_n"])),
+        "dt_s": repr(float(cfg["plant.dt_s"])),
+        "config_yaml": yaml.safe_dump(cfg.as_params_tree(), sort_keys=False),
+    }

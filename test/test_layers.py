@@ -22,6 +22,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("bag",),  # MCAP/CDR formats and the ROS message definitions: nothing of the project
     ("topics",),  # the topic table: names, schemas, QoS (and what /diagnostics says on contact loss)
     ("config",),  # the one parameter schema
+    ("graph",),  # the graph's nodes, executables and run parameters (kiro run and the launch file)
     ("model",),  # arm, hydraulics, environment, plant
     ("control",),  # SOED, backstepping, impedance, energy tank, IK
     ("sim", "nodes"),  # the engine and the rclpy nodes: siblings

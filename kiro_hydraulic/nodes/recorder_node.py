@@ -9,7 +9,7 @@ Parameters:
 * the parameters of the schema (kiro_hydraulic/config.py), read from the same params file(s) and
   ``-p`` overrides the graph's nodes get: the ``kiro_run`` Metadata record a summary needs
   (``scenario``, ``controller``, ``contact_loss_time_s``, ``force_desired_n``, ``dt_s``,
-  ``config_yaml`` -- :func:`kiro_hydraulic.sim.recording.run_metadata`) is made from them, so
+  ``config_yaml`` -- :func:`kiro_hydraulic.topics.run_metadata`) is made from them, so
   ``kiro summary`` works on a bag of nodes started one by one. A bad value stops start-up (exit 2);
 * ``run_metadata_json`` (string): instead, a JSON object written as that record (tools that record
   something else than the graph); string values are stored as they are, other values as JSON text;
@@ -57,7 +57,7 @@ from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import BagWriter, msgdefs, qos_policies, qos_yaml
 from kiro_hydraulic.config import ConfigError
 
-METADATA_NAME = "kiro_run"
+METADATA_NAME = T.RUN_METADATA
 ROBOT_DESCRIPTION_QOS = T.LATCHED_QOS
 RECORD_DEPTH = 1000
 """Subscription history depth: a reliable writer is never made to overwrite what we have not taken."""
@@ -466,10 +466,9 @@ def main(args: list[str] | None = None) -> int:
 def graph_metadata(node: Node) -> dict[str, str]:
     """The ``kiro_run`` record from the schema parameters (declared on ``node``, as every graph node does)."""
     from kiro_hydraulic.nodes.params import declare_config
-    from kiro_hydraulic.sim.recording import run_metadata
 
     cfg = declare_config(node, own=tuple(OWN_PARAMETERS))
-    return run_metadata(cfg, cfg["controller.variant"])
+    return T.run_metadata(cfg, cfg["controller.variant"])
 
 
 def _diag_type():

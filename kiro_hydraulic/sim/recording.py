@@ -8,30 +8,17 @@ run's scenario, variant and effective configuration are in a ``kiro_run`` Metada
 
 from __future__ import annotations
 
-import json
 import multiprocessing as mp
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import BagWriter, cdr, qos_yaml_from_text, read_messages, read_metadata
 from kiro_hydraulic.model.arm import JOINT_NAMES
 
-METADATA_NAME = "kiro_run"
-
-
-def run_metadata(cfg, variant: str) -> dict[str, str]:
-    """What a summary needs besides the messages (strings, as MCAP metadata requires)."""
-    return {
-        "scenario": cfg["scenario.name"],
-        "controller": variant,
-        "contact_loss_time_s": repr(float(cfg["scenario.loss_time_s"])),
-        "force_desired_n": json.dumps(list(cfg["task.force_desired_n"])),
-        "dt_s": repr(float(cfg["plant.dt_s"])),
-        "config_yaml": yaml.safe_dump(cfg.as_params_tree(), sort_keys=False),
-    }
+METADATA_NAME = T.RUN_METADATA
+run_metadata = T.run_metadata
 
 
 class BagSink:
