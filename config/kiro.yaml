@@ -109,6 +109,8 @@
       K_pf: [2.0, 2.0, 2.0]                 # paper, Table 3
       K_if: [3.0, 3.0, 3.0]                 # paper, Table 3 (1/s)
       eta_f: [0.0, 0.0, 0.0]                # assumed: not given; 0 keeps the law continuous
+      guarded_approach: true                # assumed: no first-contact overshoot (decision 0007); false = paper
+      approach_speed_mm_s: 150.0            # assumed: x_ref speed along F_d before the first contact (decision 0007)
       ik_gain: 200.0                        # assumed: 1/s, closed-loop inverse kinematics gain
       # assumed: ~70 % of the valve-flow-limited joint speeds (45-55 L/min at 10 V, docs/model.md); was ~80 %:
       # the stiff inner loop needs valve headroom for feedback (sat 3.4 -> 1.6 % of case 1; conventional re-contact
@@ -120,7 +122,7 @@
     tank:
       T_u_j: 32.0                           # paper, Table 3
       T_l_j: 0.1                            # paper, Table 3
-      detection_margin_j: 0.05              # assumed: docs/decisions/0003-energy-tank.md
+      contact_fraction: 0.1                 # assumed: F/T confirms contact above 10 % of |F_d| (decision 0007)
       latch: true                           # assumed: a detected contact loss latches (protective stop)
       arm_dwell_s: 1.0                      # assumed: detector armed after 1 s of steady contact (docs/decisions/0003)
       arm_band: [0.5, 1.5]                  # assumed: steady contact = F_ext within 50-150 % of F_d

@@ -158,13 +158,18 @@ SCHEMA: tuple[Param, ...] = (
     _nonneg("impedance.K_pf", "force proportional gain K_pf", 3),
     _nonneg("impedance.K_if", "force integral gain K_if [1/s]", 3),
     _nonneg("impedance.eta_f", "force sign-term gain eta_f [N]", 3),
+    _p("impedance.guarded_approach", bool, "until the first confirmed contact: x_ref speed along F_d limited to "
+       "approach_speed_mm_s, force integral frozen (false: the paper's unguarded approach)"),
+    _pos("impedance.approach_speed_mm_s", "guarded approach: largest x_ref speed along F_d before contact [mm/s]"),
     _pos("impedance.ik_gain", "closed-loop inverse kinematics gain [1/s]"),
     _pos("impedance.joint_speed_limit_rad_s", "joint reference speed limits of the IK [rad/s]", 6),
     _p("impedance.workspace_min_mm", F, "lower corner of the box x_ref is kept in [mm]", 3, -5000, 5000),
     _p("impedance.workspace_max_mm", F, "upper corner of the box x_ref is kept in [mm]", 3, -5000, 5000),
     _pos("tank.T_u_j", "tank upper bound T_u [J] (detection)"),
     _pos("tank.T_l_j", "tank lower bound T_l [J], < T_u"),
-    _p("tank.detection_margin_j", F, "tank invariant margin above T_u [J]", None, 0, 1e3, open_lo=True),
+    _p("tank.contact_fraction", F, "contact confirmed by the F/T sensor while F_ext sign(F_d) >= this fraction "
+       "of |F_d|; the tank trips after the advance a wall of the measured stiffness would answer with it",
+       None, 0, 1, open_lo=True, open_hi=True),
     _p("tank.latch", bool, "latch the contact-loss detection until reset"),
     _pos("tank.arm_dwell_s", "steady contact needed before the detector is armed [s]"),
     _p("tank.arm_band", F, "contact force band, as fractions of F_d, that counts as steady contact", 2, 0, 10),
@@ -311,6 +316,12 @@ def _cross_checks(v: Mapping[str, Any]) -> None:
              f"{v['hydraulics.supply_pressure_pa']:g}")
     if v["tank.T_l_j"] >= v["tank.T_u_j"]:
         fail("tank.T_l_j", f"must be < tank.T_u_j = {v['tank.T_u_j']:g}")
+    lo, hi = v["tank.arm_band"]
+    if lo >= hi:
+        fail("tank.arm_band", "must be [low, high] with low < high (fractions of |F_d|)")
+    if v["tank.contact_fraction"] >= lo:
+        fail("tank.contact_fraction", f"must be < tank.arm_band[0] = {lo:g} (steady contact must be confirmed "
+             "contact)")
     for i, (rod, bore) in enumerate(zip(v["hydraulics.cylinder_rod_mm"], v["hydraulics.cylinder_bore_mm"],
                                         strict=True)):
         if rod >= bore:

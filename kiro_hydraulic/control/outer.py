@@ -26,7 +26,7 @@ import pinocchio as pin
 from kiro_hydraulic.control.ik import ClosedLoopIK
 from kiro_hydraulic.control.impedance import ForceImpedance
 from kiro_hydraulic.control.shaping import FadingSetpoint, shaping_phi
-from kiro_hydraulic.control.tank import ContactArming, EnergyTank, initial_tank_energy
+from kiro_hydraulic.control.tank import ContactArming, EnergyTank, contact_anchor
 from kiro_hydraulic.model import rigid_body as rb
 from kiro_hydraulic.model.arm import KiroArm
 
@@ -61,9 +61,11 @@ class OuterLoop:
         self.v_d = np.asarray(cfg["task.x_desired_velocity_mm_s"], dtype=float)
         self.imp = ForceImpedance(cfg["impedance.D_m"], cfg["impedance.B_m"], cfg["impedance.K_m"],
                                   cfg["impedance.K_pf"], cfg["impedance.K_if"], cfg["impedance.eta_f"], self.dt)
-        self.tank_params = (float(cfg["tank.T_u_j"]), float(cfg["tank.T_l_j"]),
-                            float(cfg["tank.detection_margin_j"]), bool(cfg["tank.latch"]))
-        self.arming = ContactArming(self.F_d, float(cfg["tank.arm_dwell_s"]), tuple(cfg["tank.arm_band"]))
+        self.tank_params = (float(cfg["tank.T_u_j"]), float(cfg["tank.T_l_j"]), bool(cfg["tank.latch"]))
+        self.arming = ContactArming(self.F_d, float(cfg["tank.arm_dwell_s"]), tuple(cfg["tank.arm_band"]),
+                                    float(cfg["tank.contact_fraction"]))
+        self.approach_speed = float(cfg["impedance.approach_speed_mm_s"]) if cfg["impedance.guarded_approach"] \
+            else None
         self.ws_min = np.asarray(cfg["impedance.workspace_min_mm"], dtype=float)
         self.ws_max = np.asarray(cfg["impedance.workspace_max_mm"], dtype=float)
         self.shaping = (float(cfg["shaping.dx_s_mm"]), float(cfg["shaping.d_max_mm"]))
@@ -85,6 +87,8 @@ class OuterLoop:
         self.ik.reset(q0, R0)
         self.x_ref = x0.copy()
         self._x_ref_at_detection: np.ndarray | None = None
+        self.touched = False  # the F/T sensor has confirmed a contact (ends the guarded approach)
+        self.anchor = None  # the tank's last contact anchor (decision 0007)
         self.state = OuterState(self.x_d0 * 1e-3, p0, p0, self.tank.energy if self.tank else float("nan"),
                                 1, 1, 1, 1.0, False)
 
@@ -93,8 +97,9 @@ class OuterLoop:
         would look like a loss. None for the conventional variant."""
         if self.variant != "tank":
             return None
-        T_u, T_l, margin, latch = self.tank_params
-        return EnergyTank(T_u, T_l, T_u + margin - self.imp.potential_energy, latch, kinetic=False, armed=False)
+        T_u, T_l, latch = self.tank_params
+        # a disarmed tank is transparent: its level is immaterial until it is anchored at arming
+        return EnergyTank(T_u, T_l, 0.5 * (T_u + T_l), latch, kinetic=False, armed=False)
 
     def desired(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Task trajectory x_d(t) [mm] and ẋ_d [mm/s] (paper sec. 4.2: linear in t)."""
@@ -107,16 +112,28 @@ class OuterLoop:
         x_d, v_d = self.desired(t)
         integral = self.imp.integral  # force_law rebinds it to a new array: this keeps ∫e before the update
         u_imp = self.imp.force_law(F_ext, self.F_d)
+        confirmed = self.arming.confirmed(F_ext)
+        self.touched = self.touched or confirmed
+        guarded = self.approach_speed is not None and not self.touched
+        if guarded:
+            self.imp.integral = integral  # no force integral on the guarded approach (no wind-up before contact)
         alpha = beta = gamma = 1
         phi = self._phi_open
-        if self.tank is not None and not self.tank.armed and self.arming.update(F_ext, t):
-            T_u, T_l, margin, _ = self.tank_params
-            self.tank.arm(initial_tank_energy(T_u, margin, self.imp.dx, self.imp.dxdot, 0.0, self.imp.K_m, T_l), t)
+        if self.tank is not None and not self.tank.armed and self.arming.update(F_ext, t, x_meas):
+            self.tank.arm(self.tank.T, t)
+        if self.tank is not None and self.tank.armed and not self.tank.detected and confirmed:
+            # the F/T sensor confirms the contact: the tank's spring rests at this state (decision 0007)
+            T_u, T_l, _ = self.tank_params
+            self.anchor = contact_anchor(self.imp.dx, self.F_d, self.arming.F_arm, self.imp.K_m,
+                                         self.arming.trip_advance_mm, T_u, T_l)
+            self.tank.anchor(self.anchor, self.imp.K_m)
         if self.tank is None:
             self.imp.integrate(u_imp)
         else:
             phi = shaping_phi(self.x_ref - x_meas, self.F_d, *self.shaping) if self.tank.detected else phi
             _, (alpha, beta, gamma) = self.tank.step(self.imp, u_imp, phi, t)
+        if guarded:
+            self._limit_approach_speed(v_d)
         clamped = self._workspace_guard(x_d, v_d)
         if clamped.any():
             self.imp.integral = np.where(clamped, integral, self.imp.integral)  # anti-windup
@@ -165,6 +182,7 @@ class OuterLoop:
             self.tank = self._disarmed_tank()
             self.arming.reset()
             self.fade.reset()
+            self.touched = False
         self.ik.reset(q_meas, self.ik.R_ref)
         self.x_ref = x_meas.copy()
         s = self.state
@@ -172,6 +190,16 @@ class OuterLoop:
                                 self.tank.energy if self.tank else float("nan"), s.alpha, s.beta, s.gamma, s.phi,
                                 detected)
         return q_meas.copy(), np.zeros(6), np.zeros(6)
+
+    def _limit_approach_speed(self, v_d) -> None:
+        """Guarded approach: until the first confirmed contact, x_ref advances along F_d at no more than
+        ``impedance.approach_speed_mm_s``. The limit acts on the impedance state (Δẋ set so that
+        ẋ_ref·sign(F_d) = the limit), with the force integral frozen meanwhile, so nothing winds up."""
+        s = np.sign(self.F_d)
+        v_ref = (v_d - self.imp.dxdot) * s
+        over = (s != 0.0) & (v_ref > self.approach_speed)
+        if over.any():
+            self.imp.dxdot = np.where(over, v_d - s * self.approach_speed, self.imp.dxdot)
 
     def _workspace_guard(self, x_d, v_d) -> np.ndarray:
         """Keep x_ref = x_d − Δx inside the workspace box; returns the clamped axes.

@@ -46,10 +46,10 @@ class TankSwitch(NamedTuple):
 def initial_tank_energy(T_u: float, margin: float, dx0, dxdot0, D_m, K_m, T_l: float = 0.1) -> float:
     """T0 = T_u + margin − H(Δx0, Δẋ0) [J]: trip iff the stored impedance energy falls below ``margin``.
 
-    dx0 [mm], dxdot0 [mm/s], D_m [N·s²/mm], K_m [N/mm] (scalars or 3-vectors). Pass D_m = 0 for a
-    tank with ``kinetic=False``. Raises ValueError if T0 ≤ T_l (the start is too far from the
-    set point: the impedance holds more energy than the tank may pay for) or if T0 ≥ T_u (the state
-    holds less than ``margin``: the tank would trip at once)."""
+    The literal start-of-run initialisation (paper, decision 0003, used by the tests of the tank law);
+    the deployed detector arms with :func:`contact_anchor` instead. dx0 [mm], dxdot0 [mm/s], D_m [N·s²/mm],
+    K_m [N/mm] (scalars or 3-vectors). Raises ValueError if T0 ≤ T_l (the impedance holds more energy than
+    the tank may pay for) or if T0 ≥ T_u (the state holds less than ``margin``: it would trip at once)."""
     dx0, dxdot0 = np.asarray(dx0, float), np.asarray(dxdot0, float)
     H0 = 0.5 * float(np.sum(np.asarray(D_m, float) * dxdot0**2 + np.asarray(K_m, float) * dx0**2)) * MM_TO_J
     T0 = T_u + margin - H0
@@ -63,6 +63,54 @@ def initial_tank_energy(T_u: float, margin: float, dx0, dxdot0, D_m, K_m, T_l: f
         raise ValueError(f"|x_d - x_ref| = {dist:.1f} mm stores only H = {H0:.3f} J <= margin: "
                          "immediate trip")
     return T0
+
+
+class Anchor(NamedTuple):
+    """Where the tank's virtual spring rests, set at every period with confirmed contact (decision 0007).
+
+    offset: c [mm] (3,), the tank counts the spring energy ½K_m(Δx − c)² instead of ½K_mΔx²;
+    T0: the tank energy at the anchor [J]; trip_energy: T_u − T0 [J], the spring energy an advance of
+    ``advance_mm`` along F_d releases; preload_mm: ℓ; fallback: True if the budget had to be capped."""
+
+    offset: np.ndarray
+    T0: float
+    trip_energy: float
+    advance_mm: float
+    preload_mm: float
+    fallback: bool
+
+
+def contact_anchor(dx, F_d, F_contact, K_m, advance_mm: float, T_u: float, T_l: float) -> Anchor:
+    """Anchor the tank's spring at the present impedance state Δx [mm] (decision 0007).
+
+    On each axis with F_d,i ≠ 0 the spring is preloaded along sign(F_d,i) by ℓ_i = |F_contact,i| / K_m,i
+    (the virtual spring holds the measured contact force [N]); on the other axes it rests at Δx_i.
+    An advance δ of x_ref along F_d then releases ½K_m(ℓ² − (ℓ − δ)²) ≈ |F_contact| δ into the tank —
+    the work the missing contact force would have absorbed — and the tank reaches T_u after δ =
+    ``advance_mm``: T0 = T_u − that energy. Fallback (never an exception): if the budget would not fit
+    between T_l and T_u, the preload is reduced (down to ℓ = δ) and, if still too large, the budget is
+    capped at half the tank's range (the trip then comes after a longer advance)."""
+    dx = np.asarray(dx, float)
+    F_d = np.broadcast_to(np.asarray(F_d, float), dx.shape)
+    K_m = np.broadcast_to(np.asarray(K_m, float), dx.shape)
+    axes = F_d != 0.0
+    s = np.sign(F_d)
+    delta = max(float(advance_mm), 0.0)
+    ell = np.where(axes, np.maximum(np.abs(np.broadcast_to(np.asarray(F_contact, float), dx.shape)) /
+                                    K_m, delta), 0.0)
+    budget_max = 0.5 * (T_u - T_l)
+
+    def energy(ell_):
+        return 0.5 * float(np.sum(np.where(axes, K_m * (ell_**2 - (ell_ - delta) ** 2), 0.0))) * MM_TO_J
+
+    E = energy(ell)
+    fallback = False
+    if E > budget_max:
+        fallback = True
+        ell = np.where(axes, delta, 0.0)
+        E = min(energy(ell), budget_max)
+    offset = np.where(axes, dx - s * ell, dx)
+    return Anchor(offset, T_u - E, E, delta, float(np.max(ell)) if axes.any() else 0.0, fallback)
 
 
 class EnergyTank:
@@ -90,6 +138,16 @@ class EnergyTank:
         self.supplied = 0.0  # Σ ∫Δẋᵀu_cl dt/1000: energy the force port injected into the impedance
         self.dissipated = 0.0  # Σ ∫P_B dt: energy dissipated in B_m
         self.lost = 0.0  # energy that left tank+impedance (only while β = 0)
+        self.offset = np.zeros(3)  # c [mm]: the tank counts the spring energy ½K_m(Δx − c)² (Anchor)
+        self._offset_force = np.zeros(3)  # K_m c [N]
+
+    def anchor(self, anchor: Anchor, K_m) -> None:
+        """Re-anchor an armed, untripped tank: T = anchor.T0, spring offset c (the ledger continues);
+        K_m [N/mm] of the impedance. Called at every period in which the F/T sensor confirms the contact
+        (decision 0007)."""
+        self.T = float(anchor.T0)
+        self.offset = np.asarray(anchor.offset, float).copy()
+        self._offset_force = np.asarray(K_m, float) * self.offset
 
     def arm(self, T0: float, t: float | None = None) -> None:
         """Reset to T0 and enable detection (call when steady contact is established)."""
@@ -107,8 +165,11 @@ class EnergyTank:
         return 0 if self.armed and (self.T >= self.T_u or (self.latch and self._beta == 0)) else 1
 
     def stored(self, impedance) -> float:
-        """T + impedance energy counted by this tank (H, or its potential part if kinetic=False) [J]."""
-        return self.T + (impedance.energy if self.kinetic else impedance.potential_energy)
+        """T + impedance energy counted by this tank (H, or its potential part if kinetic=False) [J], the
+        spring energy taken about the anchor offset c: ½K_m(Δx − c)²."""
+        d = impedance.dx - self.offset
+        spring = 0.5 * float(impedance.K_m @ (d * d)) * MM_TO_J
+        return self.T + spring + (impedance.kinetic_energy if self.kinetic else 0.0)
 
     def modulate(self, dxdot, u_imp, phi=1.0, t: float | None = None) -> tuple[np.ndarray, TankSwitch]:
         """Sample the switches at t_k and return (u_cl [N], TankSwitch) for this step.
@@ -150,8 +211,9 @@ class EnergyTank:
         e_u_phi = float(np.dot(phi * u_imp, step.disp)) * MM_TO_J
         e_b = step.dissipated
         d_kin = 0.0 if self.kinetic else step.kinetic_change
-        self.T += beta * (e_b - gamma * e_u) - alpha * (1 - gamma) * e_u_phi + beta * d_kin
-        self.lost += (1 - beta) * (e_b + alpha * (1 - gamma) * e_u_phi + d_kin)
+        e_c = self._offset_energy(step.disp)
+        self.T += beta * (e_b - gamma * e_u) - alpha * (1 - gamma) * e_u_phi + beta * d_kin + beta * e_c
+        self.lost += (1 - beta) * (e_b + alpha * (1 - gamma) * e_u_phi + d_kin + e_c)
         self.supplied += step.supplied
         self.dissipated += e_b
         return self.T
@@ -180,11 +242,19 @@ class EnergyTank:
         impedance.dx, impedance.dxdot, impedance.dxddot = dx, dxdot, dxddot
         impedance.last_step = StepEnergy(disp, *energies.tolist())
         d_T, d_lost = ledger[0], ledger[1]
-        self.T += d_T
-        self.lost += d_lost
+        e_c = self._offset_energy(disp)
+        self.T += d_T + beta * e_c
+        self.lost += d_lost + (1 - beta) * e_c
         self.supplied += energies[0]
         self.dissipated += energies[1]
         return u_cl, self.switches
+
+    def _offset_energy(self, disp) -> float:
+        """Σ K_m c_i ΔΔx_i / 1000 [J]: what moving the spring's rest point by c changes in the step's
+        spring energy (½K_m(Δx − c)² = ½K_mΔx² − K_m cΔx + const), so that T + ½K_m(Δx − c)² is invariant."""
+        if not self._offset_force.any():
+            return 0.0
+        return float(np.dot(self._offset_force, disp)) * MM_TO_J
 
 
 @njit(cache=True)
@@ -230,29 +300,71 @@ def tank_zoh_step(T, T_l, beta, armed, kinetic, dx, dxdot, u_imp, phi, imp_phi, 
 
 class ContactArming:
     """Latches True once steady contact is established: on every axis with F_d,i ≠ 0 the contact force
-    F_ext,i·sign(F_d,i) [N] has stayed within band·|F_d,i| for ``dwell_s`` seconds without a break."""
+    F_ext,i·sign(F_d,i) [N] has stayed within band·|F_d,i| for ``dwell_s`` seconds without a break.
 
-    def __init__(self, F_d, dwell_s: float = 1.0, band: tuple[float, float] = (0.5, 1.5)) -> None:
+    It also measures the wall (decision 0007): the tool position x [mm] at which the force last rose
+    through ``contact_fraction``·|F_d| (x_touch) and, at arming, the force F_arm and position x_arm.
+    Their ratio is the measured contact stiffness K̂_e = (F_arm − f|F_d|) / ((x_arm − x_touch)·sign F_d)
+    [N/mm]; ``trip_advance_mm`` = f·|F_arm| / K̂_e is the advance after which a wall of that stiffness
+    would push back with the confirmation force f|F_d|."""
+
+    def __init__(self, F_d, dwell_s: float = 1.0, band: tuple[float, float] = (0.5, 1.5),
+                 contact_fraction: float = 0.1) -> None:
         self.F_d = np.asarray(F_d, dtype=float)
         self.dwell_s, self.band = float(dwell_s), band
+        self.fraction = float(contact_fraction)
         self.reset()
 
     def reset(self) -> None:
         self.armed = False
         self.arm_time: float | None = None
         self._since: float | None = None
+        self._touching = False
+        self.x_touch: np.ndarray | None = None
+        self.F_arm: np.ndarray | None = None
+        self.stiffness: float | None = None  # K̂_e [N/mm] (smallest over the force axes)
+        self.trip_advance_mm = 0.0
 
-    def update(self, F_ext, t: float) -> bool:
+    def confirmed(self, F_ext) -> bool:
+        """True if on every axis with F_d,i ≠ 0 the force F_ext,i·sign(F_d,i) ≥ contact_fraction·|F_d,i|."""
+        axes = self.F_d != 0.0
+        if not axes.any():
+            return False
+        F = np.asarray(F_ext, float)[axes] * np.sign(self.F_d[axes])
+        return bool(np.all(F >= self.fraction * np.abs(self.F_d[axes])))
+
+    def update(self, F_ext, t: float, x_meas=None) -> bool:
+        """Advance with the measured F_ext [N] at t [s] and the tool position x_meas [mm] (optional)."""
         if self.armed:
             return True
         axes = self.F_d != 0.0
         if not axes.any():
             return False
+        touching = self.confirmed(F_ext)
+        if touching and not self._touching and x_meas is not None:
+            self.x_touch = np.asarray(x_meas, float).copy()
+        self._touching = touching
         ratio = np.asarray(F_ext, float)[axes] * np.sign(self.F_d[axes]) / np.abs(self.F_d[axes])
         if np.all((ratio >= self.band[0]) & (ratio <= self.band[1])):
             self._since = t if self._since is None else self._since
             if t - self._since >= self.dwell_s:
                 self.armed, self.arm_time = True, t
+                self._measure_wall(np.asarray(F_ext, float), x_meas)
         else:
             self._since = None
         return self.armed
+
+    def _measure_wall(self, F_ext: np.ndarray, x_meas) -> None:
+        axes = self.F_d != 0.0
+        s = np.sign(self.F_d)
+        self.F_arm = np.where(axes, F_ext * s, 0.0)
+        if x_meas is None or self.x_touch is None:
+            return
+        depth = (np.asarray(x_meas, float) - self.x_touch) * s  # penetration since the force reached f|F_d|
+        rise = self.F_arm - self.fraction * np.abs(self.F_d)
+        ok = axes & (depth > 0.0) & (rise > 0.0)
+        if not ok.any():
+            return  # a wall stiffer than the encoders resolve: trip on any advance without force
+        k = rise[ok] / depth[ok]
+        self.stiffness = float(np.min(k))
+        self.trip_advance_mm = float(np.min(self.fraction * self.F_arm[ok] / k))
