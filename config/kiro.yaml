@@ -110,7 +110,7 @@
       K_if: [3.0, 3.0, 3.0]                 # paper, Table 3 (1/s)
       eta_f: [0.0, 0.0, 0.0]                # assumed: not given; 0 keeps the law continuous
       guarded_approach: true                # assumed: no first-contact overshoot (decision 0007); false = paper
-      approach_speed_mm_s: 150.0            # assumed: x_ref speed along F_d before the first contact (decision 0007)
+      approach_speed_mm_s: 250.0            # assumed: x_ref speed along F_d before the force first reaches F_d (decision 0007)
       ik_gain: 200.0                        # assumed: 1/s, closed-loop inverse kinematics gain
       # assumed: ~70 % of the valve-flow-limited joint speeds (45-55 L/min at 10 V, docs/model.md); was ~80 %:
       # the stiff inner loop needs valve headroom for feedback (sat 3.4 -> 1.6 % of case 1; conventional re-contact

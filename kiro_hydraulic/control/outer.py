@@ -4,9 +4,12 @@ One period, at time t_k, from the measured wrench and joint angles:
 
 1. x = f(q) (tool position, mm); F_ext from the F/T sensor (N, base frame);
 2. u_imp = K_pf e + K_if ∫e + η_f sign(e), e = F_ext − F_d (eq. 30);
-3. tank variant: the tank samples α, β, γ and the shaping φ and gives the applied input u_cl
-   (eq. 40); conventional variant: u_cl = u_imp;
-4. the impedance D_m Δẍ + B_m Δẋ + K_m Δx = u_cl is advanced by one period (exact ZOH);
+3. tank variant: the contact-loss detector (decision 0007) arms on steady contact and re-anchors the
+   tank at every period whose force confirms the contact; the tank samples α, β, γ and the shaping φ
+   and gives the applied input u_cl (eq. 40); conventional variant: u_cl = u_imp;
+4. the impedance D_m Δẍ + B_m Δẋ + K_m Δx = u_cl is advanced by one period (exact ZOH); on the guarded
+   approach (both variants, until the contact force first reaches F_d) the force integral is frozen and
+   x_ref's speed along F_d is limited (``impedance.approach_speed_mm_s``);
 5. before a detection x_ref = x_d − Δx; once β has switched (contact loss), the set point fades
    (C²) from the measured tool position at detection (force axes; the last x_ref on the others) to
    x_fade = x_contact − ε_set, and x_ref follows the fade (the force port is cut, so the impedance
@@ -26,7 +29,7 @@ import pinocchio as pin
 from kiro_hydraulic.control.ik import ClosedLoopIK
 from kiro_hydraulic.control.impedance import ForceImpedance
 from kiro_hydraulic.control.shaping import FadingSetpoint, shaping_phi
-from kiro_hydraulic.control.tank import ContactArming, EnergyTank, contact_anchor
+from kiro_hydraulic.control.tank import ContactLossDetector, EnergyTank
 from kiro_hydraulic.model import rigid_body as rb
 from kiro_hydraulic.model.arm import KiroArm
 
@@ -61,9 +64,9 @@ class OuterLoop:
         self.v_d = np.asarray(cfg["task.x_desired_velocity_mm_s"], dtype=float)
         self.imp = ForceImpedance(cfg["impedance.D_m"], cfg["impedance.B_m"], cfg["impedance.K_m"],
                                   cfg["impedance.K_pf"], cfg["impedance.K_if"], cfg["impedance.eta_f"], self.dt)
-        self.tank_params = (float(cfg["tank.T_u_j"]), float(cfg["tank.T_l_j"]), bool(cfg["tank.latch"]))
-        self.arming = ContactArming(self.F_d, float(cfg["tank.arm_dwell_s"]), tuple(cfg["tank.arm_band"]),
-                                    float(cfg["tank.contact_fraction"]))
+        self.detector = ContactLossDetector(self.F_d, float(cfg["tank.T_u_j"]), float(cfg["tank.T_l_j"]),
+                                            bool(cfg["tank.latch"]), float(cfg["tank.arm_dwell_s"]),
+                                            tuple(cfg["tank.arm_band"]), float(cfg["tank.contact_fraction"]))
         self.approach_speed = float(cfg["impedance.approach_speed_mm_s"]) if cfg["impedance.guarded_approach"] \
             else None
         self.ws_min = np.asarray(cfg["impedance.workspace_min_mm"], dtype=float)
@@ -82,24 +85,21 @@ class OuterLoop:
         x0 = p0 * 1e3
         self.imp.reset(self.x_d0 - x0)  # Δx(0) = x_d(0) − x_ref(0), x_ref(0) = x_initial
         self.tank = self._disarmed_tank()
-        self.arming.reset()
         self.fade.reset()
         self.ik.reset(q0, R0)
         self.x_ref = x0.copy()
         self._x_ref_at_detection: np.ndarray | None = None
-        self.touched = False  # the F/T sensor has confirmed a contact (ends the guarded approach)
-        self.anchor = None  # the tank's last contact anchor (decision 0007)
+        self.reached = False  # the contact force has reached F_d once (ends the guarded approach)
         self.state = OuterState(self.x_d0 * 1e-3, p0, p0, self.tank.energy if self.tank else float("nan"),
                                 1, 1, 1, 1.0, False)
 
     def _disarmed_tank(self) -> EnergyTank | None:
-        """A tank for the present Δx, disarmed (transparent) until steady contact: the free approach
-        would look like a loss. None for the conventional variant."""
+        """The detector's tank, disarmed (transparent) until steady contact: the free approach would look
+        like a loss. None for the conventional variant."""
         if self.variant != "tank":
             return None
-        T_u, T_l, latch = self.tank_params
-        # a disarmed tank is transparent: its level is immaterial until it is anchored at arming
-        return EnergyTank(T_u, T_l, 0.5 * (T_u + T_l), latch, kinetic=False, armed=False)
+        self.detector.reset()
+        return self.detector.tank
 
     def desired(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Task trajectory x_d(t) [mm] and ẋ_d [mm/s] (paper sec. 4.2: linear in t)."""
@@ -112,21 +112,14 @@ class OuterLoop:
         x_d, v_d = self.desired(t)
         integral = self.imp.integral  # force_law rebinds it to a new array: this keeps ∫e before the update
         u_imp = self.imp.force_law(F_ext, self.F_d)
-        confirmed = self.arming.confirmed(F_ext)
-        self.touched = self.touched or confirmed
-        guarded = self.approach_speed is not None and not self.touched
+        self.reached = self.reached or self._force_reached(F_ext)
+        guarded = self.approach_speed is not None and not self.reached
         if guarded:
             self.imp.integral = integral  # no force integral on the guarded approach (no wind-up before contact)
         alpha = beta = gamma = 1
         phi = self._phi_open
-        if self.tank is not None and not self.tank.armed and self.arming.update(F_ext, t, x_meas):
-            self.tank.arm(self.tank.T, t)
-        if self.tank is not None and self.tank.armed and not self.tank.detected and confirmed:
-            # the F/T sensor confirms the contact: the tank's spring rests at this state (decision 0007)
-            T_u, T_l, _ = self.tank_params
-            self.anchor = contact_anchor(self.imp.dx, self.F_d, self.arming.F_arm, self.imp.K_m,
-                                         self.arming.trip_advance_mm, T_u, T_l)
-            self.tank.anchor(self.anchor, self.imp.K_m)
+        if self.tank is not None:
+            self.detector.prepare(F_ext, t, x_meas, self.imp.dx, self.imp.K_m)
         if self.tank is None:
             self.imp.integrate(u_imp)
         else:
@@ -180,9 +173,8 @@ class OuterLoop:
             self.fade.t_detect = float(t)
         else:
             self.tank = self._disarmed_tank()
-            self.arming.reset()
             self.fade.reset()
-            self.touched = False
+            self.reached = False
         self.ik.reset(q_meas, self.ik.R_ref)
         self.x_ref = x_meas.copy()
         s = self.state
@@ -191,9 +183,14 @@ class OuterLoop:
                                 detected)
         return q_meas.copy(), np.zeros(6), np.zeros(6)
 
+    def _force_reached(self, F_ext) -> bool:
+        """True if on every axis with F_d,i ≠ 0 the contact force F_ext,i·sign(F_d,i) ≥ |F_d,i|."""
+        axes = self.F_d != 0.0
+        return bool(axes.any() and np.all(np.asarray(F_ext)[axes] * np.sign(self.F_d[axes]) >= np.abs(self.F_d[axes])))
+
     def _limit_approach_speed(self, v_d) -> None:
-        """Guarded approach: until the first confirmed contact, x_ref advances along F_d at no more than
-        ``impedance.approach_speed_mm_s``. The limit acts on the impedance state (Δẋ set so that
+        """Guarded approach: until the contact force first reaches F_d, x_ref advances along F_d at no more
+        than ``impedance.approach_speed_mm_s``. The limit acts on the impedance state (Δẋ set so that
         ẋ_ref·sign(F_d) = the limit), with the force integral frozen meanwhile, so nothing winds up."""
         s = np.sign(self.F_d)
         v_ref = (v_d - self.imp.dxdot) * s

@@ -24,7 +24,10 @@ one step's outflow; T is not clipped (that would break the ledger).
 Latch (deployment decision): once β = 0 it stays 0 until :meth:`EnergyTank.reset`/``arm`` — a
 contact-loss trip behaves like a protective stop; ``latch=False`` gives the paper's memoryless β.
 Arming: a disarmed tank is transparent (α = β = φ = 1, u_cl = u_imp, no detection; it still
-integrates). :class:`ContactArming` decides when steady contact is established.
+integrates). :class:`ContactArming` decides when steady contact is established and measures the wall;
+:class:`ContactLossDetector` (the deployed detector, docs/decisions/0007-contact-anchored-tank.md) re-anchors
+the tank's spring (:func:`contact_anchor`, offset c: the tank counts ½K_m(Δx − c)²) at every period in
+which the F/T sensor confirms the contact, so that β trips after a set advance of x_ref without force.
 """
 
 from __future__ import annotations
@@ -368,3 +371,39 @@ class ContactArming:
         k = rise[ok] / depth[ok]
         self.stiffness = float(np.min(k))
         self.trip_advance_mm = float(np.min(self.fraction * self.F_arm[ok] / k))
+
+
+class ContactLossDetector:
+    """The deployed detector (decision 0007): :class:`ContactArming` + an :class:`EnergyTank`
+    (kinetic=False, disarmed until steady contact) whose spring is re-anchored (:func:`contact_anchor`)
+    at every period in which the F/T sensor confirms the contact.
+
+    Call :meth:`prepare` once per period before ``tank.step``: a loss is β = 0, i.e. the tank reaching
+    T_u from its anchor — x_ref has advanced along F_d by ``arming.trip_advance_mm`` since the force last
+    confirmed the contact."""
+
+    def __init__(self, F_d, T_u: float, T_l: float, latch: bool = True, dwell_s: float = 1.0,
+                 band: tuple[float, float] = (0.5, 1.5), contact_fraction: float = 0.1) -> None:
+        self.F_d = np.asarray(F_d, dtype=float)
+        self.T_u, self.T_l, self.latch = float(T_u), float(T_l), bool(latch)
+        self.arming = ContactArming(self.F_d, dwell_s, band, contact_fraction)
+        self.reset()
+
+    def reset(self) -> None:
+        """Disarm: a transparent tank (its level is immaterial until it is anchored) and a fresh arming."""
+        self.tank = EnergyTank(self.T_u, self.T_l, 0.5 * (self.T_u + self.T_l), self.latch, kinetic=False,
+                               armed=False)
+        self.arming.reset()
+        self.anchor: Anchor | None = None
+
+    def prepare(self, F_ext, t: float, x_meas, dx, K_m) -> bool:
+        """Arm on steady contact, re-anchor while the contact is confirmed; F_ext [N], t [s], x_meas [mm]
+        (tool position), dx = Δx [mm] and K_m [N/mm] of the impedance. Returns the force confirmation."""
+        confirmed = self.arming.confirmed(F_ext)
+        if not self.tank.armed and self.arming.update(F_ext, t, x_meas):
+            self.tank.arm(self.tank.T, t)
+        if self.tank.armed and not self.tank.detected and confirmed:
+            self.anchor = contact_anchor(dx, self.F_d, self.arming.F_arm, K_m, self.arming.trip_advance_mm,
+                                         self.T_u, self.T_l)
+            self.tank.anchor(self.anchor, K_m)
+        return confirmed
