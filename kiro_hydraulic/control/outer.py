@@ -67,8 +67,9 @@ class OuterLoop:
         self.detector = ContactLossDetector(self.F_d, float(cfg["tank.T_u_j"]), float(cfg["tank.T_l_j"]),
                                             bool(cfg["tank.latch"]), float(cfg["tank.arm_dwell_s"]),
                                             tuple(cfg["tank.arm_band"]), float(cfg["tank.contact_fraction"]))
-        self.approach_speed = float(cfg["impedance.approach_speed_mm_s"]) if cfg["impedance.guarded_approach"] \
-            else None
+        # no guard for a pure position task (F_d = 0): nothing to approach
+        guard = bool(cfg["impedance.guarded_approach"]) and bool(np.any(self.F_d != 0.0))
+        self.approach_speed = float(cfg["impedance.approach_speed_mm_s"]) if guard else None
         self.ws_min = np.asarray(cfg["impedance.workspace_min_mm"], dtype=float)
         self.ws_max = np.asarray(cfg["impedance.workspace_max_mm"], dtype=float)
         self.shaping = (float(cfg["shaping.dx_s_mm"]), float(cfg["shaping.d_max_mm"]))
@@ -89,7 +90,8 @@ class OuterLoop:
         self.ik.reset(q0, R0)
         self.x_ref = x0.copy()
         self._x_ref_at_detection: np.ndarray | None = None
-        self.reached = False  # the contact force has reached F_d once (ends the guarded approach)
+        self.touched = False  # the F/T sensor has confirmed a contact (starts the force integral)
+        self.reached = False  # the contact force has reached F_d once (ends the speed limit)
         self.state = OuterState(self.x_d0 * 1e-3, p0, p0, self.tank.energy if self.tank else float("nan"),
                                 1, 1, 1, 1.0, False)
 
@@ -112,10 +114,11 @@ class OuterLoop:
         x_d, v_d = self.desired(t)
         integral = self.imp.integral  # force_law rebinds it to a new array: this keeps ∫e before the update
         u_imp = self.imp.force_law(F_ext, self.F_d)
+        self.touched = self.touched or self.detector.arming.confirmed(F_ext)
         self.reached = self.reached or self._force_reached(F_ext)
         guarded = self.approach_speed is not None and not self.reached
-        if guarded:
-            self.imp.integral = integral  # no force integral on the guarded approach (no wind-up before contact)
+        if self.approach_speed is not None and not self.touched:
+            self.imp.integral = integral  # no force integral before the first contact: no wind-up in free space
         alpha = beta = gamma = 1
         phi = self._phi_open
         if self.tank is not None:
@@ -174,7 +177,7 @@ class OuterLoop:
         else:
             self.tank = self._disarmed_tank()
             self.fade.reset()
-            self.reached = False
+            self.touched = self.reached = False
         self.ik.reset(q_meas, self.ik.R_ref)
         self.x_ref = x_meas.copy()
         s = self.state
@@ -191,7 +194,8 @@ class OuterLoop:
     def _limit_approach_speed(self, v_d) -> None:
         """Guarded approach: until the contact force first reaches F_d, x_ref advances along F_d at no more
         than ``impedance.approach_speed_mm_s``. The limit acts on the impedance state (Δẋ set so that
-        ẋ_ref·sign(F_d) = the limit), with the force integral frozen meanwhile, so nothing winds up."""
+        ẋ_ref·sign(F_d) = the limit); the force integral is frozen until the first confirmed contact, so
+        nothing winds up in free space, and runs in contact, so the force does reach F_d."""
         s = np.sign(self.F_d)
         v_ref = (v_d - self.imp.dxdot) * s
         over = (s != 0.0) & (v_ref > self.approach_speed)
