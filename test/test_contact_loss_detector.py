@@ -108,3 +108,14 @@ def test_arming_measures_the_wall_stiffness_and_the_trip_advance():
         t += 1e-3
     assert arm.stiffness == pytest.approx(2.0)
     assert arm.trip_advance_mm == pytest.approx(5.0)
+
+
+@pytest.mark.parametrize("overrides, name", [
+    ({"tank.contact_fraction": 0.5}, "tank.contact_fraction"),  # = arm_band[0]: steady contact unconfirmed
+    ({"tank.arm_band": [1.2, 0.8]}, "tank.arm_band"),
+])
+def test_inconsistent_detector_thresholds_are_refused_naming_the_parameter(overrides, name):
+    from kiro_hydraulic.config import ConfigError
+
+    with pytest.raises(ConfigError, match=rf"parameter '{name}'"):
+        load_config("step_wall", overrides=overrides)
