@@ -1,4 +1,4 @@
-"""The contact-loss detector of decision 0007 and the guarded approach, in geometries other than the paper's.
+"""The contact-loss detector of decision 0008 and the guarded approach, in geometries other than the paper's.
 
 Engine runs (in-process, the same code as the node graph) with the loss moved to 4.0 s so that each run
 lasts 4.3 s; every threshold of the detector comes from the run itself (the measured wall at arming), so

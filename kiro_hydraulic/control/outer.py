@@ -4,7 +4,7 @@ One period, at time t_k, from the measured wrench and joint angles:
 
 1. x = f(q) (tool position, mm); F_ext from the F/T sensor (N, base frame);
 2. u_imp = K_pf e + K_if ∫e + η_f sign(e), e = F_ext − F_d (eq. 30);
-3. tank variant: the contact-loss detector (decision 0007) arms on steady contact and re-anchors the
+3. tank variant: the contact-loss detector (decision 0008) arms on steady contact and re-anchors the
    tank at every period whose force confirms the contact; the tank samples α, β, γ and the shaping φ
    and gives the applied input u_cl (eq. 40); conventional variant: u_cl = u_imp;
 4. the impedance D_m Δẍ + B_m Δẋ + K_m Δx = u_cl is advanced by one period (exact ZOH); on the guarded
@@ -62,24 +62,61 @@ class OuterLoop:
         self.F_d = np.asarray(cfg["task.force_desired_n"], dtype=float)
         self.x_d0 = np.asarray(cfg["task.x_desired_start_mm"], dtype=float)
         self.v_d = np.asarray(cfg["task.x_desired_velocity_mm_s"], dtype=float)
-        self.imp = ForceImpedance(cfg["impedance.D_m"], cfg["impedance.B_m"], cfg["impedance.K_m"],
-                                  cfg["impedance.K_pf"], cfg["impedance.K_if"], cfg["impedance.eta_f"], self.dt)
-        self.detector = ContactLossDetector(self.F_d, float(cfg["tank.T_u_j"]), float(cfg["tank.T_l_j"]),
-                                            bool(cfg["tank.latch"]), float(cfg["tank.arm_dwell_s"]),
-                                            tuple(cfg["tank.arm_band"]), float(cfg["tank.contact_fraction"]))
+        self._configure(cfg)
         # no guard for a pure position task (F_d = 0): nothing to approach
         guard = bool(cfg["impedance.guarded_approach"]) and bool(np.any(self.F_d != 0.0))
         self.approach_speed = float(cfg["impedance.approach_speed_mm_s"]) if guard else None
         self.ws_min = np.asarray(cfg["impedance.workspace_min_mm"], dtype=float)
         self.ws_max = np.asarray(cfg["impedance.workspace_max_mm"], dtype=float)
-        self.shaping = (float(cfg["shaping.dx_s_mm"]), float(cfg["shaping.d_max_mm"]))
-        self.fade = FadingSetpoint(self.F_d, float(cfg["shaping.eps_set_mm"]), float(cfg["shaping.fade_time_s"]),
-                                   self.dt, float(cfg["shaping.delay_s"]))
         self.ik = ClosedLoopIK(arm, float(cfg["impedance.ik_gain"]), self.dt, cfg["impedance.joint_speed_limit_rad_s"])
         Rp, pp, *_, tool = rb.rigid_body_arrays(arm.model, arm.tool_id)
         self._kin = (Rp, pp, tool)  # compiled forward kinematics of the same model (rigid_body.tool_pose)
         self._phi_open = np.ones(3)  # φ of an open port (never written: the tank kernel copies it)
         self.reset(q0)
+
+    def _configure(self, cfg) -> None:
+        """Build the objects of the live-tunable parameters (impedance gains, tank, shaping) from ``cfg``."""
+        self.imp = ForceImpedance(cfg["impedance.D_m"], cfg["impedance.B_m"], cfg["impedance.K_m"],
+                                  cfg["impedance.K_pf"], cfg["impedance.K_if"], cfg["impedance.eta_f"], self.dt)
+        self.detector = ContactLossDetector(self.F_d, float(cfg["tank.T_u_j"]), float(cfg["tank.T_l_j"]),
+                                            bool(cfg["tank.latch"]), float(cfg["tank.arm_dwell_s"]),
+                                            tuple(cfg["tank.arm_band"]), float(cfg["tank.contact_fraction"]))
+        self.shaping = (float(cfg["shaping.dx_s_mm"]), float(cfg["shaping.d_max_mm"]))
+        self.fade = FadingSetpoint(self.F_d, float(cfg["shaping.eps_set_mm"]), float(cfg["shaping.fade_time_s"]),
+                                   self.dt, float(cfg["shaping.delay_s"]))
+
+    def retune(self, cfg, t: float, dry_run: bool = False) -> None:
+        """Take the live-tunable parameters of a validated ``cfg`` at the period boundary t [s], keeping the state.
+
+        The impedance, tank, arming and fade objects are built again by :meth:`_configure` (the
+        constructor's own code, so whatever parameters they read today is what a change reaches), and
+        the state moves across: the impedance's Δx, Δẋ, Δẍ and ∫e carry over (x_ref is continuous); IK
+        and the workspace box are untouched. The tank: after a detection the tripped detector and its
+        fade are kept (the fault stays latched); an armed detector is armed again at once under the new
+        parameters with the wall it measured at arming, and re-anchored at the present state (decision
+        0008: the anchor always fits the tank, so no tank parameter is infeasible); a disarmed one is
+        re-created disarmed and the arming dwell starts over. The fade's position delay line
+        (``shaping.delay_s``) refills within that delay.
+
+        Raises ValueError, with nothing changed, if building the new objects fails. ``dry_run``: check only.
+        """
+        saved = dict(self.__dict__)  # retune rebinds attributes and never mutates the old objects
+        try:
+            imp, tank, fade, detector = self.imp, self.tank, self.fade, self.detector
+            self._configure(cfg)
+            self.imp.reset(imp.dx, imp.dxdot, imp.integral)
+            self.imp.dxddot = imp.dxddot.copy()
+            if tank is not None and tank.detected:
+                self.fade, self.detector = fade, detector
+            elif tank is not None:
+                self.tank = self._disarmed_tank()
+                if tank.armed:
+                    self.detector.take_over(detector, self.imp.dx, self.imp.K_m)
+        except ValueError:
+            self.__dict__.update(saved)
+            raise
+        if dry_run:
+            self.__dict__.update(saved)
 
     def reset(self, q0: np.ndarray) -> None:
         p0, R0 = self.arm.tool_pose(q0)

@@ -25,7 +25,7 @@ Latch (deployment decision): once β = 0 it stays 0 until :meth:`EnergyTank.rese
 contact-loss trip behaves like a protective stop; ``latch=False`` gives the paper's memoryless β.
 Arming: a disarmed tank is transparent (α = β = φ = 1, u_cl = u_imp, no detection; it still
 integrates). :class:`ContactArming` decides when steady contact is established and measures the wall;
-:class:`ContactLossDetector` (the deployed detector, docs/decisions/0007-contact-anchored-tank.md) re-anchors
+:class:`ContactLossDetector` (the deployed detector, docs/decisions/0008-contact-anchored-tank.md) re-anchors
 the tank's spring (:func:`contact_anchor`, offset c: the tank counts ½K_m(Δx − c)²) at every period in
 which the F/T sensor confirms the contact, so that β trips after a set advance of x_ref without force.
 """
@@ -69,7 +69,7 @@ def initial_tank_energy(T_u: float, margin: float, dx0, dxdot0, D_m, K_m, T_l: f
 
 
 class Anchor(NamedTuple):
-    """Where the tank's virtual spring rests, set at every period with confirmed contact (decision 0007).
+    """Where the tank's virtual spring rests, set at every period with confirmed contact (decision 0008).
 
     offset: c [mm] (3,), the tank counts the spring energy ½K_m(Δx − c)² instead of ½K_mΔx²;
     T0: the tank energy at the anchor [J]; trip_energy: T_u − T0 [J], the spring energy an advance of
@@ -84,7 +84,7 @@ class Anchor(NamedTuple):
 
 
 def contact_anchor(dx, F_d, F_contact, K_m, advance_mm: float, T_u: float, T_l: float) -> Anchor:
-    """Anchor the tank's spring at the present impedance state Δx [mm] (decision 0007).
+    """Anchor the tank's spring at the present impedance state Δx [mm] (decision 0008).
 
     On each axis with F_d,i ≠ 0 the spring is preloaded along sign(F_d,i) by ℓ_i = |F_contact,i| / K_m,i
     (the virtual spring holds the measured contact force [N]); on the other axes it rests at Δx_i.
@@ -147,7 +147,7 @@ class EnergyTank:
     def anchor(self, anchor: Anchor, K_m) -> None:
         """Re-anchor an armed, untripped tank: T = anchor.T0, spring offset c (the ledger continues);
         K_m [N/mm] of the impedance. Called at every period in which the F/T sensor confirms the contact
-        (decision 0007)."""
+        (decision 0008)."""
         self.T = float(anchor.T0)
         self.offset = np.asarray(anchor.offset, float).copy()
         self._offset_force = np.asarray(K_m, float) * self.offset
@@ -305,7 +305,7 @@ class ContactArming:
     """Latches True once steady contact is established: on every axis with F_d,i ≠ 0 the contact force
     F_ext,i·sign(F_d,i) [N] has stayed within band·|F_d,i| for ``dwell_s`` seconds without a break.
 
-    It also measures the wall (decision 0007): the tool position x [mm] at which the force last rose
+    It also measures the wall (decision 0008): the tool position x [mm] at which the force last rose
     through ``contact_fraction``·|F_d| (x_touch) and, at arming, the force F_arm and position x_arm.
     Their ratio is the measured contact stiffness K̂_e = (F_arm − f|F_d|) / ((x_arm − x_touch)·sign F_d)
     [N/mm]; ``trip_advance_mm`` = f·|F_arm| / K̂_e is the advance after which a wall of that stiffness
@@ -374,7 +374,7 @@ class ContactArming:
 
 
 class ContactLossDetector:
-    """The deployed detector (decision 0007): :class:`ContactArming` + an :class:`EnergyTank`
+    """The deployed detector (decision 0008): :class:`ContactArming` + an :class:`EnergyTank`
     (kinetic=False, disarmed until steady contact) whose spring is re-anchored (:func:`contact_anchor`)
     at every period in which the F/T sensor confirms the contact.
 
@@ -407,3 +407,21 @@ class ContactLossDetector:
                                          self.T_u, self.T_l)
             self.tank.anchor(self.anchor, K_m)
         return confirmed
+
+    def take_over(self, old: ContactLossDetector, dx, K_m) -> None:
+        """Continue an armed detector under new parameters (live tuning): arm at once with the wall ``old``
+        measured at arming (the trip advance recomputed with this contact fraction), keeping its anchor and
+        tank level (a loss in progress goes on being counted; the next confirmed period re-anchors with the
+        new values); K_m [N/mm] of the new impedance. ``dx`` [mm] anchors a tank that was never anchored."""
+        a, b = self.arming, old.arming
+        a.armed, a.arm_time, a.x_touch, a.F_arm, a.stiffness = True, b.arm_time, b.x_touch, b.F_arm, b.stiffness
+        a.trip_advance_mm = (a.fraction * float(np.min(b.F_arm[self.F_d != 0.0])) / b.stiffness
+                             if b.stiffness and b.F_arm is not None else b.trip_advance_mm)
+        self.tank.arm(self.tank.T, old.tank.arm_time)
+        if old.anchor is not None:
+            self.anchor = old.anchor
+            self.tank.anchor(old.anchor, K_m)
+            self.tank.T = old.tank.T
+        elif b.F_arm is not None:
+            self.anchor = contact_anchor(dx, self.F_d, b.F_arm, K_m, a.trip_advance_mm, self.T_u, self.T_l)
+            self.tank.anchor(self.anchor, K_m)
