@@ -45,9 +45,12 @@ def test_golden_bag_is_complete_and_independently_readable(bag):
     assert meta["scenario"] == "step_wall" and meta["config_yaml"]
     counts = topic_counts(bag)
     seen = independent_counts(bag)
+    # the readers count what they decode, so a declared channel without messages (kiro sim declares
+    # /parameter_events, which only the node graph publishes on) is not theirs to see
+    assert set(seen["schemas"]) == set(counts)
+    counts = {topic: n for topic, n in counts.items() if n}
     assert dict(seen["mcap_ros2"]) == counts
     assert dict(seen["rosbags"]) == counts  # every message, every channel (schema parsed by both)
-    assert set(seen["schemas"]) == set(counts)
     # JointStates with empty arrays (joint_states: no velocity, not measured; valve_command: effort only):
     # rosbags needs the padding trimmed
     assert set(seen["trimmed"]) <= {"joint_states", "valve_command"}
