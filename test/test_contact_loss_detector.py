@@ -90,11 +90,13 @@ def test_anchor_preloads_the_spring_with_the_contact_force():
 
 
 def test_anchor_falls_back_instead_of_raising_when_the_budget_exceeds_the_tank():
-    """1000 N held 500 mm deep on a soft wall: F δ = 50 J > the tank's 32 J range. The preload is cut to ℓ = δ
-    and the budget capped at half the range, T0 stays inside (T_l, T_u)."""
+    """1000 N held 500 mm deep on a soft wall: F δ ≈ 50 J > the tank's 32 J range. The preload is cut to
+    ℓ = 2δ, T0 stays inside (T_l, T_u); a budget that still does not fit is capped at half the range."""
     a = contact_anchor([0.0, 0.0, 0.0], [1000.0, 0.0, 0.0], [1000.0, 0.0, 0.0], 0.2, 50.0, 32.0, 0.1)
-    assert a.fallback and 0.1 < a.T0 < 32.0
-    assert a.trip_energy == pytest.approx(0.5 * 0.2 * 50.0**2 * 1e-3)
+    assert a.fallback and 0.1 < a.T0 < 32.0 and a.preload_mm == pytest.approx(100.0)
+    assert a.trip_energy == pytest.approx(0.5 * 0.2 * (100.0**2 - 50.0**2) * 1e-3)
+    stiff = contact_anchor([0.0, 0.0, 0.0], [100.0, 0.0, 0.0], [100.0, 0.0, 0.0], 1e3, 5.0, 32.0, 0.1)
+    assert stiff.fallback and stiff.trip_energy == pytest.approx(0.5 * (32.0 - 0.1))
 
 
 def test_arming_measures_the_wall_stiffness_and_the_trip_advance():

@@ -90,9 +90,10 @@ def contact_anchor(dx, F_d, F_contact, K_m, advance_mm: float, T_u: float, T_l: 
     (the virtual spring holds the measured contact force [N]); on the other axes it rests at Δx_i.
     An advance δ of x_ref along F_d then releases ½K_m(ℓ² − (ℓ − δ)²) ≈ |F_contact| δ into the tank —
     the work the missing contact force would have absorbed — and the tank reaches T_u after δ =
-    ``advance_mm``: T0 = T_u − that energy. Fallback (never an exception): if the budget would not fit
-    between T_l and T_u, the preload is reduced (down to ℓ = δ) and, if still too large, the budget is
-    capped at half the tank's range (the trip then comes after a longer advance)."""
+    ``advance_mm``: T0 = T_u − that energy. ℓ is at least 2δ, so the released energy still grows at δ
+    (at ℓ = δ the spring would pass its rest point exactly there). Fallback (never an exception): if the
+    budget would not fit between T_l and T_u, the preload is reduced to ℓ = 2δ and, if still too large,
+    the budget is capped at half the tank's range (the trip then comes after a shorter advance)."""
     dx = np.asarray(dx, float)
     F_d = np.broadcast_to(np.asarray(F_d, float), dx.shape)
     K_m = np.broadcast_to(np.asarray(K_m, float), dx.shape)
@@ -100,7 +101,7 @@ def contact_anchor(dx, F_d, F_contact, K_m, advance_mm: float, T_u: float, T_l: 
     s = np.sign(F_d)
     delta = max(float(advance_mm), 0.0)
     ell = np.where(axes, np.maximum(np.abs(np.broadcast_to(np.asarray(F_contact, float), dx.shape)) /
-                                    K_m, delta), 0.0)
+                                    K_m, 2.0 * delta), 0.0)
     budget_max = 0.5 * (T_u - T_l)
 
     def energy(ell_):
@@ -110,7 +111,7 @@ def contact_anchor(dx, F_d, F_contact, K_m, advance_mm: float, T_u: float, T_l: 
     fallback = False
     if E > budget_max:
         fallback = True
-        ell = np.where(axes, delta, 0.0)
+        ell = np.where(axes, 2.0 * delta, 0.0)
         E = min(energy(ell), budget_max)
     offset = np.where(axes, dx - s * ell, dx)
     return Anchor(offset, T_u - E, E, delta, float(np.max(ell)) if axes.any() else 0.0, fallback)
