@@ -65,17 +65,17 @@ def test_a_change_acts_from_its_period_on_and_not_before():
     assert changed.tank_flags[k + 1:, 1].all() and not changed.tank_flags[:, 0].any()  # re-armed, no false trip
 
 
-def test_an_infeasible_change_is_refused_with_the_state_unchanged():
+def test_a_stiff_spring_change_keeps_the_detector_armed_and_raises_nothing():
+    """K_m = 1000 N/mm: the x_d-referenced budget of decision 0003 refused it (the spring energy exceeded the
+    tank); the contact-anchored tank of decision 0008 always fits, so the change is taken and stays armed."""
     cfg = load_config("step_wall", overrides={"scenario.duration_s": 2.5})
     eng = Engine(cfg)
     eng.run()
     outer = eng.outer
     assert outer.tank.armed
-    before = dict(outer.__dict__)
-    # a spring so stiff that the stored energy exceeds the tank's budget T_u + margin - T_l
-    with pytest.raises(ValueError, match="T_l"):
-        outer.retune(cfg.with_overrides({"impedance.K_m": [1e3, 1e3, 1e3]}), 2.5)
-    assert outer.__dict__ == before
+    outer.retune(cfg.with_overrides({"impedance.K_m": [1e3, 1e3, 1e3]}), 2.5)
+    assert outer.tank.armed and not outer.tank.detected
+    assert outer.tank.T_l < outer.tank.T < outer.tank.T_u
 
 
 def test_read_only_parameters_say_why_and_param_at_accepts_only_live_ones():

@@ -4,9 +4,12 @@ One period, at time t_k, from the measured wrench and joint angles:
 
 1. x = f(q) (tool position, mm); F_ext from the F/T sensor (N, base frame);
 2. u_imp = K_pf e + K_if ∫e + η_f sign(e), e = F_ext − F_d (eq. 30);
-3. tank variant: the tank samples α, β, γ and the shaping φ and gives the applied input u_cl
-   (eq. 40); conventional variant: u_cl = u_imp;
-4. the impedance D_m Δẍ + B_m Δẋ + K_m Δx = u_cl is advanced by one period (exact ZOH);
+3. tank variant: the contact-loss detector (decision 0008) arms on steady contact and re-anchors the
+   tank at every period whose force confirms the contact; the tank samples α, β, γ and the shaping φ
+   and gives the applied input u_cl (eq. 40); conventional variant: u_cl = u_imp;
+4. the impedance D_m Δẍ + B_m Δẋ + K_m Δx = u_cl is advanced by one period (exact ZOH); on the guarded
+   approach (both variants, until the contact force first reaches F_d) the force integral is frozen and
+   x_ref's speed along F_d is limited (``impedance.approach_speed_mm_s``);
 5. before a detection x_ref = x_d − Δx; once β has switched (contact loss), the set point fades
    (C²) from the measured tool position at detection (force axes; the last x_ref on the others) to
    x_fade = x_contact − ε_set, and x_ref follows the fade (the force port is cut, so the impedance
@@ -26,7 +29,7 @@ import pinocchio as pin
 from kiro_hydraulic.control.ik import ClosedLoopIK
 from kiro_hydraulic.control.impedance import ForceImpedance
 from kiro_hydraulic.control.shaping import FadingSetpoint, shaping_phi
-from kiro_hydraulic.control.tank import ContactArming, EnergyTank, initial_tank_energy
+from kiro_hydraulic.control.tank import ContactLossDetector, EnergyTank
 from kiro_hydraulic.model import rigid_body as rb
 from kiro_hydraulic.model.arm import KiroArm
 
@@ -60,6 +63,9 @@ class OuterLoop:
         self.x_d0 = np.asarray(cfg["task.x_desired_start_mm"], dtype=float)
         self.v_d = np.asarray(cfg["task.x_desired_velocity_mm_s"], dtype=float)
         self._configure(cfg)
+        # no guard for a pure position task (F_d = 0): nothing to approach
+        guard = bool(cfg["impedance.guarded_approach"]) and bool(np.any(self.F_d != 0.0))
+        self.approach_speed = float(cfg["impedance.approach_speed_mm_s"]) if guard else None
         self.ws_min = np.asarray(cfg["impedance.workspace_min_mm"], dtype=float)
         self.ws_max = np.asarray(cfg["impedance.workspace_max_mm"], dtype=float)
         self.ik = ClosedLoopIK(arm, float(cfg["impedance.ik_gain"]), self.dt, cfg["impedance.joint_speed_limit_rad_s"])
@@ -72,9 +78,9 @@ class OuterLoop:
         """Build the objects of the live-tunable parameters (impedance gains, tank, shaping) from ``cfg``."""
         self.imp = ForceImpedance(cfg["impedance.D_m"], cfg["impedance.B_m"], cfg["impedance.K_m"],
                                   cfg["impedance.K_pf"], cfg["impedance.K_if"], cfg["impedance.eta_f"], self.dt)
-        self.tank_params = (float(cfg["tank.T_u_j"]), float(cfg["tank.T_l_j"]),
-                            float(cfg["tank.detection_margin_j"]), bool(cfg["tank.latch"]))
-        self.arming = ContactArming(self.F_d, float(cfg["tank.arm_dwell_s"]), tuple(cfg["tank.arm_band"]))
+        self.detector = ContactLossDetector(self.F_d, float(cfg["tank.T_u_j"]), float(cfg["tank.T_l_j"]),
+                                            bool(cfg["tank.latch"]), float(cfg["tank.arm_dwell_s"]),
+                                            tuple(cfg["tank.arm_band"]), float(cfg["tank.contact_fraction"]))
         self.shaping = (float(cfg["shaping.dx_s_mm"]), float(cfg["shaping.d_max_mm"]))
         self.fade = FadingSetpoint(self.F_d, float(cfg["shaping.eps_set_mm"]), float(cfg["shaping.fade_time_s"]),
                                    self.dt, float(cfg["shaping.delay_s"]))
@@ -85,59 +91,54 @@ class OuterLoop:
         The impedance, tank, arming and fade objects are built again by :meth:`_configure` (the
         constructor's own code, so whatever parameters they read today is what a change reaches), and
         the state moves across: the impedance's Δx, Δẋ, Δẍ and ∫e carry over (x_ref is continuous); IK
-        and the workspace box are untouched. The tank: after a detection the tripped tank and its fade
-        are kept (the fault stays latched); an armed tank is armed again at once from the present
-        state under the new parameters, as at arming (T = T_u + margin − ½ΔxᵀK_mΔx: a new K_m changes
-        the spring energy the old level was balanced against); a disarmed one is re-created disarmed
-        and the arming dwell starts over. The fade's position delay line (``shaping.delay_s``) refills
-        within that delay.
+        and the workspace box are untouched. The tank: after a detection the tripped detector and its
+        fade are kept (the fault stays latched); an armed detector is armed again at once under the new
+        parameters with the wall it measured at arming, and re-anchored at the present state (decision
+        0008: the anchor always fits the tank, so no tank parameter is infeasible); a disarmed one is
+        re-created disarmed and the arming dwell starts over. The fade's position delay line
+        (``shaping.delay_s``) refills within that delay.
 
-        Raises ValueError, with nothing changed, when the re-armed tank would be outside its bounds
-        (e.g. a K_m whose spring energy exceeds the tank's budget). ``dry_run``: check only.
+        Raises ValueError, with nothing changed, if building the new objects fails. ``dry_run``: check only.
         """
         saved = dict(self.__dict__)  # retune rebinds attributes and never mutates the old objects
         try:
-            imp, tank, fade = self.imp, self.tank, self.fade
+            imp, tank, fade, detector = self.imp, self.tank, self.fade, self.detector
             self._configure(cfg)
             self.imp.reset(imp.dx, imp.dxdot, imp.integral)
             self.imp.dxddot = imp.dxddot.copy()
             if tank is not None and tank.detected:
-                self.fade = fade
+                self.fade, self.detector = fade, detector
             elif tank is not None:
                 self.tank = self._disarmed_tank()
                 if tank.armed:
-                    self._arm_tank(t)
+                    self.detector.take_over(detector, self.imp.dx, self.imp.K_m)
         except ValueError:
             self.__dict__.update(saved)
             raise
         if dry_run:
             self.__dict__.update(saved)
 
-    def _arm_tank(self, t: float) -> None:
-        """Arm the tank at t [s] with the budget of the present impedance state (ValueError if out of bounds)."""
-        T_u, T_l, margin, _ = self.tank_params
-        self.tank.arm(initial_tank_energy(T_u, margin, self.imp.dx, self.imp.dxdot, 0.0, self.imp.K_m, T_l), t)
-
     def reset(self, q0: np.ndarray) -> None:
         p0, R0 = self.arm.tool_pose(q0)
         x0 = p0 * 1e3
         self.imp.reset(self.x_d0 - x0)  # Δx(0) = x_d(0) − x_ref(0), x_ref(0) = x_initial
         self.tank = self._disarmed_tank()
-        self.arming.reset()
         self.fade.reset()
         self.ik.reset(q0, R0)
         self.x_ref = x0.copy()
         self._x_ref_at_detection: np.ndarray | None = None
+        self.touched = False  # the F/T sensor has confirmed a contact (starts the force integral)
+        self.reached = False  # the contact force has reached F_d once (ends the speed limit)
         self.state = OuterState(self.x_d0 * 1e-3, p0, p0, self.tank.energy if self.tank else float("nan"),
                                 1, 1, 1, 1.0, False)
 
     def _disarmed_tank(self) -> EnergyTank | None:
-        """A tank for the present Δx, disarmed (transparent) until steady contact: the free approach
-        would look like a loss. None for the conventional variant."""
+        """The detector's tank, disarmed (transparent) until steady contact: the free approach would look
+        like a loss. None for the conventional variant."""
         if self.variant != "tank":
             return None
-        T_u, T_l, margin, latch = self.tank_params
-        return EnergyTank(T_u, T_l, T_u + margin - self.imp.potential_energy, latch, kinetic=False, armed=False)
+        self.detector.reset()
+        return self.detector.tank
 
     def desired(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Task trajectory x_d(t) [mm] and ẋ_d [mm/s] (paper sec. 4.2: linear in t)."""
@@ -150,15 +151,22 @@ class OuterLoop:
         x_d, v_d = self.desired(t)
         integral = self.imp.integral  # force_law rebinds it to a new array: this keeps ∫e before the update
         u_imp = self.imp.force_law(F_ext, self.F_d)
+        self.touched = self.touched or self.detector.arming.confirmed(F_ext)
+        self.reached = self.reached or self._force_reached(F_ext)
+        guarded = self.approach_speed is not None and not self.reached
+        if self.approach_speed is not None and not self.touched:
+            self.imp.integral = integral  # no force integral before the first contact: no wind-up in free space
         alpha = beta = gamma = 1
         phi = self._phi_open
-        if self.tank is not None and not self.tank.armed and self.arming.update(F_ext, t):
-            self._arm_tank(t)
+        if self.tank is not None:
+            self.detector.prepare(F_ext, t, x_meas, self.imp.dx, self.imp.K_m)
         if self.tank is None:
             self.imp.integrate(u_imp)
         else:
             phi = shaping_phi(self.x_ref - x_meas, self.F_d, *self.shaping) if self.tank.detected else phi
             _, (alpha, beta, gamma) = self.tank.step(self.imp, u_imp, phi, t)
+        if guarded:
+            self._limit_approach_speed(v_d)
         clamped = self._workspace_guard(x_d, v_d)
         if clamped.any():
             self.imp.integral = np.where(clamped, integral, self.imp.integral)  # anti-windup
@@ -205,8 +213,8 @@ class OuterLoop:
             self.fade.t_detect = float(t)
         else:
             self.tank = self._disarmed_tank()
-            self.arming.reset()
             self.fade.reset()
+            self.touched = self.reached = False
         self.ik.reset(q_meas, self.ik.R_ref)
         self.x_ref = x_meas.copy()
         s = self.state
@@ -214,6 +222,22 @@ class OuterLoop:
                                 self.tank.energy if self.tank else float("nan"), s.alpha, s.beta, s.gamma, s.phi,
                                 detected)
         return q_meas.copy(), np.zeros(6), np.zeros(6)
+
+    def _force_reached(self, F_ext) -> bool:
+        """True if on every axis with F_d,i ≠ 0 the contact force F_ext,i·sign(F_d,i) ≥ |F_d,i|."""
+        axes = self.F_d != 0.0
+        return bool(axes.any() and np.all(np.asarray(F_ext)[axes] * np.sign(self.F_d[axes]) >= np.abs(self.F_d[axes])))
+
+    def _limit_approach_speed(self, v_d) -> None:
+        """Guarded approach: until the contact force first reaches F_d, x_ref advances along F_d at no more
+        than ``impedance.approach_speed_mm_s``. The limit acts on the impedance state (Δẋ set so that
+        ẋ_ref·sign(F_d) = the limit); the force integral is frozen until the first confirmed contact, so
+        nothing winds up in free space, and runs in contact, so the force does reach F_d."""
+        s = np.sign(self.F_d)
+        v_ref = (v_d - self.imp.dxdot) * s
+        over = (s != 0.0) & (v_ref > self.approach_speed)
+        if over.any():
+            self.imp.dxdot = np.where(over, v_d - s * self.approach_speed, self.imp.dxdot)
 
     def _workspace_guard(self, x_d, v_d) -> np.ndarray:
         """Keep x_ref = x_d − Δx inside the workspace box; returns the clamped axes.
