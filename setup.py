@@ -26,6 +26,7 @@ EXECUTABLES = {
     "kiro_controller": "kiro_hydraulic.nodes.controller_node:main",
     "kiro_impedance": "kiro_hydraulic.nodes.impedance_node:main",
     "kiro_recorder": "kiro_hydraulic.nodes.recorder_node:main",
+    "kiro_container": "kiro_hydraulic.nodes.container:main",
 }
 
 data_files = [

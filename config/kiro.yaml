@@ -145,3 +145,15 @@
       fault_report_period_s: 1.0            # assumed: input faults logged / sent to /diagnostics at most 1 Hz
       extra_subscribers: 0                  # assumed: kiro run sets 1 when the recorder runs
       inject: ""                            # assumed: no fault injection (kiro run --inject drop/delay/freeze sets it)
+
+    rt:
+      enabled: false                        # assumed: OS defaults unless asked for (kiro run --mode realtime sets true)
+      policy: fifo                          # assumed: SCHED_FIFO, as ros2_control's controller manager uses
+      priority_io: 50                       # assumed: robot I/O and the inner loop highest (ros2_control uses 50)
+      priority_inner: 50                    # assumed: same as the I/O: the command must follow the measurement
+      priority_outer: 45                    # assumed: estimator and outer loop next
+      cpu_io: -1                            # assumed: no pinning (2 cores: pinning measured no better, see docs)
+      cpu_inner: -1
+      cpu_outer: -1
+      lock_memory: true                     # assumed: no page faults in the loops (root or CAP_IPC_LOCK needed)
+      guard_ms: 100                         # assumed: 100 periods without blocking = a runaway loop: demote it

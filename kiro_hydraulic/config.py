@@ -211,6 +211,23 @@ SCHEMA: tuple[Param, ...] = (
        "before the first step", None, 0, 16),
     _p("graph.inject", str, "fault injection in the publishing node, comma-separated: drop:TOPIC@T[:FRACTION[:DUR]], "
        "delay:TOPIC@T:SECONDS[:DUR] (realtime only), freeze:TOPIC@T[:DUR]; T, DUR sim time [s]; empty: none"),
+    # real-time process settings of the graph's nodes (nodes/rt.py); applied in graph.mode realtime only
+    _p("rt.enabled", bool, "realtime mode: give each node process its scheduling policy, priority, CPU and locked "
+       "memory below (kiro run --mode realtime sets true); false: the OS defaults"),
+    _p("rt.policy", str, "real-time scheduling policy of the node processes that have a priority below",
+       choices=("fifo", "rr")),
+    _p("rt.priority_io", int, "real-time priority of the robot I/O process (kiro_plant); 0: normal scheduling",
+       None, 0, 98),
+    _p("rt.priority_inner", int, "real-time priority of the inner loop (kiro_controller); 0: normal scheduling",
+       None, 0, 98),
+    _p("rt.priority_outer", int, "real-time priority of the estimator and the outer loop (kiro_estimator, "
+       "kiro_impedance); 0: normal scheduling", None, 0, 98),
+    _p("rt.cpu_io", int, "CPU the robot I/O process is pinned to; -1: any", None, -1, 1023),
+    _p("rt.cpu_inner", int, "CPU the inner-loop process is pinned to; -1: any", None, -1, 1023),
+    _p("rt.cpu_outer", int, "CPU the estimator and outer-loop processes are pinned to; -1: any", None, -1, 1023),
+    _p("rt.lock_memory", bool, "mlockall (current and future pages) in the processes that get a real-time priority"),
+    _p("rt.guard_ms", F, "a real-time thread that runs this long without blocking is demoted to normal scheduling "
+       "(SIGXCPU of RLIMIT_RTTIME), and killed 1 s later if it could not be [ms]", None, 5, 10000),
 )
 BY_NAME: dict[str, Param] = {p.name: p for p in SCHEMA}
 

@@ -52,6 +52,15 @@ from kiro_hydraulic.sim.recording import run_metadata
 NODES = ("kiro_impedance", "kiro_controller", "kiro_estimator", "kiro_plant")
 MODULES = {n: f"kiro_hydraulic.nodes.{n.removeprefix('kiro_')}_node" for n in NODES}
 RECORDER_MODULE = "kiro_hydraulic.nodes.recorder_node"
+CONTAINER_MODULE = "kiro_hydraulic.nodes.container"
+LAYOUTS: dict[str, dict[str, tuple[str, ...]]] = {
+    "per-node": {n: (n,) for n in NODES},
+    "split": {"kiro_control": ("kiro_impedance", "kiro_controller", "kiro_estimator"), "kiro_plant": ("kiro_plant",)},
+    "single": {"kiro_graph": NODES},
+}
+"""Process name -> the graph nodes it hosts (several: a kiro_container), started in this order; the recorder
+is always a process of its own. per-node: one process per node; split: robot I/O | controller PC;
+single: the whole graph in one process (docs/architecture.md, "Process layouts")."""
 TIMING_LINE = "KIRO_TIMING "
 DOMAIN_RANGE = range(1, 30)
 """1..29: other tools here pick ids in 30..229 at random without a lock (test/ros_procs.py, bench_recorder)."""
@@ -97,9 +106,9 @@ def _die_with_parent() -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
-def start(module: str, ros_args: list[str], env: dict, log: Path) -> subprocess.Popen:
+def start(module: str, ros_args: list[str], env: dict, log: Path, args: tuple[str, ...] = ()) -> subprocess.Popen:
     out = open(log, "w")  # noqa: SIM115 - closed by the child's exit / stop()
-    return subprocess.Popen([sys.executable, "-m", module, "--ros-args", *ros_args], env=env, stdout=out,
+    return subprocess.Popen([sys.executable, "-m", module, *args, "--ros-args", *ros_args], env=env, stdout=out,
                             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
                             preexec_fn=_die_with_parent)
 
@@ -121,12 +130,35 @@ def stop(procs: dict[str, subprocess.Popen], grace_s: float = 8.0) -> None:
             time.sleep(0.02)
 
 
-def timing_lines(log: Path) -> dict | None:
-    found = None
-    for line in log.read_text(errors="replace").splitlines():
-        if line.startswith(TIMING_LINE):
-            found = json.loads(line[len(TIMING_LINE):])
+def timing_lines(log: Path) -> dict[str, dict]:
+    """The newest timing line of each node in a process log, by node name."""
+    found: dict[str, dict] = {}
+    with contextlib.suppress(OSError):
+        for line in log.read_text(errors="replace").splitlines():
+            if line.startswith(TIMING_LINE):
+                t = json.loads(line[len(TIMING_LINE):])
+                found[t["node"]] = t
     return found
+
+
+RECORDER_LINE = "kiro_recorder counts "
+
+
+def recorder_counts(log: Path) -> dict | None:
+    """The recorder's closing line: messages recorded and sequence gaps (samples lost) per topic."""
+    with contextlib.suppress(OSError):
+        for line in reversed(log.read_text(errors="replace").splitlines()):
+            if line.startswith(RECORDER_LINE):
+                return json.loads(line[len(RECORDER_LINE):])
+    return None
+
+
+def start_process(name: str, layout: str, ros_args: list[str], env: dict, log: Path) -> subprocess.Popen:
+    """Process ``name`` of ``layout``: a node's own module, or a kiro_container hosting several."""
+    nodes = LAYOUTS[layout][name]
+    if len(nodes) == 1:
+        return start(MODULES[nodes[0]], ros_args, env, log)
+    return start(CONTAINER_MODULE, ros_args, env, log, nodes)
 
 
 INJECT_KINDS = ("kill", "start")
@@ -211,11 +243,13 @@ def _stepping(log: Path) -> bool:
 
 
 def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = None, domain: int | None = None,
-              inject: list[tuple[str, str, float]] | None = None) -> dict:
+              inject: list[tuple[str, str, float]] | None = None, layout: str = "per-node") -> dict:
     """Start the graph for ``cfg``; return {'timing': ..., 'returncodes': ..., 'wall_time_total_s': ...}.
 
     ``domain``: use this ROS_DOMAIN_ID (already claimed by the caller) instead of claiming one.
-    ``inject``: fault injections (:func:`parse_injections`), done at their time after the plant starts.
+    ``inject``: fault injections (:func:`parse_injections`), done at their time after the plant starts; a
+    kill or start of a node acts on the process hosting it. ``layout``: a key of :data:`LAYOUTS`.
+    ``returncodes`` are by process name; ``plant_process`` names the one hosting kiro_plant.
     """
     pending = list(inject or [])
     done: list[dict] = []
@@ -226,7 +260,11 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
     params.write_text(yaml.safe_dump(cfg.as_params_tree(), sort_keys=False))
     recorder = bag is not None and recorder_available()
     timeout_s = timeout_s or 60.0 + 30.0 * float(cfg["scenario.duration_s"])
+    processes = LAYOUTS[layout]
+    host = {n: p for p, nodes in processes.items() for n in nodes}
+    plant_proc = host["kiro_plant"]
     procs: dict[str, subprocess.Popen] = {}
+    ros_args = ["--params-file", str(params)]
     t0 = time.perf_counter()
     with contextlib.nullcontext(domain) if domain is not None else claim_domain() as domain_id:
         env = graph_env(domain_id)
@@ -238,16 +276,17 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
                     "run_metadata_json": json.dumps(run_metadata(cfg, cfg["controller.variant"]))}}}))
                 procs["kiro_recorder"] = start(RECORDER_MODULE, ["--params-file", str(meta)], env,
                                                log_dir / "kiro_recorder.log")
-            for name in NODES:
-                procs[name] = start(MODULES[name], ["--params-file", str(params)], env, log_dir / f"{name}.log")
-            plant = procs["kiro_plant"]
+            for name in processes:
+                procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.log")
+            plant = procs[plant_proc]
             if pending:
                 diag = _DiagOut(domain_id)
             while plant.poll() is None:
-                if pending and t_step is None and _stepping(log_dir / "kiro_plant.log"):
+                if pending and t_step is None and _stepping(log_dir / f"{plant_proc}.log"):
                     t_step = time.perf_counter()
                 while pending and t_step is not None and time.perf_counter() - t_step >= pending[0][2]:
-                    kind, name, at = pending.pop(0)
+                    kind, node, at = pending.pop(0)
+                    name = host[node]
                     if kind == "kill":
                         with contextlib.suppress(ProcessLookupError):
                             os.killpg(procs[name].pid, signal.SIGKILL)
@@ -257,21 +296,20 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
                         killed.discard(name)
                         if procs[name].poll() is None:
                             continue
-                        procs[name] = start(MODULES[name], ["--params-file", str(params)], env,
-                                            log_dir / f"{name}.{len(done)}.log")
+                        procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.{len(done)}.log")
                     t = round(time.perf_counter() - t_step, 3)
-                    diag.publish(t, f"{kind} {name}")
-                    done.append({"kind": kind, "node": name, "at_s": at, "done_s": t})
-                dead = [n for n, p in procs.items() if n != "kiro_plant" and n not in killed and p.poll() is not None]
+                    diag.publish(t, f"{kind} {node}")
+                    done.append({"kind": kind, "node": node, "at_s": at, "done_s": t})
+                dead = [n for n, p in procs.items() if n != plant_proc and n not in killed and p.poll() is not None]
                 if dead:
                     raise RuntimeError(f"{dead[0]} exited early (code {procs[dead[0]].returncode}):\n"
                                        + _tail(log_dir / f"{dead[0]}.log"))
                 if time.perf_counter() - t0 > timeout_s:
                     raise RuntimeError(f"run did not end within {timeout_s:.0f} s")
                 time.sleep(0.05)
-            if plant.returncode not in (0, -signal.SIGKILL) or (plant.returncode and "kiro_plant" not in killed):
-                raise RuntimeError(f"kiro_plant exited with code {plant.returncode}:\n"
-                                   + _tail(log_dir / "kiro_plant.log"))
+            if plant.returncode not in (0, -signal.SIGKILL) or (plant.returncode and plant_proc not in killed):
+                raise RuntimeError(f"{plant_proc} exited with code {plant.returncode}:\n"
+                                   + _tail(log_dir / f"{plant_proc}.log"))
             time.sleep(0.5 if recorder else 0.1)  # let the recorder drain its queues
         finally:
             # graph nodes first: they wait for the (still running) recorder to acknowledge their last samples
@@ -279,9 +317,15 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
             stop(procs)
             if diag is not None:
                 diag.close()
-    timing = {n: timing_lines(log_dir / f"{n}.log") for n in NODES}
+    found = {}
+    for name in processes:
+        found.update(timing_lines(log_dir / f"{name}.log"))
+    timing = {n: found.get(n) for n in NODES}
+    counts = recorder_counts(log_dir / "kiro_recorder.log") if recorder else None
     return {"timing": timing, "returncodes": {n: p.returncode for n, p in procs.items()},
-            "recorder": recorder, "injections": done, "wall_time_total_s": round(time.perf_counter() - t0, 3)}
+            "recorder": recorder, "recorder_counts": counts,
+            "injections": done, "layout": layout, "processes": {p: list(n) for p, n in processes.items()},
+            "plant_process": plant_proc, "wall_time_total_s": round(time.perf_counter() - t0, 3)}
 
 
 def _tail(log: Path, n: int = 15) -> str:
@@ -299,6 +343,21 @@ def summary_from_bag(bag: Path) -> dict:
     return summarize(sig, meta)
 
 
+def run_report(result: dict) -> dict:
+    """The layout, the real-time settings each process was granted, and the recorder's lost samples."""
+    out: dict = {"layout": result["layout"], "processes": result["processes"]}
+    granted = {}
+    for proc, nodes in result["processes"].items():
+        t = next((result["timing"].get(n) for n in nodes if result["timing"].get(n)), None)
+        granted[proc] = t.get("rt") if t else None
+    out["rt"] = granted
+    counts = result.get("recorder_counts")
+    if counts is not None:
+        out["recorder"] = {"messages": counts.get("counts", {}),
+                           "lost_samples": {t: n for t, n in counts.get("gaps", {}).items()}}
+    return out
+
+
 class Terminated(Exception):
     """SIGTERM on ``kiro run``: unwind like Ctrl-C (every node stopped, the bag closed), exit 143."""
 
@@ -311,6 +370,8 @@ def graph_overrides(overrides: dict, controller: str, mode: str, recorded: bool)
     """The overrides of one graph run: variant and mode, and the recorder as an extra subscriber the
     publishers wait for before the run starts."""
     out = {**overrides, "controller.variant": controller, "graph.mode": mode}
+    if mode == "realtime":  # a deployment's real-time settings (nodes/rt.py), unless --param says otherwise
+        out.setdefault("rt.enabled", True)
     if recorded:
         out["graph.extra_subscribers"] = int(out.get("graph.extra_subscribers", 0)) + 1
     return out
@@ -335,7 +396,7 @@ def cmd_run(args) -> int:
         log_dir.mkdir(parents=True, exist_ok=True)
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
         try:
-            result = run_graph(cfg, str(bag) if bag else None, log_dir, inject=inject)
+            result = run_graph(cfg, str(bag) if bag else None, log_dir, inject=inject, layout=args.layout)
         except RuntimeError as err:
             print(f"kiro run: {err}", file=sys.stderr)
             return 1
@@ -358,6 +419,7 @@ def cmd_run(args) -> int:
     summary.update({"mode": args.mode, "sim_time_s": plant.get("sim_time_s"), "wall_time_s": plant.get("wall_time_s"),
                     "realtime_factor": plant.get("realtime_factor"), "timing": result["timing"],
                     "wall_time_total_s": result["wall_time_total_s"]})
+    summary.update(run_report(result))
     message_faults = [a for t in result["timing"].values() if t for a in t.pop("injections", [])]
     if inject or message_faults:
         summary["injections"] = result["injections"] + message_faults
@@ -365,7 +427,8 @@ def cmd_run(args) -> int:
     print(text)
     if args.summary_json:
         Path(args.summary_json).write_text(text + "\n")
-    last = {n: k for k, n, _ in inject}  # a node whose last injection was a kill is expected dead
+    host = {n: p for p, nodes in result["processes"].items() for n in nodes}
+    last = {host[n]: k for k, n, _ in inject}  # a process whose last injection was a kill is expected dead
     bad = {n: rc for n, rc in result["returncodes"].items()
            if rc not in (0, -signal.SIGINT) and not (last.get(n) == "kill" and rc == -signal.SIGKILL)}
     if bad:
@@ -391,4 +454,7 @@ def add_parser(sub) -> None:
                    "the plant starts); drop:TOPIC@T[:FRACTION[:DUR]], delay:TOPIC@T:SECONDS[:DUR] (realtime only), "
                    "freeze:TOPIC@T[:DUR] (T, DUR: sim time s)")
     p.add_argument("--log-dir", help="keep each node's log here (default: a temporary directory)")
+    p.add_argument("--layout", choices=tuple(LAYOUTS), default="per-node",
+                   help="processes carrying the nodes: per-node (one each), split (plant | estimator + controller + "
+                   "impedance), single (all in one); the recorder always runs apart")
     p.set_defaults(func=cmd_run)

@@ -32,6 +32,7 @@ from rclpy.signals import SignalHandlerOptions
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import cdr, msgdefs
 from kiro_hydraulic.config import ConfigError, parse_faults
+from kiro_hydraulic.nodes import rt
 from kiro_hydraulic.nodes.faults import wrap_publishers
 from kiro_hydraulic.nodes.inputs import InputGuard
 from kiro_hydraulic.nodes.params import declare_config
@@ -162,60 +163,33 @@ def _pcts(prefix: str, values) -> dict:
 
 
 class WaitLoop:
-    """One wait-set over a node's subscriptions and services; handlers get ``(bytes, info)``."""
+    """One wait-set over a node's subscriptions and services; handlers get ``(bytes, info)``.
 
-    def __init__(self, node: Node):
+    In a process hosting several nodes (:class:`LoopGroup`, kiro_container) the loops of all its nodes
+    share one wait set: a pass started by any node takes every node's ready messages, then runs the
+    other nodes' :meth:`GraphNode.after_pass`, and waits no longer than their :meth:`GraphNode.timeout`.
+    """
+
+    def __init__(self, node: Node, owner: GraphNode | None = None, group: LoopGroup | None = None):
         self.node = node
+        self.owner = owner
         self.raw_handlers: dict = {}
-        self._stack = ExitStack()
-        self._ws = None
+        self.group = group if group is not None else LoopGroup()
+        self.group.loops.append(self)
 
     def subscribe(self, topic: str, schema: str, handler, qos: QoSProfile = RELIABLE):
         sub = self.node.create_subscription(_msg_class(schema), topic, lambda _m: None, qos, raw=True)
         self.raw_handlers[sub.handle] = handler
-        self._ws = None
+        self.group.invalidate()
         return sub
-
-    def _build(self):
-        self._stack.close()
-        self._stack = ExitStack()
-        self.subs = list(self.node.subscriptions)
-        self.srvs = list(self.node.services)
-        for e in self.subs + self.srvs:
-            self._stack.enter_context(e.handle)
-        self._stack.enter_context(self.node.context.handle)
-        self._ws = _rclpy.WaitSet(len(self.subs), 0, 0, 0, len(self.srvs), 0, self.node.context.handle)
-        self._sub_by_ptr = {s.handle.pointer: s for s in self.subs}
-        self._srv_by_ptr = {s.handle.pointer: s for s in self.srvs}
 
     def spin_once(self, timeout_s: float) -> None:
         """Wait up to ``timeout_s`` and run everything that is ready (all queued messages)."""
-        if self._ws is None or len(list(self.node.subscriptions)) != len(self.subs):
-            self._build()
-        ws = self._ws
-        ws.clear_entities()
-        for s in self.subs:
-            ws.add_subscription(s.handle)
-        for s in self.srvs:
-            ws.add_service(s.handle)
-        ws.wait(max(0, int(timeout_s * 1e9)))
-        for ptr in ws.get_ready_entities("subscription"):
-            sub = self._sub_by_ptr[ptr]
-            handler = self.raw_handlers.get(sub.handle)
-            for got in _taken(sub):
-                if handler is not None:
-                    handler(got[0], got[1])
-                else:
-                    sub.callback(got[0])
-        for ptr in ws.get_ready_entities("service"):
-            srv = self._srv_by_ptr[ptr]
-            got = srv.handle.service_take_request(srv.srv_type.Request)
-            if got is not None and got[1] is not None:
-                srv.send_response(srv.callback(got[0], srv.srv_type.Response()), got[1])
+        self.group.spin_once(timeout_s, self)
 
     def drain(self, keep: tuple[str, ...] = ()) -> int:
-        """Take and drop every queued message, except on the topics in ``keep`` (handled as usual);
-        returns how many were dropped."""
+        """Take and drop every queued message of this node, except on the topics in ``keep`` (handled as
+        usual); returns how many were dropped."""
         dropped, kept = 0, {self.node.resolve_topic_name(t) for t in keep}
         for sub in self.raw_subscriptions():
             handler = self.raw_handlers[sub.handle] if sub.topic_name in kept else None
@@ -228,6 +202,72 @@ class WaitLoop:
 
     def raw_subscriptions(self) -> list:
         return [s for s in self.node.subscriptions if s.handle in self.raw_handlers]
+
+    def close(self) -> None:
+        self.group.close()
+
+
+class LoopGroup:
+    """The wait set of one process: every subscription and service of its nodes' :class:`WaitLoop` s."""
+
+    def __init__(self):
+        self.loops: list[WaitLoop] = []
+        self._stack = ExitStack()
+        self._ws = None
+        self._count = -1
+
+    def invalidate(self) -> None:
+        self._ws = None
+
+    def _entities(self) -> int:
+        return sum(len(loop.node._subscriptions) for loop in self.loops)  # the list behind Node.subscriptions
+
+    def _build(self):
+        self._stack.close()
+        self._stack = ExitStack()
+        self.subs, self.srvs, self._handler = [], [], {}
+        for loop in self.loops:
+            for s in loop.node.subscriptions:
+                self.subs.append(s)
+                self._handler[s.handle.pointer] = (s, loop.raw_handlers.get(s.handle))
+            self.srvs.extend(loop.node.services)
+        for e in self.subs + self.srvs:
+            self._stack.enter_context(e.handle)
+        ctx = self.loops[0].node.context
+        self._stack.enter_context(ctx.handle)
+        self._ws = _rclpy.WaitSet(len(self.subs), 0, 0, 0, len(self.srvs), 0, ctx.handle)
+        self._srv_by_ptr = {s.handle.pointer: s for s in self.srvs}
+        self._count = self._entities()
+
+    def spin_once(self, timeout_s: float, caller: WaitLoop | None = None) -> None:
+        """One pass for ``caller`` (None: for every node): wait, take and handle everything ready, then the
+        other nodes' after-pass work."""
+        others = [loop.owner for loop in self.loops if loop is not caller and loop.owner is not None]
+        for node in others:
+            timeout_s = min(timeout_s, node.timeout())
+        if self._ws is None or self._entities() != self._count:
+            self._build()
+        ws = self._ws
+        ws.clear_entities()
+        for s in self.subs:
+            ws.add_subscription(s.handle)
+        for s in self.srvs:
+            ws.add_service(s.handle)
+        ws.wait(max(0, int(timeout_s * 1e9)))
+        for ptr in ws.get_ready_entities("subscription"):
+            sub, handler = self._handler[ptr]
+            for got in _taken(sub):
+                if handler is not None:
+                    handler(got[0], got[1])
+                else:
+                    sub.callback(got[0])
+        for ptr in ws.get_ready_entities("service"):
+            srv = self._srv_by_ptr[ptr]
+            got = srv.handle.service_take_request(srv.srv_type.Request)
+            if got is not None and got[1] is not None:
+                srv.send_response(srv.callback(got[0], srv.srv_type.Response()), got[1])
+        for node in others:
+            node.after_pass()
 
     def close(self) -> None:
         self._stack.close()
@@ -244,8 +284,9 @@ class GraphNode:
 
     name = "kiro_node"
     publishes: tuple[str, ...] = ()
+    drives = False  # True: spin() is the graph's stepping loop (the plant), which other nodes of its process ride on
 
-    def __init__(self, args: list[str] | None):
+    def __init__(self, args: list[str] | None, group: LoopGroup | None = None):
         self.node = Node(self.name, cli_args=args, automatically_declare_parameters_from_overrides=False,
                          parameter_overrides=[])
         if "use_sim_time" not in self.node._parameter_overrides:  # every node runs on /clock
@@ -255,7 +296,9 @@ class GraphNode:
         self.dt = float(self.cfg["plant.dt_s"])
         self.dt_ns = int(round(self.dt * 1e9))
         self.n_steps = int(round(float(self.cfg["scenario.duration_s"]) / self.dt)) + 1
-        self.loop = WaitLoop(self.node)
+        self.loop = WaitLoop(self.node, self, group)
+        self.rt = rt.Granted()  # what this process was granted (run_main / kiro_container apply it)
+        self._rt_said = (False, False)  # (granted status sent, demotion sent)
         self.pub: dict = {}
         schemas = {t.name: t.schema for t in T.TOPICS}
         schemas[T.ROBOT_DESCRIPTION] = msgdefs.STRING
@@ -297,8 +340,12 @@ class GraphNode:
         return (level, f"{self.name}: timing", f"{self.mode} loop", "kiro", [(k, str(v)) for k, v in s.items()])
 
     def housekeeping(self) -> None:
-        """1 Hz (wall): before the start, the ready status; afterwards, the timing status."""
+        """1 Hz (wall): before the start, the ready status; afterwards, the timing status (and once, the
+        real-time settings granted; at once, a demotion by the guard)."""
         self.guard.report()
+        if self.started and self._rt_said != (True, self.rt.demoted):
+            self._rt_said = (True, self.rt.demoted)
+            self.publish_diag([rt.status(self.name, self.rt)])
         now = time.monotonic()
         if not self.started:
             if now >= self._next_diag - 0.9 and self.ready():
@@ -381,12 +428,16 @@ class GraphNode:
         self.wait_for_extra_readers()
         while self.running:
             self.loop.spin_once(self.timeout())
-            self.housekeeping()
+            self.after_pass()
         return 0
 
     def timeout(self) -> float:
         """Longest wait of one loop pass [s] (subclasses with deadlines return less)."""
         return 0.1
+
+    def after_pass(self) -> None:
+        """What runs after every pass of the wait set (also when another node of the process started it)."""
+        self.housekeeping()
 
     def extra_stats(self) -> dict:
         """Node-specific figures added to the timing line (the plant's real-time factor, ...)."""
@@ -395,7 +446,7 @@ class GraphNode:
     def finish(self) -> None:
         """Print the timing line ``kiro run`` collects, tell /diagnostics, release the handles."""
         ended = [st for p in self.faulty for st in p.finish()]
-        summary = {**self.stats.summary(), **self.extra_stats()}
+        summary = {**self.stats.summary(), **self.extra_stats(), "rt": self.rt.summary()}
         if self.faulty:
             summary["injections"] = [a.summary(self.name) for p in self.faulty for a in p.faults]
         print(TIMING_LINE + json.dumps({"node": self.name, "mode": self.mode, **summary}), flush=True)
@@ -441,46 +492,75 @@ def _bad_params_file(argv: list[str]) -> str | None:
 
 def run_main(cls, argv: list[str] | None = None) -> int:
     """Entry point of one node process: exit 0 on a clean stop, 2 on a parameter error."""
+    return run_nodes((cls,), argv, cls.name, cls.__doc__)
+
+
+def run_nodes(classes, argv: list[str] | None, prog: str, doc: str | None) -> int:
+    """Entry point of a process hosting the nodes ``classes`` (one, or several: kiro_container): their
+    loops share one wait set (:class:`LoopGroup`), the process gets their real-time settings
+    (nodes/rt.py); exit 0 on a clean stop, 2 on a parameter error."""
     argv = sys.argv if argv is None else argv
     bad = _bad_params_file(argv)
     if bad:
-        print(f"{cls.name}: {bad}", file=sys.stderr, flush=True)
+        print(f"{prog}: {bad}", file=sys.stderr, flush=True)
         return 2
     try:
         plain = rclpy.utilities.remove_ros_args(argv)[1:]
     except Exception as err:  # noqa: BLE001 - rcl's argument parser (RCLInvalidROSArgsError): one line
-        print(f"{cls.name}: invalid ROS arguments: {str(err).splitlines()[0]}", file=sys.stderr, flush=True)
+        print(f"{prog}: invalid ROS arguments: {str(err).splitlines()[0]}", file=sys.stderr, flush=True)
         return 2
     if any(a in ("-h", "--help") for a in plain):
-        print(f"usage: {cls.name} [--ros-args --params-file FILE -p name:=value ...]\n\n{cls.__doc__}\n"
+        print(f"usage: {prog} [--ros-args --params-file FILE -p name:=value ...]\n\n{doc}\n"
               "Parameters: the schema of kiro_hydraulic/config.py (see config/kiro.yaml).")
         return 0
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    holder: dict = {}
+    nodes: list[GraphNode] = []
 
     def stop(signum, _frame):
-        node = holder.get("node")
-        if node is not None:
-            node.running = False
-        else:
+        if not nodes:
             raise KeyboardInterrupt
+        for node in nodes:
+            node.running = False
 
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     try:
+        group = LoopGroup()
         try:
-            node = cls(None)
+            built = [cls(None, group) for cls in classes]
         except ConfigError as err:
-            print(f"{cls.name}: {err}", file=sys.stderr, flush=True)
+            print(f"{prog}: {err}", file=sys.stderr, flush=True)
             return 2
-        holder["node"] = node
+        nodes.extend(built)
+        granted = rt.apply(rt.wanted(nodes[0].cfg, [n.name for n in nodes]))
+        for node in nodes:
+            node.rt = granted
         try:
-            rc = node.spin()
+            rc = spin_nodes(nodes)
         finally:
-            node.finish()
+            for node in nodes:
+                node.finish()
         return rc
     except KeyboardInterrupt:
         return 0
     finally:
         if rclpy.ok():
             rclpy.shutdown()
+
+
+def spin_nodes(nodes: list[GraphNode]) -> int:
+    """Run the nodes of one process: a node that drives the graph (the plant's stepping loop) runs its
+    own loop and the shared wait set serves the others on each of its passes; otherwise one loop serves
+    all. Ends when a node stops (the driver at the end of the run, or all on a signal)."""
+    if len(nodes) == 1:
+        return nodes[0].spin()
+    driver = next((n for n in nodes if n.drives), None)
+    for node in nodes:
+        if node is not driver:
+            node.wait_for_extra_readers()
+    if driver is not None:
+        return driver.spin()
+    group = nodes[0].loop.group
+    while all(n.running for n in nodes):
+        group.spin_once(0.1)
+    return 0

@@ -52,8 +52,8 @@ class ControllerNode(GraphNode):
     name = "kiro_controller"
     publishes = (T.VALVE_COMMAND,)
 
-    def __init__(self, args):
-        super().__init__(args)
+    def __init__(self, args, group=None):
+        super().__init__(args, group)
         arm = KiroArm.from_config(self.cfg)
         self.inner = BacksteppingController(self.cfg, arm, HydraulicParams.from_config(self.cfg))
         q0, p1, p2 = Plant(self.cfg, arm).initial_state().reshape(4, 6)[[0, 2, 3]]
@@ -239,45 +239,41 @@ class ControllerNode(GraphNode):
         self.try_step()
 
     def timeout(self) -> float:
-        if self.mode != "realtime" or self.next_tick is None:
+        if self.mode != "realtime":
+            return 0.05
+        if self.next_tick is None:
             return 0.1
         return max(0.0, self.next_tick - time.perf_counter())
 
-    def spin(self) -> int:
-        self.wait_for_extra_readers()
+    def after_pass(self) -> None:
+        """Lockstep: the estimate fallback. Realtime: the 1 kHz tick, when due (the law on the newest data)."""
         if self.mode == "lockstep":
-            while self.running:
-                self.loop.spin_once(0.05)
-                self.housekeeping()
-                self.check_estimate_wait()
-            return 0
-        while self.running:
-            self.loop.spin_once(self.timeout())
-            now = time.perf_counter()
-            if self.next_tick is None:
-                if self.q and self.w and self.z and self.r and self.p:
-                    self.next_tick = now
-                else:
-                    self.report_missing(now)
-                    self.housekeeping()
-                    continue
-            if now >= self.next_tick:
-                late = int((now - self.next_tick) / self.dt)
-                self.next_tick += (late + 1) * self.dt
-                (q, src), = self.q.values()
-                if (time.time_ns() - src) * 1e-9 > STALE_S:  # the plant has stopped (end of run): idle
-                    self.housekeeping()
-                    continue
-                self.stats.missed += late
-                self.stats.tick(now)
-                self.t_ns = next(iter(self.q))
-                if self.check_fresh():
-                    (w,), (z1,), (r,) = self.w.values(), self.z.values(), self.r.values()
-                    self.compute(q, src, self.p[-1][1], w, z1, r)
-                else:
-                    self.publish_u(np.zeros(6), src)
             self.housekeeping()
-        return 0
+            self.check_estimate_wait()
+            return
+        now = time.perf_counter()
+        if self.next_tick is None:
+            if not (self.q and self.w and self.z and self.r and self.p):
+                self.report_missing(now)
+                self.housekeeping()
+                return
+            self.next_tick = now
+        if now >= self.next_tick:
+            late = int((now - self.next_tick) / self.dt)
+            self.next_tick += (late + 1) * self.dt
+            (q, src), = self.q.values()
+            if (time.time_ns() - src) * 1e-9 > STALE_S:  # the plant has stopped (end of run): idle
+                self.housekeeping()
+                return
+            self.stats.missed += late
+            self.stats.tick(now)
+            self.t_ns = next(iter(self.q))
+            if self.check_fresh():
+                (w,), (z1,), (r,) = self.w.values(), self.z.values(), self.r.values()
+                self.compute(q, src, self.p[-1][1], w, z1, r)
+            else:
+                self.publish_u(np.zeros(6), src)
+        self.housekeeping()
 
     def report_missing(self, now: float) -> None:
         """Realtime, before the first tick: say once (WARN) which inputs have not arrived after 2 s."""

@@ -37,8 +37,8 @@ class EstimatorNode(GraphNode):
     name = "kiro_estimator"
     publishes = (T.ESTIMATED,)
 
-    def __init__(self, args):
-        super().__init__(args)
+    def __init__(self, args, group=None):
+        super().__init__(args, group)
         self.soed = LevantDifferentiator(6, np.asarray(self.cfg["estimator.lipschitz_rad_s3"]), self.dt)
         self.soed.step(np.zeros(6))  # warm-up; reset at the first measurement
         self.last_ns = -1

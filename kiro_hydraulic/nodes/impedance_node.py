@@ -49,8 +49,8 @@ class ImpedanceNode(GraphNode):
     name = "kiro_impedance"
     publishes = (T.EE_POSE_DESIRED, T.EE_POSE_COMMANDED, T.TANK_STATE, T.JOINT_REFERENCE)
 
-    def __init__(self, args):
-        super().__init__(args)
+    def __init__(self, args, group=None):
+        super().__init__(args, group)
         arm = KiroArm.from_config(self.cfg)
         self.q0 = initial_configuration(self.cfg, arm)
         self.held = pin.Quaternion(arm.tool_pose(self.q0)[1]).coeffs().copy()  # = the plant's m_0 orientation

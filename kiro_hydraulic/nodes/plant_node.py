@@ -53,11 +53,12 @@ class PlantNode(GraphNode):
     """The plant node (see the module docstring)."""
 
     name = "kiro_plant"
+    drives = True
     publishes = (T.CLOCK, T.JOINT_STATES, T.CHAMBER_PRESSURES, T.WRENCH, T.EE_POSE, T.WALL_POSITION,
                  T.ROBOT_DESCRIPTION, T.VALVES_ENABLED)
 
-    def __init__(self, args):
-        super().__init__(args)
+    def __init__(self, args, group=None):
+        super().__init__(args, group)
         self.plant = Plant(self.cfg)
         self.plant.step(np.zeros(6))  # warm-up (first calls are slow), then back to t = 0
         self.plant.reset()

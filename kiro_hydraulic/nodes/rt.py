@@ -1,0 +1,148 @@
+"""Real-time process settings of a node process: scheduling policy and priority, CPU, locked memory, a guard.
+
+A deployment runs the 1 kHz loops the way ros2_control does: the robot I/O (kiro_plant) and the inner
+loop (kiro_controller) at the highest real-time priority, the estimator and the outer loop next, the
+recorder and tools at normal priority. The settings are the ``rt.*`` parameters of the schema
+(kiro_hydraulic/config.py) and apply only in ``graph.mode`` realtime with ``rt.enabled``; lockstep
+runs are never changed. A process hosting several nodes (kiro_container) gets the highest priority of
+its nodes (one loop thread serves them all) and the union of their CPUs.
+
+Every thread of the process is changed (``/proc/self/task``: the middleware's receive and event
+threads deliver the samples the loop waits for), and threads created later inherit the setting.
+
+When the OS refuses (no root, no ``RLIMIT_RTPRIO``, no ``CAP_IPC_LOCK``), the node says so once (WARN
+``<node>: realtime`` on /diagnostics, :func:`status`) and runs on with what it got.
+
+Guard: the loops block in the wait set between periods, so a real-time thread that runs for
+``rt.guard_ms`` without blocking is a runaway (a bug, a busy-wait). ``RLIMIT_RTTIME`` makes the kernel
+count exactly that (CPU time at real-time priority since the thread last blocked) and send SIGXCPU at
+the soft limit; the handler demotes every thread of the process to SCHED_OTHER and the node reports it
+(ERROR on /diagnostics). If the handler cannot run (stuck in C code), the hard limit, 1 s later, kills
+the process; the kernel's RT throttling (95 % per second) is the last resort behind that.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import resource
+import signal
+from dataclasses import dataclass, field
+
+ROLES = {"kiro_plant": "io", "kiro_controller": "inner", "kiro_estimator": "outer", "kiro_impedance": "outer"}
+"""The real-time role of each graph node (its ``rt.priority_<role>``, ``rt.cpu_<role>``); others: none."""
+POLICIES = {"fifo": os.SCHED_FIFO, "rr": os.SCHED_RR}
+MCL_CURRENT, MCL_FUTURE = 1, 2
+
+
+@dataclass
+class Granted:
+    """What the process asked for and got; ``refused``: one line per setting the OS refused."""
+
+    asked: dict = field(default_factory=dict)
+    policy: str = "other"
+    priority: int = 0
+    cpus: list[int] | None = None
+    memory_locked: bool = False
+    guard_ms: float | None = None
+    refused: list[str] = field(default_factory=list)
+    demoted: bool = False
+
+    def summary(self) -> dict:
+        out = {"policy": self.policy, "priority": self.priority, "cpus": self.cpus,
+               "memory_locked": self.memory_locked, "guard_ms": self.guard_ms}
+        if self.refused:
+            out["refused"] = list(self.refused)
+        if self.demoted:
+            out["demoted"] = True
+        return out
+
+
+def wanted(cfg, names) -> dict:
+    """The settings a process hosting the nodes ``names`` asks for ({} when none: lockstep, disabled, no role)."""
+    if cfg["graph.mode"] != "realtime" or not cfg["rt.enabled"]:
+        return {}
+    roles = {ROLES[n] for n in names if n in ROLES}
+    prio = max((int(cfg[f"rt.priority_{r}"]) for r in roles), default=0)
+    if not prio:
+        return {}
+    cpus = sorted({int(cfg[f"rt.cpu_{r}"]) for r in roles} - {-1})
+    pinned_all = all(int(cfg[f"rt.cpu_{r}"]) >= 0 for r in roles)
+    return {"policy": cfg["rt.policy"], "priority": prio, "cpus": cpus if pinned_all else None,
+            "lock_memory": bool(cfg["rt.lock_memory"]), "guard_ms": float(cfg["rt.guard_ms"])}
+
+
+def _threads() -> list[int]:
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]
+
+
+_STATE: dict = {}
+
+
+def _demote(_signum=None, _frame=None) -> None:
+    """SIGXCPU: a thread has run at real-time priority for rt.guard_ms without blocking: normal scheduling."""
+    for tid in _threads():
+        try:
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
+    g = _STATE.get("granted")
+    if g is not None:
+        g.demoted = True
+
+
+def apply(want: dict) -> Granted:
+    """Apply ``want`` (:func:`wanted`) to every thread of this process; never raises."""
+    g = Granted(asked=dict(want))
+    if not want:
+        return g
+    prio, policy = want["priority"], POLICIES[want["policy"]]
+    if want.get("cpus"):
+        try:
+            for tid in _threads():
+                os.sched_setaffinity(tid, want["cpus"])
+            g.cpus = sorted(os.sched_getaffinity(0))
+        except OSError as err:
+            g.refused.append(f"CPU affinity {want['cpus']}: {err.strerror}")
+    if want.get("lock_memory"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
+            g.memory_locked = True
+        else:
+            g.refused.append(f"mlockall: {os.strerror(ctypes.get_errno())}")
+    soft_us = int(want["guard_ms"] * 1e3)
+    try:  # before the policy: a thread must never run at real-time priority unguarded
+        signal.signal(signal.SIGXCPU, _demote)
+        resource.setrlimit(resource.RLIMIT_RTTIME, (soft_us, soft_us + 1_000_000))
+        g.guard_ms = want["guard_ms"]
+    except (OSError, ValueError) as err:
+        g.refused.append(f"RLIMIT_RTTIME guard: {err}: no real-time priority without it")
+        return g
+    try:
+        for tid in _threads():
+            os.sched_setscheduler(tid, policy, os.sched_param(prio))
+        g.policy, g.priority = want["policy"], prio
+    except OSError as err:
+        _demote()
+        g.refused.append(f"SCHED_{want['policy'].upper()} priority {prio}: {err.strerror}")
+    _STATE["granted"] = g
+    return g
+
+
+def status(name: str, g: Granted):
+    """The /diagnostics status of what was granted: OK, WARN if the OS refused a setting, ERROR once demoted."""
+    values = [(k, str(v)) for k, v in g.summary().items() if k != "refused"]
+    if g.demoted:
+        return (2, f"{name}: realtime", f"ran {g.guard_ms:g} ms at real-time priority without blocking: demoted "
+                "to normal scheduling", "kiro", values)
+    if g.refused:
+        return (1, f"{name}: realtime", "refused by the OS, running on without: " + "; ".join(g.refused), "kiro",
+                values)
+    if not g.asked:
+        return (0, f"{name}: realtime", "normal scheduling", "kiro", values)
+    what = f"SCHED_{g.policy.upper()} priority {g.priority}" + (f", CPUs {g.cpus}" if g.cpus else "") + \
+        (", memory locked" if g.memory_locked else "")
+    return (0, f"{name}: realtime", what, "kiro", values)
