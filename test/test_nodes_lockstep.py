@@ -1,7 +1,8 @@
 """Lockstep node graph (real processes) against the in-process engine: same numbers, same summary.
 
-The graph runs as `kiro run` starts it (run_graph), observed by an external rclpy probe. When the
-recorder node is installed, its bag is checked the same way and its summary compared too.
+The graph runs as `kiro run` starts it (run_graph), in each process layout (one process per node, the
+split robot I/O | controller PC, the whole graph in one kiro_container), observed by an external rclpy
+probe. When the recorder node is installed, its bag is checked the same way and its summary compared too.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from rclpy.serialization import deserialize_message
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import BagWriter, qos_yaml
 from kiro_hydraulic.cli.main import simulate
-from kiro_hydraulic.cli.run import claim_domain, recorder_available, run_graph
+from kiro_hydraulic.cli.run import LAYOUTS, claim_domain, recorder_available, run_graph
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.nodes import wire
 from kiro_hydraulic.nodes.common import _msg_class
@@ -101,10 +102,11 @@ def probe_bag(path, cfg, variant, msgs: dict[str, list[bytes]]) -> None:
                 w.write(ch, wire.stamp_ns(buf) if stamped else k * dt_ns, buf)
 
 
-@pytest.fixture(scope="module")
-def lockstep_run(tmp_path_factory):
-    """One lockstep graph run (case 1, DURATION s) observed by a probe, and the engine's bag of the same."""
-    tmp = tmp_path_factory.mktemp("lockstep")
+@pytest.fixture(scope="module", params=tuple(LAYOUTS))
+def lockstep_run(request, tmp_path_factory):
+    """One lockstep graph run (case 1, DURATION s) per layout, seen by a probe, and the engine's bag of the same."""
+    layout = request.param
+    tmp = tmp_path_factory.mktemp(f"lockstep_{layout}")
     variant = "tank"
     recorder = recorder_available()
     overrides = {"scenario.duration_s": DURATION, "controller.variant": variant,
@@ -114,7 +116,7 @@ def lockstep_run(tmp_path_factory):
     sim_summary = simulate("step_wall", variant, overrides, out=str(sim_bag))
     run_bag = tmp / "run.mcap"
     with claim_domain() as domain, Probe(domain) as probe:
-        result = run_graph(cfg, str(run_bag) if recorder else None, tmp, domain=domain)
+        result = run_graph(cfg, str(run_bag) if recorder else None, tmp, domain=domain, layout=layout)
     got = {t: [b for b, _ in v] for t, v in probe.messages.items()}
     return dict(tmp=tmp, cfg=cfg, variant=variant, recorder=recorder, result=result, got=got,
                 expected=bag_messages(sim_bag), sim_summary=sim_summary, run_bag=run_bag)
@@ -122,7 +124,8 @@ def lockstep_run(tmp_path_factory):
 
 def test_lockstep_graph_reproduces_the_engine(lockstep_run):
     r = lockstep_run
-    assert r["result"]["returncodes"]["kiro_plant"] == 0
+    assert r["result"]["returncodes"][r["result"]["plant_process"]] == 0
+    assert r["result"]["processes"] == {p: list(n) for p, n in LAYOUTS[r["result"]["layout"]].items()}
     worst = assert_same(r["expected"], r["got"], "probe")
     print(f"lockstep vs engine ({DURATION} s): max relative difference {worst:g}")
     probe_bag(r["tmp"] / "probe.mcap", r["cfg"], r["variant"], r["got"])

@@ -1,0 +1,96 @@
+"""Real-time process settings (nodes/rt.py): who asks for what, what a process gets, the runaway guard.
+
+The settings are applied in child processes (a scheduling change must not leak into the test runner).
+The machine runs these tests as root, so SCHED_FIFO is granted; the refusal is checked in a child that
+has given up root (uid nobody: no RLIMIT_RTPRIO, no CAP_IPC_LOCK).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+from kiro_hydraulic.config import load_config
+from kiro_hydraulic.nodes import rt
+
+CHILD = r'''
+import json, os, sys, time
+from kiro_hydraulic.nodes import rt
+want = json.loads(sys.argv[1])
+if sys.argv[2] == "nobody":
+    os.setgid(65534); os.setuid(65534)
+g = rt.apply(want)
+out = {"granted": g.summary(), "status": list(rt.status("n", g)[:3]),
+       "policies": sorted({os.sched_getscheduler(int(t)) for t in os.listdir("/proc/self/task")})}
+if sys.argv[3] == "runaway":  # never blocks: the guard must demote it, and the loop goes on
+    time.sleep(0.01)  # blocks: the guard counts from here
+    t0 = time.perf_counter()
+    while os.sched_getscheduler(0) != os.SCHED_OTHER and time.perf_counter() - t0 < 3.0:
+        pass
+    out["demoted_after_ms"] = (time.perf_counter() - t0) * 1e3
+    out["after"] = list(rt.status("n", g)[:3])
+    out["policies_after"] = sorted({os.sched_getscheduler(int(t)) for t in os.listdir("/proc/self/task")})
+print(json.dumps(out))
+'''
+
+
+def child(want: dict, user: str = "root", load: str = "none") -> dict:
+    proc = subprocess.run([sys.executable, "-c", CHILD, json.dumps(want), user, load], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def cfg(mode: str = "realtime", **rt_values):
+    overrides = {"graph.mode": mode, "rt.enabled": True, **{f"rt.{k}": v for k, v in rt_values.items()}}
+    return load_config("step_wall", overrides=overrides)
+
+
+def test_each_role_asks_for_its_priority_and_a_container_for_the_highest_of_its_nodes():
+    c = cfg(priority_io=60, priority_inner=55, priority_outer=40)
+    assert rt.wanted(c, ["kiro_plant"])["priority"] == 60
+    assert rt.wanted(c, ["kiro_controller"])["priority"] == 55
+    assert rt.wanted(c, ["kiro_estimator"])["priority"] == rt.wanted(c, ["kiro_impedance"])["priority"] == 40
+    assert rt.wanted(c, ["kiro_estimator", "kiro_controller", "kiro_impedance"])["priority"] == 55
+    assert rt.wanted(c, ["kiro_recorder"]) == {}  # tools: normal scheduling
+
+
+def test_lockstep_disabled_or_priority_zero_change_nothing():
+    assert rt.wanted(cfg("lockstep"), ["kiro_plant"]) == {}
+    assert rt.wanted(load_config("step_wall", overrides={"graph.mode": "realtime"}), ["kiro_plant"]) == {}
+    assert rt.wanted(cfg(priority_io=0), ["kiro_plant"]) == {}
+
+
+def test_cpu_pinning_only_when_every_hosted_role_is_pinned():
+    assert rt.wanted(cfg(cpu_io=1, cpu_inner=0), ["kiro_plant"])["cpus"] == [1]
+    assert rt.wanted(cfg(cpu_io=1, cpu_inner=0), ["kiro_plant", "kiro_controller"])["cpus"] == [0, 1]
+    assert rt.wanted(cfg(cpu_io=1), ["kiro_plant", "kiro_controller"])["cpus"] is None  # inner unpinned
+
+
+def test_every_thread_gets_the_policy_memory_locked_and_the_guard_armed():
+    out = child(rt.wanted(cfg(cpu_io=0), ["kiro_plant"]))
+    g = out["granted"]
+    assert (g["policy"], g["priority"], g["cpus"], g["memory_locked"], g["guard_ms"]) == ("fifo", 50, [0], True, 100)
+    assert out["policies"] == [os.SCHED_FIFO]
+    assert out["status"][0] == 0 and "SCHED_FIFO priority 50" in out["status"][2]
+
+
+def test_a_refused_setting_is_reported_once_and_the_process_runs_on_at_normal_priority():
+    out = child(rt.wanted(cfg(), ["kiro_plant"]), user="nobody")
+    g = out["granted"]
+    assert g["policy"] == "other" and g["memory_locked"] is False
+    assert any(r.startswith("SCHED_FIFO") for r in g["refused"]) and any(r.startswith("mlockall") for r in g["refused"])
+    assert out["policies"] == [os.SCHED_OTHER]
+    level, name, message = out["status"]
+    assert level == 1 and name == "n: realtime" and message.startswith("refused by the OS")
+
+
+def test_a_loop_that_stops_blocking_is_demoted_before_the_hard_limit_and_goes_on():
+    out = child(rt.wanted(cfg(guard_ms=20.0), ["kiro_controller"]), load="runaway")
+    print(f"runaway loop at SCHED_FIFO demoted after {out['demoted_after_ms']:.1f} ms (guard 20 ms)")
+    assert out["policies"] == [os.SCHED_FIFO]
+    assert out["policies_after"] == [os.SCHED_OTHER]  # every thread, not only the runaway one
+    assert 20.0 <= out["demoted_after_ms"] < 1000.0  # not before the guard; before the hard limit kills it
+    assert out["after"][0] == 2 and "demoted" in out["after"][2]
