@@ -149,10 +149,11 @@
     rt:
       enabled: false                        # assumed: OS defaults unless asked for (kiro run --mode realtime sets true)
       policy: fifo                          # assumed: SCHED_FIFO, as ros2_control's controller manager uses
-      priority_io: 50                       # assumed: robot I/O and the inner loop highest (ros2_control uses 50)
-      priority_inner: 50                    # assumed: same as the I/O: the command must follow the measurement
-      priority_outer: 45                    # assumed: estimator and outer loop next
-      cpu_io: -1                            # assumed: no pinning (2 cores: pinning measured no better, see docs)
+      priority_io: 40                       # assumed: one priority for the graph and its recorder: staggered priorities
+      priority_inner: 40                    #   (I/O + inner 50, outer 45, recorder 30 or normal) stalled every process for
+      priority_outer: 40                    #   ~2 s at a time (priority inversion inside the middleware, which runs in the
+      priority_recorder: 40                 #   nodes' threads); equal at 40 did not (docs/architecture.md)
+      cpu_io: -1                            # assumed: no pinning (the scheduler places the loops)
       cpu_inner: -1
       cpu_outer: -1
       lock_memory: true                     # assumed: no page faults in the loops (root or CAP_IPC_LOCK needed)

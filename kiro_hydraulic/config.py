@@ -222,6 +222,8 @@ SCHEMA: tuple[Param, ...] = (
        None, 0, 98),
     _p("rt.priority_outer", int, "real-time priority of the estimator and the outer loop (kiro_estimator, "
        "kiro_impedance); 0: normal scheduling", None, 0, 98),
+    _p("rt.priority_recorder", int, "real-time priority of the recorder (kiro run's kiro_recorder), below the graph's: "
+       "starved at normal priority it lost samples and stalled the graph's writers; 0: normal scheduling", None, 0, 98),
     _p("rt.cpu_io", int, "CPU the robot I/O process is pinned to; -1: any", None, -1, 1023),
     _p("rt.cpu_inner", int, "CPU the inner-loop process is pinned to; -1: any", None, -1, 1023),
     _p("rt.cpu_outer", int, "CPU the estimator and outer-loop processes are pinned to; -1: any", None, -1, 1023),

@@ -153,6 +153,14 @@ def recorder_counts(log: Path) -> dict | None:
     return None
 
 
+def recorder_rt(cfg) -> dict:
+    """The recorder's real-time parameters (it does not read the schema): rt.priority_recorder in realtime."""
+    if cfg["graph.mode"] != "realtime" or not cfg["rt.enabled"]:
+        return {}
+    return {"rt_priority": int(cfg["rt.priority_recorder"]), "rt_policy": cfg["rt.policy"],
+            "rt_lock_memory": bool(cfg["rt.lock_memory"]), "rt_guard_ms": float(cfg["rt.guard_ms"])}
+
+
 def start_process(name: str, layout: str, ros_args: list[str], env: dict, log: Path) -> subprocess.Popen:
     """Process ``name`` of ``layout``: a node's own module, or a kiro_container hosting several."""
     nodes = LAYOUTS[layout][name]
@@ -273,7 +281,8 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
                 meta = log_dir / "recorder.yaml"
                 meta.write_text(yaml.safe_dump({"kiro_recorder": {"ros__parameters": {
                     "bag_path": str(Path(bag).resolve()), "use_sim_time": True,
-                    "run_metadata_json": json.dumps(run_metadata(cfg, cfg["controller.variant"]))}}}))
+                    "run_metadata_json": json.dumps(run_metadata(cfg, cfg["controller.variant"])),
+                    **recorder_rt(cfg)}}}))
                 procs["kiro_recorder"] = start(RECORDER_MODULE, ["--params-file", str(meta)], env,
                                                log_dir / "kiro_recorder.log")
             for name in processes:
@@ -350,8 +359,10 @@ def run_report(result: dict) -> dict:
     for proc, nodes in result["processes"].items():
         t = next((result["timing"].get(n) for n in nodes if result["timing"].get(n)), None)
         granted[proc] = t.get("rt") if t else None
-    out["rt"] = granted
     counts = result.get("recorder_counts")
+    if counts is not None:
+        granted["kiro_recorder"] = counts.get("rt")
+    out["rt"] = granted
     if counts is not None:
         out["recorder"] = {"messages": counts.get("counts", {}),
                            "lost_samples": {t: n for t, n in counts.get("gaps", {}).items()}}

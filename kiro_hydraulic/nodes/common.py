@@ -538,6 +538,7 @@ def run_nodes(classes, argv: list[str] | None, prog: str, doc: str | None) -> in
         try:
             rc = spin_nodes(nodes)
         finally:
+            rt.release()  # the loops are over: shutting down (teardown CPU work) at normal priority
             for node in nodes:
                 node.finish()
         return rc

@@ -52,6 +52,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import BagWriter, msgdefs, qos_policies, qos_yaml
+from kiro_hydraulic.nodes import rt
 
 METADATA_NAME = "kiro_run"
 ROBOT_DESCRIPTION_QOS = T.LATCHED_QOS
@@ -420,6 +421,10 @@ def main(args: list[str] | None = None) -> int:
     node.declare_parameter("discovery_timeout_s", 5.0)
     node.declare_parameter("writer_backend", "chunk")
     node.declare_parameter("take_period_s", TAKE_PERIOD_S)
+    node.declare_parameter("rt_priority", 0)  # > 0: real-time priority (nodes/rt.py; kiro run: rt.priority_recorder)
+    node.declare_parameter("rt_policy", "fifo")
+    node.declare_parameter("rt_lock_memory", False)
+    node.declare_parameter("rt_guard_ms", 100.0)
     p = {name: node.get_parameter(name).value for name in
          ("bag_path", "topics", "run_metadata_json", "diagnostics_period_s", "flush_period_s", "discovery_timeout_s",
           "writer_backend", "take_period_s")}
@@ -436,6 +441,7 @@ def main(args: list[str] | None = None) -> int:
         return 2
     diag_pub = node.create_publisher(_diag_type(), T.DIAGNOSTICS, 10) if p["diagnostics_period_s"] > 0 else None
     log.info(f"recording {len(recorder.channels)} topics to {p['bag_path']}")
+    granted = _realtime(node)
     next_diag = time.monotonic() + p["diagnostics_period_s"]
     try:
         while not stop.requested and rclpy.ok():
@@ -444,14 +450,28 @@ def main(args: list[str] | None = None) -> int:
                 diag_pub.publish(_diagnostics(node, recorder))
                 next_diag += p["diagnostics_period_s"]
     finally:
+        rt.release()
         recorder.close()
         counts = recorder.counts()
         log.info(f"closed {p['bag_path']}: {sum(counts.values())} messages; "
                  + ", ".join(f"{t}={n}" for t, n in counts.items()))
-        print("kiro_recorder counts " + json.dumps({"counts": counts, "gaps": recorder.gaps()}), flush=True)
+        closing = {"counts": counts, "gaps": recorder.gaps(), "rt": granted.summary()}
+        print("kiro_recorder counts " + json.dumps(closing), flush=True)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _realtime(node: Node) -> rt.Granted:
+    """The real-time settings of the parameters rt_* (none at rt_priority 0); a refusal is logged (WARN)."""
+    prio = int(node.get_parameter("rt_priority").value)
+    want = {} if prio <= 0 else {"policy": node.get_parameter("rt_policy").value, "priority": prio, "cpus": None,
+                                 "lock_memory": bool(node.get_parameter("rt_lock_memory").value),
+                                 "guard_ms": float(node.get_parameter("rt_guard_ms").value)}
+    granted = rt.apply(want)
+    level, _name, message, *_ = rt.status(node.get_name(), granted)
+    (node.get_logger().warning if level else node.get_logger().info)(f"realtime: {message}")
+    return granted
 
 
 def _diag_type():

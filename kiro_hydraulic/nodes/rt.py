@@ -23,6 +23,7 @@ the process; the kernel's RT throttling (95 % per second) is the last resort beh
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import resource
@@ -92,6 +93,18 @@ def _demote(_signum=None, _frame=None) -> None:
     g = _STATE.get("granted")
     if g is not None:
         g.demoted = True
+
+
+def release() -> None:
+    """Back to normal scheduling, guard off (the end of the run: Python's teardown runs long without
+    blocking, and it restores the default SIGXCPU action, which would kill the process)."""
+    if _STATE.get("granted") is None:
+        return
+    demoted = _STATE["granted"].demoted
+    _demote()
+    _STATE["granted"].demoted = demoted
+    with contextlib.suppress(OSError, ValueError):
+        resource.setrlimit(resource.RLIMIT_RTTIME, (resource.RLIM_INFINITY, resource.RLIM_INFINITY))
 
 
 def apply(want: dict) -> Granted:
