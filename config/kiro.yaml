@@ -149,12 +149,12 @@
     rt:
       enabled: false                        # assumed: OS defaults unless asked for (kiro run --mode realtime sets true)
       policy: fifo                          # assumed: SCHED_FIFO, as ros2_control's controller manager uses
-      priority_io: 40                       # assumed: one priority for the graph and its recorder: staggered priorities
-      priority_inner: 40                    #   (I/O + inner 50, outer 45, recorder 30 or normal) stalled every process for
-      priority_outer: 40                    #   ~2 s at a time (priority inversion inside the middleware, which runs in the
-      priority_recorder: 40                 #   nodes' threads); equal at 40 did not (docs/architecture.md)
+      priority_io: 40                       # assumed: one priority for the whole graph (staggered ones stalled it: docs/architecture.md)
+      priority_inner: 40                    # assumed: equal to the I/O (a lower-priority node stalled the higher ones)
+      priority_outer: 40                    # assumed: equal, as above
+      priority_recorder: 40                 # assumed: equal (starved at lower priority it lost samples and stalled writers)
       cpu_io: -1                            # assumed: no pinning (the scheduler places the loops)
-      cpu_inner: -1
-      cpu_outer: -1
+      cpu_inner: -1                         # assumed: no pinning
+      cpu_outer: -1                         # assumed: no pinning
       lock_memory: true                     # assumed: no page faults in the loops (root or CAP_IPC_LOCK needed)
       guard_ms: 100                         # assumed: 100 periods without blocking = a runaway loop: demote it

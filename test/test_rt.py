@@ -72,9 +72,9 @@ def test_cpu_pinning_only_when_every_hosted_role_is_pinned():
 def test_every_thread_gets_the_policy_memory_locked_and_the_guard_armed():
     out = child(rt.wanted(cfg(cpu_io=0), ["kiro_plant"]))
     g = out["granted"]
-    assert (g["policy"], g["priority"], g["cpus"], g["memory_locked"], g["guard_ms"]) == ("fifo", 50, [0], True, 100)
+    assert (g["policy"], g["priority"], g["cpus"], g["memory_locked"], g["guard_ms"]) == ("fifo", 40, [0], True, 100)
     assert out["policies"] == [os.SCHED_FIFO]
-    assert out["status"][0] == 0 and "SCHED_FIFO priority 50" in out["status"][2]
+    assert out["status"][0] == 0 and "SCHED_FIFO priority 40" in out["status"][2]
 
 
 def test_a_refused_setting_is_reported_once_and_the_process_runs_on_at_normal_priority():
