@@ -127,6 +127,18 @@ def med(xs):
     return statistics.median(xs) if xs else float("nan")
 
 
+def startup(a, tmp: Path, layout: str) -> float:
+    """CPU [core-s] of a run of one period: start-up and shutdown of every process (imports, model
+    compilation, discovery, the handshake), to take out of the per-simulated-second figures."""
+    cpu = []
+    for i in range(a.runs):
+        r = graph("lockstep", 0.001, tmp, f"startup_{layout}_{i}", layout)
+        cpu.append(r["cpu_per_sim_s"] * 0.001)
+    print(f"start-up + shutdown {layout}: CPU median {med(cpu):.2f} core-s ({', '.join(f'{c:.2f}' for c in cpu)}), "
+          f"load {os.getloadavg()[0]:.2f}", flush=True)
+    return med(cpu)
+
+
 def lockstep(a, tmp: Path, layout: str) -> None:
     rtf, cpu, lost = [], [], []
     for i in range(a.runs):
@@ -169,7 +181,7 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=12.0)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--layouts", default=",".join(LAYOUTS), help="comma-separated, of " + ", ".join(LAYOUTS))
-    ap.add_argument("--modes", default="lockstep,realtime")
+    ap.add_argument("--modes", default="lockstep,realtime", help="of startup, lockstep, realtime")
     ap.add_argument("--busy", type=int, default=2, help="busy-loop processes beside the last realtime runs (0: none)")
     ap.add_argument("--no-rt", action="store_true", help="also run realtime without the real-time settings")
     ap.add_argument("--skip-ring", action="store_true")
@@ -183,6 +195,8 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as t:
         tmp = Path(t)
         for layout in layouts:
+            if "startup" in modes:
+                startup(a, tmp, layout)
             if "lockstep" in modes:
                 lockstep(a, tmp, layout)
             if "realtime" in modes:

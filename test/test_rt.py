@@ -2,7 +2,7 @@
 
 The settings are applied in child processes (a scheduling change must not leak into the test runner).
 The machine runs these tests as root, so SCHED_FIFO is granted; the refusal is checked in a child that
-has given up root (uid nobody: no RLIMIT_RTPRIO, no CAP_IPC_LOCK).
+has given up root (uid nobody: no RLIMIT_RTPRIO, no CAP_IPC_LOCK). The last test runs the graph.
 """
 
 from __future__ import annotations
@@ -12,6 +12,8 @@ import os
 import subprocess
 import sys
 
+from kiro_hydraulic.bag.reader import read_messages
+from kiro_hydraulic.cli.run import graph_overrides, run_graph, run_report
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.nodes import rt
 
@@ -94,3 +96,26 @@ def test_a_loop_that_stops_blocking_is_demoted_before_the_hard_limit_and_goes_on
     assert out["policies_after"] == [os.SCHED_OTHER]  # every thread, not only the runaway one
     assert 20.0 <= out["demoted_after_ms"] < 1000.0  # not before the guard; before the hard limit kills it
     assert out["after"][0] == 2 and "demoted" in out["after"][2]
+
+
+def test_a_realtime_run_gets_the_settings_in_every_process_and_no_loop_is_ever_demoted(tmp_path):
+    """kiro run --mode realtime in the split layout: each process (the recorder too) runs at SCHED_FIFO with
+    its memory locked, every node says so once on /diagnostics (in the bag), and the guard never fires: the
+    loops block between periods, whatever the load beside them."""
+    cfg = load_config("step_wall", overrides=graph_overrides({"scenario.duration_s": 2.0}, "tank", "realtime", True))
+    bag = tmp_path / "rt.mcap"
+    result = run_graph(cfg, str(bag), tmp_path, layout="split")
+    assert result["returncodes"][result["plant_process"]] == 0
+    granted = run_report(result)["rt"]
+    assert set(granted) == {"kiro_plant", "kiro_control", "kiro_recorder"}
+    for proc, g in granted.items():
+        assert (g["policy"], g["priority"], g["memory_locked"], g["guard_ms"]) == ("fifo", 40, True, 100.0), proc
+        assert not g.get("demoted") and not g.get("refused"), proc
+    statuses = {}
+    for _topic, _schema, _log_ns, _pub_ns, msg in read_messages(bag, topics=["/diagnostics"]):
+        for st in msg.status:
+            if st.name.endswith(": realtime"):
+                level = st.level[0] if isinstance(st.level, bytes) else int(st.level)
+                statuses.setdefault(st.name, []).append((level, st.message))
+    for node in ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance"):
+        assert statuses.get(f"{node}: realtime") == [(0, "SCHED_FIFO priority 40, memory locked")], statuses
