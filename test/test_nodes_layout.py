@@ -14,7 +14,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 VENV = ROOT / ".venv"
-EXECUTABLES = ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance", "kiro_recorder")
+EXECUTABLES = ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance", "kiro_recorder", "kiro_container")
 NODES = EXECUTABLES[:4]
 
 pytestmark = pytest.mark.skipif(not (VENV / "bin" / "python").exists(), reason="no .venv: run make venv")
@@ -51,3 +51,14 @@ def test_each_installed_executable_starts(exe):
     assert ok.returncode == 0 and "params-file" in ok.stdout, ok.stderr
     bad = sourced(f"ROS_DOMAIN_ID=29 {path} --ros-args -p plant.dt_s:=-1.0")
     assert bad.returncode == 2 and "plant.dt_s" in bad.stderr, bad.stderr
+
+
+def test_the_container_hosts_named_nodes_and_refuses_a_bad_parameter_or_node_name():
+    path = VENV / "lib/kiro_hydraulic/kiro_container"
+    ok = sourced(f"{path} kiro_estimator kiro_impedance --help")
+    assert ok.returncode == 0 and "params-file" in ok.stdout, ok.stderr
+    bad = sourced(f"ROS_DOMAIN_ID=29 {path} kiro_estimator kiro_impedance --ros-args -p plant.dt_s:=-1.0")
+    assert bad.returncode == 2 and "plant.dt_s" in bad.stderr, bad.stderr
+    for args in ("", "kiro_estimator kiro_nothing", "kiro_estimator kiro_estimator"):
+        wrong = sourced(f"ROS_DOMAIN_ID=29 {path} {args} --ros-args")
+        assert wrong.returncode == 2 and wrong.stderr.startswith("kiro_container: name each node once"), wrong.stderr
