@@ -86,11 +86,13 @@ def ring(kind: str, n: int = 4, cycles: int = 3000) -> float:
     return float(out.strip().splitlines()[-1])
 
 
-def graph(mode: str, duration: float, tmp: Path, tag: str, layout: str, rt_enabled: bool = True) -> dict:
+def graph(mode: str, duration: float, tmp: Path, tag: str, layout: str, rt_enabled: bool = True,
+          extra: dict | None = None) -> dict:
     """One run as `kiro run` does it (recording on); adds the CPU of all its processes [core-s per sim s]."""
     recorder = recorder_available()
     overrides = graph_overrides({"scenario.duration_s": duration}, "tank", mode, recorder)
     overrides["rt.enabled"] = rt_enabled and mode == "realtime"
+    overrides.update(extra or {})
     cfg = load_config("step_wall", overrides=overrides)
     bag = tmp / f"{tag}.mcap"
     logs = tmp / tag
@@ -154,10 +156,10 @@ def lockstep(a, tmp: Path, layout: str) -> None:
           f"{max(lost)} max, over {a.runs} runs of {a.duration:g} s (recording on)", flush=True)
 
 
-def realtime(a, tmp: Path, layout: str, tag: str, rt_enabled: bool = True) -> None:
+def realtime(a, tmp: Path, layout: str, tag: str, rt_enabled: bool = True, extra: dict | None = None) -> None:
     hz, p99, old, trips, cpu, lost, ok = [], [], [], [], [], [], []
     for i in range(a.runs):
-        r = graph("realtime", a.duration, tmp, f"realtime_{tag}_{i}", layout, rt_enabled)
+        r = graph("realtime", a.duration, tmp, f"realtime_{tag}_{i}", layout, rt_enabled, extra)
         c, p = r["timing"]["kiro_controller"], r["timing"]["kiro_plant"]
         hz.append(c["cycles"] / a.duration)
         p99.append(c["period_p99_ms"])
@@ -184,6 +186,7 @@ def main() -> int:
     ap.add_argument("--modes", default="lockstep,realtime", help="of startup, lockstep, realtime")
     ap.add_argument("--busy", type=int, default=2, help="busy-loop processes beside the last realtime runs (0: none)")
     ap.add_argument("--no-rt", action="store_true", help="also run realtime without the real-time settings")
+    ap.add_argument("--clock-readers", action="store_true", help="also run realtime with a /clock reader per node")
     ap.add_argument("--skip-ring", action="store_true")
     a = ap.parse_args()
     layouts = [x for x in a.layouts.split(",") if x]
@@ -203,6 +206,8 @@ def main() -> int:
                 realtime(a, tmp, layout, layout)
                 if a.no_rt:
                     realtime(a, tmp, layout, f"{layout}-no-rt", rt_enabled=False)
+                if a.clock_readers:
+                    realtime(a, tmp, layout, f"{layout}-clock-readers", extra={"graph.realtime_clock_readers": True})
         if a.busy and "realtime" in modes:
             hogs = busy_loops(a.busy)
             try:

@@ -145,6 +145,7 @@
       fault_report_period_s: 1.0            # assumed: input faults logged / sent to /diagnostics at most 1 Hz
       extra_subscribers: 0                  # assumed: kiro run sets 1 when the recorder runs
       inject: ""                            # assumed: no fault injection (kiro run --inject drop/delay/freeze sets it)
+      realtime_clock_readers: false         # assumed: realtime nodes need no /clock (stamps are t_k; sim time = wall time)
 
     rt:
       enabled: false                        # assumed: OS defaults unless asked for (kiro run --mode realtime sets true)

@@ -211,6 +211,8 @@ SCHEMA: tuple[Param, ...] = (
        "before the first step", None, 0, 16),
     _p("graph.inject", str, "fault injection in the publishing node, comma-separated: drop:TOPIC@T[:FRACTION[:DUR]], "
        "delay:TOPIC@T:SECONDS[:DUR] (realtime only), freeze:TOPIC@T[:DUR]; T, DUR sim time [s]; empty: none"),
+    _p("graph.realtime_clock_readers", bool, "realtime: the graph nodes read /clock (use_sim_time true) like in "
+       "lockstep; false: they run on the wall clock (their stamps are t_k all the same) and save a /clock reader each"),
     # real-time process settings of the graph's nodes (nodes/rt.py); applied in graph.mode realtime only
     _p("rt.enabled", bool, "realtime mode: give each node process its scheduling policy, priority, CPU and locked "
        "memory below (kiro run --mode realtime sets true); false: the OS defaults"),

@@ -289,10 +289,11 @@ class GraphNode:
     def __init__(self, args: list[str] | None, group: LoopGroup | None = None):
         self.node = Node(self.name, cli_args=args, automatically_declare_parameters_from_overrides=False,
                          parameter_overrides=[])
-        if "use_sim_time" not in self.node._parameter_overrides:  # every node runs on /clock
-            self.node.set_parameters([rclpy.parameter.Parameter("use_sim_time", value=True)])
         self.cfg = declare_config(self.node)
         self.mode = self.cfg["graph.mode"]
+        if "use_sim_time" not in self.node._parameter_overrides:  # lockstep on /clock; realtime: see the schema
+            sim_time = self.mode == "lockstep" or bool(self.cfg["graph.realtime_clock_readers"])
+            self.node.set_parameters([rclpy.parameter.Parameter("use_sim_time", value=sim_time)])
         self.dt = float(self.cfg["plant.dt_s"])
         self.dt_ns = int(round(self.dt * 1e9))
         self.n_steps = int(round(float(self.cfg["scenario.duration_s"]) / self.dt)) + 1
