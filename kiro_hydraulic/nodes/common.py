@@ -5,6 +5,7 @@ on its own bookkeeping, so every node runs :class:`WaitLoop`, a hand-rolled wait
 the node's subscriptions and services (the parameter services included, so ``ros2 param get``
 works). Subscriptions of the data topics are raw (bytes in, bytes out with the ``bag.cdr``
 encoders); only rclpy's own ``/clock`` subscription (use_sim_time) and the services are deserialised.
+The nodes of one process (kiro_container) share one wait set (:class:`LoopGroup`).
 
 Start-up: a node is *ready* when each of its publishers has matched the graph's subscribers of that
 topic (+ ``graph.extra_subscribers``, e.g. the recorder) and each of its subscriptions has a
