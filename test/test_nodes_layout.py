@@ -14,7 +14,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 VENV = ROOT / ".venv"
-EXECUTABLES = ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance", "kiro_recorder", "kiro_container")
+EXECUTABLES = ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance", "kiro_recorder", "kiro_foxglove",
+               "kiro_container")
 NODES = EXECUTABLES[:4]
 
 pytestmark = pytest.mark.skipif(not (VENV / "bin" / "python").exists(), reason="no .venv: run make venv")

@@ -61,6 +61,8 @@ LAYOUTS: dict[str, dict[str, tuple[str, ...]]] = {
 """Process name -> the graph nodes it hosts (several: a kiro_container), started in this order; the recorder
 is always a process of its own. per-node: one process per node; split: robot I/O | controller PC;
 single: the whole graph in one process (docs/architecture.md, "Process layouts")."""
+FOXGLOVE_MODULE = "kiro_hydraulic.nodes.foxglove_node"
+FOXGLOVE_LINE = "KIRO_FOXGLOVE "
 TIMING_LINE = "KIRO_TIMING "
 DOMAIN_RANGE = range(1, 30)
 """1..29: other tools here pick ids in 30..229 at random without a lock (test/ros_procs.py, bench_recorder)."""
@@ -150,6 +152,15 @@ def recorder_counts(log: Path) -> dict | None:
         for line in reversed(log.read_text(errors="replace").splitlines()):
             if line.startswith(RECORDER_LINE):
                 return json.loads(line[len(RECORDER_LINE):])
+    return None
+
+
+def last_line(log: Path, prefix: str) -> dict | None:
+    """The JSON of the newest line starting with ``prefix`` in a log (None if none)."""
+    with contextlib.suppress(OSError):
+        for line in reversed(log.read_text(errors="replace").splitlines()):
+            if line.startswith(prefix):
+                return json.loads(line[len(prefix):])
     return None
 
 
@@ -251,13 +262,16 @@ def _stepping(log: Path) -> bool:
 
 
 def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = None, domain: int | None = None,
-              inject: list[tuple[str, str, float]] | None = None, layout: str = "per-node") -> dict:
+              inject: list[tuple[str, str, float]] | None = None, foxglove: list[str] | None = None,
+              layout: str = "per-node") -> dict:
     """Start the graph for ``cfg``; return {'timing': ..., 'returncodes': ..., 'wall_time_total_s': ...}.
 
     ``domain``: use this ROS_DOMAIN_ID (already claimed by the caller) instead of claiming one.
     ``inject``: fault injections (:func:`parse_injections`), done at their time after the plant starts; a
     kill or start of a node acts on the process hosting it. ``layout``: a key of :data:`LAYOUTS`.
     ``returncodes`` are by process name; ``plant_process`` names the one hosting kiro_plant.
+    ``foxglove``: start the kiro_foxglove bridge with these ROS arguments (``["-p", "port:=8765"]``); it
+    must be one of ``graph.extra_subscribers`` so the run waits for it.
     """
     pending = list(inject or [])
     done: list[dict] = []
@@ -285,6 +299,8 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
                     **recorder_rt(cfg)}}}))
                 procs["kiro_recorder"] = start(RECORDER_MODULE, ["--params-file", str(meta)], env,
                                                log_dir / "kiro_recorder.log")
+            if foxglove is not None:
+                procs["kiro_foxglove"] = start(FOXGLOVE_MODULE, foxglove, env, log_dir / "kiro_foxglove.log")
             for name in processes:
                 procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.log")
             plant = procs[plant_proc]
@@ -330,6 +346,8 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
     for name in processes:
         found.update(timing_lines(log_dir / f"{name}.log"))
     timing = {n: found.get(n) for n in NODES}
+    if foxglove is not None:
+        timing["kiro_foxglove"] = last_line(log_dir / "kiro_foxglove.log", FOXGLOVE_LINE)
     counts = recorder_counts(log_dir / "kiro_recorder.log") if recorder else None
     return {"timing": timing, "returncodes": {n: p.returncode for n, p in procs.items()},
             "recorder": recorder, "recorder_counts": counts,
@@ -398,6 +416,12 @@ def cmd_run(args) -> int:
         overrides["scenario.duration_s"] = args.duration
     bag = Path(args.bag) if args.bag else None
     overrides = graph_overrides(overrides, args.controller, args.mode, bag is not None and recorder_available())
+    foxglove = None
+    if args.foxglove is not None:
+        if not 0 <= args.foxglove <= 65535:
+            raise ConfigError(f"--foxglove {args.foxglove}: the port must be in [0, 65535]")
+        foxglove = ["-p", f"port:={args.foxglove}"]
+        overrides["graph.extra_subscribers"] = int(overrides.get("graph.extra_subscribers", 0)) + 1
     cfg = load_config(args.scenario, base=args.config, overrides=overrides)
     if bag is not None:
         bag.parent.mkdir(parents=True, exist_ok=True)
@@ -407,7 +431,12 @@ def cmd_run(args) -> int:
         log_dir.mkdir(parents=True, exist_ok=True)
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
         try:
-            result = run_graph(cfg, str(bag) if bag else None, log_dir, inject=inject, layout=args.layout)
+            if foxglove is not None:
+                where = f"ws://127.0.0.1:{args.foxglove}" if args.foxglove else "a free port (kiro_foxglove's log)"
+                print(f"kiro run: live view on {where} (Foxglove: open connection; layout "
+                      "share/kiro_hydraulic/config/foxglove/kiro_layout.json)", file=sys.stderr, flush=True)
+            result = run_graph(cfg, str(bag) if bag else None, log_dir, inject=inject, foxglove=foxglove,
+                               layout=args.layout)
         except RuntimeError as err:
             print(f"kiro run: {err}", file=sys.stderr)
             return 1
@@ -468,4 +497,7 @@ def add_parser(sub) -> None:
     p.add_argument("--layout", choices=tuple(LAYOUTS), default="per-node",
                    help="processes carrying the nodes: per-node (one each), split (plant | estimator + controller + "
                    "impedance), single (all in one); the recorder always runs apart")
+    p.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
+                   help="serve the graph's topics live over the Foxglove WebSocket protocol (kiro_foxglove) on PORT "
+                   "(default 8765)")
     p.set_defaults(func=cmd_run)
