@@ -55,12 +55,13 @@ RECORDER_MODULE = "kiro_hydraulic.nodes.recorder_node"
 CONTAINER_MODULE = "kiro_hydraulic.nodes.container"
 LAYOUTS: dict[str, dict[str, tuple[str, ...]]] = {
     "per-node": {n: (n,) for n in NODES},
-    "split": {"kiro_control": ("kiro_impedance", "kiro_controller", "kiro_estimator"), "kiro_plant": ("kiro_plant",)},
-    "single": {"kiro_graph": NODES},
+    "split": {"kiro_control": ("kiro_estimator", "kiro_controller", "kiro_impedance"), "kiro_plant": ("kiro_plant",)},
+    "single": {"kiro_graph": ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance")},
 }
-"""Process name -> the graph nodes it hosts (several: a kiro_container), started in this order; the recorder
-is always a process of its own. per-node: one process per node; split: robot I/O | controller PC;
-single: the whole graph in one process (docs/architecture.md, "Process layouts")."""
+"""Process name -> the graph nodes it hosts (several: a kiro_container, which creates them in this order), the
+processes started in this order; the recorder is always a process of its own. per-node: one process per node;
+split: robot I/O | controller PC; single: the whole graph in one process (docs/architecture.md, "Process
+layouts")."""
 FOXGLOVE_MODULE = "kiro_hydraulic.nodes.foxglove_node"
 FOXGLOVE_LINE = "KIRO_FOXGLOVE "
 TIMING_LINE = "KIRO_TIMING "
