@@ -35,6 +35,7 @@ data_files = [
     (f"share/{PACKAGE}", ["package.xml"]),
     (f"share/{PACKAGE}/config", glob("config/*.yaml")),
     (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
+    (f"share/{PACKAGE}/config/matrix", glob("config/matrix/*.yaml")),
     (f"share/{PACKAGE}/config/foxglove", glob("config/foxglove/*.json")),
     (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
 ]
