@@ -147,3 +147,17 @@
       fault_report_period_s: 1.0            # assumed: input faults logged / sent to /diagnostics at most 1 Hz
       extra_subscribers: 0                  # assumed: kiro run sets 1 when the recorder runs
       inject: ""                            # assumed: no fault injection (kiro run --inject drop/delay/freeze sets it)
+      realtime_clock_readers: false         # assumed: realtime nodes need no /clock (stamps are t_k; sim time = wall time)
+
+    rt:
+      enabled: false                        # assumed: OS defaults unless asked for (kiro run --mode realtime sets true)
+      policy: fifo                          # assumed: SCHED_FIFO, as ros2_control's controller manager uses
+      priority_io: 40                       # assumed: one priority for the whole graph (staggered ones stalled it: docs/architecture.md)
+      priority_inner: 40                    # assumed: equal to the I/O (a lower-priority node stalled the higher ones)
+      priority_outer: 40                    # assumed: equal, as above
+      priority_recorder: 40                 # assumed: equal (starved at lower priority it lost samples and stalled writers)
+      cpu_io: -1                            # assumed: no pinning (the scheduler places the loops)
+      cpu_inner: -1                         # assumed: no pinning
+      cpu_outer: -1                         # assumed: no pinning
+      lock_memory: true                     # assumed: no page faults in the loops (root or CAP_IPC_LOCK needed)
+      guard_ms: 100                         # assumed: 100 periods without blocking = a runaway loop: demote it

@@ -34,8 +34,20 @@ RECORDER = _spec("recorder")
 GRAPH = tuple(_spec(s) for s in ("impedance", "controller", "estimator", "plant"))
 """The four graph nodes in start order: the plant last (it steps once the others said they are ready)."""
 
-LAYOUT = "processes"
-"""How the nodes are placed: one process per node."""
+CONTAINER_MODULE = "kiro_hydraulic.nodes.container"
+"""``kiro_container``: several graph nodes in one process (one thread, one wait set)."""
+
+LAYOUTS: dict[str, dict[str, tuple[str, ...]]] = {
+    "per-node": {s.name: (s.name,) for s in GRAPH},
+    "split": {"kiro_control": ("kiro_estimator", "kiro_controller", "kiro_impedance"), "kiro_plant": ("kiro_plant",)},
+    "single": {"kiro_graph": ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance")},
+}
+"""Process name -> the graph nodes it hosts (several: a kiro_container, which creates them in this order), the
+processes started in this order; the recorder is always a process of its own. per-node: one process per node
+(the default, and what the launch file starts); split: robot I/O | controller PC; single: the whole graph in one
+process (docs/architecture.md, "Process layouts")."""
+LAYOUT = "per-node"
+"""The default layout."""
 
 
 def graph_nodes(recorded: bool) -> tuple[NodeSpec, ...]:
@@ -46,9 +58,11 @@ def graph_nodes(recorded: bool) -> tuple[NodeSpec, ...]:
 def run_overrides(scenario: str | None, controller: str, mode: str, recorded: bool,
                   overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """The schema parameters of one run on top of the params file: scenario (None: the file's),
-    controller variant, clock mode, and the recorder as an extra subscriber every publisher waits for
+    controller variant, clock mode (realtime: the real-time process settings on), and the recorder as an extra subscriber every publisher waits for
     before the run starts (so the bag has every message from period 0 on)."""
     out = {**(overrides or {}), "controller.variant": controller, "graph.mode": mode}
+    if mode == "realtime":  # a deployment's real-time settings (nodes/rt.py), unless the overrides say otherwise
+        out.setdefault("rt.enabled", True)
     if scenario is not None:
         out["scenario.name"] = scenario
     if recorded:

@@ -54,6 +54,8 @@ from kiro_hydraulic.config import FAULT_KINDS, ConfigError, load_config, parse_f
 NODES = tuple(s.name for s in graph.GRAPH)
 MODULES = {s.name: s.module for s in graph.graph_nodes(recorded=True)}
 RECORDER_MODULE = graph.RECORDER.module
+CONTAINER_MODULE = graph.CONTAINER_MODULE
+LAYOUTS = graph.LAYOUTS
 FOXGLOVE_MODULE = "kiro_hydraulic.nodes.foxglove_node"
 FOXGLOVE_LINE = "KIRO_FOXGLOVE "
 TIMING_LINE = "KIRO_TIMING "
@@ -128,10 +130,10 @@ def _die_with_parent() -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
-def start(module: str, ros_args: list[str], env: dict, log: Path) -> subprocess.Popen:
-    """``python -m module --ros-args ...`` (the entry point of the executable of the same name)."""
+def start(module: str, ros_args: list[str], env: dict, log: Path, args: tuple[str, ...] = ()) -> subprocess.Popen:
+    """``python -m module [args] --ros-args ...`` (the entry point of the executable of the same name)."""
     out = open(log, "w")  # noqa: SIM115 - closed by the child's exit / stop()
-    return subprocess.Popen([sys.executable, "-m", module, "--ros-args", *ros_args], env=env, stdout=out,
+    return subprocess.Popen([sys.executable, "-m", module, *args, "--ros-args", *ros_args], env=env, stdout=out,
                             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
                             preexec_fn=_die_with_parent)
 
@@ -153,12 +155,52 @@ def stop(procs: dict[str, subprocess.Popen], grace_s: float = 8.0) -> None:
             time.sleep(0.02)
 
 
-def timing_lines(log: Path, prefix: str = TIMING_LINE) -> dict | None:
-    found = None
-    for line in log.read_text(errors="replace").splitlines():
-        if line.startswith(prefix):
-            found = json.loads(line[len(prefix):])
+def timing_lines(log: Path) -> dict[str, dict]:
+    """The newest timing line of each node in a process log, by node name."""
+    found: dict[str, dict] = {}
+    with contextlib.suppress(OSError):
+        for line in log.read_text(errors="replace").splitlines():
+            if line.startswith(TIMING_LINE):
+                t = json.loads(line[len(TIMING_LINE):])
+                found[t["node"]] = t
     return found
+
+
+RECORDER_LINE = "kiro_recorder counts "
+
+
+def recorder_counts(log: Path) -> dict | None:
+    """The recorder's closing line: messages recorded and sequence gaps (samples lost) per topic."""
+    with contextlib.suppress(OSError):
+        for line in reversed(log.read_text(errors="replace").splitlines()):
+            if line.startswith(RECORDER_LINE):
+                return json.loads(line[len(RECORDER_LINE):])
+    return None
+
+
+def last_line(log: Path, prefix: str) -> dict | None:
+    """The JSON of the newest line starting with ``prefix`` in a log (None if none)."""
+    with contextlib.suppress(OSError):
+        for line in reversed(log.read_text(errors="replace").splitlines()):
+            if line.startswith(prefix):
+                return json.loads(line[len(prefix):])
+    return None
+
+
+def recorder_rt(cfg) -> dict:
+    """The recorder's real-time parameters (it does not read the schema): rt.priority_recorder in realtime."""
+    if cfg["graph.mode"] != "realtime" or not cfg["rt.enabled"]:
+        return {}
+    return {"rt_priority": int(cfg["rt.priority_recorder"]), "rt_policy": cfg["rt.policy"],
+            "rt_lock_memory": bool(cfg["rt.lock_memory"]), "rt_guard_ms": float(cfg["rt.guard_ms"])}
+
+
+def start_process(name: str, layout: str, ros_args: list[str], env: dict, log: Path) -> subprocess.Popen:
+    """Process ``name`` of ``layout``: a node's own module, or a kiro_container hosting several."""
+    nodes = LAYOUTS[layout][name]
+    if len(nodes) == 1:
+        return start(MODULES[nodes[0]], ros_args, env, log)
+    return start(CONTAINER_MODULE, ros_args, env, log, nodes)
 
 
 INJECT_KINDS = ("kill", "start")
@@ -243,11 +285,14 @@ def _stepping(log: Path) -> bool:
 
 
 def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = None, domain: int | None = None,
-              inject: list[tuple[str, str, float]] | None = None, foxglove: list[str] | None = None) -> dict:
+              inject: list[tuple[str, str, float]] | None = None, foxglove: list[str] | None = None,
+              layout: str = "per-node") -> dict:
     """Start the graph for ``cfg``; return {'timing': ..., 'returncodes': ..., 'wall_time_total_s': ...}.
 
     ``domain``: use this ROS_DOMAIN_ID (already claimed by the caller) instead of claiming one.
-    ``inject``: fault injections (:func:`parse_injections`), done at their time after the plant starts.
+    ``inject``: fault injections (:func:`parse_injections`), done at their time after the plant starts; a
+    kill or start of a node acts on the process hosting it. ``layout``: a key of :data:`LAYOUTS`.
+    ``returncodes`` are by process name; ``plant_process`` names the one hosting kiro_plant.
     ``foxglove``: start the kiro_foxglove bridge with these ROS arguments (``["-p", "port:=8765"]``); it
     must be one of ``graph.extra_subscribers`` so the run waits for it.
     """
@@ -260,29 +305,35 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
     params.write_text(yaml.safe_dump(cfg.as_params_tree(), sort_keys=False))
     recorder = bag is not None and recorder_available()
     timeout_s = timeout_s or 60.0 + 30.0 * float(cfg["scenario.duration_s"])
+    processes = LAYOUTS[layout]
+    host = {n: p for p, nodes in processes.items() for n in nodes}
+    plant_proc = host["kiro_plant"]
     procs: dict[str, subprocess.Popen] = {}
+    ros_args = ["--params-file", str(params)]
     t0 = time.perf_counter()
     with contextlib.nullcontext(domain) if domain is not None else claim_domain() as domain_id:
         env = graph_env(domain_id)
         try:
-            if foxglove is not None:
-                procs["kiro_foxglove"] = start(FOXGLOVE_MODULE, foxglove, env, log_dir / "kiro_foxglove.log")
-            for spec in graph.graph_nodes(recorder):
-                own = graph.node_parameters(spec, str(Path(bag).resolve()) if recorder else None)
-                files = [params]
-                if own:  # a params file, not -p: a value is then never re-typed by YAML (a bag named 1.mcap)
-                    files.append(log_dir / f"{spec.name}.yaml")
-                    files[-1].write_text(yaml.safe_dump({spec.name: {"ros__parameters": own}}))
+            if recorder:
+                spec = graph.RECORDER
+                own = {**graph.node_parameters(spec, str(Path(bag).resolve())), **recorder_rt(cfg)}
+                files = [params, log_dir / f"{spec.name}.yaml"]  # a params file, not -p: a value is never
+                files[-1].write_text(yaml.safe_dump({spec.name: {"ros__parameters": own}}))  # re-typed (1.mcap)
                 procs[spec.name] = start(spec.module, [a for f in files for a in ("--params-file", str(f))], env,
                                          log_dir / f"{spec.name}.log")
-            plant = procs["kiro_plant"]
+            if foxglove is not None:
+                procs["kiro_foxglove"] = start(FOXGLOVE_MODULE, foxglove, env, log_dir / "kiro_foxglove.log")
+            for name in processes:
+                procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.log")
+            plant = procs[plant_proc]
             if pending:
                 diag = _DiagOut(domain_id)
             while plant.poll() is None:
-                if pending and t_step is None and _stepping(log_dir / "kiro_plant.log"):
+                if pending and t_step is None and _stepping(log_dir / f"{plant_proc}.log"):
                     t_step = time.perf_counter()
                 while pending and t_step is not None and time.perf_counter() - t_step >= pending[0][2]:
-                    kind, name, at = pending.pop(0)
+                    kind, node, at = pending.pop(0)
+                    name = host[node]
                     if kind == "kill":
                         with contextlib.suppress(ProcessLookupError):
                             os.killpg(procs[name].pid, signal.SIGKILL)
@@ -292,21 +343,20 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
                         killed.discard(name)
                         if procs[name].poll() is None:
                             continue
-                        procs[name] = start(MODULES[name], ["--params-file", str(params)], env,
-                                            log_dir / f"{name}.{len(done)}.log")
+                        procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.{len(done)}.log")
                     t = round(time.perf_counter() - t_step, 3)
-                    diag.publish(t, f"{kind} {name}")
-                    done.append({"kind": kind, "node": name, "at_s": at, "done_s": t})
-                dead = [n for n, p in procs.items() if n != "kiro_plant" and n not in killed and p.poll() is not None]
+                    diag.publish(t, f"{kind} {node}")
+                    done.append({"kind": kind, "node": node, "at_s": at, "done_s": t})
+                dead = [n for n, p in procs.items() if n != plant_proc and n not in killed and p.poll() is not None]
                 if dead:
                     raise RuntimeError(f"{dead[0]} exited early (code {procs[dead[0]].returncode}):\n"
                                        + _tail(log_dir / f"{dead[0]}.log"))
                 if time.perf_counter() - t0 > timeout_s:
                     raise RuntimeError(f"run did not end within {timeout_s:.0f} s")
                 time.sleep(0.05)
-            if plant.returncode not in (0, -signal.SIGKILL) or (plant.returncode and "kiro_plant" not in killed):
-                raise RuntimeError(f"kiro_plant exited with code {plant.returncode}:\n"
-                                   + _tail(log_dir / "kiro_plant.log"))
+            if plant.returncode not in (0, -signal.SIGKILL) or (plant.returncode and plant_proc not in killed):
+                raise RuntimeError(f"{plant_proc} exited with code {plant.returncode}:\n"
+                                   + _tail(log_dir / f"{plant_proc}.log"))
             time.sleep(0.5 if recorder else 0.1)  # let the recorder drain its queues
         finally:
             # graph nodes first: they wait for the (still running) recorder to acknowledge their last samples
@@ -314,11 +364,17 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
             stop(procs)
             if diag is not None:
                 diag.close()
-    timing = {n: timing_lines(log_dir / f"{n}.log") for n in NODES}
+    found = {}
+    for name in processes:
+        found.update(timing_lines(log_dir / f"{name}.log"))
+    timing = {n: found.get(n) for n in NODES}
     if foxglove is not None:
-        timing["kiro_foxglove"] = timing_lines(log_dir / "kiro_foxglove.log", FOXGLOVE_LINE)
+        timing["kiro_foxglove"] = last_line(log_dir / "kiro_foxglove.log", FOXGLOVE_LINE)
+    counts = recorder_counts(log_dir / "kiro_recorder.log") if recorder else None
     return {"timing": timing, "returncodes": {n: p.returncode for n, p in procs.items()},
-            "recorder": recorder, "injections": done, "wall_time_total_s": round(time.perf_counter() - t0, 3)}
+            "recorder": recorder, "recorder_counts": counts,
+            "injections": done, "layout": layout, "processes": {p: list(n) for p, n in processes.items()},
+            "plant_process": plant_proc, "wall_time_total_s": round(time.perf_counter() - t0, 3)}
 
 
 def _tail(log: Path, n: int = 15) -> str:
@@ -334,6 +390,23 @@ def summary_from_bag(bag: Path) -> dict:
 
     sig, meta = load_signals(bag)
     return summarize(sig, meta)
+
+
+def run_report(result: dict) -> dict:
+    """The layout, the real-time settings each process was granted, and the recorder's lost samples."""
+    out: dict = {"layout": result["layout"], "processes": result["processes"]}
+    granted = {}
+    for proc, nodes in result["processes"].items():
+        t = next((result["timing"].get(n) for n in nodes if result["timing"].get(n)), None)
+        granted[proc] = t.get("rt") if t else None
+    counts = result.get("recorder_counts")
+    if counts is not None:
+        granted["kiro_recorder"] = counts.get("rt")
+    out["rt"] = granted
+    if counts is not None:
+        out["recorder"] = {"messages": counts.get("counts", {}),
+                           "lost_samples": {t: n for t, n in counts.get("gaps", {}).items()}}
+    return out
 
 
 class Terminated(Exception):
@@ -375,7 +448,7 @@ def cmd_run(args) -> int:
     cfg = load_config(args.scenario, base=args.config, overrides=overrides)
     requested, source = requested_domain(args.domain_id)
     recorded = bag is not None and recorder_available()
-    layout = graph.LAYOUT
+    layout = args.layout
     nodes = (["kiro_foxglove"] if foxglove is not None else []) + [s.name for s in graph.graph_nodes(recorded)]
     if bag is not None:
         bag.parent.mkdir(parents=True, exist_ok=True)
@@ -390,7 +463,8 @@ def cmd_run(args) -> int:
                 where = f"ws://127.0.0.1:{args.foxglove}" if args.foxglove else "a free port (kiro_foxglove's log)"
                 print(f"kiro run: live view on {where} (Foxglove: open connection; layout "
                       "share/kiro_hydraulic/config/foxglove/kiro_layout.json)", file=sys.stderr, flush=True)
-            result = run_graph(cfg, str(bag) if bag else None, log_dir, domain=domain, inject=inject, foxglove=foxglove)
+            result = run_graph(cfg, str(bag) if bag else None, log_dir, domain=domain, inject=inject, foxglove=foxglove,
+                               layout=layout)
         except RuntimeError as err:
             print(f"kiro run: {err}", file=sys.stderr)
             return 1
@@ -414,6 +488,7 @@ def cmd_run(args) -> int:
     summary.update({"mode": args.mode, "sim_time_s": plant.get("sim_time_s"), "wall_time_s": plant.get("wall_time_s"),
                     "realtime_factor": plant.get("realtime_factor"), "timing": result["timing"],
                     "wall_time_total_s": result["wall_time_total_s"]})
+    summary.update(run_report(result))
     message_faults = [a for t in result["timing"].values() if t for a in t.pop("injections", [])]
     if inject or message_faults:
         summary["injections"] = result["injections"] + message_faults
@@ -421,7 +496,8 @@ def cmd_run(args) -> int:
     print(text)
     if args.summary_json:
         Path(args.summary_json).write_text(text + "\n")
-    last = {n: k for k, n, _ in inject}  # a node whose last injection was a kill is expected dead
+    host = {n: p for p, nodes in result["processes"].items() for n in nodes}
+    last = {host[n]: k for k, n, _ in inject}  # a process whose last injection was a kill is expected dead
     bad = {n: rc for n, rc in result["returncodes"].items()
            if rc not in (0, -signal.SIGINT) and not (last.get(n) == "kill" and rc == -signal.SIGKILL)}
     if bad:
@@ -449,6 +525,9 @@ def add_parser(sub) -> None:
     p.add_argument("--log-dir", help="keep each node's log here (default: a temporary directory)")
     p.add_argument("--domain-id", type=int, metavar="N", help="ROS_DOMAIN_ID of the graph, 0..232 (default: the "
                    "environment's ROS_DOMAIN_ID, else a free one of 1..29); refused if another kiro run holds it")
+    p.add_argument("--layout", choices=tuple(LAYOUTS), default=graph.LAYOUT,
+                   help="processes carrying the nodes: per-node (one each), split (plant | estimator + controller + "
+                   "impedance), single (all in one); the recorder always runs apart")
     p.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
                    help="serve the graph's topics live over the Foxglove WebSocket protocol (kiro_foxglove) on PORT "
                    "(default 8765)")
