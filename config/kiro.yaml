@@ -67,6 +67,10 @@
       pressure_noise_pa: 0.0                # assumed: 0 (see above); try 2.0e4
       force_noise_n: 0.0                    # assumed: 0 (see above); try 0.5
       seed: 0                               # assumed: RNG seed of the sensor noise
+      ft_force_range_n: 2000.0              # assumed: rated range of a wrist F/T sensor for a 100 N contact task (ATI Omega160 class: 2.5 kN)
+      ft_torque_range_nm: 200.0             # assumed: rated torque range of that sensor class
+      joint_limit_margin_deg: 5.0           # assumed: the end stops are stiff springs (< 0.1 deg at full load); 5 deg beyond a limit is no real angle
+      joint_rate_limit_rad_s: 20.0          # assumed: 2x the fastest actuator at full valve opening, no load (rotary joint 6: ~10 rad/s; cylinders ~0.5 m/s, ~3-5 rad/s): docs/decisions/0008
 
     plant:
       dt_s: 0.001                           # paper, sec. 4.1 (sample time)
@@ -142,6 +146,7 @@
       disable_after_s: 0.1                  # assumed: 100 control periods; shorter trips are CPU hiccups on a loaded host (realtime)
       estimate_fallback_s: 1.0              # assumed: half the plant's watchdog timeout: the controller bridges a dead estimator first
       input_timeout_s: 0.05                 # assumed: 50 periods behind the newest measurement = stale (zero command)
+      stamp_tolerance_s: 0.02               # assumed: a node's /clock lags its inputs by 1-2 periods (sent first, taken in any order); 20 periods
       fault_report_period_s: 1.0            # assumed: input faults logged / sent to /diagnostics at most 1 Hz
       extra_subscribers: 0                  # assumed: kiro run sets 1 when the recorder runs
       inject: ""                            # assumed: no fault injection (kiro run --inject drop/delay/freeze sets it)

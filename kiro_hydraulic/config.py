@@ -134,6 +134,13 @@ SCHEMA: tuple[Param, ...] = (
     _nonneg("sensors.pressure_noise_pa", "pressure transducer noise std [Pa]"),
     _nonneg("sensors.force_noise_n", "F/T sensor force noise std [N]"),
     _p("sensors.seed", int, "sensor noise RNG seed", None, 0, 2**31 - 1),
+    _pos("sensors.ft_force_range_n", "F/T sensor rated force range per axis: a larger |F_i| is a sensor fault [N]"),
+    _pos("sensors.ft_torque_range_nm", "F/T sensor rated torque range per axis: a larger |M_i| is a sensor fault "
+         "[N m]"),
+    _nonneg("sensors.joint_limit_margin_deg", "encoder angle beyond a joint limit by more than this is a sensor fault "
+            "[deg]"),
+    _pos("sensors.joint_rate_limit_rad_s", "fastest joint motion an actuator can make: a larger jump between two "
+         "encoder samples (per second of stamp difference) is a sensor fault [rad/s]"),
     # plant and estimator
     _p("plant.dt_s", F, "control/plant period [s]", None, 1e-5, 0.01),
     _p("plant.substeps", int, "RK4 sub-steps per period", None, 1, 1000),
@@ -205,12 +212,16 @@ SCHEMA: tuple[Param, ...] = (
     _p("graph.input_timeout_s", F, "realtime: a controller input older than this (sim-time stamp behind the newest "
        "joint_states; pressures: wall time since received) is stale: zero valve command [s]", None, 0, 10,
        open_lo=True),
+    _p("graph.stamp_tolerance_s", F, "an input stamped more than this ahead of the node's clock is dropped "
+       "(time sanity) [s]", None, 0, 10, open_lo=True),
     _p("graph.fault_report_period_s", F, "minimum interval between two input-fault reports (log + /diagnostics) "
        "of one node [s]", None, 0, 60, open_lo=True),
     _p("graph.extra_subscribers", int, "subscribers besides the graph's own (recorder, tools) every node waits for "
        "before the first step", None, 0, 16),
     _p("graph.inject", str, "fault injection in the publishing node, comma-separated: drop:TOPIC@T[:FRACTION[:DUR]], "
-       "delay:TOPIC@T:SECONDS[:DUR] (realtime only), freeze:TOPIC@T[:DUR]; T, DUR sim time [s]; empty: none"),
+       "delay:TOPIC@T:SECONDS[:DUR] (realtime only), freeze:TOPIC@T[:DUR], "
+       "offset:TOPIC@T:VALUE[:DUR] (joint_states / wrench / chamber_pressures: VALUE added to every angle [rad] / "
+       "force [N] / pressure [Pa]); T, DUR sim time [s]; empty: none"),
 )
 BY_NAME: dict[str, Param] = {p.name: p for p in SCHEMA}
 
@@ -334,14 +345,15 @@ def _cross_checks(v: Mapping[str, Any]) -> None:
              "plant waits for every message of a period; freeze works in both modes)")
 
 
-FAULT_KINDS = ("drop", "delay", "freeze")
+FAULT_KINDS = ("drop", "delay", "freeze", "offset")
 
 
 @dataclass(frozen=True)
 class Fault:
     """One publish-side fault of ``graph.inject`` (the publishing node applies it; nodes/faults.py).
 
-    ``value``: drop fraction (0, 1] or delay [s]; None for freeze. ``duration_s`` None: to the end of the run.
+    ``value``: drop fraction (0, 1], delay [s], or offset (added to every angle [rad] / force [N] /
+    pressure [Pa] of the message: a lying sensor); None for freeze. ``duration_s`` None: to the end of the run.
     """
 
     kind: str
@@ -357,6 +369,10 @@ class Fault:
         if self.duration_s is not None:
             parts.append(f"{self.duration_s:g}")
         return ":".join(parts)
+
+
+OFFSET_TOPICS = ("joint_states", "wrench", "chamber_pressures")
+"""The sensor topics an ``offset`` fault can falsify (angles [rad], forces [N], pressures [Pa])."""
 
 
 def fault_topics() -> tuple[str, ...]:
@@ -385,9 +401,9 @@ def parse_faults(text: str) -> tuple[Fault, ...]:
         except ValueError:
             nums = []
         shapes = {"drop": "drop:TOPIC@T[:FRACTION[:DURATION]]", "delay": "delay:TOPIC@T:SECONDS[:DURATION]",
-                  "freeze": "freeze:TOPIC@T[:DURATION]"}
+                  "freeze": "freeze:TOPIC@T[:DURATION]", "offset": "offset:TOPIC@T:VALUE[:DURATION]"}
         n_max = 2 if kind == "freeze" else 3
-        if not nums or len(nums) > n_max or (kind == "delay" and len(nums) < 2) or \
+        if not nums or len(nums) > n_max or (kind in ("delay", "offset") and len(nums) < 2) or \
                 not all(math.isfinite(x) for x in nums):
             raise ConfigError(f"'{item}' is not of the form {shapes[kind]} (numbers in seconds)")
         start, *more = nums
@@ -403,6 +419,8 @@ def parse_faults(text: str) -> tuple[Fault, ...]:
             raise ConfigError(f"'{item}': drop fraction must be in (0, 1]")
         if kind == "delay" and not 0 < value <= 10:
             raise ConfigError(f"'{item}': delay must be in (0, 10] s")
+        if kind == "offset" and topic not in OFFSET_TOPICS:
+            raise ConfigError(f"'{item}': offset works on {', '.join(OFFSET_TOPICS)}")
         out.append(Fault(kind, topic, start, value, duration))
     return tuple(out)
 

@@ -192,8 +192,9 @@ def test_lockstep_estimator_goes_on_with_the_last_good_angles(ros_context):
 
     node = EstimatorNode(None)
     dt = node.dt_ns
-    node.on_joint_states(cdr.encode_joint_state(0, "", JOINT_NAMES, np.zeros(6), (), ()), {})
-    node.on_joint_states(cdr.encode_joint_state(dt, "", ["x"] * 6, np.zeros(6), (), ()), {})
+    q = np.radians(node.cfg["robot.q_initial_guess_deg"])  # inside the joint limits (plausible)
+    node.on_joint_states(cdr.encode_joint_state(0, "", JOINT_NAMES, q, (), ()), {})
+    node.on_joint_states(cdr.encode_joint_state(dt, "", ["x"] * 6, q, (), ()), {})
     assert node.last_ns == dt and node.guard.counts == {"joint_states: wrong joint names": 1, "joint_states: held": 1}
     node.on_joint_states(cdr.encode_joint_state(7 * dt, "", JOINT_NAMES, [np.nan] * 6, (), ()), {})
     assert node.last_ns == dt  # not the awaited period: only dropped
@@ -208,6 +209,7 @@ def test_realtime_impedance_holds_the_reference_on_a_stale_wrench_and_resumes_wh
 
     node = ImpedanceNode(["--ros-args", "-p", "graph.mode:=realtime"])
     dt, q0 = node.dt_ns, node.q0
+    node.clock_ns = lambda: 10**12  # no /clock here: a clock far ahead of every stamp (time sanity not tested)
     refs, diags = [], []
     node.pub[T.JOINT_REFERENCE].publish = lambda buf: refs.append(deserialize_message(buf, JointState))
     node.publish_diag = lambda statuses: diags.extend(statuses)

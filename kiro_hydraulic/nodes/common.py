@@ -167,14 +167,41 @@ class WaitLoop:
     def __init__(self, node: Node):
         self.node = node
         self.raw_handlers: dict = {}
+        self.gid_subs: set = set()  # subscriptions whose handler gets info["publisher_gid"] (nodes/rcl_take.py)
+        self._gid_taker = None
+        self.errors = 0  # messages rclpy could not take or deserialise (non-raw subscriptions: /clock)
         self._stack = ExitStack()
         self._ws = None
 
-    def subscribe(self, topic: str, schema: str, handler, qos: QoSProfile = RELIABLE):
+    def subscribe(self, topic: str, schema: str, handler, qos: QoSProfile = RELIABLE, with_gid: bool = False):
+        """A raw subscription; ``with_gid``: the handler's info also has the sender's ``publisher_gid``."""
         sub = self.node.create_subscription(_msg_class(schema), topic, lambda _m: None, qos, raw=True)
         self.raw_handlers[sub.handle] = handler
+        if with_gid:
+            from kiro_hydraulic.nodes.rcl_take import GidTaker
+
+            self._gid_taker = self._gid_taker or GidTaker()
+            self.gid_subs.add(sub.handle)
         self._ws = None
         return sub
+
+    def _take_all(self, sub):
+        if sub.handle in self.gid_subs:
+            while (got := self._gid_taker.take(sub)) is not None:
+                yield got
+            return
+        if sub.raw:
+            yield from _taken(sub)
+            return
+        while True:  # deserialised (rclpy's /clock): a payload rclpy cannot read must not kill the node
+            try:
+                got = sub.handle.take_message(sub.msg_type, sub.raw)
+            except Exception:  # noqa: BLE001 - rclpy raises RuntimeError / ValueError on a bad payload
+                self.errors += 1
+                continue
+            if got is None:
+                return
+            yield got
 
     def _build(self):
         self._stack.close()
@@ -202,11 +229,14 @@ class WaitLoop:
         for ptr in ws.get_ready_entities("subscription"):
             sub = self._sub_by_ptr[ptr]
             handler = self.raw_handlers.get(sub.handle)
-            for got in _taken(sub):
+            for got in self._take_all(sub):
                 if handler is not None:
                     handler(got[0], got[1])
-                else:
+                    continue
+                try:
                     sub.callback(got[0])
+                except Exception:  # noqa: BLE001 - e.g. a /clock with a negative time (rclpy: ValueError)
+                    self.errors += 1
         for ptr in ws.get_ready_entities("service"):
             srv = self._srv_by_ptr[ptr]
             got = srv.handle.service_take_request(srv.srv_type.Request)
@@ -219,7 +249,7 @@ class WaitLoop:
         dropped, kept = 0, {self.node.resolve_topic_name(t) for t in keep}
         for sub in self.raw_subscriptions():
             handler = self.raw_handlers[sub.handle] if sub.topic_name in kept else None
-            for got in _taken(sub):
+            for got in self._take_all(sub):
                 if handler is None:
                     dropped += 1
                 else:
@@ -264,7 +294,7 @@ class GraphNode:
             self.pub[topic] = self.node.create_publisher(_msg_class(schemas[topic]), topic, qos)
         self.diag_pub = self.node.create_publisher(_msg_class(msgdefs.DIAGNOSTIC_ARRAY), T.DIAGNOSTICS, RELIABLE)
         self.stats = TimingStats(self.dt)
-        self.guard = InputGuard(self, float(self.cfg["graph.fault_report_period_s"]))
+        self.guard = InputGuard(self, float(self.cfg["graph.fault_report_period_s"]), self.cfg)
         self.t_ns = 0  # newest sim time this node has seen [ns]
         # graph.inject: the faults on this node's topics (nodes/faults.py); the publishers are wrapped
         self.faulty = wrap_publishers(self, parse_faults(self.cfg["graph.inject"]), schemas, STAMPED,
@@ -272,6 +302,10 @@ class GraphNode:
         self.started = False
         self.running = True
         self._next_diag = time.monotonic() + 1.0
+
+    def clock_ns(self) -> int:
+        """This node's clock [ns] (sim time: the newest /clock) that input stamps are checked against."""
+        return self.node.get_clock().now().nanoseconds
 
     # --- start-up handshake ---------------------------------------------------------------------
     def handshake_writers(self, with_diagnostics: bool = False) -> list:

@@ -16,6 +16,9 @@ joint_states it was computed from.
   ``periods skipped`` on ``kiro_controller: inputs``);
 * valves disabled (``valves_enabled`` false): the law restarts every period (its adaptive estimates
   and integrators cannot wind up while the valves do not act), and goes on from there on enable;
+* sensor fault (nodes/inputs.py, ERROR ``kiro_controller: sensor fault``): the faulty sample's period
+  uses the last good value (an implausible chamber_pressures too); while the encoders are faulty the
+  command is zero (valves centred) and the law restarts, until plausible joint_states return;
 * realtime: its own 1 kHz timer on the steady clock runs the law on the newest data; a tick later
   than one period is a missed deadline (the schedule skips ahead). Sensor-to-command latency = publish
   time − DDS source time of the joint_states used.
@@ -66,6 +69,7 @@ class ControllerNode(GraphNode):
         # (DDS source time [ns], pressures); unstamped: a period's are the first sent after its joint_states
         self.p: deque[tuple[int, np.ndarray]] = deque(maxlen=MAX_PENDING)
         self.p_wall = 0.0  # monotonic time the newest pressures arrived [s]
+        self.p_good: np.ndarray | None = None  # the last plausible pressures [Pa]
         self.good: dict[str, object] = {}  # last good value per stamped input (lockstep hold)
         self.input_timeout = float(self.cfg["graph.input_timeout_s"])
         self.stale: str | None = None  # realtime: the stale input, while the command is held at zero
@@ -125,8 +129,12 @@ class ControllerNode(GraphNode):
 
     def on_pressures(self, buf: bytes, info) -> None:
         p = self.guard.check(T.CHAMBER_PRESSURES, inputs.float64_multi_array, buf, 12)
-        if p is None:
-            return
+        if p is None:  # a sensor fault stands in for its period with the last good pressures; malformed: dropped
+            if not isinstance(self.guard.bad, inputs.Implausible) or self.p_good is None:
+                return
+            self.guard.note(T.CHAMBER_PRESSURES, "held")
+            p = self.p_good
+        self.p_good = p
         if self.mode == "realtime":
             self.p.clear()
         self.p.append((info["source_timestamp"], p))
@@ -160,6 +168,10 @@ class ControllerNode(GraphNode):
             self.inner.reset()
             if not self.started:
                 self.mark_started()
+        if T.JOINT_STATES in self.guard.faults:  # encoders faulty (nodes/inputs.py): valves centred, law restarted
+            self.inner.reset()
+            self.publish_u(np.zeros(6), src_ns)
+            return
         u = self.inner.step(q, z1, p[:6], p[6:], w, *r)
         if not np.isfinite(u).all():  # never command a non-finite voltage: centre, restart the law
             self.guard.note(T.VALVE_COMMAND, "non-finite output")

@@ -14,7 +14,10 @@ shows it. What the receivers see:
   the topic (1 ms granularity at 1 kHz); realtime only;
 * ``freeze``: the last message before T is sent again in place of every new one, with the new
   message's header stamp (stamped types) — a stuck sensor whose driver keeps publishing. Works in
-  both modes: the stamps keep the lockstep pairing intact.
+  both modes: the stamps keep the lockstep pairing intact;
+* ``offset``: VALUE is added to every angle [rad] of joint_states, every force component [N] of
+  wrench, or every pressure [Pa] of chamber_pressures — a sensor that lies with well-formed messages
+  (the receivers' plausibility checks must catch it: nodes/inputs.py). Both modes.
 
 No rclpy here: the wrapper gets the publisher object and the node.
 """
@@ -27,7 +30,10 @@ from collections import deque
 
 import numpy as np
 
+from kiro_hydraulic.bag import cdr
 from kiro_hydraulic.config import Fault
+from kiro_hydraulic.nodes import wire
+from kiro_hydraulic.topics import PRESSURE_LABELS
 
 
 class _Active:
@@ -47,6 +53,8 @@ class _Active:
             what = f"{f.value:.0%} of messages dropped"
         elif f.kind == "delay":
             what = f"messages delayed {f.value:g} s"
+        elif f.kind == "offset":
+            what = f"{f.value:g} added to every value"
         else:
             what = "last value repeated, fresh stamps"
         until = f"{f.duration_s:g} s" if f.duration_s is not None else "the end of the run"
@@ -110,6 +118,9 @@ class FaultyPublisher:
                 else:
                     buf = self.frozen
                 a.hit += 1
+            elif a.f.kind == "offset":
+                buf = offset_message(self.topic, bytes(buf), a.f.value)
+                a.hit += 1
             elif a.f.kind == "drop":
                 if self.rng.random() < a.f.value:
                     a.hit += 1
@@ -138,6 +149,17 @@ class FaultyPublisher:
                 a.state, a.ended_s = "ended", round(self.g.t_ns * 1e-9, 6)
                 out.append(self._status(a, 0, "ended (end of the run)"))
         return out
+
+
+def offset_message(topic: str, buf: bytes, value: float) -> bytes:
+    """``buf`` with ``value`` added to its angles (joint_states), forces (wrench) or pressures."""
+    if topic == "joint_states":
+        ns, names, pos, vel, eff = wire.joint_state_named(buf)
+        return cdr.encode_joint_state(ns, "", [n.decode() for n in names], pos + value, vel, eff)
+    if topic == "wrench":
+        ns, w = wire.wrench_stamped(buf)
+        return cdr.encode_wrench_stamped(ns, "base_link", w[:3] + value, w[3:])
+    return cdr.encode_float64_multi_array(wire.float64_multi_array(buf) + value, PRESSURE_LABELS)
 
 
 def wrap_publishers(gnode, faults, schemas: dict[str, str], stamped_schemas: tuple[str, ...], seed: int) -> list:

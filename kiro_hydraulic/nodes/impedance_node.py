@@ -24,6 +24,11 @@ and sends q_d = measured angles, zero velocity and acceleration; the task time s
 the valves are enabled again the loop goes on from there (WARN / OK ``kiro_impedance: valves``). A
 node started mid-run (a restart) begins the same way, from the measured pose, and holds until it
 has heard that the valves are enabled (the latched value arrives when discovery completes).
+
+Sensor fault (an implausible joint_states or wrench, nodes/inputs.py: ERROR ``kiro_impedance: sensor
+fault``): the faulty sample's period is computed with the last good value of that input, and every
+period while the fault lasts holds the measured pose the same way (:meth:`OuterLoop.hold`, task time
+paused), until a plausible sample of the input comes again.
 """
 
 from __future__ import annotations
@@ -95,9 +100,11 @@ class ImpedanceNode(GraphNode):
         self._take(T.WRENCH, self.w, self.guard.check(T.WRENCH, inputs.wrench_stamped, buf))
 
     def _take(self, topic: str, store: dict, got) -> None:
-        if got is None:  # malformed: lockstep holds the last good value for the awaited period only
-            ns = self.guard.bad.stamp_ns
-            if self.mode != "lockstep" or topic not in self.good or ns != self.last_ns + self.dt_ns or ns in store:
+        if got is None:  # lockstep: the awaited period uses the last good value; both modes: a sensor fault's
+            ns = self.guard.bad.stamp_ns  # period too (and the outer loop holds, see try_step)
+            fault = isinstance(self.guard.bad, inputs.Implausible) and ns is not None and ns > self.last_ns
+            awaited = ns == self.last_ns + self.dt_ns if self.mode == "lockstep" else fault
+            if not awaited or topic not in self.good or ns in store:
                 return
             self.guard.note(topic, "held")
             store[ns] = self.good[topic]
@@ -146,7 +153,8 @@ class ImpedanceNode(GraphNode):
         # valves disabled (or this node restarted mid-run): hold the measured pose, task time stands still
         if self.last_ns < 0 and k > 0:
             self.mid_run = True
-        hold = self.valves_enabled is False or (self.mid_run and (self.valves_enabled is None or self.last_ns < 0))
+        hold = self.valves_enabled is False or (self.mid_run and (self.valves_enabled is None or self.last_ns < 0)) \
+            or bool(self.guard.faults.keys() & {T.JOINT_STATES, T.WRENCH})  # a sensor fault: safe hold
         if hold and self.last_ns >= 0:
             self.paused_ns += ns - self.last_ns
         if self.last_ns < 0:

@@ -1,4 +1,5 @@
-"""Input checks of the nodes: malformed messages are dropped, counted and reported, never used.
+"""Input checks of the nodes: malformed, insane and implausible messages are dropped, counted and
+reported, never used.
 
 Every raw message a node takes goes through one of the checkers below before any of its values
 reaches the physics or a control law. A message is *malformed* when it cannot be decoded, a float
@@ -7,6 +8,26 @@ order (``model.arm.JOINT_NAMES``), or the stamp is negative / has nanosec ≥ 1e
 :class:`Malformed`; :class:`InputGuard` counts it per ``topic: reason``, logs a throttled warning
 and publishes a WARN status ``<node>: inputs`` on /diagnostics (on the first drop, then at most
 every ``graph.fault_report_period_s`` while the counts change, and once at the end of the run).
+
+Two more checks run on every message that decodes (:meth:`InputGuard.check`):
+
+* **time sanity** (stamped messages): a stamp more than ``graph.stamp_tolerance_s`` ahead of the
+  node's clock (``GraphNode.clock_ns``: sim time) is ``stamp ahead``; a stamp before the newest one
+  accepted on that topic is ``stamp behind``. Both are dropped like a malformed message, so no single
+  message can move a node's notion of "the newest period" (one joint_states stamped +10 000 s once
+  made the estimator wait for ten million periods);
+* **sensor plausibility** (:class:`SensorBounds`, from the schema): the F/T sensor's rated range
+  (``sensors.ft_force_range_n``, ``sensors.ft_torque_range_nm``), encoder angles inside the joint
+  limits ± ``sensors.joint_limit_margin_deg`` and no faster than ``sensors.joint_rate_limit_rad_s``
+  from the last accepted sample, chamber pressures in [−1 bar, 1.5·P_s]. A violation raises
+  :class:`Implausible`: a **sensor fault**. It is dropped and counted like a malformed message, and
+  the node's guard goes into the fault state for that topic: ERROR ``<node>: sensor fault`` on
+  /diagnostics at once, the nodes hold (the outer loop holds the measured pose, the controller
+  centres the valves while the encoders are faulty), and the fault ends at the first plausible
+  sample (OK). While a topic is faulty the allowed joint jump stops growing with time, so a
+  sustained offset is not taken for motion; a faulty stream that has been self-consistent for
+  :data:`REACCEPT_S` is accepted as the new truth (a driver cannot tell a constant offset from a
+  real pose without a second sensor: docs/decisions/0008).
 
 What a node does *instead* of the dropped message (docs/architecture.md, "Faults"):
 
@@ -37,6 +58,13 @@ _NAMES = tuple(n.encode() for n in JOINT_NAMES)
 _FIELDS = ("position", "velocity", "effort")
 
 
+REACCEPT_S = 1.0
+"""[s of stamps] A faulty joint_states stream that has moved no faster than the rate bound for this
+long is accepted again, even though it does not join up with the last good sample (see the module
+docstring)."""
+ENCAPSULATION = b"\x00\x01\x00\x00"  # plain CDR, little endian: what every ROS 2 writer here sends
+
+
 class Malformed(ValueError):
     """A message that must not be used; ``stamp_ns`` is its stamp when that much could be read."""
 
@@ -46,7 +74,77 @@ class Malformed(ValueError):
         self.stamp_ns = stamp_ns
 
 
+class Implausible(Malformed):
+    """A well-formed sensor message whose values no real sensor of this arm can give: a sensor fault."""
+
+
+class SensorBounds:
+    """Physical bounds of the sensors, from the schema (see the module docstring; units SI)."""
+
+    def __init__(self, cfg):
+        margin = np.radians(float(cfg["sensors.joint_limit_margin_deg"]))
+        self.q_lo = np.radians(np.asarray(cfg["robot.joint_lower_deg"], dtype=float)) - margin
+        self.q_hi = np.radians(np.asarray(cfg["robot.joint_upper_deg"], dtype=float)) + margin
+        self.rate = float(cfg["sensors.joint_rate_limit_rad_s"])  # [rad/s]
+        self.q_noise = 12.0 * float(cfg["sensors.encoder_noise_rad"])  # two samples, 6 sigma each [rad]
+        self.force = float(cfg["sensors.ft_force_range_n"]) + 6.0 * float(cfg["sensors.force_noise_n"])
+        self.torque = float(cfg["sensors.ft_torque_range_nm"])
+        ps, noise = float(cfg["hydraulics.supply_pressure_pa"]), 6.0 * float(cfg["sensors.pressure_noise_pa"])
+        self.p_lo, self.p_hi = -1e5 - noise, 1.5 * ps + noise  # [Pa gauge]
+
+    def wrench(self, ns: int, w: np.ndarray) -> None:
+        if np.abs(w[:3]).max() > self.force:
+            raise Implausible("force beyond rated range", ns)
+        if np.abs(w[3:]).max() > self.torque:
+            raise Implausible("torque beyond rated range", ns)
+
+    def pressures(self, p: np.ndarray) -> None:
+        if p.min() < self.p_lo or p.max() > self.p_hi:
+            raise Implausible("pressure out of range")
+
+    def angles(self, ns: int, q: np.ndarray) -> None:
+        if (q < self.q_lo).any() or (q > self.q_hi).any():
+            raise Implausible("angle beyond joint limit", ns)
+
+
+class JointRate:
+    """The encoder rate check of one joint_states stream (see the module docstring)."""
+
+    def __init__(self, bounds: SensorBounds):
+        self.b = bounds
+        self.good: tuple[int, np.ndarray] | None = None  # last accepted (stamp [ns], angles [rad])
+        self.fault_ns: int | None = None  # stamp of the first faulty sample of the current fault
+        self.prev: tuple[int, np.ndarray] | None = None  # last rejected sample (the faulty stream)
+        self.chain_ns = 0  # since when the faulty stream has been self-consistent
+
+    def _within(self, ref: tuple[int, np.ndarray], ns: int, q: np.ndarray, until_ns: int) -> bool:
+        allowed = self.b.rate * max(until_ns - ref[0], 0) * 1e-9 + self.b.q_noise + 1e-12
+        return bool(np.abs(q - ref[1]).max() <= allowed)
+
+    def check(self, ns: int, q: np.ndarray) -> None:
+        if self.good is None:
+            return
+        until = ns if self.fault_ns is None else self.fault_ns  # a fault freezes the allowance
+        if self._within(self.good, ns, q, max(until, self.good[0] + 1)):
+            return
+        if self.fault_ns is not None and self.prev is not None and self._within(self.prev, ns, q, ns) \
+                and ns - self.chain_ns >= REACCEPT_S * 1e9:
+            return
+        if self.fault_ns is None:
+            self.fault_ns = ns
+        if self.prev is None or not self._within(self.prev, ns, q, ns):
+            self.chain_ns = ns
+        self.prev = (ns, q)
+        raise Implausible("angle jump beyond joint rate limit", ns)
+
+    def accept(self, ns: int, q: np.ndarray) -> None:
+        self.good = (ns, q)
+        self.fault_ns = self.prev = None
+
+
 def _stamp(buf: bytes) -> int:
+    if buf[:4] != ENCAPSULATION:
+        raise Malformed("undecodable")
     try:
         sec, nanosec = struct.unpack_from("<iI", buf, 4)
     except struct.error:
@@ -54,6 +152,13 @@ def _stamp(buf: bytes) -> int:
     if sec < 0 or nanosec >= 1_000_000_000:
         raise Malformed("bad stamp")
     return sec * 1_000_000_000 + nanosec
+
+
+def _no_tail(buf: bytes, end: int, ns: int | None) -> None:
+    """Bytes after the message's end beyond the ≤ 8 bytes of padding a writer adds (rclpy's serializer: up to 8,
+    after an empty last sequence): not a message of this type (a writer of another type, a damaged payload)."""
+    if len(buf) - end > 8:
+        raise Malformed("undecodable", ns)
 
 
 def _finite(a: np.ndarray, ns: int | None) -> None:
@@ -68,9 +173,10 @@ def joint_state(buf: bytes, need: tuple[str, ...] = ("position",)):
     """
     ns = _stamp(buf)
     try:
-        _, names, *arrays = wire.joint_state_named(buf)
+        _, names, *arrays, end = wire.joint_state_sized(buf)
     except (struct.error, IndexError, ValueError, MemoryError, OverflowError):
         raise Malformed("undecodable", ns) from None
+    _no_tail(buf, end, ns)
     if names != _NAMES:
         raise Malformed("wrong joint names", ns)
     for field, a in zip(_FIELDS, arrays, strict=True):
@@ -84,19 +190,23 @@ def wrench_stamped(buf: bytes):
     """A WrenchStamped -> (stamp [ns], [Fx, Fy, Fz, Mx, My, Mz]), all finite."""
     ns = _stamp(buf)
     try:
-        _, w = wire.wrench_stamped(buf)
+        _, w, end = wire.wrench_stamped_sized(buf)
     except (struct.error, IndexError, ValueError):
         raise Malformed("undecodable", ns) from None
+    _no_tail(buf, end, ns)
     _finite(w, ns)
     return ns, w
 
 
 def float64_multi_array(buf: bytes, n: int) -> np.ndarray:
     """A Float64MultiArray of exactly ``n`` finite values (no stamp)."""
+    if buf[:4] != ENCAPSULATION:
+        raise Malformed("undecodable")
     try:
-        data = wire.float64_multi_array(buf)
+        data, end = wire.float64_multi_array_sized(buf)
     except (struct.error, IndexError, ValueError, MemoryError, OverflowError):
         raise Malformed("undecodable") from None
+    _no_tail(buf, end, None)
     if len(data) != n:
         raise Malformed("wrong length")
     _finite(data, None)
@@ -105,31 +215,95 @@ def float64_multi_array(buf: bytes, n: int) -> np.ndarray:
 
 def bool_(buf: bytes) -> bool:
     """A std_msgs/Bool -> its value (the byte must be 0 or 1)."""
-    if len(buf) < 5 or buf[4] > 1:
+    if len(buf) < 5 or len(buf) > 8 or buf[:4] != ENCAPSULATION or buf[4] > 1:
         raise Malformed("undecodable")
     return bool(buf[4])
 
 
 class InputGuard:
-    """Counts dropped inputs (and other input events: gaps, holds) of one node; reports them throttled."""
+    """Counts dropped inputs (and other input events: gaps, holds) of one node; reports them throttled.
 
-    def __init__(self, gnode, period_s: float):
+    With ``cfg`` it also runs the time-sanity and sensor-plausibility checks (module docstring) and keeps
+    the sensor-fault state per topic (``faults``: topic -> reason)."""
+
+    SENSOR_TOPICS = ("joint_states", "wrench", "chamber_pressures")
+
+    def __init__(self, gnode, period_s: float, cfg=None):
         self.g = gnode
         self.period = period_s
         self.counts: dict[str, int] = {}
         self.dropped = 0
+        self._drop_keys: set[str] = set()
         self._reported: dict[str, int] = {}
         self._next = 0.0
+        self.bounds = SensorBounds(cfg) if cfg is not None else None
+        self.tolerance_ns = int(float(cfg["graph.stamp_tolerance_s"]) * 1e9) if cfg is not None else None
+        self.newest: dict[str, int] = {}  # newest accepted stamp per topic [ns]
+        self.rates: dict[str, JointRate] = {}
+        self.faults: dict[str, str] = {}  # topics in a sensor fault -> what
+        self.fault_samples: dict[str, int] = {}
 
     def check(self, topic: str, checker, buf: bytes, *args):
-        """``checker(buf, *args)``, or None (counted) when the message is malformed; ``self.bad`` = the error."""
+        """``checker(buf, *args)`` + time sanity + plausibility, or None (counted) when the message must not be
+        used; ``self.bad`` = the error."""
         try:
-            return checker(buf, *args)
+            got = checker(buf, *args)
+            ns = got[0] if isinstance(got, tuple) else None
+            if ns is not None and self.tolerance_ns is not None:
+                self._check_time(topic, ns)
+            if self.bounds is not None and topic in self.SENSOR_TOPICS:
+                self._check_sensor(topic, got)
         except Malformed as err:
             self.bad = err
             self.dropped += 1
+            key = f"{topic}: {err.reason}"
+            self._drop_keys.add(key)
+            if isinstance(err, Implausible):
+                self._fault(topic, err)
             self.note(topic, err.reason)
             return None
+        if ns is not None and self.tolerance_ns is not None:
+            self.newest[topic] = ns
+        if topic in self.rates:
+            self.rates[topic].accept(ns, got[1])
+        if topic in self.faults:
+            self._fault_over(topic)
+        return got
+
+    def _check_time(self, topic: str, ns: int) -> None:
+        if ns > self.g.clock_ns() + self.tolerance_ns:
+            raise Malformed("stamp ahead", ns)
+        if ns < self.newest.get(topic, -1):
+            raise Malformed("stamp behind", ns)
+
+    def _check_sensor(self, topic: str, got) -> None:
+        b = self.bounds
+        if topic == "wrench":
+            b.wrench(*got)
+        elif topic == "chamber_pressures":
+            b.pressures(got)
+        else:
+            b.angles(got[0], got[1])
+            self.rates.setdefault(topic, JointRate(b)).check(got[0], got[1])
+
+    def _fault(self, topic: str, err: Implausible) -> None:
+        self.fault_samples[topic] = self.fault_samples.get(topic, 0) + 1
+        if topic in self.faults:
+            return
+        self.faults[topic] = err.reason
+        at = f" stamped {err.stamp_ns * 1e-9:.3f} s" if err.stamp_ns is not None else ""
+        msg = f"{topic}: {err.reason}{at}: samples dropped, safe hold until plausible data returns"
+        self.g.node.get_logger().error(msg)
+        self.g.publish_diag([(2, f"{self.g.name}: sensor fault", msg, "kiro", [("topic", topic),
+                                                                               ("reason", err.reason)])])
+
+    def _fault_over(self, topic: str) -> None:
+        reason = self.faults.pop(topic)
+        n = self.fault_samples.pop(topic, 0)
+        msg = f"{topic}: plausible again after {n} faulty samples ({reason}): hold released"
+        self.g.node.get_logger().info(msg)
+        self.g.publish_diag([(0, f"{self.g.name}: sensor fault", msg, "kiro", [("topic", topic),
+                                                                               ("faulty_samples", str(n))])])
 
     def note(self, topic: str, what: str, n: int = 1) -> None:
         key = f"{topic}: {what}"
@@ -139,7 +313,7 @@ class InputGuard:
     def status(self):
         level = 1 if self.counts else 0
         msg = f"{self.dropped} malformed messages dropped" if self.dropped else "inputs well-formed"
-        other = sum(v for k, v in self.counts.items() if not _is_drop(k))
+        other = sum(v for k, v in self.counts.items() if k not in self._drop_keys)
         if other:
             msg += f", {other} other input events"
         values = [("dropped", str(self.dropped))] + [(k, str(v)) for k, v in sorted(self.counts.items())]
@@ -155,8 +329,3 @@ class InputGuard:
         st = self.status()
         self.g.node.get_logger().warning(f"{st[2]}: " + ", ".join(f"{k} {v}" for k, v in st[4][1:]))
         self.g.publish_diag([st])
-
-
-def _is_drop(key: str) -> bool:
-    return key.rsplit(": ", 1)[-1] in ("undecodable", "bad stamp", "non-finite", "wrong length",
-                                        "wrong joint names")

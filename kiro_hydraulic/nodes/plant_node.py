@@ -24,6 +24,15 @@ joint_reference (only to know the outer loop has finished period k before sim ti
 
 ``valves_enabled`` (transient local) is published true at start-up.
 
+Command integrity: the plant applies a valve_command only when its DDS writer (``publisher_gid``,
+nodes/rcl_take.py) is one the discovery lists for the node ``kiro_controller`` in this namespace. A
+sample of any other writer is never applied: counted (``valve_command: foreign publisher``), and an
+ERROR ``kiro_plant: command integrity`` "foreign valve_command publisher <node>" once per writer
+(``unverified publisher``: a writer the discovery does not name yet, e.g. a restarted controller's
+first samples). A command beyond ±``hydraulics.valve_voltage_limit_v`` is a fault too: dropped,
+counted, WARN (the controller saturates its output, so it never sends one). Threat model:
+docs/decisions/0008-threat-model.md.
+
 Faults: a malformed valve_command or joint_reference is dropped and counted (nodes/inputs.py): the
 valves keep the last good command until the watchdog centres them (realtime), or the plant waits
 for the good command of the period (lockstep; the controller never sends a malformed one). A
@@ -45,6 +54,8 @@ from kiro_hydraulic.model.plant import Measurement, Plant
 from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.common import LATEST, PEERS, READY, RELIABLE, GraphNode, Samples, run_main
 
+REFRESH_S = 0.05
+"""[s, wall] Shortest interval between two discovery look-ups for an unknown valve_command writer."""
 TRIPPED_WAIT_S = 0.05
 """Lockstep, valves tripped: the longest wait for the impedance node's answer to a period [s]."""
 
@@ -74,8 +85,12 @@ class PlantNode(GraphNode):
         self.resumes = 0  # valves enabled again after a disable
         self.valves_enabled = True
         self.pub[T.VALVES_ENABLED].publish(cdr.encode_bool(True))
+        self.u_limit = float(self.cfg["hydraulics.valve_voltage_limit_v"])
+        self.trusted: set[bytes] = set()  # valve_command writers of kiro_controller (GIDs)
+        self.foreign: dict[bytes, str] = {}  # other writers seen -> node name
+        self._next_refresh = 0.0
         self.loop.subscribe(T.VALVE_COMMAND, msgdefs.JOINT_STATE, self.on_command,
-                            LATEST if self.mode == "realtime" else RELIABLE)
+                            LATEST if self.mode == "realtime" else RELIABLE, with_gid=True)
         # lockstep: the barrier on the outer loop; realtime: only read (keeps the handshake mode-independent)
         self.loop.subscribe(T.JOINT_REFERENCE, msgdefs.JOINT_STATE, self.on_reference)
         from diagnostic_msgs.msg import DiagnosticArray
@@ -83,14 +98,46 @@ class PlantNode(GraphNode):
         self._diag_sub = self.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self.on_diag, 50)
 
     # --- inputs ------------------------------------------------------------------------------------
+    def clock_ns(self) -> int:
+        return max(self.k, 0) * self.dt_ns
+
     def on_command(self, buf: bytes, info: dict) -> None:
-        """Realtime: the newest command. Lockstep: only the command stamped with the awaited period t_k."""
+        """Realtime: the newest command. Lockstep: only the command stamped with the awaited period t_k.
+        Only the controller's commands, within the valve limit (module docstring)."""
+        if not self.from_controller(info["publisher_gid"]):
+            return
         got = self.guard.check(T.VALVE_COMMAND, inputs.joint_state, buf, ("effort",))
         if got is None:
+            return
+        if np.abs(got[3]).max() > self.u_limit * (1 + 1e-12):
+            self.guard.note(T.VALVE_COMMAND, "beyond valve limit")
             return
         self.heard_cmd = True
         if self.mode == "realtime" or got[0] == self.k * self.dt_ns:
             self.cmd = (got[3], info["source_timestamp"])
+
+    def from_controller(self, gid: bytes) -> bool:
+        """Is ``gid`` a valve_command writer of kiro_controller? Others are counted and reported once."""
+        if gid in self.trusted:
+            return True
+        if gid not in self.foreign and time.monotonic() >= self._next_refresh:
+            self._next_refresh = time.monotonic() + REFRESH_S
+            infos = self.node.get_publishers_info_by_topic(self.node.resolve_topic_name(T.VALVE_COMMAND))
+            ns = self.node.get_namespace()
+            self.trusted |= {bytes(i.endpoint_gid) for i in infos
+                             if i.node_name == "kiro_controller" and i.node_namespace == ns}
+            if gid in self.trusted:
+                return True
+            name = next((f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos
+                         if bytes(i.endpoint_gid) == gid and not i.node_name.startswith("_NODE_NAME_UNKNOWN")), None)
+            if name is not None:
+                self.foreign[gid] = name
+                msg = f"foreign valve_command publisher {name} (gid {gid.hex()}): its commands are never applied"
+                self.node.get_logger().error(msg)
+                self.publish_diag([(2, "kiro_plant: command integrity", msg, "kiro",
+                                    [("node", name), ("gid", gid.hex())])])
+        self.guard.note(T.VALVE_COMMAND, "foreign publisher" if gid in self.foreign else "unverified publisher")
+        return False
 
     def on_reference(self, buf: bytes, _info) -> None:
         got = self.guard.check(T.JOINT_REFERENCE, inputs.joint_state, buf, ("position", "velocity", "effort"))

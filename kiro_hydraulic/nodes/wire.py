@@ -51,6 +51,11 @@ def joint_state(buf: bytes) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
 
 def joint_state_named(buf: bytes) -> tuple[int, tuple[bytes, ...], np.ndarray, np.ndarray, np.ndarray]:
     """sensor_msgs/JointState -> (stamp [ns], names (raw bytes, NUL dropped), position, velocity, effort)."""
+    return joint_state_sized(buf)[:5]
+
+
+def joint_state_sized(buf: bytes):
+    """:func:`joint_state_named` + the offset where the message ends (the rest of ``buf`` is not part of it)."""
     off = _skip_string(buf, 12)  # frame_id
     off = _align(off, 4)
     n_names = _U32.unpack_from(buf, off)[0]
@@ -64,11 +69,16 @@ def joint_state_named(buf: bytes) -> tuple[int, tuple[bytes, ...], np.ndarray, n
     pos, off = _f64_seq(buf, off)
     vel, off = _f64_seq(buf, off)
     eff, off = _f64_seq(buf, off)
-    return stamp_ns(buf), tuple(names), pos, vel, eff
+    return stamp_ns(buf), tuple(names), pos, vel, eff, off
 
 
 def float64_multi_array(buf: bytes) -> np.ndarray:
     """std_msgs/Float64MultiArray -> data (the layout is skipped)."""
+    return float64_multi_array_sized(buf)[0]
+
+
+def float64_multi_array_sized(buf: bytes) -> tuple[np.ndarray, int]:
+    """:func:`float64_multi_array` + the offset where the message ends."""
     off = 4
     n_dims = _U32.unpack_from(buf, off)[0]
     off += 4
@@ -76,11 +86,15 @@ def float64_multi_array(buf: bytes) -> np.ndarray:
         off = _skip_string(buf, off)
         off = _align(off, 4) + 8  # size, stride
     off = _align(off, 4) + 4  # data_offset
-    data, _ = _f64_seq(buf, off)
-    return data
+    return _f64_seq(buf, off)
 
 
 def wrench_stamped(buf: bytes) -> tuple[int, np.ndarray]:
     """geometry_msgs/WrenchStamped -> (stamp [ns], [Fx, Fy, Fz, Mx, My, Mz])."""
+    return wrench_stamped_sized(buf)[:2]
+
+
+def wrench_stamped_sized(buf: bytes) -> tuple[int, np.ndarray, int]:
+    """:func:`wrench_stamped` + the offset where the message ends."""
     off = _align(_skip_string(buf, 12), 8)
-    return stamp_ns(buf), np.array(Struct("<6d").unpack_from(buf, off))
+    return stamp_ns(buf), np.array(Struct("<6d").unpack_from(buf, off)), off + 48
