@@ -1,0 +1,208 @@
+"""Sensor plausibility and time sanity of the nodes' input checks (nodes/inputs.py), in-process.
+
+The bounds come from the schema; the rate bound is checked against what the plant itself can do at
+full valve opening (the physics it stands for), and the clean case-1 run against the F/T range.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from kiro_hydraulic.bag import cdr
+from kiro_hydraulic.config import ConfigError, load_config, parse_faults
+from kiro_hydraulic.model.arm import JOINT_NAMES
+from kiro_hydraulic.model.plant import Plant
+from kiro_hydraulic.nodes import inputs
+from kiro_hydraulic.nodes.faults import offset_message
+from kiro_hydraulic.nodes.wire import joint_state, wrench_stamped
+
+CFG = load_config("step_wall")
+DT = 1_000_000
+Q0 = Plant(CFG).initial_state()[:6]
+
+
+class _Logger:
+    def error(self, _m):
+        pass
+
+    info = warning = error
+
+
+class FakeNode:
+    """What InputGuard needs of a GraphNode: name, logger, /diagnostics, the clock."""
+
+    name = "test_node"
+
+    def __init__(self):
+        self.node = type("N", (), {"get_logger": lambda _self: _Logger()})()
+        self.diag: list = []
+        self.now_ns = 0
+
+    def publish_diag(self, statuses):
+        self.diag.extend(statuses)
+
+    def clock_ns(self):
+        return self.now_ns
+
+
+def _js(ns, q):
+    return cdr.encode_joint_state(ns, "", JOINT_NAMES, q, (), np.zeros(6))
+
+
+def _wrench(ns, f):
+    return cdr.encode_wrench_stamped(ns, "base_link", f, np.zeros(3))
+
+
+def test_the_joint_rate_bound_is_above_anything_the_plant_can_do_at_full_valve_opening():
+    limit = float(CFG["sensors.joint_rate_limit_rad_s"])
+    fastest = 0.0
+    for sign in (1.0, -1.0):
+        plant = Plant(CFG)
+        q_prev = plant.reset().q
+        for _ in range(300):  # 0.3 s at +-10 V on every valve: each actuator reaches its top speed
+            q = plant.step(np.full(6, sign * CFG["hydraulics.valve_voltage_limit_v"])).q
+            fastest = max(fastest, float(np.abs(q - q_prev).max()) / CFG["plant.dt_s"])
+            q_prev = q
+    assert 0 < fastest < 0.75 * limit, (fastest, limit)
+
+
+def test_wrench_beyond_the_rated_range_is_a_sensor_fault_reported_once_and_cleared_by_good_data():
+    g = FakeNode()
+    guard = inputs.InputGuard(g, 1.0, CFG)
+    g.now_ns = 10 * DT
+    assert guard.check("wrench", inputs.wrench_stamped, _wrench(1 * DT, [100.0, 0, 0])) is not None
+    for k in (2, 3, 4):
+        assert guard.check("wrench", inputs.wrench_stamped, _wrench(k * DT, [1e9, 0, 0])) is None
+        assert isinstance(guard.bad, inputs.Implausible) and guard.bad.stamp_ns == k * DT
+    assert guard.faults == {"wrench": "force beyond rated range"}
+    assert guard.check("wrench", inputs.wrench_stamped, _wrench(5 * DT, [1999.0, 0, 0])) is not None
+    assert guard.faults == {} and guard.counts["wrench: force beyond rated range"] == 3 and guard.dropped == 3
+    faults = [st for st in g.diag if st[1] == "test_node: sensor fault"]
+    assert [st[0] for st in faults] == [2, 0], faults  # one ERROR when it starts, one OK when it ends
+    assert guard.check("wrench", inputs.wrench_stamped,
+                       cdr.encode_wrench_stamped(6 * DT, "base_link", np.zeros(3), [0, 201.0, 0])) is None
+    assert guard.bad.reason == "torque beyond rated range"
+
+
+def test_pressures_outside_minus_one_bar_to_one_and_a_half_supply_are_sensor_faults():
+    g = FakeNode()
+    guard = inputs.InputGuard(g, 1.0, CFG)
+    ps = CFG["hydraulics.supply_pressure_pa"]
+    ok = np.full(12, 0.5 * ps)
+    assert guard.check("chamber_pressures", inputs.float64_multi_array, cdr.encode_float64_multi_array(ok), 12) \
+        is not None
+    for bad in (-1.01e5, 1.5 * ps * 1.001):
+        p = ok.copy()
+        p[7] = bad
+        assert guard.check("chamber_pressures", inputs.float64_multi_array, cdr.encode_float64_multi_array(p),
+                           12) is None
+        assert guard.bad.reason == "pressure out of range"
+
+
+def test_joint_states_30_degrees_off_are_rejected_until_the_real_angles_return():
+    g = FakeNode()
+    guard = inputs.InputGuard(g, 1.0, CFG)
+    g.now_ns = 10**12
+    q = Q0.copy()
+    assert guard.check("joint_states", inputs.joint_state, _js(0, q)) is not None
+    off = q + np.radians([0, 30, 0, 0, 0, 0])  # inside the joint limits: only the rate check can tell
+    for k in range(1, 201):  # 200 ms of a sustained offset: never taken for motion
+        assert guard.check("joint_states", inputs.joint_state, _js(k * DT, off)) is None, k
+        assert guard.bad.reason == "angle jump beyond joint rate limit"
+    back = q + 1e-4  # the held arm barely moved meanwhile
+    assert guard.check("joint_states", inputs.joint_state, _js(201 * DT, back)) is not None
+    assert guard.faults == {} and guard.counts == {"joint_states: angle jump beyond joint rate limit": 200}
+    beyond = back.copy()
+    beyond[4] = np.radians(CFG["robot.joint_upper_deg"][4] + CFG["sensors.joint_limit_margin_deg"] + 0.1)
+    assert guard.check("joint_states", inputs.joint_state, _js(202 * DT, beyond)) is None
+    assert guard.bad.reason == "angle beyond joint limit"
+
+
+def test_a_self_consistent_faulty_stream_is_accepted_again_after_the_reaccept_time():
+    """The documented limit of a rate check: a constant offset that lasts is indistinguishable from a pose."""
+    g = FakeNode()
+    guard = inputs.InputGuard(g, 1.0, CFG)
+    g.now_ns = 10**13
+    guard.check("joint_states", inputs.joint_state, _js(0, Q0))
+    off = Q0 + np.radians([0, 30, 0, 0, 0, 0])
+    n = int(inputs.REACCEPT_S * 1e9 / DT)
+    results = [guard.check("joint_states", inputs.joint_state, _js(k * DT, off)) is not None for k in range(1, n + 2)]
+    assert not any(results[:n]) and results[n]
+
+
+def test_stamps_ahead_of_the_clock_or_behind_the_newest_accepted_are_dropped_and_counted():
+    g = FakeNode()
+    guard = inputs.InputGuard(g, 1.0, CFG)
+    tol = int(CFG["graph.stamp_tolerance_s"] * 1e9)
+    g.now_ns = 5 * 10**9
+    assert guard.check("joint_states", inputs.joint_state, _js(g.now_ns, Q0)) is not None
+    assert guard.check("joint_states", inputs.joint_state, _js(g.now_ns + 10_000 * 10**9, Q0)) is None
+    assert guard.bad.reason == "stamp ahead"
+    assert guard.check("joint_states", inputs.joint_state, _js(g.now_ns + tol + 1, Q0)) is None
+    assert guard.check("joint_states", inputs.joint_state, _js(g.now_ns - DT, Q0)) is None
+    assert guard.bad.reason == "stamp behind"
+    # -10 000 s from 5 s is a negative stamp: not even a time
+    neg = bytearray(_js(0, Q0))
+    neg[4:8] = (-9995).to_bytes(4, "little", signed=True)
+    assert guard.check("joint_states", inputs.joint_state, bytes(neg)) is None and guard.bad.reason == "bad stamp"
+    assert guard.check("joint_states", inputs.joint_state, _js(g.now_ns + tol, Q0)) is not None
+    assert guard.counts == {"joint_states: stamp ahead": 2, "joint_states: stamp behind": 1,
+                            "joint_states: bad stamp": 1}
+
+
+def test_payloads_that_are_not_plain_cdr_or_carry_trailing_bytes_are_undecodable():
+    good = _js(0, Q0)
+    for bad in (b"\x00\x00\x00\x00" + good[4:], good + bytes(9), good[:-9], good[:20], b"", bytes(3)):
+        with pytest.raises(inputs.Malformed):
+            inputs.joint_state(bad)
+    inputs.joint_state(good + bytes(8))  # padding a serializer may add
+    with pytest.raises(inputs.Malformed):
+        inputs.bool_(cdr.encode_bool(True) + bytes(8))
+
+
+def test_the_estimator_survives_stamps_ten_thousand_seconds_ahead_and_behind(ros_context):
+    from kiro_hydraulic.nodes.estimator_node import EstimatorNode
+
+    node = EstimatorNode(None)
+    sent = []
+    node.pub["joint_states_estimated"].publish = lambda buf: sent.append(joint_state(buf)[0])
+    clock = {"ns": 0}
+    node.clock_ns = lambda: clock["ns"]
+    for k in range(200):
+        clock["ns"] = k * DT
+        node.on_joint_states(_js(k * DT, Q0 + k * 1e-5), {})  # moving (a still arm would be a frozen sensor)
+        if k == 100:
+            node.on_joint_states(_js(k * DT + 10_000 * 10**9, Q0), {})
+            neg = bytearray(_js(0, Q0))
+            neg[4:8] = (-9999).to_bytes(4, "little", signed=True)
+            node.on_joint_states(bytes(neg), {})
+            node.on_joint_states(_js((k - 50) * DT, Q0), {})
+    assert sent == [k * DT for k in range(200)]  # every period estimated, nothing missed
+    assert node.guard.counts == {"joint_states: stamp ahead": 1, "joint_states: bad stamp": 1,
+                                 "joint_states: stamp behind": 1}
+    node.loop.close()
+    node.node.destroy_node()
+
+
+def test_offset_fault_adds_its_value_to_every_angle_force_and_pressure():
+    (f,) = parse_faults("offset:wrench@2:1e9:0.1")
+    assert (f.kind, f.value, f.duration_s) == ("offset", 1e9, 0.1)
+    with pytest.raises(ConfigError):
+        parse_faults("offset:joint_reference@2:1")
+    with pytest.raises(ConfigError):
+        parse_faults("offset:wrench@2")
+    ns, w = wrench_stamped(offset_message("wrench", _wrench(7 * DT, [100.0, 1, 2]), 1e9))
+    assert ns == 7 * DT and np.array_equal(w, [100 + 1e9, 1 + 1e9, 2 + 1e9, 0, 0, 0])
+    ns, q, _, eff = joint_state(offset_message("joint_states", _js(3 * DT, Q0), 0.5))
+    assert ns == 3 * DT and np.allclose(q, Q0 + 0.5, rtol=0, atol=1e-15) and not eff.any()
+
+
+@pytest.fixture(scope="module")
+def ros_context():
+    import rclpy
+    from ros_procs import ros_env
+
+    rclpy.init(args=["--ros-args"], domain_id=int(ros_env()["ROS_DOMAIN_ID"]))
+    yield
+    rclpy.shutdown()
