@@ -156,7 +156,8 @@ def test_payloads_that_are_not_plain_cdr_or_carry_trailing_bytes_are_undecodable
     for bad in (b"\x00\x00\x00\x00" + good[4:], good + bytes(9), good[:-9], good[:20], b"", bytes(3)):
         with pytest.raises(inputs.Malformed):
             inputs.joint_state(bad)
-    inputs.joint_state(good + bytes(8))  # padding a serializer may add
+    full = cdr.encode_joint_state(0, "", JOINT_NAMES, Q0, np.zeros(6), np.zeros(6))  # ends without padding
+    inputs.joint_state(full + bytes(8))  # the padding a serializer may add
     with pytest.raises(inputs.Malformed):
         inputs.bool_(cdr.encode_bool(True) + bytes(8))
 
