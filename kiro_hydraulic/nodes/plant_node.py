@@ -46,14 +46,20 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import cdr, msgdefs
 from kiro_hydraulic.model.arm import JOINT_NAMES, urdf_from_dh
 from kiro_hydraulic.model.plant import Measurement, Plant
 from kiro_hydraulic.nodes import inputs
-from kiro_hydraulic.nodes.common import LATEST, PEERS, READY, RELIABLE, GraphNode, Samples, run_main
+from kiro_hydraulic.nodes.common import PEERS, READY, RELIABLE, GraphNode, Samples, run_main
 
+VALVE_INPUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=32, reliability=ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.VOLATILE)
+"""Realtime valve input: best effort like ``LATEST`` (no repair backlog), but 32 deep, so that a foreign writer
+flooding the topic (6 kHz measured in the test) cannot push the controller's newest command out of the queue
+before the plant takes it: every period takes all queued samples and keeps the newest of the controller's."""
 REFRESH_S = 0.05
 """[s, wall] Shortest interval between two discovery look-ups for an unknown valve_command writer."""
 TRIPPED_WAIT_S = 0.05
@@ -90,7 +96,7 @@ class PlantNode(GraphNode):
         self.foreign: dict[bytes, str] = {}  # other writers seen -> node name
         self._next_refresh = 0.0
         self.loop.subscribe(T.VALVE_COMMAND, msgdefs.JOINT_STATE, self.on_command,
-                            LATEST if self.mode == "realtime" else RELIABLE, with_gid=True)
+                            VALVE_INPUT if self.mode == "realtime" else RELIABLE, with_gid=True)
         # lockstep: the barrier on the outer loop; realtime: only read (keeps the handshake mode-independent)
         self.loop.subscribe(T.JOINT_REFERENCE, msgdefs.JOINT_STATE, self.on_reference)
         from diagnostic_msgs.msg import DiagnosticArray

@@ -312,7 +312,8 @@ class Recorder:
         for (data, info), log_ns in zip(batch, log_times, strict=True):
             if stamped and len(data) >= 12:
                 sec, nsec = unpack(data, 4)
-                write(channel_id, log_ns, data, sec * 1_000_000_000 + nsec)
+                # a negative stamp (a foreign or damaged message) is no MCAP time: the log time stands in
+                write(channel_id, log_ns, data, sec * 1_000_000_000 + nsec if sec >= 0 else log_ns)
             else:
                 write(channel_id, log_ns, data, log_ns)
             seq = info["publication_sequence_number"]
@@ -343,7 +344,7 @@ class Recorder:
                 log_ns = now if sim_time else time.time_ns()
                 if c.stamped and len(data) >= 12:
                     sec, nsec = _STAMP.unpack_from(data, 4)
-                    pub_ns = sec * 1_000_000_000 + nsec
+                    pub_ns = sec * 1_000_000_000 + nsec if sec >= 0 else log_ns  # negative: no MCAP time
                 else:
                     pub_ns = log_ns
                 write(c.channel_id, log_ns, data, pub_ns)

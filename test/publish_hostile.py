@@ -1,0 +1,170 @@
+"""Test publisher process: well-formed lies and fuzzed payloads into a running graph (issue 14).
+
+    python test/publish_hostile.py PLAN_JSON
+
+PLAN_JSON: {"stamps_at": T, "rogue_at": T, "rogue_s": D, "fuzz_at": T or null, "fuzz_until": T,
+"fuzz_per_topic": N, "seed": S}; times are sim time [s] read from /clock. Waits (≤ 60 s) until every
+topic it writes has its graph readers matched, then, each phase once sim time reaches it:
+
+* stamps: on joint_states and wrench, a copy of a valid message stamped +10 000 s ahead of sim time,
+  one stamped −10 000 s from it (a negative stamp) and one 0.5 s behind it (3 per topic);
+* rogue: valve_command at ±100 V (alternating), ≈ 6 kHz (bursts of 6 per ms of wall time), stamped
+  with the newest sim time, for D s of sim time;
+* fuzz: N mutated payloads per topic on every topic the nodes subscribe to except /clock (see
+  ``mutations``), in batches of 50 per topic, each batch acknowledged by every reader before the next
+  (no reader queue overflows, so every sample reaches every reader); stops at ``fuzz_until``.
+
+Every payload is bad by construction: undecodable (truncated, extended, random bytes), or decodable
+with a stamp behind the graph's newest (bit flips after the seconds field, absurd values), or absurd
+where there is no stamp (pressures 1e12 Pa, a Bool byte of 2..255). Prints one JSON line: what was sent
+per topic and phase, the rogue's measured rate, and whether all was acknowledged.
+"""
+
+import json
+import sys
+import threading
+import time
+
+import numpy as np
+import rclpy
+from rclpy.duration import Duration
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from kiro_hydraulic.bag import cdr
+from kiro_hydraulic.model.arm import JOINT_NAMES
+from kiro_hydraulic.nodes.common import _msg_class
+
+NS = 1_000_000_000
+TYPES = {"joint_states": "sensor_msgs/msg/JointState", "wrench": "geometry_msgs/msg/WrenchStamped",
+         "joint_states_estimated": "sensor_msgs/msg/JointState", "joint_reference": "sensor_msgs/msg/JointState",
+         "chamber_pressures": "std_msgs/msg/Float64MultiArray", "valve_command": "sensor_msgs/msg/JointState",
+         "valves_enabled": "std_msgs/msg/Bool"}
+READERS = {"joint_states": 3, "wrench": 2, "joint_states_estimated": 1, "joint_reference": 2,
+           "chamber_pressures": 1, "valve_command": 1, "valves_enabled": 2}  # graph readers (+ recorder)
+Q = np.radians([0.0, -55.6, 111.3, -55.7, 90.0, -90.0])
+
+
+def valid(topic: str, ns: int, rng) -> bytes:
+    """A well-formed message of ``topic`` stamped ``ns`` with plausible values."""
+    if topic == "wrench":
+        return cdr.encode_wrench_stamped(ns, "base_link", [100.0, 0.0, 0.0], np.zeros(3))
+    if topic == "chamber_pressures":
+        return cdr.encode_float64_multi_array(np.full(12, 5e6))
+    if topic == "valves_enabled":
+        return cdr.encode_bool(True)
+    if topic == "joint_states":
+        return cdr.encode_joint_state(ns, "", JOINT_NAMES, Q, (), np.zeros(6))
+    if topic == "valve_command":
+        return cdr.encode_joint_state(ns, "", JOINT_NAMES, (), (), rng.uniform(-10, 10, 6))
+    return cdr.encode_joint_state(ns, "", JOINT_NAMES, Q, np.zeros(6), np.zeros(6))
+
+
+def absurd(topic: str, ns: int, rng) -> bytes:
+    if topic == "chamber_pressures":
+        return cdr.encode_float64_multi_array(np.full(12, rng.choice([1e12, -1e7])))
+    if topic == "valves_enabled":
+        return b"\x00\x01\x00\x00" + bytes([int(rng.integers(2, 256))]) + b"\x00\x00\x00"
+    if topic == "wrench":
+        return cdr.encode_wrench_stamped(ns, "base_link", [1e300, -1e9, 5e5], [1e6, 0, 0])
+    big = np.full(6, rng.choice([1e300, -1e9, 1e6]))
+    return cdr.encode_joint_state(ns, "", JOINT_NAMES, big, big, big)
+
+
+def mutations(topic: str, rng, n: int):
+    """``n`` bad payloads of ``topic``: (kind, bytes)."""
+    kinds = ["truncated", "extended", "random", "absurd"] + (["bitflip"] if topic not in (
+        "chamber_pressures", "valves_enabled") else [])
+    stale = 1  # [ns] a stamp behind anything the graph has sent after its first period
+    for i in range(n):
+        kind = kinds[i % len(kinds)]
+        base = valid(topic, stale, rng)
+        if kind == "truncated":
+            buf = base[:int(rng.integers(0, max(1, len(base) - 16)))]
+        elif kind == "extended":
+            buf = base + rng.bytes(int(rng.integers(9, 64)))
+        elif kind == "random":
+            buf = rng.bytes(int(rng.integers(0, 300)))
+        elif kind == "absurd":
+            buf = absurd(topic, stale, rng)
+        else:  # bit flips anywhere after the stamp's seconds (the nanoseconds, names, values)
+            b = bytearray(base)
+            for _ in range(int(rng.integers(1, 4))):
+                j = int(rng.integers(8, len(b)))
+                b[j] ^= 1 << int(rng.integers(0, 8))
+            buf = bytes(b)
+        yield kind, buf
+
+
+def main():
+    plan = json.loads(sys.argv[1])
+    rng = np.random.default_rng(plan.get("seed", 0))
+    rclpy.init(args=[])
+    node = rclpy.create_node("publish_hostile")
+    now = {"ns": 0}
+    node.create_subscription(Clock, "/clock", lambda m: now.update(ns=m.clock.sec * NS + m.clock.nanosec),
+                             QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                        reliability=ReliabilityPolicy.BEST_EFFORT))
+    threading.Thread(target=rclpy.spin, args=(node,), daemon=True).start()
+    pubs = {t: node.create_publisher(_msg_class(s), t, 1000) for t, s in TYPES.items()}
+    extra = int(plan.get("extra_readers", 1))
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and any(p.get_subscription_count() < READERS[t] + extra
+                                              for t, p in pubs.items()):
+        time.sleep(0.05)
+    time.sleep(1.5)  # the readers must discover us too (writer-side match comes first)
+    sent: dict[str, dict[str, int]] = {}
+
+    def send(topic, kind, buf):
+        pubs[topic].publish(buf)
+        sent.setdefault(topic, {}).setdefault(kind, 0)
+        sent[topic][kind] += 1
+
+    def wait_until(t_s):
+        while now["ns"] < t_s * NS:
+            time.sleep(0.001)
+
+    wait_until(plan["stamps_at"])
+    t = now["ns"]
+    for topic in ("joint_states", "wrench"):
+        send(topic, "ahead", valid(topic, t + 10_000 * NS, rng))
+        neg = bytearray(valid(topic, 0, rng))
+        neg[4:8] = int(t // NS - 10_000).to_bytes(4, "little", signed=True)
+        send(topic, "negative", bytes(neg))
+        send(topic, "behind", valid(topic, t - NS // 2, rng))
+    wait_until(plan["rogue_at"])
+    end = (plan["rogue_at"] + plan["rogue_s"]) * NS
+    n_rogue, w0, volt = 0, time.perf_counter(), 100.0
+    while now["ns"] < end:
+        tick = time.perf_counter()
+        for _ in range(6):
+            volt = -volt
+            pubs["valve_command"].publish(cdr.encode_joint_state(now["ns"], "", JOINT_NAMES, (), (),
+                                                                 np.full(6, volt)))
+            n_rogue += 1
+        time.sleep(max(0.0, 0.001 - (time.perf_counter() - tick)))
+    rogue_hz = n_rogue / max(time.perf_counter() - w0, 1e-9)
+    sent["valve_command"] = {"rogue": n_rogue}
+    acked = True
+    if plan.get("fuzz_at") is not None:
+        wait_until(plan["fuzz_at"])
+        streams = {tp: mutations(tp, rng, plan["fuzz_per_topic"]) for tp in TYPES}
+        done = False
+        while not done and now["ns"] < plan["fuzz_until"] * NS:
+            done = True
+            for topic, gen in streams.items():
+                for _ in range(50):
+                    item = next(gen, None)
+                    if item is None:
+                        break
+                    done = False
+                    send(topic, "fuzz " + item[0], item[1])
+            acked &= all([p.wait_for_all_acked(Duration(seconds=10)) for p in pubs.values()])
+    acked &= all([p.wait_for_all_acked(Duration(seconds=10)) for p in pubs.values()])
+    print(json.dumps({"sent": sent, "rogue_hz": round(rogue_hz), "acked": acked}), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,166 @@
+"""Hostile input into a running graph in contact (issue 14): lying sensors, stamps far off, a rogue
+valve_command writer, and (lockstep) thousands of fuzzed payloads on every topic the nodes read.
+
+One graph run per mode, the cases one after another in steady contact (case 1 is in steady contact
+from ≈ 1.5 s), recorded by kiro run's recorder:
+
+* 1.8 s: the plant's F/T sensor reports force + 1e9 N for 0.1 s (``offset:wrench``);
+* 2.4 s: its encoders report every angle + 30° for 0.1 s (``offset:joint_states``);
+* 2.9 s: joint_states and wrench stamped +10 000 s, −10 000 s and 0.5 s behind (test/publish_hostile.py);
+* 3.0 s: a second valve_command writer at ±100 V, ≈ 6 kHz, for 0.3 s of sim time;
+* lockstep, 3.45 s on: mutated CDR payloads on all seven input topics.
+
+Lockstep is compared with the in-process engine's run (the clean run): bit for bit before the first
+fault, within 5 mm after. Realtime has no such reference (it depends on the machine): there the tool's
+motion over each fault, less the desired trajectory's, must stay within 5 mm.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+
+import numpy as np
+from rclpy.serialization import deserialize_message
+from ros_procs import ROOT, finish, ros_env, start
+from test_nodes_lockstep import bag_messages
+
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.cli.main import simulate
+from kiro_hydraulic.cli.run import claim_domain, run_graph
+from kiro_hydraulic.config import load_config
+from kiro_hydraulic.nodes import wire
+from kiro_hydraulic.nodes.common import _msg_class
+
+NS = 1_000_000_000
+INJECT = "offset:wrench@1.8:1e9:0.1,offset:joint_states@2.4:0.5236:0.1"
+PLAN = {"stamps_at": 2.9, "rogue_at": 3.0, "rogue_s": 0.3, "fuzz_at": None, "fuzz_until": 4.2,
+        "fuzz_per_topic": 450, "seed": 14}
+WINDOWS = {"wrench 1e9 N": (1.8, 0.1), "joint_states +30 deg": (2.4, 0.1), "rogue valve_command": (3.0, 0.3)}
+LIMIT_M = 0.005
+SUBSCRIBED = {  # node -> the topics publish_hostile.py writes that it reads (valve_command: see the plant)
+    "kiro_estimator": ("joint_states",),
+    "kiro_controller": ("joint_states", "wrench", "joint_states_estimated", "joint_reference", "chamber_pressures",
+                        "valves_enabled"),
+    "kiro_impedance": ("joint_states", "wrench", "valves_enabled"),
+    "kiro_plant": ("joint_reference",),
+}
+INJECTED = {"joint_states": 100, "wrench": 100}  # samples of each offset fault (0.1 s at 1 kHz, lockstep)
+
+
+def run_hostile(tmp_path, mode: str, duration: float, plan: dict):
+    cfg = load_config("step_wall", overrides={"scenario.duration_s": duration, "graph.extra_subscribers": 1,
+                                              "graph.fault_report_period_s": 0.2, "graph.inject": INJECT,
+                                              "graph.mode": mode})
+    bag = tmp_path / f"{mode}.mcap"
+    result: dict = {}
+    with claim_domain() as domain:
+        th = threading.Thread(target=lambda: result.update(run_graph(cfg, str(bag), tmp_path, domain=domain)),
+                              daemon=True)
+        th.start()
+        pub = start([str(ROOT / "test" / "publish_hostile.py"), json.dumps(plan)], ros_env(domain))
+        out, err = finish(pub, 300)
+        th.join(timeout=300)
+    assert pub.returncode == 0 and '"sent"' in out, (out, err[-3000:])
+    report = json.loads(out.strip().splitlines()[-1])
+    assert not th.is_alive() and result, "the graph did not finish"
+    assert all(rc == 0 for rc in result["returncodes"].values()), result["returncodes"]  # no node died
+    steps = int(round(duration / cfg["plant.dt_s"])) + 1
+    assert result["timing"]["kiro_plant"]["steps"] == steps
+    return cfg, bag_messages(bag), report, steps
+
+
+def statuses(msgs) -> list[tuple[int, str, str, dict]]:
+    cls = _msg_class("diagnostic_msgs/msg/DiagnosticArray")
+    out = []
+    for buf in msgs[T.DIAGNOSTICS]:
+        for st in deserialize_message(buf, cls).status:
+            level = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level)
+            out.append((level, st.name, st.message, {kv.key: kv.value for kv in st.values}))
+    return out
+
+
+def final_counts(sts, node: str) -> dict:
+    rows = [v for _lv, name, _m, v in sts if name == f"{node}: inputs"]
+    assert rows, f"{node}: no inputs status in the bag"
+    return max(rows, key=lambda v: int(v["dropped"]) + sum(int(x) for k, x in v.items() if "publisher" in k))
+
+
+def poses(bufs) -> tuple[np.ndarray, np.ndarray]:
+    """Stamps [ns] and positions [m] of PoseStamped messages."""
+    return (np.array([wire.stamp_ns(b) for b in bufs]),
+            np.array([np.frombuffer(b, "<f8", 3, len(b) - 56) for b in bufs]))
+
+
+def check_faults_in_bag(sts) -> int:
+    """The sensor faults (ERROR, then OK) and the foreign writer (ERROR) are in the bag; returns how many
+    valve_command samples the plant refused as not the controller's."""
+    both = ("wrench", "joint_states")
+    for node, topics in (("kiro_controller", both), ("kiro_impedance", both), ("kiro_estimator", ("joint_states",))):
+        for topic in topics:
+            levels = [lv for lv, name, _m, v in sts if name == f"{node}: sensor fault" and v.get("topic") == topic]
+            assert levels[:1] == [2] and 0 in levels, (node, topic, levels)  # ERROR, then OK when it ended
+    foreign = [m for lv, name, m, _v in sts if lv == 2 and name == "kiro_plant: command integrity"]
+    assert foreign and all("foreign valve_command publisher /publish_hostile" in m for m in foreign), foreign
+    plant = final_counts(sts, "kiro_plant")
+    seen = sum(int(plant.get(f"valve_command: {k} publisher", 0)) for k in ("foreign", "unverified"))
+    return seen
+
+
+def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_writer_and_fuzzing(tmp_path):
+    duration = 4.3
+    plan = {**PLAN, "fuzz_at": 3.45}
+    cfg, msgs, report, steps = run_hostile(tmp_path, "lockstep", duration, plan)
+    assert report["acked"], report
+    sent = report["sent"]
+    assert report["rogue_hz"] > 3000 and sent["valve_command"]["rogue"] > 1000, report
+    fuzz = {t: sum(n for k, n in kinds.items() if k.startswith("fuzz")) for t, kinds in sent.items()}
+    assert sum(fuzz.values()) >= 3000, fuzz  # thousands, on all seven topics
+    assert all(fuzz[t] > 0 for t in SUBSCRIBED["kiro_controller"] + ("valve_command",)), fuzz
+    # the clean run: the in-process engine (the graph reproduces it bit for bit when nothing is wrong)
+    simulate("step_wall", "tank", {"scenario.duration_s": duration}, out=str(tmp_path / "clean.mcap"))
+    t_ref, x_ref = poses(bag_messages(tmp_path / "clean.mcap")[T.EE_POSE])
+    t, x = poses(msgs[T.EE_POSE])
+    assert np.array_equal(t, t_ref), (len(t), len(t_ref))
+    before = t < 1.8 * NS
+    assert np.array_equal(x[before], x_ref[before])  # no check fired on the graph's own messages
+    dev = np.linalg.norm(x - x_ref, axis=1)
+    worst = {name: float(dev[(t >= a * NS) & (t < (a + d + 0.5) * NS)].max()) for name, (a, d) in WINDOWS.items()}
+    print("lockstep: max deviation from the clean run [mm]:", {k: round(v * 1e3, 3) for k, v in worst.items()},
+          "whole run", round(float(dev.max()) * 1e3, 3), "rogue", report["rogue_hz"], "Hz", "fuzz", fuzz)
+    assert dev.max() <= LIMIT_M, worst
+    sts = statuses(msgs)
+    seen = check_faults_in_bag(sts)
+    assert seen == sent["valve_command"]["rogue"] + fuzz["valve_command"]  # every foreign sample, none applied
+    for node, topics in SUBSCRIBED.items():  # every bad sample counted by every node that reads its topic
+        want = sum(sum(sent.get(tp, {}).values()) for tp in topics) + sum(INJECTED.get(tp, 0) for tp in topics)
+        got = int(final_counts(sts, node)["dropped"])
+        assert got == want, (node, got, want, final_counts(sts, node))
+    # the recorder kept writing: every period's pose, up to the end, is in the bag (compared above)
+    assert wire.stamp_ns(msgs[T.EE_POSE][-1]) == (steps - 1) * cfg["plant.dt_s"] * NS
+
+
+def test_realtime_graph_in_contact_holds_against_lying_sensors_bad_stamps_and_a_rogue_writer(tmp_path):
+    duration = 3.6
+    cfg, msgs, report, steps = run_hostile(tmp_path, "realtime", duration, PLAN)
+    sent = report["sent"]
+    t, x = poses(msgs[T.EE_POSE])
+    td, xd = poses(msgs[T.EE_POSE_DESIRED])
+    xd_at = np.array([np.interp(t, td, xd[:, i]) for i in range(3)]).T
+    moved = {}
+    for name, (a, d) in WINDOWS.items():
+        win = (t >= a * NS) & (t <= (a + d + 0.3) * NS)
+        k0 = np.argmax(win)
+        rel = (x[win] - x[k0]) - (xd_at[win] - xd_at[k0])  # the tool's motion less the desired trajectory's
+        moved[name] = float(np.linalg.norm(rel, axis=1).max())
+    print("realtime: tool motion beyond the desired over each fault [mm]:",
+          {k: round(v * 1e3, 3) for k, v in moved.items()}, "rogue", report["rogue_hz"], "Hz")
+    assert max(moved.values()) <= LIMIT_M, moved
+    sts = statuses(msgs)
+    seen = check_faults_in_bag(sts)
+    assert 0 < seen <= sent["valve_command"]["rogue"]  # best-effort reader: not every rogue sample arrives
+    est = final_counts(sts, "kiro_estimator")  # a reliable reader: each stamp lie is counted
+    assert (int(est.get("joint_states: stamp ahead", 0)), int(est.get("joint_states: bad stamp", 0)),
+            int(est.get("joint_states: stamp behind", 0))) == (1, 1, 1), est
+    # no node stopped: the estimator published up to the end
+    assert wire.stamp_ns(msgs[T.ESTIMATED][-1]) >= (duration - 0.1) * NS
