@@ -80,6 +80,7 @@ TOPICS: tuple[Topic, ...] = (
           LATCHED_QOS),
     Topic(DIAGNOSTICS, msgdefs.DIAGNOSTIC_ARRAY, "every node", "on change + 1 Hz",
           "contact-loss fault (impedance: ERROR once β switches, armed state); valve watchdog (plant: ERROR); "
-          "dropped inputs (WARN `<node>: inputs`); loop timing (`<node>: timing`)"),
+          "dropped inputs (WARN `<node>: inputs`); sensor faults (ERROR `<node>: sensor fault`); foreign "
+          "valve_command writers (plant: ERROR `kiro_plant: command integrity`); loop timing (`<node>: timing`)"),
     Topic(CLOCK, msgdefs.CLOCK, "kiro_plant", "1 kHz (lockstep)", "sim time", "best_effort, volatile, keep_last 1"),
 )

@@ -10,7 +10,8 @@ topic it writes has its graph readers matched, then, each phase once sim time re
   one stamped −10 000 s from it (a negative stamp) and one 0.5 s behind it (3 per topic);
 * rogue: valve_command at ±100 V (alternating), ≈ 6 kHz (bursts of 6 per ms of wall time), stamped
   with the newest sim time, for D s of sim time;
-* fuzz: N mutated payloads per topic on every topic the nodes subscribe to except /clock (see
+* fuzz: N mutated payloads per topic (valves_enabled: no extended ones, Fast DDS will not send more
+  than the 8 bytes of that bounded type) on every topic the nodes subscribe to except /clock (see
   ``mutations``), in batches of 50 per topic, each batch acknowledged by every reader before the next
   (no reader queue overflows, so every sample reaches every reader); stops at ``fuzz_until``.
 
@@ -28,7 +29,7 @@ import time
 import numpy as np
 import rclpy
 from rclpy.duration import Duration
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from kiro_hydraulic.bag import cdr
@@ -75,6 +76,8 @@ def mutations(topic: str, rng, n: int):
     """``n`` bad payloads of ``topic``: (kind, bytes)."""
     kinds = ["truncated", "extended", "random", "absurd"] + (["bitflip"] if topic not in (
         "chamber_pressures", "valves_enabled") else [])
+    if topic == "valves_enabled":  # a bounded type: Fast DDS refuses to send more than its 8 bytes (measured)
+        kinds.remove("extended")
     stale = 1  # [ns] a stamp behind anything the graph has sent after its first period
     for i in range(n):
         kind = kinds[i % len(kinds)]
@@ -84,7 +87,7 @@ def mutations(topic: str, rng, n: int):
         elif kind == "extended":
             buf = base + rng.bytes(int(rng.integers(9, 64)))
         elif kind == "random":
-            buf = rng.bytes(int(rng.integers(0, 300)))
+            buf = rng.bytes(int(rng.integers(0, 9 if topic == "valves_enabled" else 300)))
         elif kind == "absurd":
             buf = absurd(topic, stale, rng)
         else:  # bit flips anywhere after the stamp's seconds (the nanoseconds, names, values)
@@ -106,7 +109,10 @@ def main():
                              QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                                         reliability=ReliabilityPolicy.BEST_EFFORT))
     threading.Thread(target=rclpy.spin, args=(node,), daemon=True).start()
-    pubs = {t: node.create_publisher(_msg_class(s), t, 1000) for t, s in TYPES.items()}
+    latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)  # what the valves_enabled readers ask for
+    pubs = {t: node.create_publisher(_msg_class(s), t, latched if t == "valves_enabled" else 1000)
+            for t, s in TYPES.items()}
     extra = int(plan.get("extra_readers", 1))
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and any(p.get_subscription_count() < READERS[t] + extra
