@@ -139,6 +139,8 @@ SCHEMA: tuple[Param, ...] = (
          "[N m]"),
     _nonneg("sensors.joint_limit_margin_deg", "encoder angle beyond a joint limit by more than this is a sensor fault "
             "[deg]"),
+    _p("sensors.pressure_min_pa", F, "lowest plausible chamber pressure, gauge (the highest: 1.5 x supply "
+       "pressure) [Pa]", None, -1e6, 0),
     _pos("sensors.joint_rate_limit_rad_s", "fastest joint motion an actuator can make: a larger jump between two "
          "encoder samples (per second of stamp difference) is a sensor fault [rad/s]"),
     # plant and estimator

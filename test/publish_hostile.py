@@ -12,8 +12,8 @@ topic it writes has its graph readers matched, then, each phase once sim time re
   with the newest sim time, for D s of sim time;
 * fuzz: N mutated payloads per topic (valves_enabled: no extended ones, Fast DDS will not send more
   than the 8 bytes of that bounded type) on every topic the nodes subscribe to except /clock (see
-  ``mutations``), in batches of 50 per topic, each batch acknowledged by every reader before the next
-  (no reader queue overflows, so every sample reaches every reader); stops at ``fuzz_until``.
+  ``mutations``), 10 per topic every 20 ms (500/s: a reader's 1000-deep queue holds 2 s of them, so
+  a descheduled node loses none); stops at ``fuzz_until``.
 
 Every payload is bad by construction: undecodable (truncated, extended, random bytes), or decodable
 with a stamp behind the graph's newest (bit flips after the seconds field, absurd values), or absurd
@@ -22,6 +22,7 @@ per topic and phase, the rogue's measured rate, and whether all was acknowledged
 """
 
 import json
+import os
 import sys
 import threading
 import time
@@ -142,13 +143,12 @@ def main():
     end = (plan["rogue_at"] + plan["rogue_s"]) * NS
     n_rogue, w0, volt = 0, time.perf_counter(), 100.0
     while now["ns"] < end:
-        tick = time.perf_counter()
-        for _ in range(6):
+        while n_rogue < 6000 * (time.perf_counter() - w0):  # 6 kHz on average (bursts after a late wake-up)
             volt = -volt
             pubs["valve_command"].publish(cdr.encode_joint_state(now["ns"], "", JOINT_NAMES, (), (),
                                                                  np.full(6, volt)))
             n_rogue += 1
-        time.sleep(max(0.0, 0.001 - (time.perf_counter() - tick)))
+        time.sleep(0.0005)
     rogue_hz = n_rogue / max(time.perf_counter() - w0, 1e-9)
     sent["valve_command"] = {"rogue": n_rogue}
     acked = True
@@ -158,18 +158,18 @@ def main():
         done = False
         while not done and now["ns"] < plan["fuzz_until"] * NS:
             done = True
+            tick = time.perf_counter()
             for topic, gen in streams.items():
-                for _ in range(50):
+                for _ in range(10):
                     item = next(gen, None)
                     if item is None:
                         break
                     done = False
                     send(topic, "fuzz " + item[0], item[1])
-            acked &= all([p.wait_for_all_acked(Duration(seconds=10)) for p in pubs.values()])
+            time.sleep(max(0.0, 0.02 - (time.perf_counter() - tick)))
     acked &= all([p.wait_for_all_acked(Duration(seconds=10)) for p in pubs.values()])
     print(json.dumps({"sent": sent, "rogue_hz": round(rogue_hz), "acked": acked}), flush=True)
-    node.destroy_node()
-    rclpy.try_shutdown()
+    os._exit(0)  # the spin thread is still in rclpy: a normal interpreter exit aborts in its destructor
 
 
 if __name__ == "__main__":

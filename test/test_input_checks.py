@@ -85,14 +85,14 @@ def test_wrench_beyond_the_rated_range_is_a_sensor_fault_reported_once_and_clear
     assert guard.bad.reason == "torque beyond rated range"
 
 
-def test_pressures_outside_minus_one_bar_to_one_and_a_half_supply_are_sensor_faults():
+def test_pressures_below_the_floor_or_above_one_and_a_half_supply_are_sensor_faults():
     g = FakeNode()
     guard = inputs.InputGuard(g, 1.0, CFG)
     ps = CFG["hydraulics.supply_pressure_pa"]
     ok = np.full(12, 0.5 * ps)
     assert guard.check("chamber_pressures", inputs.float64_multi_array, cdr.encode_float64_multi_array(ok), 12) \
         is not None
-    for bad in (-1.01e5, 1.5 * ps * 1.001):
+    for bad in (CFG["sensors.pressure_min_pa"] - 1e3, 1.5 * ps * 1.001):
         p = ok.copy()
         p[7] = bad
         assert guard.check("chamber_pressures", inputs.float64_multi_array, cdr.encode_float64_multi_array(p),

@@ -37,7 +37,7 @@ EXPECTED = {  # node -> malformed messages it subscribes to per round (publish_b
     "kiro_estimator": 3,  # joint_states x3
     "kiro_controller": 3 + 1 + 1 + 1 + 1,  # joint_states x3, wrench, estimate, reference, pressures
     "kiro_impedance": 3 + 1,  # joint_states x3, wrench
-    "kiro_plant": 2 + 1,  # valve_command x2, reference
+    "kiro_plant": 1,  # reference (its valve_command x2 come from a writer that is not the controller: never decoded)
 }
 
 
@@ -85,6 +85,10 @@ def test_malformed_messages_from_another_process_are_dropped_counted_and_reporte
         dropped = max(int(r["dropped"]) for r in reports[node])
         assert dropped == per_round * ROUNDS, f"{node}: {dropped} dropped, sent {per_round * ROUNDS}"
         assert all(r["level"] == 1 for r in reports[node] if int(r["dropped"]))
+    plant = max(reports["kiro_plant"], key=lambda r: int(r.get("valve_command: foreign publisher", 0))
+                + int(r.get("valve_command: unverified publisher", 0)))
+    assert int(plant.get("valve_command: foreign publisher", 0)) + int(
+        plant.get("valve_command: unverified publisher", 0)) == 2 * ROUNDS, plant
     ctl = max(reports["kiro_controller"], key=lambda r: int(r["dropped"]))
     assert int(ctl["joint_states: wrong joint names"]) == ROUNDS and int(ctl["joint_states: wrong length"]) == ROUNDS
     assert int(ctl["chamber_pressures: wrong length"]) == ROUNDS and int(ctl["wrench: non-finite"]) == ROUNDS

@@ -34,7 +34,7 @@ from kiro_hydraulic.nodes.common import _msg_class
 
 NS = 1_000_000_000
 INJECT = "offset:wrench@1.8:1e9:0.1,offset:joint_states@2.4:0.5236:0.1"
-PLAN = {"stamps_at": 2.9, "rogue_at": 3.0, "rogue_s": 0.3, "fuzz_at": None, "fuzz_until": 4.2,
+PLAN = {"stamps_at": 2.9, "rogue_at": 3.0, "rogue_s": 0.3, "fuzz_at": None, "fuzz_until": 4.4,
         "fuzz_per_topic": 450, "seed": 14}
 WINDOWS = {"wrench 1e9 N": (1.8, 0.1), "joint_states +30 deg": (2.4, 0.1), "rogue valve_command": (3.0, 0.3)}
 LIMIT_M = 0.005
@@ -108,7 +108,7 @@ def check_faults_in_bag(sts) -> int:
 
 
 def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_writer_and_fuzzing(tmp_path):
-    duration = 4.3
+    duration = 4.6
     plan = {**PLAN, "fuzz_at": 3.45}
     cfg, msgs, report, steps = run_hostile(tmp_path, "lockstep", duration, plan)
     assert report["acked"], report

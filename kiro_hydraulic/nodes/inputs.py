@@ -19,7 +19,7 @@ Two more checks run on every message that decodes (:meth:`InputGuard.check`):
 * **sensor plausibility** (:class:`SensorBounds`, from the schema): the F/T sensor's rated range
   (``sensors.ft_force_range_n``, ``sensors.ft_torque_range_nm``), encoder angles inside the joint
   limits ± ``sensors.joint_limit_margin_deg`` and no faster than ``sensors.joint_rate_limit_rad_s``
-  from the last accepted sample, chamber pressures in [−1 bar, 1.5·P_s]. A violation raises
+  from the last accepted sample, chamber pressures in [``sensors.pressure_min_pa``, 1.5·P_s]. A violation raises
   :class:`Implausible`: a **sensor fault**. It is dropped and counted like a malformed message, and
   the node's guard goes into the fault state for that topic: ERROR ``<node>: sensor fault`` on
   /diagnostics at once, the nodes hold (the outer loop holds the measured pose, the controller
@@ -90,7 +90,7 @@ class SensorBounds:
         self.force = float(cfg["sensors.ft_force_range_n"]) + 6.0 * float(cfg["sensors.force_noise_n"])
         self.torque = float(cfg["sensors.ft_torque_range_nm"])
         ps, noise = float(cfg["hydraulics.supply_pressure_pa"]), 6.0 * float(cfg["sensors.pressure_noise_pa"])
-        self.p_lo, self.p_hi = -1e5 - noise, 1.5 * ps + noise  # [Pa gauge]
+        self.p_lo, self.p_hi = float(cfg["sensors.pressure_min_pa"]) - noise, 1.5 * ps + noise  # [Pa gauge]
 
     def wrench(self, ns: int, w: np.ndarray) -> None:
         if np.abs(w[:3]).max() > self.force:
