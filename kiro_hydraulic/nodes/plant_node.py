@@ -60,6 +60,12 @@ VALVE_INPUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=32, reliability=
 """Realtime valve input: best effort like ``LATEST`` (no repair backlog), but 32 deep, so that a foreign writer
 flooding the topic (6 kHz measured in the test) cannot push the controller's newest command out of the queue
 before the plant takes it: every period takes all queued samples and keeps the newest of the controller's."""
+VALVE_INPUT_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                                  durability=DurabilityPolicy.VOLATILE)
+"""Lockstep valve input: reliable and keep-all. keep_last 1000 lost the controller's command of the awaited
+period when a foreign writer flooded the topic (6 kHz) while the plant was descheduled on a loaded machine:
+the reader's history overflowed and dropped its oldest sample, and the watchdog tripped 2 s later
+(test_nodes_hostile.py). Keep-all never drops; the flooding writer is throttled by flow control instead."""
 REFRESH_S = 0.05
 """[s, wall] Shortest interval between two discovery look-ups for an unknown valve_command writer."""
 TRIPPED_WAIT_S = 0.05
@@ -96,7 +102,7 @@ class PlantNode(GraphNode):
         self.foreign: dict[bytes, str] = {}  # other writers seen -> node name
         self._next_refresh = 0.0
         self.loop.subscribe(T.VALVE_COMMAND, msgdefs.JOINT_STATE, self.on_command,
-                            VALVE_INPUT if self.mode == "realtime" else RELIABLE, with_gid=True)
+                            VALVE_INPUT if self.mode == "realtime" else VALVE_INPUT_LOCKSTEP, with_gid=True)
         # lockstep: the barrier on the outer loop; realtime: only read (keeps the handshake mode-independent)
         self.loop.subscribe(T.JOINT_REFERENCE, msgdefs.JOINT_STATE, self.on_reference)
         from diagnostic_msgs.msg import DiagnosticArray
