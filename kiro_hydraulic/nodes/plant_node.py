@@ -53,7 +53,7 @@ from kiro_hydraulic.bag import cdr, msgdefs
 from kiro_hydraulic.model.arm import JOINT_NAMES, urdf_from_dh
 from kiro_hydraulic.model.plant import Measurement, Plant
 from kiro_hydraulic.nodes import inputs
-from kiro_hydraulic.nodes.common import PEERS, READY, RELIABLE, GraphNode, Samples, run_main
+from kiro_hydraulic.nodes.common import PEERS, READY, GraphNode, Samples, run_main
 
 VALVE_INPUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=32, reliability=ReliabilityPolicy.BEST_EFFORT,
                          durability=DurabilityPolicy.VOLATILE)
