@@ -4,15 +4,17 @@ valve_command writer, and (lockstep) thousands of fuzzed payloads on every topic
 One graph run per mode, the cases one after another in steady contact (case 1 is in steady contact
 from ≈ 1.5 s), recorded by kiro run's recorder:
 
-* 1.8 s: the plant's F/T sensor reports force + 1e9 N for 0.1 s (``offset:wrench``);
-* 2.4 s: its encoders report every angle + 30° for 0.1 s (``offset:joint_states``);
-* 2.9 s: joint_states and wrench stamped +10 000 s, −10 000 s and 0.5 s behind (test/publish_hostile.py);
-* 3.0 s: a second valve_command writer at ±100 V, ≈ 6 kHz, for 0.3 s of sim time;
-* lockstep, 3.45 s on: mutated CDR payloads on all seven input topics.
+* 1.6 s: joint_states and wrench stamped +10 000 s, −10 000 s and 0.5 s behind (test/publish_hostile.py);
+* 1.7 s: a second valve_command writer at ±100 V, ≈ 6 kHz, for 0.3 s of sim time;
+* lockstep, 2.1 s on: 450 mutated CDR payloads on each of the seven input topics;
+* 3.0 s: the plant's F/T sensor reports force + 1e9 N for 0.1 s (``offset:wrench``);
+* 3.6 s: its encoders report every angle + 30° for 0.1 s (``offset:joint_states``).
 
-Lockstep is compared with the in-process engine's run (the clean run): bit for bit before the first
-fault, within 5 mm after. Realtime has no such reference (it depends on the machine): there the tool's
-motion over each fault, less the desired trajectory's, must stay within 5 mm.
+The first three must not change the run: lockstep is compared with the in-process engine's run (the
+clean run), bit for bit up to the fuzzing, within 5 mm through it. A sensor fault makes the arm hold
+with its task time paused, so afterwards the run lags the clean one by design; there (and in realtime,
+which has no reference: it depends on the machine) the tool's motion over the fault and 0.3 s after,
+less the desired trajectory's, must stay within 5 mm.
 """
 
 from __future__ import annotations
@@ -33,10 +35,10 @@ from kiro_hydraulic.nodes import wire
 from kiro_hydraulic.nodes.common import _msg_class
 
 NS = 1_000_000_000
-INJECT = "offset:wrench@1.8:1e9:0.1,offset:joint_states@2.4:0.5236:0.1"
-PLAN = {"stamps_at": 2.9, "rogue_at": 3.0, "rogue_s": 0.3, "fuzz_at": None, "fuzz_until": 4.4,
+INJECT = "offset:wrench@3.0:1e9:0.1,offset:joint_states@3.6:0.5236:0.1"
+PLAN = {"stamps_at": 1.6, "rogue_at": 1.7, "rogue_s": 0.3, "fuzz_at": None, "fuzz_until": 2.9,
         "fuzz_per_topic": 450, "seed": 14}
-WINDOWS = {"wrench 1e9 N": (1.8, 0.1), "joint_states +30 deg": (2.4, 0.1), "rogue valve_command": (3.0, 0.3)}
+FAULTS = {"wrench 1e9 N": (3.0, 0.1), "joint_states +30 deg": (3.6, 0.1)}
 LIMIT_M = 0.005
 SUBSCRIBED = {  # node -> the topics publish_hostile.py writes that it reads (valve_command: see the plant)
     "kiro_estimator": ("joint_states",),
@@ -92,6 +94,20 @@ def poses(bufs) -> tuple[np.ndarray, np.ndarray]:
             np.array([np.frombuffer(b, "<f8", 3, len(b) - 56) for b in bufs]))
 
 
+def fault_motion(msgs, t, x, windows=FAULTS) -> dict[str, float]:
+    """Per window (start, duration [s]): the largest motion [m] of the tool over the window and 0.3 s
+    after, less the motion of the desired trajectory (ee_pose_desired, which stands still in a hold)."""
+    td, xd = poses(msgs[T.EE_POSE_DESIRED])
+    xd_at = np.array([np.interp(t, td, xd[:, i]) for i in range(3)]).T
+    out = {}
+    for name, (a, d) in windows.items():
+        win = (t >= a * NS) & (t <= (a + d + 0.3) * NS)
+        k0 = int(np.argmax(win))
+        rel = (x[win] - x[k0]) - (xd_at[win] - xd_at[k0])
+        out[name] = float(np.linalg.norm(rel, axis=1).max())
+    return out
+
+
 def check_faults_in_bag(sts) -> int:
     """The sensor faults (ERROR, then OK) and the foreign writer (ERROR) are in the bag; returns how many
     valve_command samples the plant refused as not the controller's."""
@@ -108,8 +124,8 @@ def check_faults_in_bag(sts) -> int:
 
 
 def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_writer_and_fuzzing(tmp_path):
-    duration = 4.6
-    plan = {**PLAN, "fuzz_at": 3.45}
+    duration = 4.3
+    plan = {**PLAN, "fuzz_at": 2.1}
     cfg, msgs, report, steps = run_hostile(tmp_path, "lockstep", duration, plan)
     sent = report["sent"]
     assert report["rogue_hz"] > 3000 and sent["valve_command"]["rogue"] > 1000, report
@@ -121,14 +137,18 @@ def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_w
     t_ref, x_ref = poses(bag_messages(tmp_path / "clean.mcap")[T.EE_POSE])
     t, x = poses(msgs[T.EE_POSE])
     assert np.array_equal(t, t_ref), (len(t), len(t_ref))
-    before = t < 1.8 * NS
-    assert np.array_equal(x[before], x_ref[before])  # no check fired on the graph's own messages
+    clean = t < 2.1 * NS  # up to the fuzzing: the stamp lies and the rogue writer changed nothing, bit for bit
+    assert np.array_equal(x[clean], x_ref[clean])
     dev = np.linalg.norm(x - x_ref, axis=1)
-    worst = {name: float(dev[(t >= a * NS) & (t < (a + d + 0.5) * NS)].max()) for name, (a, d) in WINDOWS.items()}
-    print("lockstep: max deviation from the clean run [mm]:", {k: round(v * 1e3, 3) for k, v in worst.items()},
-          "whole run", round(float(dev.max()) * 1e3, 3), "rogue", report["rogue_hz"], "Hz", "fuzz", fuzz,
-          "acked", report["acked"])
-    assert dev.max() <= LIMIT_M, worst
+    fuzzed = t < 3.0 * NS
+    moved = fault_motion(msgs, t, x)
+    print("lockstep: max deviation from the clean run up to the sensor faults",
+          round(float(dev[fuzzed].max()) * 1e3, 4),
+          "mm; tool motion beyond the desired over each sensor fault [mm]:",
+          {k: round(v * 1e3, 3) for k, v in moved.items()}, "; deviation at the end (task time paused by the holds)",
+          round(float(dev[-1]) * 1e3, 3), "mm; rogue", report["rogue_hz"], "Hz; fuzz", fuzz, "acked", report["acked"])
+    assert dev[fuzzed].max() <= LIMIT_M
+    assert max(moved.values()) <= LIMIT_M, moved
     sts = statuses(msgs)
     seen = check_faults_in_bag(sts)
     assert seen == sent["valve_command"]["rogue"] + fuzz["valve_command"]  # every foreign sample, none applied
@@ -141,18 +161,11 @@ def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_w
 
 
 def test_realtime_graph_in_contact_holds_against_lying_sensors_bad_stamps_and_a_rogue_writer(tmp_path):
-    duration = 3.6
+    duration = 4.1
     cfg, msgs, report, steps = run_hostile(tmp_path, "realtime", duration, PLAN)
     sent = report["sent"]
     t, x = poses(msgs[T.EE_POSE])
-    td, xd = poses(msgs[T.EE_POSE_DESIRED])
-    xd_at = np.array([np.interp(t, td, xd[:, i]) for i in range(3)]).T
-    moved = {}
-    for name, (a, d) in WINDOWS.items():
-        win = (t >= a * NS) & (t <= (a + d + 0.3) * NS)
-        k0 = np.argmax(win)
-        rel = (x[win] - x[k0]) - (xd_at[win] - xd_at[k0])  # the tool's motion less the desired trajectory's
-        moved[name] = float(np.linalg.norm(rel, axis=1).max())
+    moved = fault_motion(msgs, t, x, {**FAULTS, "rogue valve_command": (PLAN["rogue_at"], PLAN["rogue_s"])})
     print("realtime: tool motion beyond the desired over each fault [mm]:",
           {k: round(v * 1e3, 3) for k, v in moved.items()}, "rogue", report["rogue_hz"], "Hz")
     assert max(moved.values()) <= LIMIT_M, moved
