@@ -16,7 +16,8 @@ topic it writes has its graph readers matched, then, each phase once sim time re
   a descheduled node loses none); stops at ``fuzz_until``.
 
 Every payload is bad by construction: undecodable (truncated, extended, random bytes), or decodable
-with a stamp behind the graph's newest (bit flips after the seconds field, absurd values), or absurd
+with a stamp behind the graph's newest once the run is past 1.07 s (stamped 1 ns; bit flips after the
+seconds field give at most 1 ns + 2^30 ns, or an invalid nanosecond field), or absurd values, or absurd
 where there is no stamp (pressures 1e12 Pa, a Bool byte of 2..255). Prints one JSON line: what was sent
 per topic and phase, the rogue's measured rate, and whether all was acknowledged.
 """

@@ -207,3 +207,40 @@ def ros_context():
     rclpy.init(args=["--ros-args"], domain_id=int(ros_env()["ROS_DOMAIN_ID"]))
     yield
     rclpy.shutdown()
+
+
+def test_every_fuzzed_payload_is_dropped_and_counted_by_the_controller(ros_context):
+    """The graph test's payloads (test/publish_hostile.py), fed straight into the controller's handlers after
+    a few good periods: none is used, none raises, every one is counted (a graph run on a loaded machine can
+    lose some in a reader's queue, so the exact count is checked here)."""
+    import sys
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+    import publish_hostile
+
+    from kiro_hydraulic.nodes.controller_node import ControllerNode
+
+    node = ControllerNode(None)
+    node.clock_ns = lambda: 2_003 * DT  # as in the graph test: fuzzing after 2 s of the run
+    node.publish_u = lambda u, src: None
+    p1, p2 = Plant(CFG).initial_state().reshape(4, 6)[[2, 3]]
+    for k in range(2_000, 2_003):
+        src = {"source_timestamp": k}
+        node.on_joint_states(_js(k * DT, Q0), src)
+        node.on_pressures(cdr.encode_float64_multi_array(np.concatenate([p1, p2])), src)
+        node.on_estimate(cdr.encode_joint_state(k * DT, "", JOINT_NAMES, Q0, np.zeros(6), np.zeros(6)), {})
+        node.on_reference(cdr.encode_joint_state(k * DT, "", JOINT_NAMES, Q0, np.zeros(6), np.zeros(6)), {})
+        node.on_wrench(_wrench(k * DT, [100.0, 0, 0]), {})
+    assert node.k == 2_003 and node.guard.dropped == 0
+    handlers = {"joint_states": node.on_joint_states, "chamber_pressures": node.on_pressures,
+                "wrench": node.on_wrench, "joint_states_estimated": node.on_estimate,
+                "joint_reference": node.on_reference, "valves_enabled": node.on_valves_enabled}
+    rng = np.random.default_rng(14)
+    fed = 0
+    for topic, handler in handlers.items():
+        for _kind, buf in publish_hostile.mutations(topic, rng, 450):
+            handler(buf, {"source_timestamp": 10})
+            fed += 1
+    assert node.guard.dropped == fed and node.k == 2_003 and node.valves_enabled
+    node.loop.close()
+    node.node.destroy_node()
