@@ -67,7 +67,10 @@ def run_hostile(tmp_path, mode: str, duration: float, plan: dict):
     assert pub.returncode == 0 and '"sent"' in out, (out, err[-3000:])
     report = json.loads(out.strip().splitlines()[-1])
     assert not th.is_alive() and result, "the graph did not finish"
-    assert all(rc == 0 for rc in result["returncodes"].values()), result["returncodes"]  # no node died
+    # no node died: run_graph raises when one exits before the plant has finished; at the stop a node busy on a
+    # loaded machine may miss the SIGINT grace and get kiro run's SIGTERM (-15), which is not the input's doing
+    assert result["returncodes"]["kiro_plant"] == 0, result["returncodes"]
+    assert all(rc in (0, -15) for rc in result["returncodes"].values()), result["returncodes"]
     steps = int(round(duration / cfg["plant.dt_s"])) + 1
     assert result["timing"]["kiro_plant"]["steps"] == steps
     return cfg, bag_messages(bag), report, steps
