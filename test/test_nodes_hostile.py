@@ -193,9 +193,10 @@ def test_realtime_graph_in_contact_holds_against_lying_sensors_bad_stamps_and_a_
     # the same measure over the fault-free stretches of this run (steady contact from 1.4 s): what realtime
     # itself does on this machine (on a loaded 2-core host the plant falls behind and its watchdog centres the
     # valves for most steps), so the faults are judged by what they add to it
-    busy = [(a - 0.3, a + d + 0.3) for a, d in faults.values()] + [(PLAN["stamps_at"] - 0.3, PLAN["stamps_at"] + 0.3)]
-    free = {f"{a:.1f}": (a, 0.1) for a in np.arange(1.4, duration - 0.4, 0.1)
-            if not any(lo < a + 0.4 and a < hi for lo, hi in busy)}
+    busy = [(a, a + d + 0.3) for a, d in faults.values()]  # (the stamp lies change nothing: lockstep, bit for bit)
+    free = {f"{a:.2f}": (a, 0.1) for a in np.arange(1.4, duration - 0.4, 0.05)
+            if not any(lo < a + 0.4 - 1e-9 and a + 1e-9 < hi for lo, hi in busy)}
+    assert free, busy
     baseline = max(fault_motion(msgs, t, x, free).values())
     print("realtime: tool motion beyond the desired over each fault [mm]:",
           {k: round(v * 1e3, 3) for k, v in moved.items()}, "; over fault-free windows at most",
