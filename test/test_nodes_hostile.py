@@ -119,11 +119,13 @@ def result_line(msgs) -> str:
     return f"RTF {v.get('realtime_factor')}, {v.get('watchdog_trips')} watchdog steps of {v.get('steps')}"
 
 
-def check_faults_in_bag(sts) -> int:
-    """The sensor faults (ERROR, then OK) and the foreign writer (ERROR) are in the bag; returns how many
-    valve_command samples the plant refused as not the controller's."""
+def check_faults_in_bag(sts, nodes=("kiro_controller", "kiro_impedance", "kiro_estimator")) -> int:
+    """The sensor faults (ERROR, then OK) of ``nodes`` and the foreign writer (ERROR) are in the bag; returns how
+    many valve_command samples the plant refused as not the controller's."""
     both = ("wrench", "joint_states")
     for node, topics in (("kiro_controller", both), ("kiro_impedance", both), ("kiro_estimator", ("joint_states",))):
+        if node not in nodes:
+            continue
         for topic in topics:
             levels = [lv for lv, name, _m, v in sts if name == f"{node}: sensor fault" and v.get("topic") == topic]
             assert levels[:1] == [2] and 0 in levels, (node, topic, levels)  # ERROR, then OK when it ended
@@ -203,7 +205,8 @@ def test_realtime_graph_in_contact_holds_against_lying_sensors_bad_stamps_and_a_
           round(baseline * 1e3, 3), "mm; rogue", report["rogue_hz"], "Hz; plant", result_line(msgs))
     assert max(moved.values()) <= baseline + LIMIT_M, (moved, baseline)
     sts = statuses(msgs)
-    seen = check_faults_in_bag(sts)
+    # the reliable readers see every lie; the controller's realtime inputs are best effort, 1 deep (it may see none)
+    seen = check_faults_in_bag(sts, nodes=("kiro_impedance", "kiro_estimator"))
     assert 0 < seen <= sent["valve_command"]["rogue"]  # best-effort reader: not every rogue sample arrives
     est = final_counts(sts, "kiro_estimator")  # a reliable reader: each stamp lie is counted
     assert (int(est.get("joint_states: stamp ahead", 0)), int(est.get("joint_states: bad stamp", 0)),
