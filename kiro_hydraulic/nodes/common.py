@@ -226,7 +226,11 @@ class WaitLoop:
         for s in self.srvs:
             ws.add_service(s.handle)
         ws.wait(max(0, int(timeout_s * 1e9)))
-        for ptr in ws.get_ready_entities("subscription"):
+        # rclpy's own subscriptions (the /clock of the time source) first: the inputs' stamps are checked against
+        # the node's clock (nodes/inputs.py), which must be the newest received, not the one of before a stall
+        ready = sorted(ws.get_ready_entities("subscription"),
+                       key=lambda p: self._sub_by_ptr[p].handle in self.raw_handlers)
+        for ptr in ready:
             sub = self._sub_by_ptr[ptr]
             handler = self.raw_handlers.get(sub.handle)
             for got in self._take_all(sub):
