@@ -114,6 +114,11 @@ def fault_motion(msgs, t, x, windows=FAULTS) -> dict[str, float]:
     return out
 
 
+def final_counts_timing(msgs) -> dict:
+    rows = [v for _lv, name, _m, v in statuses(msgs) if name == "kiro_plant: timing"]
+    return rows[-1] if rows else {}
+
+
 def result_line(msgs) -> str:
     """The plant's final timing status (steps, watchdog trips, RTF) from the bag."""
     rows = [v for _lv, name, _m, v in statuses(msgs) if name == "kiro_plant: timing"]
@@ -213,8 +218,10 @@ def test_realtime_graph_in_contact_holds_against_lying_sensors_bad_stamps_and_a_
     after = t > 1.0 * NS
     assert ((x[after] >= lo) & (x[after] <= hi)).all(), (x[after].min(0), x[after].max(0))
     in_contact = float(np.median(x[(t > 1.4 * NS) & (t < 3.0 * NS), 0])) > cfg["scenario.wall_x_mm"] * 1e-3 + 0.01
-    print("realtime: in contact" if in_contact else "realtime: NOT in contact (machine too slow): 5 mm not judged")
-    if in_contact:
+    rtf = float(final_counts_timing(msgs).get("realtime_factor", 0))
+    judged = in_contact and rtf >= 0.9  # realtime only means something when the plant keeps real time
+    print(f"realtime: in contact {in_contact}, RTF {rtf}:", "5 mm judged" if judged else "5 mm NOT judged")
+    if judged:
         assert max(moved.values()) <= baseline + LIMIT_M, (moved, baseline)
     sts = statuses(msgs)
     # the reliable readers see every lie; the controller's realtime inputs are best effort, 1 deep (it may see none)

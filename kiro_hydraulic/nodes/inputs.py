@@ -12,7 +12,8 @@ every ``graph.fault_report_period_s`` while the counts change, and once at the e
 Two more checks run on every message that decodes (:meth:`InputGuard.check`):
 
 * **time sanity** (stamped messages): a stamp more than ``graph.stamp_tolerance_s`` ahead of the
-  node's clock (``GraphNode.clock_ns``: sim time) is ``stamp ahead``; a stamp before the newest one
+  node's clock (``GraphNode.clock_ns``: sim time), or of its newest accepted input when that is later,
+  is ``stamp ahead``; a stamp before the newest one
   accepted on that topic is ``stamp behind``. Both are dropped like a malformed message, so no single
   message can move a node's notion of "the newest period" (one joint_states stamped +10 000 s once
   made the estimator wait for ten million periods);
@@ -239,6 +240,7 @@ class InputGuard:
         self.bounds = SensorBounds(cfg) if cfg is not None else None
         self.tolerance_ns = int(float(cfg["graph.stamp_tolerance_s"]) * 1e9) if cfg is not None else None
         self.newest: dict[str, int] = {}  # newest accepted stamp per topic [ns]
+        self.newest_any = -1  # newest accepted stamp of any topic [ns]
         self.rates: dict[str, JointRate] = {}
         self.faults: dict[str, str] = {}  # topics in a sensor fault -> what
         self.fault_samples: dict[str, int] = {}
@@ -264,6 +266,7 @@ class InputGuard:
             return None
         if ns is not None and self.tolerance_ns is not None:
             self.newest[topic] = ns
+            self.newest_any = max(self.newest_any, ns)
         if topic in self.rates:
             self.rates[topic].accept(ns, got[1])
         if topic in self.faults:
@@ -271,7 +274,9 @@ class InputGuard:
         return got
 
     def _check_time(self, topic: str, ns: int) -> None:
-        if ns > self.g.clock_ns() + self.tolerance_ns:
+        # the reference is the node's clock, or its newest accepted input if that is later: /clock is best effort
+        # and on a loaded machine a node's clock fell > 20 ms behind its reliable inputs (lockstep, load 24)
+        if ns > max(self.g.clock_ns(), self.newest_any) + self.tolerance_ns:
             raise Malformed("stamp ahead", ns)
         if ns < self.newest.get(topic, -1):
             raise Malformed("stamp behind", ns)
