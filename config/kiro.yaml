@@ -147,7 +147,7 @@
       disable_after_s: 0.1                  # assumed: 100 control periods; shorter trips are CPU hiccups on a loaded host (realtime)
       estimate_fallback_s: 1.0              # assumed: half the plant's watchdog timeout: the controller bridges a dead estimator first
       input_timeout_s: 0.05                 # assumed: 50 periods behind the newest measurement = stale (zero command)
-      stamp_tolerance_s: 0.02               # assumed: a node's /clock lags its inputs by 1-2 periods (sent first, taken in any order); 20 periods
+      stamp_tolerance_s: 0.5                # assumed: above a node's stall + /clock lag on a loaded host (20 ms gave 441 false drops in realtime at load 20); a lie within it costs <= 0.5 s of that topic
       fault_report_period_s: 1.0            # assumed: input faults logged / sent to /diagnostics at most 1 Hz
       extra_subscribers: 0                  # assumed: kiro run sets 1 when the recorder runs
       inject: ""                            # assumed: no fault injection (kiro run --inject drop/delay/freeze sets it)

@@ -178,7 +178,7 @@ def test_the_estimator_survives_stamps_ten_thousand_seconds_ahead_and_behind(ros
             neg = bytearray(_js(0, Q0))
             neg[4:8] = (-9999).to_bytes(4, "little", signed=True)
             node.on_joint_states(bytes(neg), {})
-            node.on_joint_states(_js((k - 50) * DT, Q0), {})
+            node.on_joint_states(_js((k - 50) * DT, Q0 + k * 1e-5), {})
     assert sent == [k * DT for k in range(200)]  # every period estimated, nothing missed
     assert node.guard.counts == {"joint_states: stamp ahead": 1, "joint_states: bad stamp": 1,
                                  "joint_states: stamp behind": 1}
