@@ -67,6 +67,11 @@
       pressure_noise_pa: 0.0                # assumed: 0 (see above); try 2.0e4
       force_noise_n: 0.0                    # assumed: 0 (see above); try 0.5
       seed: 0                               # assumed: RNG seed of the sensor noise
+      ft_force_range_n: 2000.0              # assumed: rated range of a wrist F/T sensor for a 100 N contact task (ATI Omega160 class: 2.5 kN)
+      ft_torque_range_nm: 200.0             # assumed: rated torque range of that sensor class
+      joint_limit_margin_deg: 5.0           # assumed: the end stops are stiff springs (< 0.1 deg at full load); 5 deg beyond a limit is no real angle
+      pressure_min_pa: -3.0e+5              # assumed: physically -1 bar (vacuum), but the model has no cavitation and dips to -2.19 bar gauge for 1-2 ms in case 1 (0.52-0.98 s): -3 bar until it clamps
+      joint_rate_limit_rad_s: 20.0          # assumed: 2x the fastest actuator at full valve opening, no load (rotary joint 6: ~10 rad/s; cylinders ~0.5 m/s, ~3-5 rad/s): docs/decisions/0008
 
     plant:
       dt_s: 0.001                           # paper, sec. 4.1 (sample time)
@@ -144,10 +149,11 @@
       disable_after_s: 0.1                  # assumed: 100 control periods; shorter trips are CPU hiccups on a loaded host (realtime)
       estimate_fallback_s: 1.0              # assumed: half the plant's watchdog timeout: the controller bridges a dead estimator first
       input_timeout_s: 0.05                 # assumed: 50 periods behind the newest measurement = stale (zero command)
+      stamp_tolerance_s: 0.5                # assumed: above a node's stall + /clock lag on a loaded host (20 ms gave 441 false drops in realtime at load 20); a lie within it costs <= 0.5 s of that topic
       fault_report_period_s: 1.0            # assumed: input faults logged / sent to /diagnostics at most 1 Hz
       extra_subscribers: 0                  # assumed: kiro run sets 1 when the recorder runs
       inject: ""                            # assumed: no fault injection (kiro run --inject drop/delay/freeze sets it)
-      realtime_clock_readers: false         # assumed: realtime nodes need no /clock (stamps are t_k; sim time = wall time)
+      realtime_clock_readers: true          # assumed: the stamp checks (nodes/inputs.py) need sim time; false saves ~3 % CPU
 
     rt:
       enabled: false                        # assumed: OS defaults unless asked for (kiro run --mode realtime sets true)

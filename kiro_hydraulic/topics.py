@@ -84,7 +84,8 @@ TOPICS: tuple[Topic, ...] = (
           LATCHED_QOS),
     Topic(DIAGNOSTICS, msgdefs.DIAGNOSTIC_ARRAY, "every node", "on change + 1 Hz",
           "contact-loss fault (impedance: ERROR once β switches, armed state); valve watchdog (plant: ERROR); "
-          "dropped inputs (WARN `<node>: inputs`); loop timing (`<node>: timing`)"),
+          "dropped inputs (WARN `<node>: inputs`); sensor faults (ERROR `<node>: sensor fault`); foreign "
+          "valve_command writers (plant: ERROR `kiro_plant: command integrity`); loop timing (`<node>: timing`)"),
     Topic(CLOCK, msgdefs.CLOCK, "kiro_plant", "1 kHz (lockstep)", "sim time", "best_effort, volatile, keep_last 1"),
     Topic(PARAMETER_EVENTS, msgdefs.PARAMETER_EVENT, "every node (rclpy)", "on change",
           "parameter declarations at start-up and every accepted `ros2 param set` (live tuning; the change is "

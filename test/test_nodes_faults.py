@@ -39,7 +39,7 @@ EXPECTED = {  # node -> malformed messages it subscribes to per round (publish_b
     "kiro_estimator": 3,  # joint_states x3
     "kiro_controller": 3 + 1 + 1 + 1 + 1,  # joint_states x3, wrench, estimate, reference, pressures
     "kiro_impedance": 3 + 1,  # joint_states x3, wrench
-    "kiro_plant": 2 + 1,  # valve_command x2, reference
+    "kiro_plant": 1,  # reference (its valve_command x2 come from a writer that is not the controller: never decoded)
 }
 
 
@@ -87,6 +87,10 @@ def test_malformed_messages_from_another_process_are_dropped_counted_and_reporte
         dropped = max(int(r["dropped"]) for r in reports[node])
         assert dropped == per_round * ROUNDS, f"{node}: {dropped} dropped, sent {per_round * ROUNDS}"
         assert all(r["level"] == 1 for r in reports[node] if int(r["dropped"]))
+    plant = max(reports["kiro_plant"], key=lambda r: int(r.get("valve_command: foreign publisher", 0))
+                + int(r.get("valve_command: unverified publisher", 0)))
+    assert int(plant.get("valve_command: foreign publisher", 0)) + int(
+        plant.get("valve_command: unverified publisher", 0)) == 2 * ROUNDS, plant
     ctl = max(reports["kiro_controller"], key=lambda r: int(r["dropped"]))
     assert int(ctl["joint_states: wrong joint names"]) == ROUNDS and int(ctl["joint_states: wrong length"]) == ROUNDS
     assert int(ctl["chamber_pressures: wrong length"]) == ROUNDS and int(ctl["wrench: non-finite"]) == ROUNDS
@@ -194,8 +198,9 @@ def test_lockstep_estimator_goes_on_with_the_last_good_angles(ros_context):
 
     node = EstimatorNode(None)
     dt = node.dt_ns
-    node.on_joint_states(cdr.encode_joint_state(0, "", JOINT_NAMES, np.zeros(6), (), ()), {})
-    node.on_joint_states(cdr.encode_joint_state(dt, "", ["x"] * 6, np.zeros(6), (), ()), {})
+    q = np.radians(node.cfg["robot.q_initial_guess_deg"])  # inside the joint limits (plausible)
+    node.on_joint_states(cdr.encode_joint_state(0, "", JOINT_NAMES, q, (), ()), {})
+    node.on_joint_states(cdr.encode_joint_state(dt, "", ["x"] * 6, q, (), ()), {})
     assert node.last_ns == dt and node.guard.counts == {"joint_states: wrong joint names": 1, "joint_states: held": 1}
     node.on_joint_states(cdr.encode_joint_state(7 * dt, "", JOINT_NAMES, [np.nan] * 6, (), ()), {})
     assert node.last_ns == dt  # not the awaited period: only dropped
@@ -210,6 +215,7 @@ def test_realtime_impedance_holds_the_reference_on_a_stale_wrench_and_resumes_wh
 
     node = ImpedanceNode(["--ros-args", "-p", "graph.mode:=realtime"])
     dt, q0 = node.dt_ns, node.q0
+    node.clock_ns = lambda: 10**12  # no /clock here: a clock far ahead of every stamp (time sanity not tested)
     refs, diags = [], []
     node.pub[T.JOINT_REFERENCE].publish = lambda buf: refs.append(deserialize_message(buf, JointState))
     node.publish_diag = lambda statuses: diags.extend(statuses)

@@ -179,10 +179,19 @@ class WaitLoop:
         self.raw_handlers: dict = {}
         self.group = group if group is not None else LoopGroup()
         self.group.loops.append(self)
+        self.gid_subs: set = set()  # subscriptions whose handler gets info["publisher_gid"] (nodes/rcl_take.py)
+        self._gid_taker = None
+        self.errors = 0  # messages rclpy could not take or deserialise (non-raw subscriptions: /clock)
 
-    def subscribe(self, topic: str, schema: str, handler, qos: QoSProfile = RELIABLE):
+    def subscribe(self, topic: str, schema: str, handler, qos: QoSProfile = RELIABLE, with_gid: bool = False):
+        """A raw subscription; ``with_gid``: the handler's info also has the sender's ``publisher_gid``."""
         sub = self.node.create_subscription(_msg_class(schema), topic, lambda _m: None, qos, raw=True)
         self.raw_handlers[sub.handle] = handler
+        if with_gid:
+            from kiro_hydraulic.nodes.rcl_take import GidTaker
+
+            self._gid_taker = self._gid_taker or GidTaker()
+            self.gid_subs.add(sub.handle)
         self.group.invalidate()
         return sub
 
@@ -190,13 +199,43 @@ class WaitLoop:
         """Wait up to ``timeout_s`` and run everything that is ready (all queued messages)."""
         self.group.spin_once(timeout_s, self)
 
+    def _take_all(self, sub):
+        """Every message queued on ``sub``: ``(message, info)``; with the sender's GID for ``gid_subs``."""
+        if sub.handle in self.gid_subs:
+            while (got := self._gid_taker.take(sub)) is not None:
+                yield got
+            return
+        if sub.raw:
+            yield from _taken(sub)
+            return
+        while True:  # deserialised (rclpy's /clock): a payload rclpy cannot read must not kill the node
+            try:
+                got = sub.handle.take_message(sub.msg_type, sub.raw)
+            except Exception:  # noqa: BLE001 - rclpy raises RuntimeError / ValueError on a bad payload
+                self.errors += 1
+                continue
+            if got is None:
+                return
+            yield got
+
+    def handle(self, sub, got) -> None:
+        """Run ``sub``'s handler on one taken message (a raw handler, or rclpy's callback for /clock)."""
+        handler = self.raw_handlers.get(sub.handle)
+        if handler is not None:
+            handler(got[0], got[1])
+            return
+        try:
+            sub.callback(got[0])
+        except Exception:  # noqa: BLE001 - e.g. a /clock with a negative time (rclpy: ValueError)
+            self.errors += 1
+
     def drain(self, keep: tuple[str, ...] = ()) -> int:
         """Take and drop every queued message of this node, except on the topics in ``keep`` (handled as
         usual); returns how many were dropped."""
         dropped, kept = 0, {self.node.resolve_topic_name(t) for t in keep}
         for sub in self.raw_subscriptions():
             handler = self.raw_handlers[sub.handle] if sub.topic_name in kept else None
-            for got in _taken(sub):
+            for got in self._take_all(sub):
                 if handler is None:
                     dropped += 1
                 else:
@@ -232,7 +271,7 @@ class LoopGroup:
         for loop in self.loops:
             for s in loop.node.subscriptions:
                 self.subs.append(s)
-                self._handler[s.handle.pointer] = (s, loop.raw_handlers.get(s.handle))
+                self._handler[s.handle.pointer] = (s, loop)
             self.srvs.extend(loop.node.services)
         for e in self.subs + self.srvs:
             self._stack.enter_context(e.handle)
@@ -257,13 +296,14 @@ class LoopGroup:
         for s in self.srvs:
             ws.add_service(s.handle)
         ws.wait(max(0, int(timeout_s * 1e9)))
-        for ptr in ws.get_ready_entities("subscription"):
-            sub, handler = self._handler[ptr]
-            for got in _taken(sub):
-                if handler is not None:
-                    handler(got[0], got[1])
-                else:
-                    sub.callback(got[0])
+        # rclpy's own subscriptions (the /clock of the time source) first: the inputs' stamps are checked against
+        # the node's clock (nodes/inputs.py), which must be the newest received, not the one of before a stall
+        ready = sorted(ws.get_ready_entities("subscription"),
+                       key=lambda p: self._handler[p][0].handle in self._handler[p][1].raw_handlers)
+        for ptr in ready:
+            sub, loop = self._handler[ptr]
+            for got in loop._take_all(sub):
+                loop.handle(sub, got)
         for ptr in ws.get_ready_entities("service"):
             srv = self._srv_by_ptr[ptr]
             got = srv.handle.service_take_request(srv.srv_type.Request)
@@ -311,7 +351,7 @@ class GraphNode:
             self.pub[topic] = self.node.create_publisher(_msg_class(schemas[topic]), topic, qos)
         self.diag_pub = self.node.create_publisher(_msg_class(msgdefs.DIAGNOSTIC_ARRAY), T.DIAGNOSTICS, RELIABLE)
         self.stats = TimingStats(self.dt)
-        self.guard = InputGuard(self, float(self.cfg["graph.fault_report_period_s"]))
+        self.guard = InputGuard(self, float(self.cfg["graph.fault_report_period_s"]), self.cfg)
         self.t_ns = 0  # newest sim time this node has seen [ns]
         # graph.inject: the faults on this node's topics (nodes/faults.py); the publishers are wrapped
         self.faulty = wrap_publishers(self, parse_faults(self.cfg["graph.inject"]), schemas, STAMPED,
@@ -320,6 +360,10 @@ class GraphNode:
         self.running = True
         self._next_diag = time.monotonic() + 1.0
         self._next_wait_report = time.monotonic() + WAIT_REPORT_S
+
+    def clock_ns(self) -> int:
+        """This node's clock [ns] (sim time: the newest /clock) that input stamps are checked against."""
+        return self.node.get_clock().now().nanoseconds
 
     # --- start-up handshake ---------------------------------------------------------------------
     def handshake_writers(self, with_diagnostics: bool = False) -> list:

@@ -1,0 +1,237 @@
+"""Hostile input into a running graph in contact (issue 14): lying sensors, stamps far off, a rogue
+valve_command writer, and (lockstep) thousands of fuzzed payloads on every topic the nodes read.
+
+One graph run per mode, the cases one after another in steady contact (case 1 is in steady contact
+from ≈ 1.5 s), recorded by kiro run's recorder:
+
+* 1.6 s: joint_states and wrench stamped +10 000 s, −10 000 s and 0.5 s behind (test/publish_hostile.py);
+* 1.7 s: a second valve_command writer at ±100 V, ≈ 6 kHz, for 0.3 s of sim time;
+* lockstep, 2.1 s on: 450 mutated CDR payloads on each of the seven input topics;
+* 3.0 s: the plant's F/T sensor reports force + 1e9 N for 0.1 s (``offset:wrench``);
+* 3.6 s: its encoders report every angle + 30° for 0.1 s (``offset:joint_states``).
+
+The first three must not change the run: lockstep is compared with the in-process engine's run (the
+clean run), bit for bit up to the fuzzing, within 5 mm through it. A sensor fault makes the arm hold
+with its task time paused, so afterwards the run lags the clean one by design; there the tool's motion
+over the fault and 0.3 s after, less the desired trajectory's, must stay within 5 mm. Realtime has no
+reference (it depends on the machine): the tool must stay inside the workspace box, and, when the run
+is in steady contact, the same measure over each fault must stay within 5 mm of its largest value over
+the fault-free stretches of the same run (a realtime run that never reaches the wall, as on a loaded
+2-core machine, cannot show the 5 mm: it is printed, not asserted).
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+
+import numpy as np
+from rclpy.serialization import deserialize_message
+from ros_procs import ROOT, finish, ros_env, start
+from test_nodes_lockstep import bag_messages
+
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag.msgdefs import message_class
+from kiro_hydraulic.cli.main import simulate
+from kiro_hydraulic.cli.run import claim_domain, run_graph
+from kiro_hydraulic.config import load_config
+from kiro_hydraulic.nodes import wire
+
+NS = 1_000_000_000
+INJECT = "offset:wrench@3.0:1e9:0.1,offset:joint_states@3.6:0.5236:0.1"
+PLAN = {"stamps_at": 1.6, "rogue_at": 1.7, "rogue_s": 0.3, "fuzz_at": None, "fuzz_until": 2.9,
+        "fuzz_per_topic": 450, "seed": 14}
+FAULTS = {"wrench 1e9 N": (3.0, 0.1), "joint_states +30 deg": (3.6, 0.1)}
+LIMIT_M = 0.005
+SUBSCRIBED = {  # node -> the topics publish_hostile.py writes that it reads (valve_command: see the plant)
+    "kiro_estimator": ("joint_states",),
+    "kiro_controller": ("joint_states", "wrench", "joint_states_estimated", "joint_reference", "chamber_pressures",
+                        "valves_enabled"),
+    "kiro_impedance": ("joint_states", "wrench", "valves_enabled"),
+    "kiro_plant": ("joint_reference",),
+}
+INJECTED = {"joint_states": 100, "wrench": 100}  # samples of each offset fault (0.1 s at 1 kHz, lockstep)
+
+
+def run_hostile(tmp_path, mode: str, duration: float, plan: dict):
+    cfg = load_config("step_wall", overrides={"scenario.duration_s": duration, "graph.extra_subscribers": 1,
+                                              "graph.fault_report_period_s": 0.2, "graph.inject": INJECT,
+                                              "graph.mode": mode})
+    bag = tmp_path / f"{mode}.mcap"
+    result: dict = {}
+    with claim_domain() as domain:
+        th = threading.Thread(target=lambda: result.update(run_graph(cfg, str(bag), tmp_path, domain=domain)),
+                              daemon=True)
+        th.start()
+        pub = start([str(ROOT / "test" / "publish_hostile.py"), json.dumps(plan)], ros_env(domain))
+        out, err = finish(pub, 300)
+        th.join(timeout=300)
+    assert pub.returncode == 0 and '"sent"' in out, (out, err[-3000:])
+    report = json.loads(out.strip().splitlines()[-1])
+    assert not th.is_alive() and result, "the graph did not finish"
+    # no node died: run_graph raises when one exits before the plant has finished; at the stop a node busy on a
+    # loaded machine may miss the SIGINT grace and get kiro run's SIGTERM (-15), which is not the input's doing
+    assert result["returncodes"]["kiro_plant"] == 0, result["returncodes"]
+    assert all(rc in (0, -15) for rc in result["returncodes"].values()), result["returncodes"]
+    steps = int(round(duration / cfg["plant.dt_s"])) + 1
+    assert result["timing"]["kiro_plant"]["steps"] == steps
+    return cfg, bag_messages(bag), report, steps
+
+
+def statuses(msgs) -> list[tuple[int, str, str, dict]]:
+    cls = message_class("diagnostic_msgs/msg/DiagnosticArray")
+    out = []
+    for buf in msgs[T.DIAGNOSTICS]:
+        for st in deserialize_message(buf, cls).status:
+            level = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level)
+            out.append((level, st.name, st.message, {kv.key: kv.value for kv in st.values}))
+    return out
+
+
+def final_counts(sts, node: str) -> dict:
+    rows = [v for _lv, name, _m, v in sts if name == f"{node}: inputs"]
+    assert rows, f"{node}: no inputs status in the bag"
+    return max(rows, key=lambda v: int(v["dropped"]) + sum(int(x) for k, x in v.items() if "publisher" in k))
+
+
+def poses(bufs) -> tuple[np.ndarray, np.ndarray]:
+    """Stamps [ns] and positions [m] of PoseStamped messages."""
+    return (np.array([wire.stamp_ns(b) for b in bufs]),
+            np.array([np.frombuffer(b, "<f8", 3, len(b) - 56) for b in bufs]))
+
+
+def fault_motion(msgs, t, x, windows=FAULTS) -> dict[str, float]:
+    """Per window (start, duration [s]): the largest motion [m] of the tool over the window and 0.3 s
+    after, less the motion of the desired trajectory (ee_pose_desired, which stands still in a hold)."""
+    td, xd = poses(msgs[T.EE_POSE_DESIRED])
+    xd_at = np.array([np.interp(t, td, xd[:, i]) for i in range(3)]).T
+    out = {}
+    for name, (a, d) in windows.items():
+        win = (t >= a * NS) & (t <= (a + d + 0.3) * NS)
+        k0 = int(np.argmax(win))
+        rel = (x[win] - x[k0]) - (xd_at[win] - xd_at[k0])
+        out[name] = float(np.linalg.norm(rel, axis=1).max())
+    return out
+
+
+def final_counts_timing(msgs) -> dict:
+    rows = [v for _lv, name, _m, v in statuses(msgs) if name == "kiro_plant: timing"]
+    return rows[-1] if rows else {}
+
+
+def result_line(msgs) -> str:
+    """The plant's final timing status (steps, watchdog trips, RTF) from the bag."""
+    rows = [v for _lv, name, _m, v in statuses(msgs) if name == "kiro_plant: timing"]
+    v = rows[-1] if rows else {}
+    return f"RTF {v.get('realtime_factor')}, {v.get('watchdog_trips')} watchdog steps of {v.get('steps')}"
+
+
+def check_faults_in_bag(sts, nodes=("kiro_controller", "kiro_impedance", "kiro_estimator")) -> int:
+    """The sensor faults (ERROR, then OK) of ``nodes`` and the foreign writer (ERROR) are in the bag; returns how
+    many valve_command samples the plant refused as not the controller's."""
+    both = ("wrench", "joint_states")
+    for node, topics in (("kiro_controller", both), ("kiro_impedance", both), ("kiro_estimator", ("joint_states",))):
+        if node not in nodes:
+            continue
+        for topic in topics:
+            levels = [lv for lv, name, _m, v in sts if name == f"{node}: sensor fault" and v.get("topic") == topic]
+            assert levels[:1] == [2] and 0 in levels, (node, topic, levels)  # ERROR, then OK when it ended
+    foreign = [m for lv, name, m, _v in sts if lv == 2 and name == "kiro_plant: command integrity"]
+    assert foreign and all("foreign valve_command publisher /publish_hostile" in m for m in foreign), foreign
+    plant = final_counts(sts, "kiro_plant")
+    seen = sum(int(plant.get(f"valve_command: {k} publisher", 0)) for k in ("foreign", "unverified"))
+    return seen
+
+
+def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_writer_and_fuzzing(tmp_path):
+    duration = 4.3
+    plan = {**PLAN, "fuzz_at": 2.1}
+    cfg, msgs, report, steps = run_hostile(tmp_path, "lockstep", duration, plan)
+    sent = report["sent"]
+    assert report["rogue_hz"] > 3000 and sent["valve_command"]["rogue"] > 1000, report
+    fuzz = {t: sum(n for k, n in kinds.items() if k.startswith("fuzz")) for t, kinds in sent.items()}
+    assert sum(fuzz.values()) >= 3000, fuzz  # thousands, on all seven topics
+    assert all(fuzz[t] > 0 for t in SUBSCRIBED["kiro_controller"] + ("valve_command",)), fuzz
+    # the clean run: the in-process engine (the graph reproduces it bit for bit when nothing is wrong)
+    simulate("step_wall", "tank", {"scenario.duration_s": duration}, out=str(tmp_path / "clean.mcap"))
+    t_ref, x_ref = poses(bag_messages(tmp_path / "clean.mcap")[T.EE_POSE])
+    t, x = poses(msgs[T.EE_POSE])
+    assert np.array_equal(t, t_ref), (len(t), len(t_ref))
+    clean = t < 2.1 * NS  # up to the fuzzing: the stamp lies and the rogue writer changed nothing, bit for bit
+    assert np.array_equal(x[clean], x_ref[clean])
+    dev = np.linalg.norm(x - x_ref, axis=1)
+    fuzzed = t < 3.0 * NS
+    moved = fault_motion(msgs, t, x)
+    print("lockstep: max deviation from the clean run up to the sensor faults",
+          round(float(dev[fuzzed].max()) * 1e3, 4),
+          "mm; tool motion beyond the desired over each sensor fault [mm]:",
+          {k: round(v * 1e3, 3) for k, v in moved.items()}, "; deviation at the end (task time paused by the holds)",
+          round(float(dev[-1]) * 1e3, 3), "mm; rogue", report["rogue_hz"], "Hz; fuzz", fuzz, "acked", report["acked"])
+    assert dev[fuzzed].max() <= LIMIT_M
+    assert max(moved.values()) <= LIMIT_M, moved
+    sts = statuses(msgs)
+    seen = check_faults_in_bag(sts)
+    # none applied (the bit-equality above); counted: each that arrived (the flooding writer's keep-last history
+    # drops what the plant has not acknowledged yet: 19 531 of 25 408 arrived in one run)
+    assert 0 < seen <= sent["valve_command"]["rogue"] + fuzz["valve_command"], seen
+    # every bad sample that reached a node is counted: exactly for the estimator (one 1000-deep reliable queue,
+    # a light node); the others' queues can overflow while the node is descheduled on a loaded machine
+    # (valves_enabled readers are 1 deep), so there: the injected faults exactly, the rest at most what was
+    # sent (the exact count per payload: test_input_checks.py, fed straight into the controller)
+    for node, topics in SUBSCRIBED.items():
+        want = sum(sum(sent.get(tp, {}).values()) for tp in topics) + sum(INJECTED.get(tp, 0) for tp in topics)
+        counts = final_counts(sts, node)
+        got = int(counts["dropped"])
+        print(node, "dropped", got, "of", want, "sent or injected")
+        if node == "kiro_estimator":
+            assert got == want, (node, got, want, counts)
+        assert sum(INJECTED.get(tp, 0) for tp in topics) < got <= want, (node, got, want, counts)
+        for tp in topics:  # (valves_enabled: its readers are 1 deep, none of the fuzz reached them in a run)
+            assert tp == "valves_enabled" or any(k.startswith(f"{tp}: ") for k in counts), (node, tp, counts)
+    # the recorder kept writing: every period's pose, up to the end, is in the bag (compared above)
+    assert wire.stamp_ns(msgs[T.EE_POSE][-1]) == (steps - 1) * cfg["plant.dt_s"] * NS
+
+
+def test_realtime_graph_in_contact_holds_against_lying_sensors_bad_stamps_and_a_rogue_writer(tmp_path):
+    duration = 4.1
+    cfg, msgs, report, steps = run_hostile(tmp_path, "realtime", duration, PLAN)
+    sent = report["sent"]
+    t, x = poses(msgs[T.EE_POSE])
+    faults = {**FAULTS, "rogue valve_command": (PLAN["rogue_at"], PLAN["rogue_s"])}
+    moved = fault_motion(msgs, t, x, faults)
+    # the same measure over the fault-free stretches of this run (steady contact from 1.4 s): what realtime
+    # itself does on this machine (on a loaded 2-core host the plant falls behind and its watchdog centres the
+    # valves for most steps), so the faults are judged by what they add to it
+    busy = [(a, a + d + 0.3) for a, d in faults.values()]  # (the stamp lies change nothing: lockstep, bit for bit)
+    free = {f"{a:.2f}": (a, 0.1) for a in np.arange(1.4, duration - 0.4, 0.05)
+            if not any(lo < a + 0.4 - 1e-9 and a + 1e-9 < hi for lo, hi in busy)}
+    assert free, busy
+    baseline = max(fault_motion(msgs, t, x, free).values())
+    print("realtime: tool motion beyond the desired over each fault [mm]:",
+          {k: round(v * 1e3, 3) for k, v in moved.items()}, "; over fault-free windows at most",
+          round(baseline * 1e3, 3), "mm; rogue", report["rogue_hz"], "Hz; plant", result_line(msgs))
+    # What realtime guarantees whatever the machine: the lies and the rogue's ±100 V never drive the tool out of
+    # the workspace box (applied, they took it to x 1270 mm, z -831 mm). The 5 mm criterion needs steady contact,
+    # which realtime did not reach on this 2-core machine at load 12-20 (tool at x ~1994 mm, wall at 2200 mm)
+    lo = np.asarray(cfg["impedance.workspace_min_mm"]) * 1e-3 - 0.02
+    hi = np.asarray(cfg["impedance.workspace_max_mm"]) * 1e-3 + 0.02
+    after = t > 1.0 * NS
+    assert ((x[after] >= lo) & (x[after] <= hi)).all(), (x[after].min(0), x[after].max(0))
+    in_contact = float(np.median(x[(t > 1.4 * NS) & (t < 3.0 * NS), 0])) > cfg["scenario.wall_x_mm"] * 1e-3 + 0.01
+    rtf = float(final_counts_timing(msgs).get("realtime_factor", 0))
+    judged = in_contact and rtf >= 0.9  # realtime only means something when the plant keeps real time
+    print(f"realtime: in contact {in_contact}, RTF {rtf}:", "5 mm judged" if judged else "5 mm NOT judged")
+    if judged:
+        assert max(moved.values()) <= baseline + LIMIT_M, (moved, baseline)
+    sts = statuses(msgs)
+    # the reliable readers see every lie; the controller's realtime inputs are best effort, 1 deep (it may see none)
+    for topic in ("wrench", "joint_states"):  # (kiro run's realtime bag misses some samples, /diagnostics too)
+        assert any(lv == 2 and name.endswith(": sensor fault") and v.get("topic") == topic
+                   for lv, name, _m, v in sts), topic
+    seen = check_faults_in_bag(sts, nodes=())
+    assert 0 < seen <= sent["valve_command"]["rogue"]  # best-effort reader: not every rogue sample arrives
+    est = final_counts(sts, "kiro_estimator")  # a reliable reader: each stamp lie is counted
+    assert (int(est.get("joint_states: stamp ahead", 0)), int(est.get("joint_states: bad stamp", 0)),
+            int(est.get("joint_states: stamp behind", 0))) == (1, 1, 1), est
+    # no node stopped: the estimator published up to the end
+    assert wire.stamp_ns(msgs[T.ESTIMATED][-1]) >= (duration - 0.1) * NS
