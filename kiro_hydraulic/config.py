@@ -226,9 +226,17 @@ def package_config_dir() -> Path:
 
 
 def scenario_path(name: str) -> Path:
-    if name not in SCENARIOS:
-        raise ConfigError(f"unknown scenario '{name}': allowed one of {', '.join(SCENARIOS)}")
-    return package_config_dir() / "scenarios" / f"{name}.yaml"
+    """A built-in scenario's file (``step_wall``, ...), or ``name`` itself if it is a path to a YAML file."""
+    if name in SCENARIOS:
+        return package_config_dir() / "scenarios" / f"{name}.yaml"
+    path = Path(name)
+    if path.suffix in (".yaml", ".yml") or "/" in name:
+        if not path.is_file():
+            raise ConfigError(f"scenario file not found: {path}" if not path.exists()
+                              else f"scenario file {path} is not a file")
+        return path
+    raise ConfigError(f"unknown scenario '{name}': allowed one of {', '.join(SCENARIOS)}, or a path to a "
+                      "scenario YAML file")
 
 
 def read_params_file(path: str | Path) -> dict[str, Any]:
@@ -238,6 +246,12 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
         doc = yaml.load(path.read_text(), Loader=_Loader)
     except FileNotFoundError:
         raise ConfigError(f"params file not found: {path}") from None
+    except IsADirectoryError:
+        raise ConfigError(f"params file {path} is a directory, not a file") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"params file {path} is not a text (UTF-8) file") from None
+    except OSError as exc:
+        raise ConfigError(f"params file {path} cannot be read: {exc.strerror or exc}") from None
     except yaml.YAMLError as exc:
         raise ConfigError(f"params file {path} is not valid YAML: {exc}".replace("\n", " ")) from None
     if not isinstance(doc, dict):
@@ -468,6 +482,42 @@ def parse_override(text: str) -> tuple[str, Any]:
         return name.strip(), yaml.load(raw, Loader=_Loader)
     except yaml.YAMLError:
         raise ConfigError(f"override '{text}': value is not valid YAML") from None
+
+
+def load_layers(scenario: str | None, config: str | Path | None = None,
+                overrides: Mapping[str, Any] | None = None) -> tuple[Config, list[str]]:
+    """The command line's layering: ``config/kiro.yaml`` < scenario file < ``--config`` file < ``--param``.
+
+    Returns the validated config and one warning per value of the scenario that the ``--config`` file
+    changes, and per value of the ``--config`` file that the command line (``--param``, ``--duration``,
+    ...) changes: what a user wrote in a file is never replaced silently.
+    """
+    scenario_values = read_params_file(scenario_path(scenario)) if scenario else {}
+    config_values = read_params_file(config) if config else {}
+    warnings = []
+    label = f"scenario {scenario}"
+    for name, value in config_values.items():
+        if name in scenario_values and _norm(scenario_values[name]) != _norm(value):
+            warnings.append(f"--config {config} sets {name} = {_text(value)} over {_text(scenario_values[name])} "
+                            f"of {label}; using {_text(value)}")
+    for name, value in (overrides or {}).items():
+        if name in config_values and _norm(config_values[name]) != _norm(value):
+            warnings.append(f"the command line sets {name} = {_text(value)} over {_text(config_values[name])} "
+                            f"of --config {config}; using {_text(value)}")
+    cfg = load_config(scenario, extra_files=[config] if config else (), overrides=overrides)
+    return cfg, warnings
+
+
+def _norm(v: Any) -> Any:
+    if isinstance(v, list | tuple):
+        return tuple(_norm(x) for x in v)
+    return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else v
+
+
+def _text(v: Any) -> str:
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_text(x) for x in v) + "]"
+    return _show(v) if not isinstance(v, str) else v
 
 
 def load_config(

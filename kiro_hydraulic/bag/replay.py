@@ -15,6 +15,7 @@ Deviations of the actual publish instant from the schedule are kept per message 
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -85,6 +86,9 @@ def select_topics(info: BagInfo, topics: Iterable[str] | None, exclude: Iterable
     return sorted(chosen - names["excluded topic"])
 
 
+_TOPIC_NAME = re.compile(r"^(~/|/)?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z0-9_]+)*$")
+
+
 def parse_remaps(remaps: Iterable[str] | None) -> dict[str, str]:
     """``["a:=b", ...]`` -> ``{"/a": "b"}`` (keys normalised to a leading ``/``).
 
@@ -96,6 +100,10 @@ def parse_remaps(remaps: Iterable[str] | None) -> dict[str, str]:
         src, sep, dst = r.partition(":=")
         if not sep or not src or not dst:
             raise BagError(f"bad remap {r!r}; expected FROM:=TO")
+        for name in (src, dst):
+            if not _TOPIC_NAME.match(name) or "//" in name or name.endswith("/"):
+                raise BagError(f"bad remap {r!r}: {name!r} is not a valid ROS topic name (letters, digits, _ "
+                               "and /; not starting with a digit)")
         out[_norm(src)] = dst
     return out
 
@@ -164,7 +172,10 @@ class Player:
                 cls = message_class(schema)
             except (ImportError, AttributeError, ValueError) as err:
                 raise BagError(f"topic {t!r}: message type {schema!r} not installed ({err})") from None
-            self.publishers[t] = node.create_publisher(cls, remaps.get(_norm(t), t), qos_from_yaml(qos))
+            try:
+                self.publishers[t] = node.create_publisher(cls, remaps.get(_norm(t), t), qos_from_yaml(qos))
+            except Exception as err:  # rclpy's invalid-name exceptions (a name the remap check let through)
+                raise BagError(f"topic {remaps.get(_norm(t), t)!r}: cannot publish: {err}".splitlines()[0]) from None
         self.clock_pub = None
         if clock:
             cls = message_class(CLOCK)

@@ -11,6 +11,7 @@ and exit status 2; never a traceback.
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 
@@ -50,10 +51,14 @@ def cmd_replay(args) -> int:
     from kiro_hydraulic.bag.replay import Player, open_bag, parse_remaps, select_topics
 
     try:
-        if args.rate <= 0:
-            raise BagError(f"--rate must be > 0, not {args.rate}")
-        if args.start_offset < 0:
-            raise BagError(f"--start-offset must be >= 0, not {args.start_offset}")
+        if not (math.isfinite(args.rate) and args.rate > 0):
+            raise BagError(f"--rate must be a finite number > 0, not {args.rate}")
+        for option, value in (("--start-offset", args.start_offset), ("--delay", args.delay),
+                              ("--wait-for-subscribers", args.wait_for_subscribers)):
+            if not (math.isfinite(value) and value >= 0):
+                raise BagError(f"{option} must be a finite number >= 0, not {value}")
+        if args.subscribers is not None and args.subscribers < 0:
+            raise BagError(f"--subscribers must be >= 0, not {args.subscribers}")
         info = open_bag(args.bag)
         topics = select_topics(info, args.topics, args.exclude)
         remaps = parse_remaps(args.remap)

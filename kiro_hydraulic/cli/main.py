@@ -16,7 +16,9 @@ import sys
 import time
 from pathlib import Path
 
-from kiro_hydraulic.config import SCENARIOS, VARIANTS, ConfigError, load_config, parse_override
+from kiro_hydraulic import jsonsafe
+from kiro_hydraulic.cli.outputs import check_output_file, write_text_atomic
+from kiro_hydraulic.config import SCENARIOS, VARIANTS, ConfigError, load_layers, parse_override
 
 
 def _gain_overrides(args) -> dict:
@@ -34,22 +36,32 @@ def simulate(scenario: str, controller: str, overrides: dict | None = None, out:
              config: str | None = None, progress: bool = False, record_window=None) -> dict:
     """Run the in-process engine; write the bag if ``out``; return the summary with timing."""
     from kiro_hydraulic.sim.engine import Engine
-    from kiro_hydraulic.sim.recording import BackgroundBagSink, run_metadata
+    from kiro_hydraulic.sim.recording import BackgroundBagSink, end_record, run_metadata
     from kiro_hydraulic.sim.summary import signals_from_trace, summarize
 
-    cfg = load_config(scenario, base=config, overrides=overrides)
-    engine = Engine(cfg, controller)
+    cfg, warnings = load_layers(scenario, config, overrides)
+    for w in warnings:
+        print(f"kiro sim: warning: {w}", file=sys.stderr)
+    try:
+        engine = Engine(cfg, controller)
+    except ValueError as err:  # e.g. task.x_initial_mm out of reach (the IK finds no initial configuration)
+        raise ConfigError(str(err)) from None
     window = tuple(record_window) if record_window else None  # (t0, t1) [s]: write only that span
     sink = BackgroundBagSink(out, run_metadata(cfg, controller), window=window) if out else None
 
     def report(k, n):
         print(f"\r  {scenario}/{controller}: {100 * k / n:5.1f} %", end="", file=sys.stderr, flush=True)
 
+    end = end_record(False, "the engine stopped with an error", "engine")
     try:
         tr, timing = engine.run(sink=sink, progress=report if progress else None)
+        end = end_record(True, "run finished", "engine", steps_done=engine.steps_done, steps_expected=engine.n_steps)
+    except KeyboardInterrupt:
+        end = end_record(False, f"interrupted after {engine.steps_done} of {engine.n_steps} periods", "engine")
+        raise
     finally:
         if sink is not None:
-            sink.close(engine.trace, engine.steps_done)
+            sink.close(getattr(engine, "trace", None), getattr(engine, "steps_done", 0), end)
     if progress:
         print(file=sys.stderr)
     summary = summarize(signals_from_trace(tr), run_metadata(cfg, controller))
@@ -61,6 +73,12 @@ def simulate(scenario: str, controller: str, overrides: dict | None = None, out:
 
 def cmd_sim(args) -> int:
     t0 = time.perf_counter()
+    check_output_file(args.out, "--out")
+    check_output_file(args.summary_json, "--summary-json")
+    if args.out and args.summary_json and Path(args.out).resolve() == Path(args.summary_json).resolve():
+        raise ConfigError("--out and --summary-json name the same file")
+    if args.record_window and not (args.record_window[0] <= args.record_window[1]):
+        raise ConfigError(f"--record-window {args.record_window[0]:g} {args.record_window[1]:g}: T0 must be <= T1")
     summary = simulate(args.scenario, args.controller, _gain_overrides(args), args.out, args.config,
                        progress=not args.quiet, record_window=args.record_window)
     summary["wall_time_total_s"] = round(time.perf_counter() - t0, 3)
@@ -69,19 +87,23 @@ def cmd_sim(args) -> int:
 
 
 def cmd_summary(args) -> int:
-    from kiro_hydraulic.sim.recording import load_signals
-    from kiro_hydraulic.sim.summary import summarize
+    from kiro_hydraulic.sim.bag_summary import summarize_bag
 
     path = Path(args.bag)
     if not path.is_file():
-        raise ConfigError(f"bag not found: {path}")
+        raise ConfigError(f"bag not found: {path}" if not path.exists() else f"{path}: not a file")
+    check_output_file(args.summary_json, "--summary-json")
     try:
-        sig, meta = load_signals(path)
+        summary, warnings = summarize_bag(path)
     except ValueError as err:
         raise ConfigError(str(err)) from None
     except Exception as err:  # mcap raises several types for a non-MCAP or truncated file
         raise ConfigError(f"{path}: not a readable MCAP bag ({type(err).__name__}: {err})") from None
-    _emit(summarize(sig, meta), args.summary_json)
+    for w in warnings:
+        print(f"kiro summary: warning: {w}", file=sys.stderr)
+    if not summary.get("complete", True):
+        print(f"kiro summary: warning: {path}: incomplete run: {summary.get('incomplete_reason')}", file=sys.stderr)
+    _emit(summary, args.summary_json)
     return 0
 
 
@@ -108,7 +130,7 @@ def cmd_demo(args) -> int:
         bag = out / f"step_wall_{controller}.mcap"
         print(f"kiro sim --scenario step_wall --controller {controller} --out {bag}", file=sys.stderr)
         s = simulate("step_wall", controller, out=str(bag), progress=True)
-        (out / f"step_wall_{controller}.json").write_text(json.dumps(s, indent=2) + "\n")
+        write_text_atomic(out / f"step_wall_{controller}.json", jsonsafe.dumps(s, indent=2) + "\n")
         rows.append(s)
     rows.append(graph)
     main(["report", str(out / "step_wall_tank.mcap"), str(out / "step_wall_conventional.mcap"),
@@ -133,10 +155,10 @@ def _f(v, nd=3) -> str:
 
 
 def _emit(summary: dict, path: str | None) -> None:
-    text = json.dumps(summary, indent=2)
-    print(text)
+    text = jsonsafe.dumps(summary, indent=2)
     if path:
-        Path(path).write_text(text + "\n")
+        write_text_atomic(path, text + "\n")
+    print(text)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -144,7 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("sim", help="run the in-process engine (no DDS) and print the JSON summary")
-    p.add_argument("--scenario", choices=SCENARIOS, default="step_wall")
+    p.add_argument("--scenario", default="step_wall", metavar="NAME|FILE",
+                   help=f"built-in scenario ({', '.join(SCENARIOS)}) or a scenario YAML file of your own")
     p.add_argument("--controller", choices=VARIANTS, default="tank")
     p.add_argument("--kpf", type=float, help="force proportional gain K_pf (all axes)")
     p.add_argument("--kif", type=float, help="force integral gain K_if (all axes)")
@@ -154,7 +177,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write only sim time T0 <= t <= T1 [s] to the bag (golden bags)")
     p.add_argument("--summary-json", help="also write the summary to this file")
     p.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a parameter (repeatable)")
-    p.add_argument("--config", help="base params file instead of the package's config/kiro.yaml")
+    p.add_argument("--config", metavar="FILE", help="params file layered over the scenario (layers: config/kiro.yaml "
+                   "< scenario < --config < --param; a value --config changes is a warning)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=cmd_sim)
 
@@ -192,6 +216,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"kiro {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `kiro summary BAG | head`: the reader left; nothing more to say
+        sys.stderr.close()
+        return 1
 
 
 if __name__ == "__main__":

@@ -6,7 +6,6 @@ Any mix of ``kiro sim`` and ``kiro run`` bags; a tank and a conventional bag are
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -14,8 +13,11 @@ from kiro_hydraulic.config import ConfigError
 
 
 def cmd_report(args) -> int:
+    from kiro_hydraulic import jsonsafe
+    from kiro_hydraulic.cli.outputs import check_output_dir
     from kiro_hydraulic.report.build import BagReadError, build_report
 
+    check_output_dir(args.out, "--out")
     try:
         result = build_report(args.bags, args.out)
     except BagReadError as err:
@@ -25,7 +27,7 @@ def cmd_report(args) -> int:
     print(Path(args.out) / "metrics.json")
     print(Path(args.out) / "metrics.md")
     if args.print_metrics:
-        print(json.dumps(result["metrics"], indent=2), file=sys.stderr)
+        print(jsonsafe.dumps(result["metrics"], indent=2), file=sys.stderr)
     return 0
 
 

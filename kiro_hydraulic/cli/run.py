@@ -46,7 +46,7 @@ from pathlib import Path
 
 import yaml
 
-from kiro_hydraulic.config import FAULT_KINDS, ConfigError, load_config, parse_faults, parse_override
+from kiro_hydraulic.config import FAULT_KINDS, ConfigError, load_layers, parse_faults, parse_override
 from kiro_hydraulic.sim.recording import run_metadata
 
 NODES = ("kiro_impedance", "kiro_controller", "kiro_estimator", "kiro_plant")
@@ -291,12 +291,20 @@ def _tail(log: Path, n: int = 15) -> str:
         return ""
 
 
-def summary_from_bag(bag: Path) -> dict:
-    from kiro_hydraulic.sim.recording import load_signals
-    from kiro_hydraulic.sim.summary import summarize
+def summary_from_bag(bag: Path, cfg=None) -> dict:
+    """The bag's summary (complete or not), with the recorder's lost samples per 1 kHz topic given ``cfg``."""
+    from kiro_hydraulic.sim.bag_summary import recorder_losses, summarize_bag
 
-    sig, meta = load_signals(bag)
-    return summarize(sig, meta)
+    summary, warnings = summarize_bag(bag)
+    if warnings:
+        summary["warnings"] = warnings
+    if cfg is not None:
+        expected = int(round(float(cfg["scenario.duration_s"]) / float(cfg["plant.dt_s"]))) + 1
+        losses = recorder_losses(bag, expected)
+        if losses is not None:
+            summary["recorded_samples"] = losses
+            summary["lost_samples"] = sum(v["lost"] for v in losses.values())
+    return summary
 
 
 class Terminated(Exception):
@@ -316,6 +324,17 @@ def graph_overrides(overrides: dict, controller: str, mode: str, recorded: bool)
     return out
 
 
+def _check_reachable(cfg) -> None:
+    """The plant's initial configuration exists (IK of task.x_initial_mm), before any node starts."""
+    from kiro_hydraulic.model.arm import KiroArm
+    from kiro_hydraulic.model.plant import initial_configuration
+
+    try:
+        initial_configuration(cfg, KiroArm.from_config(cfg))
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+
+
 def cmd_run(args) -> int:
     inject = parse_injections(args.inject)
     faults = graph_faults(args.inject, args.mode)
@@ -326,8 +345,16 @@ def cmd_run(args) -> int:
         overrides["scenario.duration_s"] = args.duration
     bag = Path(args.bag) if args.bag else None
     overrides = graph_overrides(overrides, args.controller, args.mode, bag is not None and recorder_available())
-    cfg = load_config(args.scenario, base=args.config, overrides=overrides)
+    from kiro_hydraulic.cli.outputs import check_output_file
+
+    cfg, warnings = load_layers(args.scenario, args.config, overrides)
+    for w in warnings:
+        print(f"kiro run: warning: {w}", file=sys.stderr)
+    _check_reachable(cfg)
+    check_output_file(args.summary_json, "--summary-json")
     if bag is not None:
+        if bag.is_dir():
+            raise ConfigError(f"--bag {bag}: is a directory, not a file")
         bag.parent.mkdir(parents=True, exist_ok=True)
         bag.unlink(missing_ok=True)
     with tempfile.TemporaryDirectory(prefix="kiro_run_") as tmp:
@@ -347,7 +374,7 @@ def cmd_run(args) -> int:
     summary: dict = {}
     if bag is not None and bag.is_file():
         try:
-            summary = summary_from_bag(bag)
+            summary = summary_from_bag(bag, cfg)
         except ValueError as err:  # no kiro_run metadata
             summary = {"summary_error": str(err)}
         summary["bag"] = str(bag)
@@ -361,10 +388,13 @@ def cmd_run(args) -> int:
     message_faults = [a for t in result["timing"].values() if t for a in t.pop("injections", [])]
     if inject or message_faults:
         summary["injections"] = result["injections"] + message_faults
-    text = json.dumps(summary, indent=2)
-    print(text)
+    from kiro_hydraulic import jsonsafe
+    from kiro_hydraulic.cli.outputs import write_text_atomic
+
+    text = jsonsafe.dumps(summary, indent=2)
     if args.summary_json:
-        Path(args.summary_json).write_text(text + "\n")
+        write_text_atomic(args.summary_json, text + "\n")
+    print(text)
     last = {n: k for k, n, _ in inject}  # a node whose last injection was a kill is expected dead
     bad = {n: rc for n, rc in result["returncodes"].items()
            if rc not in (0, -signal.SIGINT) and not (last.get(n) == "kill" and rc == -signal.SIGKILL)}
@@ -378,14 +408,16 @@ def add_parser(sub) -> None:
     from kiro_hydraulic.config import SCENARIOS, VARIANTS
 
     p = sub.add_parser("run", help="run the ROS 2 node graph (separate processes) and print the JSON summary")
-    p.add_argument("--scenario", choices=SCENARIOS, default="step_wall")
+    p.add_argument("--scenario", default="step_wall", metavar="NAME|FILE",
+                   help=f"built-in scenario ({', '.join(SCENARIOS)}) or a scenario YAML file of your own")
     p.add_argument("--controller", choices=VARIANTS, default="tank")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--bag", help="record the run to this MCAP bag (needs the recorder node)")
     p.add_argument("--summary-json", help="also write the summary to this file")
     p.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a parameter (repeatable)")
     p.add_argument("--duration", type=float, help="run length [s] (default: the scenario's)")
-    p.add_argument("--config", help="base params file instead of the package's config/kiro.yaml")
+    p.add_argument("--config", metavar="FILE", help="params file layered over the scenario (layers: config/kiro.yaml "
+                   "< scenario < --config < --param; a value --config changes is a warning)")
     p.add_argument("--inject", action="append", metavar="SPEC",
                    help="fault injection (repeatable or comma-separated): kill:NODE@T, start:NODE@T (T: wall s after "
                    "the plant starts); drop:TOPIC@T[:FRACTION[:DUR]], delay:TOPIC@T:SECONDS[:DUR] (realtime only), "

@@ -56,6 +56,11 @@ def cmd_sweep(args) -> int:
     from kiro_hydraulic.report.build import sweep_figures, sweep_table
     from kiro_hydraulic.sim.sweep import grid_points, point_overrides, run_sweep
 
+    from kiro_hydraulic.cli.outputs import check_output_dir
+
+    check_output_dir(args.out, "--out")
+    if args.jobs < 1:
+        raise ConfigError(f"--jobs must be >= 1, not {args.jobs}")
     params = parse_params(args.param)
     fixed = {k: v[0] for k, v in params.items() if len(v) == 1}
     swept = {k: v for k, v in params.items() if len(v) > 1}

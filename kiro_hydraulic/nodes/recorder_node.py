@@ -54,6 +54,8 @@ from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import BagWriter, msgdefs, qos_policies, qos_yaml
 
 METADATA_NAME = "kiro_run"
+END_NAME = "kiro_run_end"
+"""Written at a clean close (kiro_hydraulic.sim.recording.END_NAME): a bag without it was cut short."""
 ROBOT_DESCRIPTION_QOS = T.LATCHED_QOS
 RECORD_DEPTH = 1000
 """Subscription history depth: a reliable writer is never made to overwrite what we have not taken."""
@@ -375,7 +377,12 @@ class Recorder:
                 pass
         finally:
             self.closed = True
-            self.writer.close()
+            try:
+                self.writer.add_metadata(END_NAME, {
+                    "complete": "true", "reason": "recorder closed cleanly", "source": "recorder",
+                    "counts": json.dumps(self.counts()), "gaps": json.dumps(self.gaps())})
+            finally:
+                self.writer.close()
 
 
 class _Stop:

@@ -14,9 +14,9 @@ and ``fig12_energy_gains.png`` for the rippled wall, ``fig13_x_gains.png`` and
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
+from kiro_hydraulic import jsonsafe
 from kiro_hydraulic.report import figures, tables
 from kiro_hydraulic.report.data import Run, run_from_bag, run_from_point
 
@@ -54,9 +54,9 @@ def load_runs(paths: list[Path]) -> list[Run]:
 def build_report(bags: list[str | Path], out_dir: str | Path) -> dict:
     """Write the figures and tables for ``bags``; return ``{"figures", "metrics": {bag: summary}, "runs"}``."""
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     paths = [Path(b) for b in bags]
-    runs = load_runs(paths)
+    runs = load_runs(paths)  # before anything is written: a bad bag leaves no half report behind
+    out.mkdir(parents=True, exist_ok=True)
     label_runs(runs, paths)
     groups: dict[str, list[int]] = {}
     for i, r in enumerate(runs):
@@ -74,7 +74,7 @@ def build_report(bags: list[str | Path], out_dir: str | Path) -> dict:
                                            title=f"Energy tank and switching parameters ({title})"))
         written.append(figures.force_figure(sub, out / f"{prefix}fig10_force.png"))
     metrics = {str(p): r.summary for p, r in zip(paths, runs, strict=True)}
-    tables.write_atomic(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+    tables.write_atomic(out / "metrics.json", jsonsafe.dumps(metrics, indent=2) + "\n")
     lead = [("bag", "_bag"), ("scenario", "scenario"), ("controller", "controller"),
             ("K_pf", "_kpf"), ("K_if", "_kif")]
     rows = [{**r.summary, "_bag": p.name, "_kpf": r.gains[0], "_kif": r.gains[1]} for p, r in zip(paths, runs,

@@ -52,8 +52,8 @@ def _params(meta: dict) -> dict:
 
 def run_from_bag(path: str | Path, label: str | None = None) -> Run:
     """Read a ``kiro sim`` / ``kiro run`` bag (see :func:`kiro_hydraulic.sim.recording.load_signals`)."""
+    from kiro_hydraulic.sim.bag_summary import summary_of
     from kiro_hydraulic.sim.recording import load_signals
-    from kiro_hydraulic.sim.summary import summarize
 
     sig, meta = load_signals(path)
     params = _params(meta)
@@ -93,7 +93,7 @@ def run_from_bag(path: str | Path, label: str | None = None) -> Run:
         T_u_j=float(tank_p.get("T_u_j", np.nan)),
         T_l_j=float(tank_p.get("T_l_j", np.nan)),
         gains=gains,
-        summary=summarize(sig, meta),
+        summary=summary_of(path, sig, meta)[0],
     )
 
 

@@ -20,6 +20,16 @@ from kiro_hydraulic.bag import BagWriter, cdr, qos_yaml_from_text, read_messages
 from kiro_hydraulic.model.arm import JOINT_NAMES
 
 METADATA_NAME = "kiro_run"
+END_NAME = "kiro_run_end"
+"""Metadata record written when a recording is closed cleanly: ``complete`` ("true"/"false"), ``reason``,
+``source`` (engine or recorder) and what the writer counted. A bag without it is from a run that crashed."""
+
+
+def end_record(complete: bool, reason: str, source: str, **counts) -> dict[str, str]:
+    """The ``kiro_run_end`` record (strings; non-string values as JSON text)."""
+    out = {"complete": "true" if complete else "false", "reason": reason, "source": source}
+    out.update({k: v if isinstance(v, str) else json.dumps(v) for k, v in counts.items()})
+    return out
 
 
 def run_metadata(cfg, variant: str) -> dict[str, str]:
@@ -74,8 +84,13 @@ class BagSink:
             w(ch[T.DIAGNOSTICS], ns, cdr.encode_diagnostic_array(ns, [contact_loss_status(*diag)]))
             self._last_diag = diag
 
-    def close(self) -> None:
-        self.writer.close()
+    def close(self, end: dict[str, str] | None = None) -> None:
+        """Close the bag; ``end``: the :data:`END_NAME` record to write first (None: none, a crashed run)."""
+        try:
+            if end is not None:
+                self.writer.add_metadata(END_NAME, end)
+        finally:
+            self.writer.close()
 
 
 class BackgroundBagSink:
@@ -101,10 +116,14 @@ class BackgroundBagSink:
         if k + 1 - self._k0 >= self.batch:
             self._send(tr, k + 1)
 
-    def close(self, tr=None, n: int | None = None) -> None:
-        """Send the rest of ``tr`` (rows up to ``n``), then wait for the writer to finish the bag."""
+    def close(self, tr=None, n: int | None = None, end: dict[str, str] | None = None) -> None:
+        """Send the rest of ``tr`` (rows up to ``n``), then wait for the writer to finish the bag.
+
+        ``end``: the :data:`END_NAME` record the writer adds before closing (None: the run did not finish)."""
         if tr is not None and n is not None and n > self._k0:
             self._send(tr, n)
+        if end is not None:
+            self._conn.send({"end": end})
         self._conn.send(None)
         self._conn.close()
         self._proc.join(timeout=60)
@@ -128,6 +147,7 @@ class _Rows:
 def _writer_process(conn, path: str, metadata: dict[str, str], window=None) -> None:
     sink = BagSink(path, metadata, window)
     held = None
+    end = None  # the engine died (pipe closed without the end record): the bag says so by lacking it
     try:
         while True:
             try:
@@ -136,12 +156,15 @@ def _writer_process(conn, path: str, metadata: dict[str, str], window=None) -> N
                 break
             if batch is None:
                 break
+            if "end" in batch:
+                end = batch["end"]
+                continue
             held = batch["quat"][0] if held is None else held
             rows = _Rows(batch, held)
             for k in range(len(rows.t)):
                 sink.record(k, rows)
     finally:
-        sink.close()
+        sink.close(end)
 
 
 def tank_row(tr, k: int) -> np.ndarray:
@@ -159,31 +182,90 @@ def contact_loss_status(detected: int, armed: int):
 
 
 # --- reading ------------------------------------------------------------------------------------
-def load_signals(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+SIGNAL_TOPICS = (T.WRENCH, T.EE_POSE, T.EE_POSE_DESIRED, T.EE_POSE_COMMANDED, T.TANK_STATE, T.WALL_POSITION)
+"""The topics the summary and the reports read; a kiro bag has at least one message on each."""
+_WIDTH = {T.WRENCH: 6, T.EE_POSE: 3, T.EE_POSE_DESIRED: 3, T.EE_POSE_COMMANDED: 3,
+          T.TANK_STATE: len(T.TANK_STATE_LABELS), T.WALL_POSITION: None}
+
+
+def load_signals(path: str | Path, verify: bool = True) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     """Arrays needed by the summary and the reports, from any kiro bag (sim or node graph).
 
-    Returns ``(signals, metadata)``; signals: t_* time vectors [s] and values per topic.
+    Returns ``(signals, metadata)``; signals: t_* time vectors [s] and values per topic. The bag is
+    first verified (:func:`kiro_hydraulic.bag.verify.verify`: chunk CRCs, counts against the
+    statistics) unless ``verify`` is False; then the ``kiro_run`` record and every signal topic
+    are checked (present, right number of values per message).
+
+    Raises:
+        ValueError: one line naming what is wrong (damaged chunk, missing key or topic, short array).
     """
+    from kiro_hydraulic.bag.check import BagError
+
+    if verify:
+        from kiro_hydraulic.bag.verify import verify as verify_bag
+
+        try:
+            verify_bag(path)
+        except BagError as err:
+            raise ValueError(str(err)) from None
     meta = read_metadata(path, METADATA_NAME)
     if meta is None:
         raise ValueError(f"{path}: no '{METADATA_NAME}' metadata record; not a kiro run bag")
-    wanted = {T.WRENCH, T.EE_POSE, T.EE_POSE_DESIRED, T.EE_POSE_COMMANDED, T.TANK_STATE, T.WALL_POSITION}
+    check_run_metadata(meta, path)
+    wanted = set(SIGNAL_TOPICS)
     rows: dict[str, list] = {name: [] for name in wanted}
     times: dict[str, list] = {name: [] for name in wanted}
     # a kiro_recorder bag names topics fully qualified ("/wrench", as rosbag2 does), a kiro sim bag relative
-    for topic, _, log_ns, _, msg in read_messages(path, topics=sorted(wanted | {"/" + n for n in wanted})):
-        topic = topic.lstrip("/")
-        if hasattr(msg, "header"):
-            stamp = msg.header.stamp
-            times[topic].append(stamp.sec + stamp.nanosec * 1e-9)
-        else:
-            times[topic].append(log_ns * 1e-9)
-        rows[topic].append(_values(topic, msg))
+    messages = read_messages(path, topics=sorted(wanted | {"/" + n for n in wanted}))
+    topic = None
+    try:
+        for topic, _, log_ns, _, msg in messages:
+            topic = topic.lstrip("/")
+            if hasattr(msg, "header"):
+                stamp = msg.header.stamp
+                times[topic].append(stamp.sec + stamp.nanosec * 1e-9)
+            else:
+                times[topic].append(log_ns * 1e-9)
+            rows[topic].append(_values(topic, msg))
+    except Exception as err:  # mcap_ros2 raises several types for bytes that do not decode
+        where = f"a {topic} message" if topic else "a message"
+        raise ValueError(f"{path}: {where} does not decode ({type(err).__name__}); not a readable kiro bag") from None
     sig = {}
-    for name in wanted:
-        sig["t_" + name] = np.asarray(times[name])
+    for name in SIGNAL_TOPICS:
+        if not rows[name]:
+            raise ValueError(f"{path}: no messages on topic '{name}'; the summary needs {', '.join(SIGNAL_TOPICS)}")
+        width = _WIDTH[name]
+        if width is not None:
+            bad = next((i for i, r in enumerate(rows[name]) if len(r) != width), None)
+            if bad is not None:
+                labels = f" ({', '.join(T.TANK_STATE_LABELS)})" if name == T.TANK_STATE else ""
+                raise ValueError(f"{path}: {name} message {bad} has {len(rows[name][bad])} values, expected "
+                                 f"{width}{labels}")
+        sig["t_" + name] = np.asarray(times[name], dtype=float)
         sig[name] = np.asarray(rows[name], dtype=float)
     return sig, meta
+
+
+def check_run_metadata(meta: dict[str, str], path="bag") -> None:
+    """The ``kiro_run`` keys the summary reads are present and parse; ValueError naming the key."""
+    for key in ("scenario", "controller", "contact_loss_time_s", "force_desired_n"):
+        if key not in meta:
+            raise ValueError(f"{path}: '{METADATA_NAME}' metadata has no key '{key}'")
+    try:
+        t_loss = float(meta["contact_loss_time_s"])
+    except ValueError:
+        t_loss = float("nan")
+    if not np.isfinite(t_loss):
+        raise ValueError(f"{path}: '{METADATA_NAME}' metadata 'contact_loss_time_s' = "
+                         f"{meta['contact_loss_time_s'][:40]!r} is not a finite number")
+    try:
+        force = json.loads(meta["force_desired_n"])
+        ok = isinstance(force, list) and force and all(isinstance(v, int | float) and np.isfinite(v) for v in force)
+    except ValueError:
+        ok = False
+    if not ok:
+        raise ValueError(f"{path}: '{METADATA_NAME}' metadata 'force_desired_n' = {meta['force_desired_n'][:40]!r} "
+                         "is not a JSON list of finite numbers")
 
 
 def _values(topic: str, msg) -> list[float] | float:

@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from kiro_hydraulic import jsonsafe
+
 BACKENDS = ("local", "dask")
 MODES = ("engine", "lockstep")
 TIMING_KEYS = ("sim_time_s", "wall_time_s", "realtime_factor", "point_wall_time_s", "point_cpu_s", "bag", "worker",
@@ -130,7 +132,7 @@ def run_point(spec: dict, out_dir: str | None = None, ship: bool = False) -> dic
     summary["point_wall_time_s"] = round(time.perf_counter() - t0, 3)
     summary["point_cpu_s"] = round(time.process_time() - c0, 3)  # CPU time of this point's process [s]
     summary["worker"] = f"{os.uname().nodename}:{os.getpid()}"
-    files[".json"] = (json.dumps(summary, indent=2) + "\n").encode()
+    files[".json"] = (jsonsafe.dumps(summary, indent=2) + "\n").encode()
     if ship:
         return {**summary, "_files": files}
     write_point_files(Path(out_dir), key, files)
@@ -148,14 +150,14 @@ def write_point_files(out: Path, key: str, files: dict[str, bytes]) -> None:
 def _bag_bytes(tr, meta) -> bytes:
     import tempfile
 
-    from kiro_hydraulic.sim.recording import BagSink
+    from kiro_hydraulic.sim.recording import BagSink, end_record
 
     with tempfile.TemporaryDirectory(prefix="kiro_sweep_") as tmp:
         path = Path(tmp) / "run.mcap"
         sink = BagSink(path, meta)
         for k in range(len(tr.t)):
             sink.record(k, tr)
-        sink.close()
+        sink.close(end_record(True, "run finished", "engine", steps_done=len(tr.t), steps_expected=len(tr.t)))
         return path.read_bytes()
 
 
@@ -252,6 +254,13 @@ def finished(out: Path, spec: dict, sha: str | None = None) -> dict | None:
         return None
     if summary.get("point") != spec or summary.get("config_sha") != (sha or config_sha(spec)):
         return None
+    from kiro_hydraulic.bag.check import BagError
+    from kiro_hydraulic.bag.verify import verify
+
+    try:  # a point is only believed done if its bag checks out
+        verify(out / f"{key}.mcap")
+    except BagError as err:
+        raise ValueError(f"{err} (or delete it to compute the point again)") from None
     return summary
 
 
