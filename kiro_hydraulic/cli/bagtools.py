@@ -52,11 +52,11 @@ def cmd_replay(args) -> int:
 
     try:
         if not (math.isfinite(args.rate) and args.rate > 0):
-            raise BagError(f"--rate must be a finite number > 0, not {args.rate}")
+            raise BagError(f"--rate must be > 0 and finite, not {args.rate}")
         for option, value in (("--start-offset", args.start_offset), ("--delay", args.delay),
                               ("--wait-for-subscribers", args.wait_for_subscribers)):
             if not (math.isfinite(value) and value >= 0):
-                raise BagError(f"{option} must be a finite number >= 0, not {value}")
+                raise BagError(f"{option} must be >= 0 and finite, not {value}")
         if args.subscribers is not None and args.subscribers < 0:
             raise BagError(f"--subscribers must be >= 0, not {args.subscribers}")
         info = open_bag(args.bag)
