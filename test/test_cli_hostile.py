@@ -75,6 +75,13 @@ def test_an_unwritable_summary_json_is_found_before_the_run_starts(files, capsys
 
 def test_an_unreachable_initial_pose_is_one_line_naming_the_parameter(capsys):
     refused(SIM + ["--param", "task.x_initial_mm=[4000,0,150]"], capsys, "task.x_initial_mm", "not reachable")
+    refused(["run", "--duration", "0.1", "--param", "task.x_initial_mm=[4000,0,150]"], capsys, "task.x_initial_mm",
+            "not reachable")  # before any node is started
+
+
+def test_run_checks_its_outputs_before_starting_the_graph(files, capsys):
+    refused(["run", "--duration", "0.1", "--summary-json", files["under_file"]], capsys, "--summary-json")
+    refused(["run", "--duration", "0.1", "--bag", files["dir"]], capsys, "--bag", "is a directory")
 
 
 @pytest.mark.parametrize("extra", [["--rate", "nan"], ["--rate", "inf"], ["--rate", "0"], ["--start-offset", "nan"],

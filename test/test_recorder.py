@@ -134,6 +134,14 @@ def test_sim_time_log_time_is_the_sim_step_the_message_was_received_in(tmp_path)
     assert len(off) <= n // 100, f"{len(off)} of {n} tank_state logged off their step (steps: {steps_off})"
 
 
+def test_a_clean_close_writes_the_end_record_with_the_counts(tmp_path):
+    bag, published, report = _record(tmp_path, 300, signal.SIGINT)
+    end = read_metadata(bag, "kiro_run_end")
+    assert end is not None and end["complete"] == "true" and end["source"] == "recorder"
+    assert json.loads(end["counts"]) == report["counts"] == {"/" + t.lstrip("/"): c for t, c in published.items()}
+    assert json.loads(end["gaps"]) == report["gaps"]
+
+
 def test_sigkill_leaves_a_recoverable_bag(tmp_path):
     n = 1500
     bag, published, _ = _record(tmp_path, n, signal.SIGKILL, {"flush_period_s": "0.2"})
@@ -146,6 +154,7 @@ def test_sigkill_leaves_a_recoverable_bag(tmp_path):
     assert check(fixed).status == OK
     assert sum(topic_counts(fixed).values()) == total
     assert read_metadata(fixed, "kiro_run")["controller"] == "tank"
+    assert read_metadata(fixed, "kiro_run_end") is None  # a recording cut short says so by lacking it
 
 
 def test_missing_bag_path_is_refused(tmp_path):

@@ -61,6 +61,7 @@ def test_summary_from_the_bag_equals_the_summary_of_the_run(case1):
         r = kiro("summary", str(bag))
         assert r.returncode == 0, r.stderr
         from_bag = json.loads(r.stdout)
+        assert from_bag.pop("complete") is True  # the bag's own verdict: the run finished (kiro_run_end)
         for key, value in from_bag.items():
             assert s[key] == value, (controller, key, s[key], value)
 

@@ -65,7 +65,6 @@ def simulate(scenario: str, controller: str, overrides: dict | None = None, out:
     if progress:
         print(file=sys.stderr)
     summary = summarize(signals_from_trace(tr), run_metadata(cfg, controller))
-    summary["complete"] = True  # as a bag of this run says (kiro_run_end)
     summary.update({k: round(v, 4) for k, v in timing.items()})
     if out:
         summary["bag"] = str(out)
