@@ -234,7 +234,8 @@ def test_fuzzing_every_subcommands_arguments_gives_exit_0_or_2_and_no_traceback(
             else:
                 assert code in (0, 2), (args, code, err)
             if code != 0:
-                assert (out + err if name == "bag check" else err).strip(), (args, "no message")  # check: verdict on stdout
+                said = out + err if name == "bag check" else err  # bag check prints its verdict on stdout
+                assert said.strip(), (args, "no message")
                 assert not any(_looks_valid(p) for p in outputs if p.suffix == ".json"), (args, outputs)
             tried += 1
     assert tried == 25 * 7

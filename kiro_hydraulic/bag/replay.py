@@ -102,8 +102,8 @@ def parse_remaps(remaps: Iterable[str] | None) -> dict[str, str]:
             raise BagError(f"bad remap {r!r}; expected --remap FROM:=TO")
         for name in (src, dst):
             if not _TOPIC_NAME.match(name) or "//" in name or name.endswith("/"):
-                raise BagError(f"bad remap {r!r} (--remap FROM:=TO): {name!r} is not a valid ROS topic name (letters, digits, _ "
-                               "and /; not starting with a digit)")
+                raise BagError(f"bad remap {r!r} (--remap FROM:=TO): {name!r} is not a valid ROS topic name "
+                               "(letters, digits, _ and /; not starting with a digit)")
         out[_norm(src)] = dst
     return out
 

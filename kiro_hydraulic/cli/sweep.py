@@ -52,11 +52,10 @@ def parse_params(items: list[str] | None) -> dict[str, list]:
 
 
 def cmd_sweep(args) -> int:
+    from kiro_hydraulic.cli.outputs import check_output_dir
     from kiro_hydraulic.config import load_config
     from kiro_hydraulic.report.build import sweep_figures, sweep_table
     from kiro_hydraulic.sim.sweep import grid_points, point_overrides, run_sweep
-
-    from kiro_hydraulic.cli.outputs import check_output_dir
 
     check_output_dir(args.out, "--out")
     if args.jobs < 1:
