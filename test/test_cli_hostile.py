@@ -85,7 +85,7 @@ def test_run_checks_its_outputs_before_starting_the_graph(files, capsys):
 
 
 @pytest.mark.parametrize("extra", [["--rate", "nan"], ["--rate", "inf"], ["--rate", "0"], ["--start-offset", "nan"],
-                                   ["--start-offset", "-1"], ["--delay", "nan"], ["--remap", "wrench:=1bad"],
+                                   ["--start-offset", "-1"], ["--start-offset", "1e308"], ["--delay", "nan"], ["--remap", "wrench:=1bad"],
                                    ["--remap", "wrench:=a b"], ["--remap", "wrench:="], ["--remap", "wrench:=a//b"]])
 def test_replay_refuses_non_finite_numbers_and_invalid_remaps_before_starting_ros(extra, capsys):
     refused(["replay", GOLDEN, "--delay", "0", *extra], capsys, extra[0])
@@ -129,113 +129,111 @@ def test_a_config_that_agrees_with_the_scenario_gives_no_warning(tmp_path, capsy
 
 
 # --- fuzzing ------------------------------------------------------------------------------------
-HOSTILE = ["nan", "inf", "-inf", "-1", "0", "1e308", "", "abc", "[1,2", "x=y", "=", "é\u202e", "--", "-",
-           "/dev/null", "/proc/self/nope", "a" * 300]
+HOSTILE = ["nan", "inf", "-inf", "-1", "0", "1e308", "", "abc", "[1,2", "x=y", "=", "a:=b", "a:=1b", "é\u202e",
+           "/dev/null", "/proc/self/nope", "a" * 300, "0x10", "1,2,,3", "1e-300"]
 
 
-def _subcommands(tmp: Path, bag: Path) -> dict[str, list]:
-    """Per subcommand: a valid, quick argument list; values the fuzzer may replace are strings."""
+def _subcommands(tmp: Path, bag: Path, cfg: Path) -> dict[str, tuple[list[str], list[tuple[str, list[str]]]]]:
+    """Per subcommand: (fixed words and flags, [(option, values)]) of a valid, quick command line."""
     return {
-        "sim": ["sim", "--duration", "0.01", "--quiet", "--out", str(tmp / "f.mcap"), "--summary-json",
-                str(tmp / "f.json"), "--kpf", "1.75", "--param", "scenario.loss_time_s=0.005",
-                "--record-window", "0", "0.01", "--scenario", "step_wall", "--controller", "tank"],
-        "summary": ["summary", str(bag), "--summary-json", str(tmp / "s.json")],
-        "report": ["report", str(bag), "--out", str(tmp / "rep")],
-        "sweep": ["sweep", "--scenario", "step_wall", "--kpf", "1.75", "--kif", "2", "--duration", "0.01",
-                  "--jobs", "1", "--no-figures", "--quiet", "--out", str(tmp / "sw")],
-        "bag check": ["bag", "check", str(bag)],
-        "bag recover": ["bag", "recover", str(bag), str(tmp / "rec.mcap")],
-        "replay": ["replay", str(bag), "--rate", "nan", "--delay", "0", "--topics", "wrench"],
+        "sim": (["sim", "--quiet"], [
+            ("--duration", ["0.01"]), ("--out", [str(tmp / "f.mcap")]), ("--summary-json", [str(tmp / "f.json")]),
+            ("--kpf", ["1.75"]), ("--kif", ["2"]), ("--param", ["scenario.loss_time_s=0.005"]),
+            ("--record-window", ["0", "0.01"]), ("--scenario", ["step_wall"]), ("--controller", ["tank"]),
+            ("--config", [str(cfg)])]),
+        "summary": (["summary"], [("", [str(bag)]), ("--summary-json", [str(tmp / "s.json")])]),
+        "report": (["report"], [("", [str(bag)]), ("--out", [str(tmp / "rep")])]),
+        "sweep": (["sweep", "--no-figures", "--quiet"], [
+            ("--scenario", ["step_wall"]), ("--kpf", ["1.75"]), ("--kif", ["2"]), ("--duration", ["0.01"]),
+            ("--jobs", ["1"]), ("--param", ["tank.T_u_j=32"]), ("--out", [str(tmp / "sw")])]),
+        "bag check": (["bag", "check"], [("", [str(bag)])]),
+        "bag recover": (["bag", "recover"], [("", [str(bag), str(tmp / "rec.mcap")])]),
+        "replay": (["replay", "--delay", "0"], [
+            ("", [str(bag)]), ("--rate", ["1000"]), ("--start-offset", ["0"]), ("--topics", ["wrench"]),
+            ("--remap", ["wrench:=w2"]), ("--wait-for-subscribers", ["0"])]),
     }
 
 
-def _mutate(args: list[str], rng: random.Random, pool: list[str]) -> list[str]:
-    args = list(args)
+def _mutate(fixed: list[str], options: list[tuple[str, list[str]]], rng: random.Random, pool: list[str]) -> list[str]:
+    """Replace one to three option values with hostile ones (or drop an option); the structure stays, so the
+    values get past argparse to the code that uses them."""
+    options = [(name, list(values)) for name, values in options]
     for _ in range(rng.randint(1, 3)):
-        i = rng.randrange(1, len(args))
-        op = rng.random()
-        if op < 0.6:
-            args[i] = rng.choice(pool)
-        elif op < 0.8:
-            del args[i]
-        else:
-            args.insert(i, rng.choice(pool + [a for a in args if a.startswith("--")]))
-        if len(args) < 2:
-            break
+        k = rng.randrange(len(options))
+        if rng.random() < 0.85:
+            values = options[k][1]
+            values[rng.randrange(len(values))] = rng.choice(pool)
+        elif options[k][0]:
+            del options[k]
+    args = list(fixed)
+    for name, values in options:
+        args += ([name] if name else []) + values
     return args
 
 
+def _value(args: list[str], option: str) -> float | None:
+    try:
+        return float(args[args.index(option) + 1])
+    except (ValueError, IndexError):
+        return None
+
+
 def _quick(args: list[str]) -> bool:
-    """Keep the fuzz bounded: no long runs (a mutated duration of 1e308 is refused by the schema anyway,
-    but a valid 600 s would run), no replay that would really publish (it needs a valid --rate)."""
-    if "sweep" in args[:1] or "sim" in args[:1]:
-        if "--duration" not in args or args.index("--duration") + 1 >= len(args):
-            return False
-        try:
-            if not float(args[args.index("--duration") + 1]) <= 0.05:
-                return False
-        except ValueError:
-            pass
-    if args[:1] == ["replay"]:
-        if "--rate" not in args:
-            return False
-        try:
-            return not float(args[args.index("--rate") + 1]) > 0
-        except (ValueError, IndexError):
-            return True
+    """Keep the fuzz bounded: no long runs (a valid long --duration), no slow replay (a valid slow --rate or
+    a long wait for subscribers that never come)."""
+    if args[0] in ("sim", "sweep"):
+        d = _value(args, "--duration")
+        return "--duration" in args and not (d is not None and 0.05 < d < float("inf"))
+    if args[0] == "replay":
+        rate, wait = _value(args, "--rate"), _value(args, "--wait-for-subscribers")
+        return ("--rate" in args and not (rate is not None and 0 < rate < 100)
+                and not (wait is not None and 0.1 < wait < float("inf")))
     return True
 
 
 def _looks_valid(path: Path) -> bool:
     if not path.is_file() or path.stat().st_size == 0:
         return False
-    if path.suffix == ".json":
-        try:
-            json.loads(path.read_text())
-            return True
-        except ValueError:
-            return False
-    from kiro_hydraulic.bag.check import OK, check
-
-    return check(path).status == OK
+    try:
+        json.loads(path.read_text())
+        return True
+    except (ValueError, UnicodeDecodeError):
+        return False
 
 
 def test_fuzzing_every_subcommands_arguments_gives_exit_0_or_2_and_no_traceback(tmp_path, capsys, monkeypatch):
     (tmp_path / "cwd").mkdir()
-    monkeypatch.chdir(tmp_path / "cwd")  # a mutated --out names a relative path
+    monkeypatch.chdir(tmp_path / "cwd")  # a mutated --out may name a relative path
     bag = tmp_path / "src.mcap"
     shutil.copy(GOLDEN, bag)
-    files = {"dir": str(tmp_path), "binary": str(tmp_path / "bin.dat"), "txt": str(tmp_path / "t.txt")}
-    Path(files["binary"]).write_bytes(bytes(range(256)))
-    Path(files["txt"]).write_text("hello\n")
-    pool = HOSTILE + list(files.values()) + [str(bag), str(tmp_path / "missing" / "x")]
+    cfg = tmp_path / "cfg.yaml"
+    cfg.write_text("/**:\n  ros__parameters:\n    scenario:\n      loss_time_s: 0.004\n")
+    extra = {"dir": str(tmp_path), "binary": str(tmp_path / "bin.dat"), "txt": str(tmp_path / "t.txt")}
+    Path(extra["binary"]).write_bytes(bytes(range(256)))
+    Path(extra["txt"]).write_text("hello\n")
+    pool = HOSTILE + list(extra.values()) + [str(bag), str(tmp_path / "missing" / "x"), str(Path(extra["txt"]) / "x")]
     rng = random.Random(14)
-    tried = 0
-    for name, base in _subcommands(tmp_path, bag).items():
+    per_command, tried = 30, 0
+    for name, (fixed, options) in _subcommands(tmp_path, bag, cfg).items():
         n = 0
-        while n < 25:
-            args = _mutate(base, rng, pool)
+        while n < per_command:
+            args = _mutate(fixed, options, rng, pool)
             if not _quick(args):
                 continue
             n += 1
-            outputs = [Path(a) for a in args if a.startswith(str(tmp_path)) and Path(a).suffix in (".json", ".mcap")
-                       and a != str(bag)]
+            outputs = [Path(a) for a in args if a.startswith(str(tmp_path)) and a.endswith(".json")]
             for p in outputs:
-                if p.is_file():
-                    p.unlink()
+                p.unlink(missing_ok=True)
             try:
                 code = main(args)
-            except SystemExit as exc:
+            except SystemExit as exc:  # argparse
                 code = exc.code
             out, err = capsys.readouterr()
             assert "Traceback" not in err, (args, err)
-            if name == "bag check":
-                assert code in (0, 1, 2), (args, code, err)  # its documented exit statuses
-            else:
-                assert code in (0, 2), (args, code, err)
+            assert code in ((0, 1, 2) if name == "bag check" else (0, 2)), (args, code, err)  # bag check: 1 = truncated
             if code != 0:
                 said = out + err if name == "bag check" else err  # bag check prints its verdict on stdout
                 assert said.strip(), (args, "no message")
-                assert not any(_looks_valid(p) for p in outputs if p.suffix == ".json"), (args, outputs)
+                assert not any(_looks_valid(p) for p in outputs), (args, outputs)
             tried += 1
-    assert tried == 25 * 7
+    assert tried == per_command * 7

@@ -202,6 +202,9 @@ class Player:
 
         if rate <= 0:
             raise BagError(f"--rate must be > 0, not {rate}")
+        span_s = (self.info.end_ns - self.info.start_ns) * 1e-9
+        if not 0 <= start_offset_s <= span_s:
+            raise BagError(f"--start-offset {start_offset_s:g} s is outside the bag's {span_s:.3f} s")
         stats = PlayStats(counts={t: 0 for t in self.topics})
         start_ns = self.info.start_ns + int(round(start_offset_s * 1e9))
         wanted = set(self.topics)

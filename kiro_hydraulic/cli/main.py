@@ -219,6 +219,11 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. `kiro summary BAG | head`: the reader left; nothing more to say
         sys.stderr.close()
         return 1
+    except OSError as err:  # a path given on the command line that the OS refuses (name too long, no access...)
+        name = str(err.filename or "")
+        name = name if len(name) <= 80 else name[:77] + "..."
+        print(f"kiro {args.command}: {name + ': ' if name else ''}{err.strerror or err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
