@@ -84,9 +84,10 @@ def test_run_checks_its_outputs_before_starting_the_graph(files, capsys):
     refused(["run", "--duration", "0.1", "--bag", files["dir"]], capsys, "--bag", "is a directory")
 
 
-@pytest.mark.parametrize("extra", [["--rate", "nan"], ["--rate", "inf"], ["--rate", "0"], ["--start-offset", "nan"],
-                                   ["--start-offset", "-1"], ["--start-offset", "1e308"], ["--delay", "nan"], ["--remap", "wrench:=1bad"],
-                                   ["--remap", "wrench:=a b"], ["--remap", "wrench:="], ["--remap", "wrench:=a//b"]])
+@pytest.mark.parametrize("extra", [
+    ["--rate", "nan"], ["--rate", "inf"], ["--rate", "0"], ["--start-offset", "nan"], ["--start-offset", "-1"],
+    ["--start-offset", "1e308"], ["--delay", "nan"], ["--remap", "wrench:=1bad"], ["--remap", "wrench:=a b"],
+    ["--remap", "wrench:="], ["--remap", "wrench:=a//b"]])
 def test_replay_refuses_non_finite_numbers_and_invalid_remaps_before_starting_ros(extra, capsys):
     refused(["replay", GOLDEN, "--delay", "0", *extra], capsys, extra[0])
 

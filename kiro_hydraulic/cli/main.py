@@ -18,7 +18,7 @@ from pathlib import Path
 
 from kiro_hydraulic import jsonsafe
 from kiro_hydraulic.cli.outputs import check_output_file, write_text_atomic
-from kiro_hydraulic.config import SCENARIOS, VARIANTS, ConfigError, load_layers, parse_override
+from kiro_hydraulic.config import SCENARIOS, VARIANTS, ConfigError, load_layers, parse_override, parse_param_at
 
 
 def _gain_overrides(args) -> dict:
@@ -33,8 +33,10 @@ def _gain_overrides(args) -> dict:
 
 
 def simulate(scenario: str, controller: str, overrides: dict | None = None, out: str | None = None,
-             config: str | None = None, progress: bool = False, record_window=None) -> dict:
-    """Run the in-process engine; write the bag if ``out``; return the summary with timing."""
+             config: str | None = None, progress: bool = False, record_window=None, param_at=()) -> dict:
+    """Run the in-process engine; write the bag if ``out``; return the summary with timing.
+
+    ``param_at``: live changes ``[(t_s, name, value), ...]`` (``--param-at``), checked against the schema first."""
     from kiro_hydraulic.sim.engine import Engine
     from kiro_hydraulic.sim.recording import BackgroundBagSink, end_record, run_metadata
     from kiro_hydraulic.sim.summary import signals_from_trace, summarize
@@ -42,6 +44,10 @@ def simulate(scenario: str, controller: str, overrides: dict | None = None, out:
     cfg, warnings = load_layers(scenario, config, overrides)
     for w in warnings:
         print(f"kiro sim: warning: {w}", file=sys.stderr)
+    changes, later = [], cfg
+    for t_s, name, value in sorted(param_at, key=lambda c: c[0]):
+        later = later.with_overrides({name: value})  # a bad value stops here, before the run
+        changes.append((t_s, {name: value}))
     try:
         engine = Engine(cfg, controller)
     except ValueError as err:  # e.g. task.x_initial_mm out of reach (the IK finds no initial configuration)
@@ -54,7 +60,7 @@ def simulate(scenario: str, controller: str, overrides: dict | None = None, out:
 
     end = end_record(False, "the engine stopped with an error", "engine")
     try:
-        tr, timing = engine.run(sink=sink, progress=report if progress else None)
+        tr, timing = engine.run(sink=sink, progress=report if progress else None, param_at=changes)
         end = end_record(True, "run finished", "engine", steps_done=engine.steps_done, steps_expected=engine.n_steps)
     except KeyboardInterrupt:
         end = end_record(False, f"interrupted after {engine.steps_done} of {engine.n_steps} periods", "engine")
@@ -80,7 +86,8 @@ def cmd_sim(args) -> int:
     if args.record_window and not (args.record_window[0] <= args.record_window[1]):
         raise ConfigError(f"--record-window {args.record_window[0]:g} {args.record_window[1]:g}: T0 must be <= T1")
     summary = simulate(args.scenario, args.controller, _gain_overrides(args), args.out, args.config,
-                       progress=not args.quiet, record_window=args.record_window)
+                       progress=not args.quiet, record_window=args.record_window,
+                       param_at=[parse_param_at(x) for x in args.param_at or []])
     summary["wall_time_total_s"] = round(time.perf_counter() - t0, 3)
     _emit(summary, args.summary_json)
     return 0
@@ -179,6 +186,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a parameter (repeatable)")
     p.add_argument("--config", metavar="FILE", help="params file layered over the scenario (layers: config/kiro.yaml "
                    "< scenario < --config < --param; a value --config changes is a warning)")
+    p.add_argument("--param-at", action="append", metavar="T:NAME=VALUE",
+                   help="change a live parameter at sim time T [s], as `ros2 param set` on kiro_impedance does at "
+                   "the period it announces (repeatable)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=cmd_sim)
 
