@@ -128,7 +128,9 @@ def test_point_keys_and_resume_follow_the_whole_spec(tmp_path):
     a = grid_points("rippled_wall", [1.0], [2.0], overrides=SHORT)[0]
     b = grid_points("rippled_wall", [1.0], [2.0], overrides={"scenario.duration_s": 9.0})[0]
     assert point_key(a) != point_key(b) and point_key(a).startswith("kpf1_kif2-")
-    (tmp_path / f"{point_key(a)}.mcap").write_bytes(b"x")
+    from kiro_hydraulic.bag import BagWriter
+
+    BagWriter(tmp_path / f"{point_key(a)}.mcap").close()  # a valid (empty) bag: finished() verifies it
     (tmp_path / f"{point_key(a)}.json").write_text(json.dumps({"point": {**a, "K_if": 3.0}}))
     assert finished(tmp_path, a) is None  # a JSON for another spec under this name is not "done"
     (tmp_path / f"{point_key(a)}.json").write_text(json.dumps({"point": a, "config_sha": config_sha(a),
@@ -136,6 +138,9 @@ def test_point_keys_and_resume_follow_the_whole_spec(tmp_path):
     assert finished(tmp_path, a)["detection_time_s"] == 7.65
     # done under another base configuration (e.g. config/kiro.yaml retuned since): not done
     assert finished(tmp_path, a, sha="0" * 16) is None
+    (tmp_path / f"{point_key(a)}.mcap").write_bytes(b"x")
+    with pytest.raises(ValueError, match="not an MCAP file"):  # a damaged bag is not believed done
+        finished(tmp_path, a)
     (tmp_path / f"{point_key(a)}.mcap").unlink()
     assert finished(tmp_path, a) is None  # no bag: not done
 
