@@ -73,7 +73,6 @@ def cmd_matrix(args) -> int:
     from pathlib import Path
 
     from kiro_hydraulic import jsonsafe
-
     from kiro_hydraulic.sim import acceptance
     from kiro_hydraulic.sim.matrix import load_matrix, matrix_points, run_matrix
 
