@@ -71,7 +71,7 @@
       ft_torque_range_nm: 200.0             # assumed: rated torque range of that sensor class
       joint_limit_margin_deg: 5.0           # assumed: the end stops are stiff springs (< 0.1 deg at full load); 5 deg beyond a limit is no real angle
       pressure_min_pa: -3.0e+5              # assumed: physically -1 bar (vacuum), but the model has no cavitation and dips to -2.19 bar gauge for 1-2 ms in case 1 (0.52-0.98 s): -3 bar until it clamps
-      joint_rate_limit_rad_s: 20.0          # assumed: 2x the fastest actuator at full valve opening, no load (rotary joint 6: ~10 rad/s; cylinders ~0.5 m/s, ~3-5 rad/s): docs/decisions/0008
+      joint_rate_limit_rad_s: 20.0          # assumed: 2x the fastest actuator at full valve opening, no load (rotary joint 6: ~10 rad/s; cylinders ~0.5 m/s, ~3-5 rad/s): docs/decisions/0011
 
     plant:
       dt_s: 0.001                           # paper, sec. 4.1 (sample time)

@@ -120,6 +120,9 @@ def topic_schemas() -> dict[str, str]:
 
 RUN_METADATA = "kiro_run"
 """Name of the MCAP Metadata record that says what a bag's run was (written by the engine and the recorder)."""
+RUN_END_METADATA = "kiro_run_end"
+"""Metadata record written when a recording is closed cleanly: ``complete`` ("true"/"false"), ``reason``,
+``source`` (engine or recorder) and what the writer counted. A bag without it is from a run that crashed."""
 
 
 def run_metadata(cfg, variant: str) -> dict[str, str]:

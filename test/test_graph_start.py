@@ -6,6 +6,7 @@ from __future__ import annotations
 import signal
 import time
 
+import pytest
 from rcl_interfaces.srv import GetParameters
 from rclpy.executors import SingleThreadedExecutor
 from ros_procs import node_args, ros_env, start, stop
@@ -13,6 +14,8 @@ from ros_procs import node_args, ros_env, start, stop
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import read_metadata
 from kiro_hydraulic.nodes.common import WAIT_REPORT_S
+
+pytestmark = pytest.mark.graph  # starts node processes
 
 
 def _context(domain: int):

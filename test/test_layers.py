@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PKG = ROOT / "kiro_hydraulic"
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("bag",),  # MCAP/CDR formats and the ROS message definitions: nothing of the project
+    ("bag", "jsonsafe"),  # MCAP/CDR formats and the ROS message definitions; JSON without NaN: nothing of the project
     ("topics",),  # the topic table: names, schemas, QoS (and what /diagnostics says on contact loss)
     ("config",),  # the one parameter schema
     ("graph",),  # the graph's nodes, executables and run parameters (kiro run and the launch file)

@@ -26,6 +26,7 @@ import json
 import threading
 
 import numpy as np
+import pytest
 from rclpy.serialization import deserialize_message
 from ros_procs import ROOT, finish, ros_env, start
 from test_nodes_lockstep import bag_messages
@@ -51,6 +52,8 @@ SUBSCRIBED = {  # node -> the topics publish_hostile.py writes that it reads (va
     "kiro_plant": ("joint_reference",),
 }
 INJECTED = {"joint_states": 100, "wrench": 100}  # samples of each offset fault (0.1 s at 1 kHz, lockstep)
+
+pytestmark = pytest.mark.graph  # starts the node graph (kiro run / run_graph)
 
 
 def run_hostile(tmp_path, mode: str, duration: float, plan: dict):

@@ -31,7 +31,7 @@ SHARE = VENV / "share/kiro_hydraulic/config"
 DURATION = 1.0
 TIMING_KEYS = ("sim_time_s", "wall_time_s", "realtime_factor", "wall_time_total_s", "bag")
 
-pytestmark = pytest.mark.skipif(not (VENV / "bin" / "python").exists(), reason="no .venv: run make venv")
+pytestmark = pytest.mark.graph  # starts the installed node executables of .venv (make venv)
 
 
 def _start(exe: str, extra: list[str], env: dict, log: Path) -> subprocess.Popen:

@@ -70,9 +70,9 @@ def controllers(text: str) -> list[str]:
 
 
 def cmd_matrix(args) -> int:
-    import json
     from pathlib import Path
 
+    from kiro_hydraulic import jsonsafe
     from kiro_hydraulic.sim import acceptance
     from kiro_hydraulic.sim.matrix import load_matrix, matrix_points, run_matrix
 
@@ -92,18 +92,22 @@ def cmd_matrix(args) -> int:
     text = acceptance.table(results) + "\n" + acceptance.pass_line(results) + "\n"
     (out / "matrix.md").write_text("# Detector matrix\n\n" + text)
     refs = acceptance.references(results)
-    (out / "matrix.json").write_text(json.dumps([{**r, "acceptance": acceptance.judge(r, ref)}
-                                                 for r, ref in zip(results, refs, strict=True)], indent=2) + "\n")
+    (out / "matrix.json").write_text(jsonsafe.dumps([{**r, "acceptance": acceptance.judge(r, ref)}
+                                                     for r, ref in zip(results, refs, strict=True)], indent=2) + "\n")
     print(text)
     print(out / "matrix.md", file=sys.stderr)
     return 0
 
 
 def cmd_sweep(args) -> int:
+    from kiro_hydraulic.cli.outputs import check_output_dir
     from kiro_hydraulic.config import load_config
     from kiro_hydraulic.report.build import sweep_figures, sweep_table
     from kiro_hydraulic.sim.sweep import grid_points, point_overrides, run_sweep
 
+    check_output_dir(args.out, "--out")
+    if args.jobs < 1:
+        raise ConfigError(f"--jobs must be >= 1, not {args.jobs}")
     args.controller_given = args.controller is not None
     if args.matrix:
         return cmd_matrix(args)

@@ -28,7 +28,7 @@ Two more checks run on every message that decodes (:meth:`InputGuard.check`):
   sample (OK). While a topic is faulty the allowed joint jump stops growing with time, so a
   sustained offset is not taken for motion; a faulty stream that has been self-consistent for
   :data:`REACCEPT_S` is accepted as the new truth (a driver cannot tell a constant offset from a
-  real pose without a second sensor: docs/decisions/0008).
+  real pose without a second sensor: docs/decisions/0011).
 
 What a node does *instead* of the dropped message (docs/architecture.md, "Faults"):
 

@@ -31,7 +31,7 @@ ERROR ``kiro_plant: command integrity`` "foreign valve_command publisher <node>"
 (``unverified publisher``: a writer the discovery does not name yet, e.g. a restarted controller's
 first samples). A command beyond ±``hydraulics.valve_voltage_limit_v`` is a fault too: dropped,
 counted, WARN (the controller saturates its output, so it never sends one). Threat model:
-docs/decisions/0008-threat-model.md.
+docs/decisions/0011-threat-model.md.
 
 Faults: a malformed valve_command or joint_reference is dropped and counted (nodes/inputs.py): the
 valves keep the last good command until the watchdog centres them (realtime), or the plant waits

@@ -7,7 +7,7 @@ on every take. So this module calls ``rcl_take_serialized_message`` itself throu
 ``rcl_subscription_t`` rclpy already owns (``Subscription.handle.pointer``), and adds
 ``publisher_gid`` (16 bytes) to the info. The same 16 bytes are the ``endpoint_gid`` that
 ``Node.get_publishers_info_by_topic`` lists for the writer, so a receiver can tell which node sent a
-sample (the plant: docs/decisions/0008). Cost: ≈ 5 µs per take (measured, an empty take).
+sample (the plant: docs/decisions/0011). Cost: ≈ 5 µs per take (measured, an empty take).
 
 The structs are those of rcl/rmw in ROS 2 Jazzy (``RMW_GID_STORAGE_SIZE`` = 16).
 """

@@ -59,6 +59,7 @@ from kiro_hydraulic.config import ConfigError
 from kiro_hydraulic.nodes import rt
 
 METADATA_NAME = T.RUN_METADATA
+END_NAME = T.RUN_END_METADATA
 ROBOT_DESCRIPTION_QOS = T.LATCHED_QOS
 RECORD_DEPTH = 1000
 """Subscription history depth: a reliable writer is never made to overwrite what we have not taken."""
@@ -394,7 +395,12 @@ class Recorder:
                 pass
         finally:
             self.closed = True
-            self.writer.close()
+            try:
+                self.writer.add_metadata(END_NAME, {
+                    "complete": "true", "reason": "recorder closed cleanly", "source": "recorder",
+                    "counts": json.dumps(self.counts()), "gaps": json.dumps(self.gaps())})
+            finally:
+                self.writer.close()
 
 
 class _Stop:
