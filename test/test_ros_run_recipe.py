@@ -91,6 +91,7 @@ def test_nodes_started_one_by_one_give_a_complete_bag_and_the_engine_summary(tmp
                           timeout=120, cwd=tmp_path)
     assert kiro.returncode == 0, kiro.stderr
     got = {k: v for k, v in json.loads(kiro.stdout).items() if k not in TIMING_KEYS}
+    assert got.pop("complete") is True, got  # the recorder closed the bag with its end record
     want = {k: v for k, v in simulate("step_wall", "tank", {"scenario.duration_s": DURATION}).items()
             if k not in TIMING_KEYS}
     assert got == want

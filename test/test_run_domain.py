@@ -77,6 +77,7 @@ def _node_names(domain: int, proc: subprocess.Popen, want: set[str], timeout_s: 
 NODES = ("kiro_recorder", "kiro_impedance", "kiro_controller", "kiro_estimator", "kiro_plant")
 
 
+@pytest.mark.graph
 def test_kiro_run_honours_ros_domain_id_and_says_so(tmp_path):
     domain = random.randrange(30, 200)  # as test/ros_procs.py: outside the range kiro run picks from
     bag = tmp_path / "run.mcap"
