@@ -58,12 +58,10 @@ def graph_nodes(recorded: bool) -> tuple[NodeSpec, ...]:
 def run_overrides(scenario: str | None, controller: str, mode: str, recorded: bool,
                   overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """The schema parameters of one run on top of the params file: scenario (None: the file's),
-    controller variant, clock mode (realtime: the real-time process settings on), and the recorder as an
+    controller variant, clock mode, and the recorder as an
     extra subscriber every publisher waits for
     before the run starts (so the bag has every message from period 0 on)."""
     out = {**(overrides or {}), "controller.variant": controller, "graph.mode": mode}
-    if mode == "realtime":  # a deployment's real-time settings (nodes/rt.py), unless the overrides say otherwise
-        out.setdefault("rt.enabled", True)
     if scenario is not None:
         out["scenario.name"] = scenario
     if recorded:

@@ -202,6 +202,7 @@ def _looks_valid(path: Path) -> bool:
         return False
 
 
+@pytest.mark.graph  # a mutation may be a valid replay, which starts rclpy
 def test_fuzzing_every_subcommands_arguments_gives_exit_0_or_2_and_no_traceback(tmp_path, capsys, monkeypatch):
     (tmp_path / "cwd").mkdir()
     monkeypatch.chdir(tmp_path / "cwd")  # a mutated --out may name a relative path

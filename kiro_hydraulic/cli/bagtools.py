@@ -60,6 +60,9 @@ def cmd_replay(args) -> int:
         if args.subscribers is not None and args.subscribers < 0:
             raise BagError(f"--subscribers must be >= 0, not {args.subscribers}")
         info = open_bag(args.bag)
+        span_s = (info.end_ns - info.start_ns) * 1e-9
+        if args.start_offset > span_s:  # refused before ROS starts, as every other bad option
+            raise BagError(f"--start-offset {args.start_offset:g} s is outside the bag's {span_s:.3f} s")
         topics = select_topics(info, args.topics, args.exclude)
         remaps = parse_remaps(args.remap)
     except BagError as err:

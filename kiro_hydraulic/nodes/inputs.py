@@ -139,7 +139,10 @@ class JointRate:
         raise Implausible("angle jump beyond joint rate limit", ns)
 
     def accept(self, ns: int, q: np.ndarray) -> None:
-        self.good = (ns, q)
+        # a repeated sample (a frozen stream) carries no news of where the arm is: the allowance keeps growing
+        # from the last sample that moved, so the jump when the stream resumes is the arm's real motion
+        if self.good is None or not np.array_equal(q, self.good[1]):
+            self.good = (ns, q)
         self.fault_ns = self.prev = None
 
 
