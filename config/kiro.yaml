@@ -156,7 +156,7 @@
       realtime_clock_readers: true          # assumed: the stamp checks (nodes/inputs.py) need sim time; false saves ~3 % CPU
 
     rt:
-      enabled: false                        # assumed: OS defaults unless asked for (kiro run --mode realtime sets true)
+      enabled: false                        # assumed: OS defaults unless asked for (decision 0010: opt-in)
       policy: fifo                          # assumed: SCHED_FIFO, as ros2_control's controller manager uses
       priority_io: 40                       # assumed: one priority for the whole graph (staggered ones stalled it: docs/architecture.md)
       priority_inner: 40                    # assumed: equal to the I/O (a lower-priority node stalled the higher ones)

@@ -237,7 +237,7 @@ SCHEMA: tuple[Param, ...] = (
        "lockstep; false: they run on the wall clock (their stamps are t_k all the same) and save a /clock reader each"),
     # real-time process settings of the graph's nodes (nodes/rt.py); applied in graph.mode realtime only
     _p("rt.enabled", bool, "realtime mode: give each node process its scheduling policy, priority, CPU and locked "
-       "memory below (kiro run --mode realtime sets true); false: the OS defaults"),
+       "memory below (opt-in: --param rt.enabled=true); false: the OS defaults"),
     _p("rt.policy", str, "real-time scheduling policy of the node processes that have a priority below",
        choices=("fifo", "rr")),
     _p("rt.priority_io", int, "real-time priority of the robot I/O process (kiro_plant); 0: normal scheduling",
