@@ -72,7 +72,9 @@ def test_replayed_sensors_reproduce_estimator_and_impedance_outputs(tmp_path):
     try:
         r = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "replay", str(GOLDEN),
                             "--topics", "joint_states", "wrench", "--clock", "--rate", "0.25",
-                            "--wait-for-subscribers", "60", "--subscribers", "3", "--delay", "2.0"],
+                            # the delay also covers the recorder matching the nodes' output writers, which the
+                            # nodes run standalone do not wait for (2 s lost the first 122 periods once, fresh clone)
+                            "--wait-for-subscribers", "60", "--subscribers", "3", "--delay", "5.0"],
                            capture_output=True, text=True, timeout=250, env=env)
         for name, p in procs.items():
             assert p.poll() is None, f"{name} exited early: {output(p)[1][-2000:]}"
