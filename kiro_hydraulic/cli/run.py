@@ -171,11 +171,7 @@ RECORDER_LINE = "kiro_recorder counts "
 
 def recorder_counts(log: Path) -> dict | None:
     """The recorder's closing line: messages recorded and sequence gaps (samples lost) per topic."""
-    with contextlib.suppress(OSError):
-        for line in reversed(log.read_text(errors="replace").splitlines()):
-            if line.startswith(RECORDER_LINE):
-                return json.loads(line[len(RECORDER_LINE):])
-    return None
+    return last_line(log, RECORDER_LINE)
 
 
 def last_line(log: Path, prefix: str) -> dict | None:
