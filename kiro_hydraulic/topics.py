@@ -125,6 +125,13 @@ RUN_END_METADATA = "kiro_run_end"
 ``source`` (engine or recorder) and what the writer counted. A bag without it is from a run that crashed."""
 
 
+def end_record(complete: bool, reason: str, source: str, **counts) -> dict[str, str]:
+    """The ``kiro_run_end`` record (strings; non-string values as JSON text)."""
+    out = {"complete": "true" if complete else "false", "reason": reason, "source": source}
+    out.update({k: v if isinstance(v, str) else json.dumps(v) for k, v in counts.items()})
+    return out
+
+
 def run_metadata(cfg, variant: str) -> dict[str, str]:
     """The ``kiro_run`` record of a run: what a summary needs besides the messages (strings, as MCAP
     metadata requires). ``cfg``: the validated configuration (``kiro_hydraulic.config.Config``)."""

@@ -396,9 +396,8 @@ class Recorder:
         finally:
             self.closed = True
             try:
-                self.writer.add_metadata(END_NAME, {
-                    "complete": "true", "reason": "recorder closed cleanly", "source": "recorder",
-                    "counts": json.dumps(self.counts()), "gaps": json.dumps(self.gaps())})
+                self.writer.add_metadata(END_NAME, T.end_record(True, "recorder closed cleanly", "recorder",
+                                                                counts=self.counts(), gaps=self.gaps()))
             finally:
                 self.writer.close()
 

@@ -21,13 +21,7 @@ from kiro_hydraulic.model.arm import JOINT_NAMES
 METADATA_NAME = T.RUN_METADATA
 END_NAME = T.RUN_END_METADATA
 run_metadata = T.run_metadata
-
-
-def end_record(complete: bool, reason: str, source: str, **counts) -> dict[str, str]:
-    """The ``kiro_run_end`` record (strings; non-string values as JSON text)."""
-    out = {"complete": "true" if complete else "false", "reason": reason, "source": source}
-    out.update({k: v if isinstance(v, str) else json.dumps(v) for k, v in counts.items()})
-    return out
+end_record = T.end_record
 
 
 class BagSink:
