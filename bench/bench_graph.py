@@ -43,7 +43,8 @@ RING_CHILD = r'''
 import sys, time, rclpy
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
-from kiro_hydraulic.nodes.common import RELIABLE, WaitLoop
+from kiro_hydraulic.nodes.qos import RELIABLE
+from kiro_hydraulic.nodes.waitloop import WaitLoop
 from kiro_hydraulic.bag import cdr
 i, n, kind, cycles = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], int(sys.argv[4])
 rclpy.init()

@@ -1,6 +1,6 @@
 """The project's docs stand alone and match the code: no reference outside the repository, every cited
 section of docs/equations.md exists and every equation the code cites is in it, docs/architecture.md's
-QoS table is the profiles of nodes/common.py, the README topic table lists every published topic."""
+QoS table is the profiles of nodes/qos.py, the README topic table lists every published topic."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.nodes import common
+from kiro_hydraulic.nodes import qos as node_qos
+from kiro_hydraulic.nodes.graph_node import GraphNode
 
 ROOT = Path(__file__).resolve().parents[1]
 TREES = ("kiro_hydraulic", "config", "docs", "test", "bench", "launch", "scripts")
@@ -73,7 +74,7 @@ def test_architecture_qos_table_is_the_code():
     named = [(c.strip().strip("`"), q.strip()) for _t, c, q, _w in rows if re.fullmatch(r"`\w+`", c.strip())]
     assert len(named) >= 5
     for name, qos in named:
-        assert _qos_text(getattr(common, name)) == qos, name
+        assert _qos_text(getattr(node_qos, name)) == qos, name
     realtime = [r for r in rows if "realtime" in r[0]]
     assert realtime and all(r[1].strip() == "`LATEST`" for r in realtime)
 
@@ -83,8 +84,8 @@ def test_readme_topic_table_lists_every_published_topic(module):
     import importlib
 
     mod = importlib.import_module(f"kiro_hydraulic.nodes.{module}")
-    node_classes = [c for c in vars(mod).values() if isinstance(c, type) and issubclass(c, common.GraphNode)
-                    and c is not common.GraphNode]
+    node_classes = [c for c in vars(mod).values() if isinstance(c, type) and issubclass(c, GraphNode)
+                    and c is not GraphNode]
     published = {t.name for t in T.PUBLISHED}
     readme = (ROOT / "README.md").read_text()
     for cls in node_classes:

@@ -13,7 +13,7 @@ from ros_procs import node_args, ros_env, start, stop
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import read_metadata
-from kiro_hydraulic.nodes.common import WAIT_REPORT_S
+from kiro_hydraulic.nodes.join import WAIT_REPORT_S
 
 pytestmark = pytest.mark.graph  # starts node processes
 

@@ -133,7 +133,7 @@ def test_the_checker_sees_an_upward_import_a_sibling_and_a_private_name(tmp_path
     (pkg / "control").mkdir(parents=True)
     (pkg / "sim").mkdir()
     (pkg / "control" / "x.py").write_text("from kiro_hydraulic.sim.engine import Engine\n")
-    (pkg / "sim" / "y.py").write_text("def f():\n    from kiro_hydraulic.nodes import common\n")
+    (pkg / "sim" / "y.py").write_text("def f():\n    from kiro_hydraulic.nodes import waitloop\n")
     (pkg / "sim" / "z.py").write_text("from ..model.plant import _kernel\n")
     monkeypatch.setitem(globals(), "ROOT", tmp_path)
     monkeypatch.setitem(globals(), "PKG", pkg)

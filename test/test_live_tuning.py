@@ -28,7 +28,7 @@ from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.main import simulate
 from kiro_hydraulic.cli.run import claim_domain, graph_overrides, run_graph
 from kiro_hydraulic.config import BY_NAME, ConfigError, live_names, load_config, parse_param_at, read_only_reason
-from kiro_hydraulic.nodes.common import CLOCK_QOS
+from kiro_hydraulic.nodes.qos import CLOCK_QOS
 from kiro_hydraulic.report.data import run_from_bag
 from kiro_hydraulic.report.figures import mark_loss, plt, run_styles
 from kiro_hydraulic.sim.engine import Engine

@@ -20,7 +20,7 @@ from kiro_hydraulic.cli.main import simulate
 from kiro_hydraulic.cli.run import LAYOUTS, claim_domain, recorder_available, run_graph
 from kiro_hydraulic.config import BY_NAME, load_config
 from kiro_hydraulic.nodes import wire
-from kiro_hydraulic.nodes.common import GRAPH_NODES
+from kiro_hydraulic.nodes.join import GRAPH_NODES
 from kiro_hydraulic.nodes.params import ROS_OWN
 from kiro_hydraulic.sim.recording import load_signals, run_metadata
 from kiro_hydraulic.sim.summary import summarize

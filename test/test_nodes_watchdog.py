@@ -60,7 +60,7 @@ from kiro_hydraulic.cli.run import (
     stop,
 )
 from kiro_hydraulic.config import load_config
-from kiro_hydraulic.nodes.common import CLOCK_QOS
+from kiro_hydraulic.nodes.qos import CLOCK_QOS
 from kiro_hydraulic.sim.engine import Engine
 
 pytestmark = pytest.mark.graph  # starts ROS node processes

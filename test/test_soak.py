@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from ros_procs import ROOT
 
-from kiro_hydraulic.nodes.common import Samples, TimingStats
+from kiro_hydraulic.nodes.stats import Samples, TimingStats
 
 SLOPE_TOL = 0.25
 RTF_SLOPE_TOL = 0.15

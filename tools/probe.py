@@ -20,7 +20,8 @@ import rclpy
 from rclpy.node import Node
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.nodes.common import CLOCK_QOS, LATCHED, LATCHED_TOPICS, RELIABLE, WaitLoop
+from kiro_hydraulic.nodes.qos import CLOCK_QOS, LATCHED, LATCHED_TOPICS, RELIABLE
+from kiro_hydraulic.nodes.waitloop import WaitLoop
 
 
 class Probe:

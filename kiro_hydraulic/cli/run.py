@@ -254,7 +254,7 @@ class _DiagOut:
         from rclpy.node import Node
 
         from kiro_hydraulic.bag import msgdefs
-        from kiro_hydraulic.nodes.common import RELIABLE
+        from kiro_hydraulic.nodes.qos import RELIABLE
 
         self.rclpy = rclpy
         self.ctx = rclpy.Context()

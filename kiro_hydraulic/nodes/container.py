@@ -5,7 +5,7 @@
 
 Each node stays the rclpy node it is in its own process (its name, parameters, topics and
 /diagnostics); what the process shares is one wait set over all their subscriptions and services
-(nodes/common.py :class:`LoopGroup`: one thread, no executor per node), the middleware participant
+(nodes/waitloop.py :class:`LoopGroup`: one thread, no executor per node), the middleware participant
 (a message between two of its nodes is delivered in-process) and one real-time setting (the highest
 priority of its nodes, nodes/rt.py). With kiro_plant among them, the plant's stepping loop drives the
 wait set; otherwise one loop serves all. The process ends when the plant's run ends, or on SIGINT /
@@ -17,7 +17,9 @@ from __future__ import annotations
 import importlib
 import sys
 
-from kiro_hydraulic.nodes.common import GRAPH_NODES, GraphNode, run_nodes
+from kiro_hydraulic.nodes.graph_node import GraphNode
+from kiro_hydraulic.nodes.join import GRAPH_NODES
+from kiro_hydraulic.nodes.lifecycle import run_nodes
 
 
 def node_class(name: str) -> type[GraphNode]:

@@ -39,7 +39,9 @@ from kiro_hydraulic.model.arm import JOINT_NAMES, KiroArm
 from kiro_hydraulic.model.hydraulics import HydraulicParams
 from kiro_hydraulic.model.plant import Plant
 from kiro_hydraulic.nodes import inputs
-from kiro_hydraulic.nodes.common import LATCHED, LATEST, RELIABLE, GraphNode, run_main
+from kiro_hydraulic.nodes.graph_node import GraphNode
+from kiro_hydraulic.nodes.lifecycle import run_main
+from kiro_hydraulic.nodes.qos import LATCHED, LATEST, RELIABLE
 
 MAX_PENDING = 2000
 """Lockstep: periods kept per input while the awaited one cannot complete (a dead node upstream)."""

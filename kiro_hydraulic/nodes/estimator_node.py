@@ -28,7 +28,8 @@ from kiro_hydraulic.bag import cdr, msgdefs
 from kiro_hydraulic.control.soed import LevantDifferentiator
 from kiro_hydraulic.model.arm import JOINT_NAMES
 from kiro_hydraulic.nodes import inputs
-from kiro_hydraulic.nodes.common import GraphNode, run_main
+from kiro_hydraulic.nodes.graph_node import GraphNode
+from kiro_hydraulic.nodes.lifecycle import run_main
 
 
 class EstimatorNode(GraphNode):

@@ -39,7 +39,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import msgdefs
-from kiro_hydraulic.nodes.common import LATCHED, LATCHED_TOPICS
+from kiro_hydraulic.nodes.qos import LATCHED, LATCHED_TOPICS
 
 NAME = "kiro_foxglove"
 DEFAULT_PORT = 8765

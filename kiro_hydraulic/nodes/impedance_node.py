@@ -48,8 +48,10 @@ from kiro_hydraulic.control.outer import OuterLoop
 from kiro_hydraulic.model.arm import JOINT_NAMES, KiroArm
 from kiro_hydraulic.model.plant import initial_configuration
 from kiro_hydraulic.nodes import inputs
-from kiro_hydraulic.nodes.common import LATCHED, GraphNode, run_main
+from kiro_hydraulic.nodes.graph_node import GraphNode
+from kiro_hydraulic.nodes.lifecycle import run_main
 from kiro_hydraulic.nodes.live import LiveParams
+from kiro_hydraulic.nodes.qos import LATCHED
 
 
 class ImpedanceNode(GraphNode):

@@ -36,7 +36,7 @@ def _text(value) -> str:
 
 
 class LiveParams:
-    """The on-set-parameters callback and the pending change of one :class:`~kiro_hydraulic.nodes.common.GraphNode`.
+    """The on-set-parameters callback and the pending change of one :class:`~kiro_hydraulic.nodes.graph_node.GraphNode`.
 
     ``check(cfg)`` raises ValueError when the node could not take ``cfg`` now (a dry run).
     """

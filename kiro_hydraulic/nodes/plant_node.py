@@ -53,7 +53,10 @@ from kiro_hydraulic.bag import cdr, msgdefs
 from kiro_hydraulic.model.arm import JOINT_NAMES, urdf_from_dh
 from kiro_hydraulic.model.plant import Measurement, Plant
 from kiro_hydraulic.nodes import inputs
-from kiro_hydraulic.nodes.common import PEERS, READY, GraphNode, Samples, run_main
+from kiro_hydraulic.nodes.graph_node import GraphNode
+from kiro_hydraulic.nodes.join import PEERS, READY
+from kiro_hydraulic.nodes.lifecycle import run_main
+from kiro_hydraulic.nodes.stats import Samples
 
 VALVE_INPUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=32, reliability=ReliabilityPolicy.BEST_EFFORT,
                          durability=DurabilityPolicy.VOLATILE)

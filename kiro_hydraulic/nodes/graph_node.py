@@ -1,0 +1,157 @@
+"""The node shell the four graph nodes share: schema parameters, raw publishers, a wait loop, timing, shutdown.
+
+A :class:`GraphNode` declares the whole parameter schema (nodes/params.py), creates its publishers with
+the QoS of nodes/qos.py, takes its inputs through a :class:`~kiro_hydraulic.nodes.waitloop.WaitLoop`,
+joins the graph by the protocol of nodes/join.py and keeps its loop's timing (nodes/stats.py). At 1 Hz
+(wall) it reports its timing on /diagnostics; when it stops, its final timing goes to /diagnostics as
+the status ``<node>: timing`` with message :data:`FINAL` and the whole summary as JSON under the key
+``summary`` (what ``kiro run`` collects), and once more as a ``KIRO_TIMING`` line in its log for a reader.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import rclpy
+from rclpy.duration import Duration
+from rclpy.node import Node
+
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag import cdr, msgdefs
+from kiro_hydraulic.config import parse_faults
+from kiro_hydraulic.nodes import rt
+from kiro_hydraulic.nodes.faults import wrap_publishers
+from kiro_hydraulic.nodes.inputs import InputGuard
+from kiro_hydraulic.nodes.join import WAIT_REPORT_S, Joining
+from kiro_hydraulic.nodes.params import declare_config
+from kiro_hydraulic.nodes.qos import RELIABLE, publisher_qos
+from kiro_hydraulic.nodes.stats import TimingStats
+from kiro_hydraulic.nodes.waitloop import LoopGroup, WaitLoop
+
+STAMPED = (msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED)  # header stamp first
+TIMING_LINE = "KIRO_TIMING "
+FINAL = "final"
+"""Message of a node's last ``<node>: timing`` status; its value ``summary`` is the timing line's JSON."""
+
+
+class GraphNode(Joining):
+    """An rclpy node with the schema parameters, raw publishers, a :class:`WaitLoop` and timing stats."""
+
+    name = "kiro_node"
+    publishes: tuple[str, ...] = ()
+    drives = False  # True: spin() is the graph's stepping loop (the plant), which other nodes of its process ride on
+
+    def __init__(self, args: list[str] | None, group: LoopGroup | None = None):
+        self.node = Node(self.name, cli_args=args, automatically_declare_parameters_from_overrides=False,
+                         parameter_overrides=[])
+        self.cfg = declare_config(self.node)
+        self.mode = self.cfg["graph.mode"]
+        if "use_sim_time" not in self.node._parameter_overrides:  # lockstep on /clock; realtime: see the schema
+            sim_time = self.mode == "lockstep" or bool(self.cfg["graph.realtime_clock_readers"])
+            self.node.set_parameters([rclpy.parameter.Parameter("use_sim_time", value=sim_time)])
+        self.dt = float(self.cfg["plant.dt_s"])
+        self.dt_ns = int(round(self.dt * 1e9))
+        self.n_steps = int(round(float(self.cfg["scenario.duration_s"]) / self.dt)) + 1
+        self.loop = WaitLoop(self.node, self, group)
+        self.rt = rt.Granted()  # what this process was granted (run_main / kiro_container apply it)
+        self._rt_said = (False, False)  # (granted status sent, demotion sent)
+        self.pub: dict = {}
+        schemas = {t.name: t.schema for t in T.TOPICS}
+        schemas[T.ROBOT_DESCRIPTION] = msgdefs.STRING
+        for topic in self.publishes:
+            self.pub[topic] = self.node.create_publisher(msgdefs.message_class(schemas[topic]), topic,
+                                                         publisher_qos(topic))
+        self.diag_pub = self.node.create_publisher(msgdefs.message_class(msgdefs.DIAGNOSTIC_ARRAY), T.DIAGNOSTICS,
+                                                   RELIABLE)
+        self.stats = TimingStats(self.dt)
+        self.guard = InputGuard(self, float(self.cfg["graph.fault_report_period_s"]), self.cfg)
+        self.t_ns = 0  # newest sim time this node has seen [ns]
+        # graph.inject: the faults on this node's topics (nodes/faults.py); the publishers are wrapped
+        self.faulty = wrap_publishers(self, parse_faults(self.cfg["graph.inject"]), schemas, STAMPED,
+                                      int(self.cfg["sensors.seed"]))
+        self.started = False
+        self.running = True
+        self._next_diag = time.monotonic() + 1.0
+        self._next_wait_report = time.monotonic() + WAIT_REPORT_S
+
+    def clock_ns(self) -> int:
+        """This node's clock [ns] (sim time: the newest /clock) that input stamps are checked against."""
+        return self.node.get_clock().now().nanoseconds
+
+    def publish_diag(self, statuses) -> None:
+        self.diag_pub.publish(cdr.encode_diagnostic_array(self.t_ns, statuses))
+
+    def timing_status(self, final: dict | None = None):
+        """The ``<node>: timing`` status: the loop's figures; ``final`` (the whole summary at the end of the
+        run) makes it the :data:`FINAL` status, with that summary as JSON under ``summary``."""
+        s = self.stats.summary()
+        level = 1 if self.mode == "realtime" and s["missed_deadlines"] else 0
+        values = [(k, str(v)) for k, v in s.items()] + ([("summary", json.dumps(final))] if final else [])
+        return (level, f"{self.name}: timing", FINAL if final else f"{self.mode} loop", "kiro", values)
+
+    def housekeeping(self) -> None:
+        """1 Hz (wall): before the start, the ready status; afterwards, the timing status (and once, the
+        real-time settings granted; at once, a demotion by the guard)."""
+        self.guard.report()
+        if self.started and self._rt_said != (True, self.rt.demoted):
+            self._rt_said = (True, self.rt.demoted)
+            self.publish_diag([rt.status(self.name, self.rt)])
+        now = time.monotonic()
+        if not self.started:
+            self.announce_ready(now)
+            return
+        if now >= self._next_diag:
+            self._next_diag = now + 1.0
+            self.publish_diag([self.timing_status()])
+
+    # --- main loop ------------------------------------------------------------------------------
+    def spin(self) -> int:
+        self.wait_for_extra_readers()
+        while self.running:
+            self.loop.spin_once(self.timeout())
+            self.after_pass()
+        return 0
+
+    def timeout(self) -> float:
+        """Longest wait of one loop pass [s] (subclasses with deadlines return less)."""
+        return 0.1
+
+    def after_pass(self) -> None:
+        """What runs after every pass of the wait set (also when another node of the process started it)."""
+        self.housekeeping()
+
+    def extra_stats(self) -> dict:
+        """Node-specific figures added to the timing line (the plant's real-time factor, ...)."""
+        return {}
+
+    def finish(self) -> None:
+        """The final timing on /diagnostics (what ``kiro run`` collects) and in the log, then let the readers
+        acknowledge and release the handles."""
+        ended = [st for p in self.faulty for st in p.finish()]
+        summary = {**self.stats.summary(), **self.extra_stats(), "rt": self.rt.summary()}
+        if self.faulty:
+            summary["injections"] = [a.summary(self.name) for p in self.faulty for a in p.faults]
+        summary = {"node": self.name, "mode": self.mode, **summary}
+        print(TIMING_LINE + json.dumps(summary), flush=True)
+        try:
+            self.publish_diag([self.timing_status(summary)] + ([self.guard.status()] if self.guard.counts else [])
+                              + ended)
+            self.wait_for_readers()
+        except Exception:  # noqa: BLE001 - the context may already be gone
+            pass
+        self.loop.close()
+
+    def wait_for_readers(self, timeout_s: float = 5.0) -> None:
+        """Before the writers go away, let every reliable reader (e.g. a lagging recorder) acknowledge
+        what was published: Fast DDS drops a destroyed writer's unacknowledged samples. /diagnostics
+        first: it carries the node's final report. A SIGKILLed reader stays matched until its lease
+        ends and never acknowledges, so this can take the whole ``timeout_s``; kiro run's SIGINT grace
+        is longer (cli/run.py)."""
+        deadline = time.monotonic() + timeout_s
+        for pub in [self.diag_pub] + list(self.pub.values()):
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            pub.wait_for_all_acked(Duration(seconds=left))
+

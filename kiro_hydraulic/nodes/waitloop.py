@@ -1,0 +1,182 @@
+"""The wait-set loop every node runs: one wait set over a process's subscriptions and services.
+
+rclpy's SingleThreadedExecutor spends most of a 1 ms period on its own bookkeeping (docs/architecture.md,
+"Executor / loop decision"), so every node runs :class:`WaitLoop`, a wait-set/take loop over the node's
+subscriptions and services (the parameter services included, so ``ros2 param get`` works).
+Subscriptions of the data topics are raw (bytes in, bytes out with the ``bag.cdr`` encoders); only
+rclpy's own ``/clock`` subscription (use_sim_time) and the services are deserialised. The nodes of one
+process (kiro_container) share one wait set (:class:`LoopGroup`).
+"""
+
+from __future__ import annotations
+
+from contextlib import ExitStack
+from typing import TYPE_CHECKING
+
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+
+from kiro_hydraulic.bag.msgdefs import message_class
+from kiro_hydraulic.nodes.qos import RELIABLE
+
+if TYPE_CHECKING:
+    from kiro_hydraulic.nodes.graph_node import GraphNode
+
+
+class WaitLoop:
+    """One wait-set over a node's subscriptions and services; handlers get ``(bytes, info)``.
+
+    In a process hosting several nodes (:class:`LoopGroup`, kiro_container) the loops of all its nodes
+    share one wait set: a pass started by any node takes every node's ready messages, then runs the
+    other nodes' :meth:`GraphNode.after_pass`, and waits no longer than their :meth:`GraphNode.timeout`.
+    """
+
+    def __init__(self, node: Node, owner: GraphNode | None = None, group: LoopGroup | None = None):
+        self.node = node
+        self.owner = owner
+        self.raw_handlers: dict = {}
+        self.group = group if group is not None else LoopGroup()
+        self.group.loops.append(self)
+        self.gid_subs: set = set()  # subscriptions whose handler gets info["publisher_gid"] (nodes/rcl_take.py)
+        self._gid_taker = None
+        self.errors = 0  # messages rclpy could not take or deserialise (non-raw subscriptions: /clock)
+
+    def subscribe(self, topic: str, schema: str, handler, qos: QoSProfile = RELIABLE, with_gid: bool = False):
+        """A raw subscription; ``with_gid``: the handler's info also has the sender's ``publisher_gid``."""
+        sub = self.node.create_subscription(message_class(schema), topic, lambda _m: None, qos, raw=True)
+        self.raw_handlers[sub.handle] = handler
+        if with_gid:
+            from kiro_hydraulic.nodes.rcl_take import GidTaker
+
+            self._gid_taker = self._gid_taker or GidTaker()
+            self.gid_subs.add(sub.handle)
+        self.group.invalidate()
+        return sub
+
+    def spin_once(self, timeout_s: float) -> None:
+        """Wait up to ``timeout_s`` and run everything that is ready (all queued messages)."""
+        self.group.spin_once(timeout_s, self)
+
+    def _take_all(self, sub):
+        """Every message queued on ``sub``: ``(message, info)``; with the sender's GID for ``gid_subs``."""
+        if sub.handle in self.gid_subs:
+            while (got := self._gid_taker.take(sub)) is not None:
+                yield got
+            return
+        if sub.raw:
+            yield from _taken(sub)
+            return
+        while True:  # deserialised (rclpy's /clock): a payload rclpy cannot read must not kill the node
+            try:
+                got = sub.handle.take_message(sub.msg_type, sub.raw)
+            except Exception:  # noqa: BLE001 - rclpy raises RuntimeError / ValueError on a bad payload
+                self.errors += 1
+                continue
+            if got is None:
+                return
+            yield got
+
+    def handle(self, sub, got) -> None:
+        """Run ``sub``'s handler on one taken message (a raw handler, or rclpy's callback for /clock)."""
+        handler = self.raw_handlers.get(sub.handle)
+        if handler is not None:
+            handler(got[0], got[1])
+            return
+        try:
+            sub.callback(got[0])
+        except Exception:  # noqa: BLE001 - e.g. a /clock with a negative time (rclpy: ValueError)
+            self.errors += 1
+
+    def drain(self, keep: tuple[str, ...] = ()) -> int:
+        """Take and drop every queued message of this node, except on the topics in ``keep`` (handled as
+        usual); returns how many were dropped."""
+        dropped, kept = 0, {self.node.resolve_topic_name(t) for t in keep}
+        for sub in self.raw_subscriptions():
+            handler = self.raw_handlers[sub.handle] if sub.topic_name in kept else None
+            for got in self._take_all(sub):
+                if handler is None:
+                    dropped += 1
+                else:
+                    handler(got[0], got[1])
+        return dropped
+
+    def raw_subscriptions(self) -> list:
+        return [s for s in self.node.subscriptions if s.handle in self.raw_handlers]
+
+    def close(self) -> None:
+        self.group.close()
+
+
+class LoopGroup:
+    """The wait set of one process: every subscription and service of its nodes' :class:`WaitLoop` s."""
+
+    def __init__(self):
+        self.loops: list[WaitLoop] = []
+        self._stack = ExitStack()
+        self._ws = None
+        self._count = -1
+
+    def invalidate(self) -> None:
+        self._ws = None
+
+    def _entities(self) -> int:
+        return sum(len(loop.node._subscriptions) for loop in self.loops)  # the list behind Node.subscriptions
+
+    def _build(self):
+        self._stack.close()
+        self._stack = ExitStack()
+        self.subs, self.srvs, self._handler = [], [], {}
+        for loop in self.loops:
+            for s in loop.node.subscriptions:
+                self.subs.append(s)
+                self._handler[s.handle.pointer] = (s, loop)
+            self.srvs.extend(loop.node.services)
+        for e in self.subs + self.srvs:
+            self._stack.enter_context(e.handle)
+        ctx = self.loops[0].node.context
+        self._stack.enter_context(ctx.handle)
+        self._ws = _rclpy.WaitSet(len(self.subs), 0, 0, 0, len(self.srvs), 0, ctx.handle)
+        self._srv_by_ptr = {s.handle.pointer: s for s in self.srvs}
+        self._count = self._entities()
+
+    def spin_once(self, timeout_s: float, caller: WaitLoop | None = None) -> None:
+        """One pass for ``caller`` (None: for every node): wait, take and handle everything ready, then the
+        other nodes' after-pass work."""
+        others = [loop.owner for loop in self.loops if loop is not caller and loop.owner is not None]
+        for node in others:
+            timeout_s = min(timeout_s, node.timeout())
+        if self._ws is None or self._entities() != self._count:
+            self._build()
+        ws = self._ws
+        ws.clear_entities()
+        for s in self.subs:
+            ws.add_subscription(s.handle)
+        for s in self.srvs:
+            ws.add_service(s.handle)
+        ws.wait(max(0, int(timeout_s * 1e9)))
+        # rclpy's own subscriptions (the /clock of the time source) first: the inputs' stamps are checked against
+        # the node's clock (nodes/inputs.py), which must be the newest received, not the one of before a stall
+        ready = sorted(ws.get_ready_entities("subscription"),
+                       key=lambda p: self._handler[p][0].handle in self._handler[p][1].raw_handlers)
+        for ptr in ready:
+            sub, loop = self._handler[ptr]
+            for got in loop._take_all(sub):
+                loop.handle(sub, got)
+        for ptr in ws.get_ready_entities("service"):
+            srv = self._srv_by_ptr[ptr]
+            got = srv.handle.service_take_request(srv.srv_type.Request)
+            if got is not None and got[1] is not None:
+                srv.send_response(srv.callback(got[0], srv.srv_type.Response()), got[1])
+        for node in others:
+            node.after_pass()
+
+    def close(self) -> None:
+        self._stack.close()
+
+
+def _taken(sub):
+    """Every message queued on ``sub``, taken one by one: ``(message, info)``."""
+    while (got := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+        yield got
+
