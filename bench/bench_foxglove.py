@@ -30,8 +30,9 @@ sys.path.insert(0, str(ROOT))
 
 import websockets  # noqa: E402
 
-from kiro_hydraulic.cli.run import claim_domain, run_graph  # noqa: E402
 from kiro_hydraulic.config import load_config  # noqa: E402
+from kiro_hydraulic.launcher.domain import claim_domain  # noqa: E402
+from kiro_hydraulic.launcher.run import run_graph  # noqa: E402
 from kiro_hydraulic.nodes.foxglove_node import READY_LINE  # noqa: E402
 
 

@@ -2,7 +2,7 @@
 
     python bench/bench_soak.py [--minutes 10] [--window 60] [--warmup 60] [--record] [--json out.json]
 
-The graph runs as ``kiro run --mode realtime`` starts it (``cli.run.run_graph``, four node processes,
+The graph runs as ``kiro run --mode realtime`` starts it (``launcher.run.run_graph``, four node processes,
 with ``--record`` also the recorder writing a bag to a temporary directory), on a ROS domain of its
 own, for ``--minutes`` of sim time (step_wall; after the contact loss at 7.62 s the arm holds the
 faded set point and the trajectory runs into the workspace clamp). While it runs:
@@ -42,8 +42,10 @@ sys.path.insert(0, str(ROOT / "tools"))  # the probe
 
 from kiro_hydraulic import topics as T  # noqa: E402
 from kiro_hydraulic.bag import msgdefs  # noqa: E402
-from kiro_hydraulic.cli.run import MODULES, claim_domain, graph_overrides, recorder_available, run_graph  # noqa: E402
 from kiro_hydraulic.config import load_config  # noqa: E402
+from kiro_hydraulic.launcher.domain import claim_domain  # noqa: E402
+from kiro_hydraulic.launcher.processes import MODULES, recorder_available  # noqa: E402
+from kiro_hydraulic.launcher.run import graph_overrides, run_graph  # noqa: E402
 
 DEADLINE_NODES = ("kiro_plant", "kiro_controller")
 

@@ -113,6 +113,16 @@ def contact_loss_status(detected: int, armed: int):
             "kiro", [("detected", "false"), ("armed", str(bool(armed)).lower())])
 
 
+# What a graph node says about itself on /diagnostics, in statuses named "<node>: graph" and "<node>: timing"
+# (the nodes say it, ``kiro run`` and the plant read it)
+GRAPH_READY = "graph: ready"
+"""A node's "<node>: graph" message, every 0.1 s until its first input, once its writers and readers have matched."""
+GRAPH_STEPPING = "stepping"
+"""The plant's "kiro_plant: graph" message when every node is ready and period 0 goes out."""
+TIMING_FINAL = "final"
+"""A node's last "<node>: timing" message; its value ``summary`` is the node's whole timing summary as JSON."""
+
+
 def topic_schemas() -> dict[str, str]:
     """Every documented topic and its type, robot_description included."""
     return {t.name: t.schema for t in PUBLISHED}

@@ -23,8 +23,9 @@ from rclpy.serialization import deserialize_message
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag.msgdefs import message_class
-from kiro_hydraulic.cli.run import claim_domain, graph_overrides, run_graph
 from kiro_hydraulic.config import load_config, package_config_dir
+from kiro_hydraulic.launcher.domain import claim_domain
+from kiro_hydraulic.launcher.run import graph_overrides, run_graph
 from kiro_hydraulic.nodes.foxglove_layout import FORCE_SCRIPT_TOPIC, layout_json
 from kiro_hydraulic.nodes.foxglove_node import READY_LINE
 
@@ -133,7 +134,7 @@ def test_bad_bridge_parameter_is_one_line_and_exit_2(arg, says):
     import subprocess
     import sys
 
-    from kiro_hydraulic.cli.run import graph_env
+    from kiro_hydraulic.launcher.domain import graph_env
 
     with claim_domain() as domain:
         proc = subprocess.run([sys.executable, "-m", "kiro_hydraulic.nodes.foxglove_node", "--ros-args", "-p", arg,

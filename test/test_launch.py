@@ -11,8 +11,9 @@ from pathlib import Path
 import pytest
 
 from kiro_hydraulic import graph
-from kiro_hydraulic.cli.run import NODES, graph_overrides
 from kiro_hydraulic.config import load_config
+from kiro_hydraulic.launcher.processes import NODES
+from kiro_hydraulic.launcher.run import graph_overrides
 
 ROOT = Path(__file__).resolve().parents[1]
 VENV = ROOT / ".venv"

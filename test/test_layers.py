@@ -25,17 +25,13 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("graph",),  # the graph's nodes, executables and run parameters (kiro run and the launch file)
     ("model",),  # arm, hydraulics, environment, plant
     ("control",),  # SOED, backstepping, impedance, energy tank, IK
+    ("launcher",),  # starting and watching the graph's processes (by module name: it imports no node)
     ("sim", "nodes"),  # the engine and the rclpy nodes: siblings
     ("report",),  # figures and tables from bags and sweep points
     ("cli",),  # the kiro command
 )
 RANK = {unit: rank for rank, units in enumerate(LAYERS) for unit in units}
 
-EXCEPTIONS: dict[tuple[str, str], str] = {
-    # (module, imported unit): why the upward edge stays for now
-    ("sim/sweep.py", "cli"): "a lockstep sweep point runs the node graph with run_graph, which lives in cli/run.py "
-                             "(moving it out of cli/ is part of the reshaping of nodes/ and cli/, issue 16 item 2)",
-}
 PURE = ("model", "control")
 SOURCES = sorted(p for p in PKG.rglob("*.py") if "__pycache__" not in p.parts)
 OUTSIDE = sorted([*(ROOT / "test").glob("*.py"), *(ROOT / "bench").glob("*.py"), *(ROOT / "tools").glob("*.py")])
@@ -86,7 +82,7 @@ def test_modules_import_only_their_own_unit_and_the_layers_below(path):
         if module == "kiro_hydraulic":  # from kiro_hydraulic import topics
             targets = {n for n in names if n in RANK}
         for unit in targets:
-            if own is None or unit == own or (rel(path), unit) in EXCEPTIONS:
+            if own is None or unit == own:
                 continue
             if RANK[unit] >= RANK[own]:
                 bad.append(f"{module} ({unit}: {'a sibling' if RANK[unit] == RANK[own] else 'above'} {own})")
@@ -119,12 +115,10 @@ def test_the_runtime_package_does_not_import_tools(path):
     assert not bad, f"{rel(path)} imports {bad} from tools/ (not installed)"
 
 
-def test_every_unit_of_the_package_has_a_layer_and_the_exceptions_are_still_needed():
+def test_every_unit_of_the_package_has_a_layer():
     units = {unit_of(module_name(p)) for p in SOURCES} - {None}
     assert units == set(RANK), (units, set(RANK))
     assert len([p for p in SOURCES if unit_of(module_name(p)) in PURE]) >= 10
-    for (path, unit), _why in EXCEPTIONS.items():
-        assert any(unit_of(m) == unit for m, _ in imports(PKG / path)), f"{path} no longer imports {unit}: drop it"
 
 
 def test_the_checker_sees_an_upward_import_a_sibling_and_a_private_name(tmp_path, monkeypatch):

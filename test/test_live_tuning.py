@@ -26,8 +26,9 @@ from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import read_messages
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.main import simulate
-from kiro_hydraulic.cli.run import claim_domain, graph_overrides, run_graph
 from kiro_hydraulic.config import BY_NAME, ConfigError, live_names, load_config, parse_param_at, read_only_reason
+from kiro_hydraulic.launcher.domain import claim_domain
+from kiro_hydraulic.launcher.run import graph_overrides, run_graph
 from kiro_hydraulic.nodes.qos import CLOCK_QOS
 from kiro_hydraulic.report.data import run_from_bag
 from kiro_hydraulic.report.figures import mark_loss, plt, run_styles

@@ -26,8 +26,9 @@ from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import cdr
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.main import simulate
-from kiro_hydraulic.cli.run import claim_domain, run_graph
 from kiro_hydraulic.config import load_config
+from kiro_hydraulic.launcher.domain import claim_domain
+from kiro_hydraulic.launcher.run import run_graph
 from kiro_hydraulic.model.arm import JOINT_NAMES
 from kiro_hydraulic.model.plant import Plant
 from kiro_hydraulic.nodes import wire

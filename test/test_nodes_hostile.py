@@ -34,8 +34,9 @@ from test_nodes_lockstep import bag_messages
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.main import simulate
-from kiro_hydraulic.cli.run import claim_domain, run_graph
 from kiro_hydraulic.config import load_config
+from kiro_hydraulic.launcher.domain import claim_domain
+from kiro_hydraulic.launcher.run import run_graph
 from kiro_hydraulic.nodes import wire
 
 NS = 1_000_000_000

@@ -13,8 +13,9 @@ from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from kiro_hydraulic.cli.run import MODULES, claim_domain, graph_env
 from kiro_hydraulic.config import load_config
+from kiro_hydraulic.launcher.domain import claim_domain, graph_env
+from kiro_hydraulic.launcher.processes import MODULES
 
 pytestmark = pytest.mark.graph  # starts ROS node processes
 

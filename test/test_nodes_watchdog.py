@@ -48,18 +48,10 @@ from test_nodes_lockstep import bag_messages
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag.msgdefs import message_class
-from kiro_hydraulic.cli.run import (
-    MODULES,
-    NODES,
-    RECORDER_MODULE,
-    claim_domain,
-    graph_env,
-    graph_overrides,
-    run_graph,
-    start,
-    stop,
-)
 from kiro_hydraulic.config import load_config
+from kiro_hydraulic.launcher.domain import claim_domain, graph_env
+from kiro_hydraulic.launcher.processes import MODULES, NODES, RECORDER_MODULE, start, stop
+from kiro_hydraulic.launcher.run import graph_overrides, run_graph
 from kiro_hydraulic.nodes.qos import CLOCK_QOS
 from kiro_hydraulic.sim.engine import Engine
 

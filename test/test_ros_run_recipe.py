@@ -22,7 +22,7 @@ import pytest
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import read_metadata, topic_counts
 from kiro_hydraulic.cli.main import simulate
-from kiro_hydraulic.cli.run import claim_domain
+from kiro_hydraulic.launcher.domain import claim_domain
 
 ROOT = Path(__file__).resolve().parents[1]
 VENV = ROOT / ".venv"

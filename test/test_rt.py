@@ -15,8 +15,8 @@ import sys
 import pytest
 
 from kiro_hydraulic.bag.reader import read_messages
-from kiro_hydraulic.cli.run import graph_overrides, run_graph, run_report
 from kiro_hydraulic.config import load_config
+from kiro_hydraulic.launcher.run import graph_overrides, run_graph, run_report
 from kiro_hydraulic.nodes import rt
 
 CHILD = r'''

@@ -14,8 +14,8 @@ import rclpy
 from rclpy.node import Node
 from ros_procs import ROOT, ros_env
 
-from kiro_hydraulic.cli.run import DOMAIN_RANGE, claim_domain, requested_domain
 from kiro_hydraulic.config import ConfigError
+from kiro_hydraulic.launcher.domain import DOMAIN_RANGE, claim_domain, requested_domain
 
 
 def test_domain_option_then_environment_then_free():

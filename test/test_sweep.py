@@ -175,7 +175,7 @@ def test_lockstep_points_in_parallel_each_have_their_own_domain_and_no_cross_tal
     each recorder would record both graphs: the counts would double and the trajectories would differ
     from the engine's.
     """
-    from kiro_hydraulic.cli import run as graph
+    from kiro_hydraulic.launcher import processes as graph
 
     if not graph.recorder_available():
         pytest.skip("no recorder node")

@@ -4,7 +4,7 @@ A :class:`GraphNode` declares the whole parameter schema (nodes/params.py), crea
 the QoS of nodes/qos.py, takes its inputs through a :class:`~kiro_hydraulic.nodes.waitloop.WaitLoop`,
 joins the graph by the protocol of nodes/join.py and keeps its loop's timing (nodes/stats.py). At 1 Hz
 (wall) it reports its timing on /diagnostics; when it stops, its final timing goes to /diagnostics as
-the status ``<node>: timing`` with message :data:`FINAL` and the whole summary as JSON under the key
+the status ``<node>: timing`` with message ``topics.TIMING_FINAL`` and the whole summary as JSON under the key
 ``summary`` (what ``kiro run`` collects), and once more as a ``KIRO_TIMING`` line in its log for a reader.
 """
 
@@ -31,8 +31,6 @@ from kiro_hydraulic.nodes.waitloop import LoopGroup, WaitLoop
 
 STAMPED = (msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED)  # header stamp first
 TIMING_LINE = "KIRO_TIMING "
-FINAL = "final"
-"""Message of a node's last ``<node>: timing`` status; its value ``summary`` is the timing line's JSON."""
 
 
 class GraphNode(Joining):
@@ -84,11 +82,11 @@ class GraphNode(Joining):
 
     def timing_status(self, final: dict | None = None):
         """The ``<node>: timing`` status: the loop's figures; ``final`` (the whole summary at the end of the
-        run) makes it the :data:`FINAL` status, with that summary as JSON under ``summary``."""
+        run) makes it the ``topics.TIMING_FINAL`` status, with that summary as JSON under ``summary``."""
         s = self.stats.summary()
         level = 1 if self.mode == "realtime" and s["missed_deadlines"] else 0
         values = [(k, str(v)) for k, v in s.items()] + ([("summary", json.dumps(final))] if final else [])
-        return (level, f"{self.name}: timing", FINAL if final else f"{self.mode} loop", "kiro", values)
+        return (level, f"{self.name}: timing", T.TIMING_FINAL if final else f"{self.mode} loop", "kiro", values)
 
     def housekeeping(self) -> None:
         """1 Hz (wall): before the start, the ready status; afterwards, the timing status (and once, the

@@ -2,10 +2,10 @@
 
 A node is *ready* when each of its publishers has matched the graph's subscribers of that topic
 (:data:`READERS`, + ``graph.extra_subscribers``, e.g. the recorder) and each of its subscriptions has a
-publisher. Until its first input arrives a ready node says :data:`READY` on /diagnostics every 0.1 s;
+publisher. Until its first input arrives a ready node says ``topics.GRAPH_READY`` on /diagnostics every 0.1 s;
 the plant starts stepping only after it has heard that from every one of :data:`PEERS`, so no message of
 period 0 is published before its readers exist (reliable, volatile QoS would drop it otherwise), and
-then says :data:`STEPPING` (kiro run starts its fault injections on it). A node that is not ready after
+then says ``topics.GRAPH_STEPPING`` (kiro run starts its fault injections on it). A node that is not ready after
 :data:`WAIT_REPORT_S` says what it waits for (log WARN and /diagnostics), again every :data:`WAIT_REPORT_S`.
 A node started into a running graph first waits for the extra readers to match and acknowledge
 (:meth:`Joining.wait_for_extra_readers`), then drops what queued meanwhile.
@@ -31,10 +31,9 @@ READERS: dict[str, tuple[str, ...]] = {
 }
 PEERS = ("kiro_estimator", "kiro_controller", "kiro_impedance")
 GRAPH_NODES = ("kiro_plant",) + PEERS
-READY = "graph: ready"
 JOIN_TIMEOUT_S = 10.0
 """[s] The longest a node waits for the extra readers to match its writers and acknowledge its first
-status (:meth:`GraphNode.wait_for_extra_readers`; measured: up to ~3 s); a reader that never matches or
+status (:meth:`Joining.wait_for_extra_readers`; measured: up to ~3 s); a reader that never matches or
 acknowledges (incompatible QoS, killed but matched until its lease ends) costs this much once, with a
 WARN, and the node goes on."""
 JOINED_AFTER_S = 0.1
@@ -44,14 +43,12 @@ WAIT_REPORT_S = 5.0
 """[s, wall] How often a node still waiting for its graph says what it waits for (a normal start,
 all nodes launched together, is ready within 1-3 s here)."""
 
-STEPPING = "stepping"
-"""The plant's "<node>: graph" status on /diagnostics when every node is ready and period 0 goes out."""
 
 
 class Joining:
     """The join protocol of a :class:`~kiro_hydraulic.nodes.graph_node.GraphNode` (a mixin: it uses the
-    node's ``cfg``, ``name``, ``node``, ``pub``, ``diag_pub``, ``loop``, ``running``, ``started``, ``t_ns``
-    and :meth:`publish_diag`)."""
+    node's ``cfg``, ``name``, ``node``, ``pub``, ``diag_pub``, ``loop``, ``running``, ``started``, ``t_ns``,
+    the wall times ``_next_diag`` and ``_next_wait_report``, and :meth:`publish_diag`)."""
 
     def handshake_writers(self, with_diagnostics: bool = False) -> list:
         """``(topic, publisher)`` of the writers whose readers must have matched before this node
@@ -93,10 +90,10 @@ class Joining:
             self.node.get_logger().warning(msg)
 
     def announce_ready(self, now: float) -> None:
-        """Before the first input (every 0.1 s, wall): :data:`READY` once ready, else what is missing."""
+        """Before the first input (every 0.1 s, wall): ``GRAPH_READY`` once ready, else what is missing."""
         if now >= self._next_diag - 0.9 and self.ready():
             self._next_diag = now + 1.0
-            self.publish_diag([(0, f"{self.name}: graph", READY, "kiro", [])])
+            self.publish_diag([(0, f"{self.name}: graph", T.GRAPH_READY, "kiro", [])])
         self.report_waiting()
 
     def extra_readers_matched(self) -> bool:

@@ -54,7 +54,7 @@ from kiro_hydraulic.model.arm import JOINT_NAMES, urdf_from_dh
 from kiro_hydraulic.model.plant import Measurement, Plant
 from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.graph_node import GraphNode
-from kiro_hydraulic.nodes.join import PEERS, READY
+from kiro_hydraulic.nodes.join import PEERS
 from kiro_hydraulic.nodes.lifecycle import run_main
 from kiro_hydraulic.nodes.stats import Samples
 
@@ -162,7 +162,7 @@ class PlantNode(GraphNode):
 
     def on_diag(self, msg) -> None:
         for st in msg.status:
-            if st.message == READY:
+            if st.message == T.GRAPH_READY:
                 self.heard.add(st.name.split(":")[0])
 
     # --- outputs -----------------------------------------------------------------------------------
@@ -191,7 +191,8 @@ class PlantNode(GraphNode):
         return self.ready() and set(PEERS) <= self.heard
 
     def waiting_for(self) -> list[str]:
-        return super().waiting_for() + [f"'{READY}' on {T.DIAGNOSTICS} from {n}" for n in PEERS if n not in self.heard]
+        return super().waiting_for() + [f"'{T.GRAPH_READY}' on {T.DIAGNOSTICS} from {n}"
+                                        for n in PEERS if n not in self.heard]
 
     def spin(self) -> int:
         while self.running and not self.graph_ready():
@@ -201,6 +202,7 @@ class PlantNode(GraphNode):
             return 0
         self.node.destroy_subscription(self._diag_sub)
         self.started = True
+        self.publish_diag([(0, "kiro_plant: graph", T.GRAPH_STEPPING, "kiro", [("periods", str(self.n_steps - 1))])])
         self.node.get_logger().info(f"graph ready, {self.mode} run of {self.n_steps - 1} periods")
         if self.mode == "lockstep":
             self.run_lockstep()
@@ -324,8 +326,8 @@ class PlantNode(GraphNode):
         msg = "commands resumed: valves enabled" if self.resumes else "commands fresh"
         return (0, "kiro_plant: valve watchdog", msg, "kiro", counts)
 
-    def timing_status(self):
-        level, name, msg, hw, values = super().timing_status()
+    def timing_status(self, final: dict | None = None):
+        level, name, msg, hw, values = super().timing_status(final)
         return level, name, msg, hw, values + [(k, str(v)) for k, v in self.extra_stats().items()]
 
     def extra_stats(self) -> dict:

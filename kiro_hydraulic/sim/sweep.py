@@ -185,18 +185,20 @@ def _lockstep_point(spec: dict) -> tuple[dict, dict[str, bytes]]:
     import tempfile
 
     from kiro_hydraulic import topics as T
-    from kiro_hydraulic.cli import run as graph
     from kiro_hydraulic.config import load_config
+    from kiro_hydraulic.launcher.domain import claim_domain
+    from kiro_hydraulic.launcher.processes import recorder_available
+    from kiro_hydraulic.launcher.run import graph_overrides, run_graph
     from kiro_hydraulic.sim.recording import load_signals
     from kiro_hydraulic.sim.summary import summarize
 
-    if not graph.recorder_available():
+    if not recorder_available():
         raise RuntimeError("--mode lockstep needs the recorder node (kiro_hydraulic.nodes.recorder_node)")
-    overrides = graph.graph_overrides(point_overrides(spec), spec["controller"], "lockstep", recorded=True)
+    overrides = graph_overrides(point_overrides(spec), spec["controller"], "lockstep", recorded=True)
     cfg = load_config(spec["scenario"], overrides=overrides)
-    with tempfile.TemporaryDirectory(prefix="kiro_sweep_graph_") as tmp, graph.claim_domain() as domain:
+    with tempfile.TemporaryDirectory(prefix="kiro_sweep_graph_") as tmp, claim_domain() as domain:
         bag = Path(tmp) / "run.mcap"
-        result = graph.run_graph(cfg, str(bag), Path(tmp), domain=domain)
+        result = run_graph(cfg, str(bag), Path(tmp), domain=domain)
         sig, meta = load_signals(bag)
         bag_bytes = bag.read_bytes()
     summary = summarize(sig, meta)

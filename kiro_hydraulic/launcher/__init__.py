@@ -1,0 +1,1 @@
+"""Starting and watching the node graph as processes: what ``kiro run``, sweeps, tests and benchmarks use."""

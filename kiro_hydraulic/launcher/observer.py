@@ -1,0 +1,74 @@
+"""``kiro run``'s own node on the graph's domain: what the graph says about itself, and what kiro run says.
+
+It reads /diagnostics for the plant's ``topics.GRAPH_STEPPING`` (every node is ready, period 0 is out:
+fault injections count their times from it) and each node's ``topics.TIMING_FINAL`` timing status (the
+summary a node sends when it stops), and publishes kiro run's own statuses (``kiro run: inject``). It is
+one more reliable reader of /diagnostics, so a stopping node's last status is acknowledged before it goes.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag import cdr, msgdefs
+
+DIAG_DEPTH = 1000
+"""/diagnostics history of the reader: low-rate statuses, never lost between two takes."""
+
+
+class GraphObserver:
+    """A ``kiro_run`` node in a context of its own on ROS domain ``domain``."""
+
+    def __init__(self, domain: int):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        self.rclpy = rclpy
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=domain)
+        self.node = Node("kiro_run", context=self.ctx, start_parameter_services=False)
+        qos = QoSProfile(depth=DIAG_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+        diag = msgdefs.message_class(msgdefs.DIAGNOSTIC_ARRAY)
+        self.pub = self.node.create_publisher(diag, T.DIAGNOSTICS, qos)
+        self.sub = self.node.create_subscription(diag, T.DIAGNOSTICS, self._on_diagnostics, qos)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.stepping_at: float | None = None  # perf_counter() when the plant said it steps
+        self.timing: dict[str, dict] = {}  # node name -> its final timing summary
+        self.received = 0  # /diagnostics messages taken
+
+    def _on_diagnostics(self, msg) -> None:
+        self.received += 1
+        for st in msg.status:
+            node, _, what = st.name.partition(": ")
+            # the plant steps: its "stepping", or (for a reader matched too late for that) its first timing status
+            stepping = (what, st.message) == ("graph", T.GRAPH_STEPPING)
+            plant_steps = node == "kiro_plant" and (what == "timing" or stepping)
+            if plant_steps and self.stepping_at is None:
+                self.stepping_at = time.perf_counter()
+            if what == "timing" and st.message == T.TIMING_FINAL:
+                summary = next((v.value for v in st.values if v.key == "summary"), None)
+                if summary is not None:
+                    self.timing[node] = json.loads(summary)
+
+    def spin(self, timeout_s: float) -> None:
+        """Take everything that has arrived, waiting at most ``timeout_s`` for the first message."""
+        before = self.received
+        self.executor.spin_once(timeout_sec=timeout_s)
+        while self.received > before:
+            before = self.received
+            self.executor.spin_once(timeout_sec=0)
+
+    def publish(self, t_s: float, message: str) -> None:
+        """A WARN ``kiro run: inject`` status, stamped ``t_s`` [s]."""
+        self.pub.publish(cdr.encode_diagnostic_array(int(t_s * 1e9), [
+            (1, "kiro run: inject", message, "kiro", [("t_s", f"{t_s:.3f}")])]))
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.ctx)
