@@ -119,6 +119,8 @@ GRAPH_READY = "graph: ready"
 """A node's "<node>: graph" message, every 0.1 s until its first input, once its writers and readers have matched."""
 GRAPH_STEPPING = "stepping"
 """The plant's "kiro_plant: graph" message when every node is ready and period 0 goes out."""
+GRAPH_DONE = "run complete"
+"""A node's "<node>: graph" message once it has published its outputs of the run's last period."""
 TIMING_FINAL = "final"
 """A node's last "<node>: timing" message; its value ``summary`` is the node's whole timing summary as JSON."""
 

@@ -1,5 +1,5 @@
 """A node dies mid-contact: the valve watchdog keeps the arm in place when it is the controller, the
-controller bridges a dead estimator (issue 7, items 1 and 2).
+controller bridges a dead estimator (docs/decisions/0005-lockstep-watchdog.md).
 
 * Node graph (real processes, lockstep): the controller is SIGKILLed at sim time 3.0 s of case 1, in
   steady contact. The plant's lockstep watchdog (``graph.lockstep_cmd_timeout_s``) centres the
@@ -50,6 +50,7 @@ from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.launcher.domain import claim_domain, graph_env
+from kiro_hydraulic.launcher.observer import GraphObserver
 from kiro_hydraulic.launcher.processes import MODULES, NODES, RECORDER_MODULE, start, stop
 from kiro_hydraulic.launcher.run import graph_overrides, run_graph
 from kiro_hydraulic.nodes.qos import CLOCK_QOS
@@ -103,7 +104,8 @@ def _wait_for_sim_time(domain: int, t_s: float, timeout_s: float, alive) -> floa
 @contextlib.contextmanager
 def _graph(tmp_path, cfg, bag):
     """The four nodes and the recorder (writing ``bag``) on a domain of their own, as `kiro run` starts
-    them; yields (domain, env, params file, processes); every process is stopped on exit, recorder last."""
+    them, and kiro run's observer of /diagnostics; yields (domain, env, params file, processes, observer);
+    every process is stopped on exit, recorder last."""
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump(cfg.as_params_tree(), sort_keys=False))
     rec_params = tmp_path / "recorder.yaml"
@@ -112,16 +114,24 @@ def _graph(tmp_path, cfg, bag):
     procs = {}
     with claim_domain() as domain:
         env = graph_env(domain)
+        observer = GraphObserver(domain)
         try:
             procs["kiro_recorder"] = start(RECORDER_MODULE, ["--params-file", str(params), "--params-file",
                                                              str(rec_params)], env,
                                            tmp_path / "kiro_recorder.log")
             for name in NODES:
                 procs[name] = start(MODULES[name], ["--params-file", str(params)], env, tmp_path / f"{name}.log")
-            yield domain, env, params, procs
+            yield domain, env, params, procs, observer
         finally:
             stop({n: p for n, p in procs.items() if n != "kiro_recorder"})
             stop(procs)
+            observer.close()
+
+
+def _last_periods_out(observer, procs) -> bool:
+    """Wait until every node still running has published its outputs of the last period (they go on after
+    the plant's exit): its "run complete" status on /diagnostics."""
+    return observer.wait_done([n for n, p in procs.items() if n in NODES and p.poll() is None], 30)
 
 
 def _all_alive(procs):
@@ -132,14 +142,14 @@ def _all_alive(procs):
 def test_controller_killed_mid_contact_valves_centred_tool_moves_at_most_5_mm(tmp_path):
     cfg = _config()
     bag = tmp_path / "kill.mcap"
-    with _graph(tmp_path, cfg, bag) as (domain, _env, _params, procs):
+    with _graph(tmp_path, cfg, bag) as (domain, _env, _params, procs, observer):
         t_kill = _wait_for_sim_time(domain, KILL_AT_S, 150, _all_alive(procs))
         procs["kiro_controller"].kill()
         procs["kiro_controller"].wait()
         plant = procs["kiro_plant"]
         plant.wait(timeout=60)  # the run ends only because the watchdog lets the plant step on
         assert plant.returncode == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
-        time.sleep(0.5)  # the other nodes' last periods (no end-of-run signal to wait on yet)
+        assert _last_periods_out(observer, procs), observer.done
     plant_log = (tmp_path / "kiro_plant.log").read_text()
     assert "valve watchdog: no command for step" in plant_log, plant_log[-3000:]
 
@@ -207,7 +217,7 @@ def test_node_restarted_after_a_trip_valves_enabled_again_and_contact_recovers(t
             "graph.lockstep_cmd_timeout_s": 1.0, "graph.estimate_fallback_s": 0.5}  # the defaults' 2:1
     cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "lockstep", recorded=True))
     bag = tmp_path / "resume.mcap"
-    with _graph(tmp_path, cfg, bag) as (domain, env, params, procs):
+    with _graph(tmp_path, cfg, bag) as (domain, env, params, procs, observer):
         _wait_for_sim_time(domain, KILL_AT_S, 150, _all_alive(procs))
         procs[node].kill()
         procs[node].wait()
@@ -216,7 +226,7 @@ def test_node_restarted_after_a_trip_valves_enabled_again_and_contact_recovers(t
         plant = procs["kiro_plant"]
         plant.wait(timeout=200)
         assert plant.returncode == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
-        time.sleep(0.5)  # the other nodes' last periods (no end-of-run signal to wait on yet)
+        assert _last_periods_out(observer, procs), observer.done
 
     msgs = bag_messages(bag)
     enabled = [_decode("std_msgs/msg/Bool", b).data for b in msgs[T.VALVES_ENABLED]]
@@ -290,7 +300,7 @@ def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_track
     over = {"scenario.duration_s": duration, "scenario.loss_time_s": 100.0, "graph.estimate_fallback_s": 0.5}
     cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "lockstep", recorded=True))
     bag = tmp_path / "restart.mcap"
-    with _graph(tmp_path, cfg, bag) as (domain, env, params, procs):
+    with _graph(tmp_path, cfg, bag) as (domain, env, params, procs, observer):
         _wait_for_sim_time(domain, KILL_AT_S, 150, _all_alive(procs))
         procs["kiro_estimator"].kill()
         procs["kiro_estimator"].wait()
@@ -300,7 +310,7 @@ def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_track
         plant = procs["kiro_plant"]
         plant.wait(timeout=150)
         assert plant.returncode == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
-        time.sleep(0.5)  # the other nodes' last periods (no end-of-run signal to wait on yet)
+        assert _last_periods_out(observer, procs), observer.done
 
     msgs = bag_messages(bag)
     diags = [(_stamp_ns(m), st) for m in (_decode("diagnostic_msgs/msg/DiagnosticArray", b)

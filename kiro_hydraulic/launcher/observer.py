@@ -1,7 +1,8 @@
 """``kiro run``'s own node on the graph's domain: what the graph says about itself, and what kiro run says.
 
 It reads /diagnostics for the plant's ``topics.GRAPH_STEPPING`` (every node is ready, period 0 is out:
-fault injections count their times from it) and each node's ``topics.TIMING_FINAL`` timing status (the
+fault injections count their times from it), each node's ``topics.GRAPH_DONE`` (its outputs of the last
+period are out: the run can be stopped) and each node's ``topics.TIMING_FINAL`` timing status (the
 summary a node sends when it stops), and publishes kiro run's own statuses (``kiro run: inject``). It is
 one more reliable reader of /diagnostics, so a stopping node's last status is acknowledged before it goes.
 """
@@ -38,6 +39,7 @@ class GraphObserver:
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.stepping_at: float | None = None  # perf_counter() when the plant said it steps
+        self.done: set[str] = set()  # the nodes that have published their outputs of the last period
         self.timing: dict[str, dict] = {}  # node name -> its final timing summary
         self.received = 0  # /diagnostics messages taken
 
@@ -50,6 +52,8 @@ class GraphObserver:
             plant_steps = node == "kiro_plant" and (what == "timing" or stepping)
             if plant_steps and self.stepping_at is None:
                 self.stepping_at = time.perf_counter()
+            if (what, st.message) == ("graph", T.GRAPH_DONE):
+                self.done.add(node)
             if what == "timing" and st.message == T.TIMING_FINAL:
                 summary = next((v.value for v in st.values if v.key == "summary"), None)
                 if summary is not None:
@@ -62,6 +66,15 @@ class GraphObserver:
         while self.received > before:
             before = self.received
             self.executor.spin_once(timeout_sec=0)
+
+    def wait_done(self, nodes, timeout_s: float) -> bool:
+        """Wait until each of ``nodes`` has said ``topics.GRAPH_DONE`` (False after ``timeout_s``)."""
+        deadline = time.monotonic() + timeout_s
+        while not set(nodes) <= self.done:
+            if time.monotonic() >= deadline:
+                return False
+            self.spin(0.02)
+        return True
 
     def publish(self, t_s: float, message: str) -> None:
         """A WARN ``kiro run: inject`` status, stamped ``t_s`` [s]."""

@@ -34,6 +34,9 @@ from kiro_hydraulic.launcher.processes import (
 )
 
 FOXGLOVE_LINE = "KIRO_FOXGLOVE "
+DONE_TIMEOUT_S = 2.0
+"""[s] The longest a run waits after the plant's exit for the other nodes to say they published their last
+period (a realtime controller that never got the last measurement never says so)."""
 RECORDER_LINE = "kiro_recorder counts "
 
 
@@ -171,7 +174,9 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
             if plant.returncode not in (0, -signal.SIGKILL) or (plant.returncode and plant_proc not in killed):
                 raise RuntimeError(f"{plant_proc} exited with code {plant.returncode}:\n"
                                    + tail(log_dir / f"{plant_proc}.log"))
-            time.sleep(0.5 if recorder else 0.1)  # let the recorder drain its queues
+            # the nodes downstream of the plant publish their last period after the plant's exit
+            running = [n for proc, nodes in processes.items() if proc not in killed | {plant_proc} for n in nodes]
+            observer.wait_done(running, DONE_TIMEOUT_S)
         finally:
             # graph nodes first: they wait for the (still running) recorder to acknowledge their last samples
             idle = (lambda: observer.spin(0.02)) if observer is not None else (lambda: time.sleep(0.02))

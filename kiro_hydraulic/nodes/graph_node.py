@@ -69,6 +69,7 @@ class GraphNode(Joining):
         self.faulty = wrap_publishers(self, parse_faults(self.cfg["graph.inject"]), schemas, STAMPED,
                                       int(self.cfg["sensors.seed"]))
         self.started = False
+        self.done = False  # the outputs of the last period are out (topics.GRAPH_DONE said)
         self.running = True
         self._next_diag = time.monotonic() + 1.0
         self._next_wait_report = time.monotonic() + WAIT_REPORT_S
@@ -90,7 +91,8 @@ class GraphNode(Joining):
 
     def housekeeping(self) -> None:
         """1 Hz (wall): before the start, the ready status; afterwards, the timing status (and once, the
-        real-time settings granted; at once, a demotion by the guard)."""
+        real-time settings granted; at once, a demotion by the guard). Once, after the pass that published
+        the last period's outputs (``t_ns``, the period this node publishes): ``topics.GRAPH_DONE``."""
         self.guard.report()
         if self.started and self._rt_said != (True, self.rt.demoted):
             self._rt_said = (True, self.rt.demoted)
@@ -99,6 +101,9 @@ class GraphNode(Joining):
         if not self.started:
             self.announce_ready(now)
             return
+        if not self.done and self.t_ns >= (self.n_steps - 1) * self.dt_ns:
+            self.done = True
+            self.publish_diag([(0, f"{self.name}: graph", T.GRAPH_DONE, "kiro", [])])
         if now >= self._next_diag:
             self._next_diag = now + 1.0
             self.publish_diag([self.timing_status()])
