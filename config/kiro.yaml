@@ -78,9 +78,9 @@
       substeps: 2                           # assumed: RK4 sub-steps per period; vs Radau (test_plant.py) 1.5e-6 rad, 0.012 bar at 2 (targets 1e-4 rad, 0.5 bar), 25 % faster than 4
 
     estimator:
-      # assumed: bound on |q'''| for the SOED gains. Was 200: the differentiator then lags a 25 rad/s joint loop
-      # by tens of ms (measured: 8 Hz joint oscillation after a 10 mm step); 1000 keeps its discrete limit cycle
-      # (~3.8 L dt^2 = 4 mrad/s) small against K1 (docs/control.md)
+      # assumed: bound on |q'''| for the SOED gains. A bound of 200 makes the differentiator lag a 25 rad/s joint
+      # loop by tens of ms (measured: 8 Hz joint oscillation after a 10 mm step); 1000 keeps its discrete limit
+      # cycle (~3.8 L dt^2 = 4 mrad/s) small against K1 (docs/control.md)
       lipschitz_rad_s3: [1000.0, 1000.0, 1000.0, 1000.0, 1000.0, 1000.0]
 
     inner:
@@ -98,8 +98,8 @@
       eta2: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]                  # paper, sec. 4.1
       sigma2: 1.0e-3                                        # paper, sec. 4.1
       # assumed: not given (eq. 19). K_Delta = 2 K1: with M s1' = -K1 s1 + Delta_hat - Delta the estimate is an integral
-      # action on s1 with its pole at K_Delta/K1 = 2 rad/s, far below K1/M ~ 48 rad/s (was 50: pole at 0.01 rad/s,
-      # i.e. no adaptation at all; steady y/z error 0.4/0.5 mm -> 0.1/0.1 mm, docs/control.md)
+      # action on s1 with its pole at K_Delta/K1 = 2 rad/s, far below K1/M ~ 48 rad/s (K_Delta = 50 would put it at
+      # 0.01 rad/s, i.e. no adaptation: steady y/z error 0.4/0.5 mm against 0.1/0.1 mm here, docs/control.md)
       K_delta: [10000.0, 10000.0, 4000.0, 1000.0, 300.0, 30.0]
       eta_delta: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]             # assumed: not given (eq. 19)
       K_cleak: [4.0e-33, 4.0e-33, 4.0e-33, 4.0e-33, 4.0e-33, 4.0e-33]  # assumed: not given (eq. 27); Psi*e3 ~ 1e19-1e20, so C_hat moves ~1e-13 m^3/(s Pa) per s
@@ -117,9 +117,9 @@
       guarded_approach: true                # assumed: no first-contact overshoot (decision 0008); false = paper
       approach_speed_mm_s: 250.0            # assumed: x_ref speed along F_d before the force first reaches F_d (decision 0008)
       ik_gain: 200.0                        # assumed: 1/s, closed-loop inverse kinematics gain
-      # assumed: ~70 % of the valve-flow-limited joint speeds (45-55 L/min at 10 V, docs/model.md); was ~80 %:
-      # the stiff inner loop needs valve headroom for feedback (sat 3.4 -> 1.6 % of case 1; conventional re-contact
-      # 8.46 -> 8.41 s because the tool tracks instead of saturating; docs/control.md)
+      # assumed: ~70 % of the valve-flow-limited joint speeds (45-55 L/min at 10 V, docs/model.md), leaving the
+      # stiff inner loop valve headroom for feedback: at ~80 % the valves saturate 3.4 % of case 1 (1.6 % here) and
+      # the conventional re-contact comes at 8.46 s (8.41 s here, the tool tracks instead of saturating; docs/control.md)
       joint_speed_limit_rad_s: [1.05, 1.05, 1.4, 1.6, 2.1, 5.3]
       workspace_min_mm: [1500.0, -300.0, -200.0]   # assumed: box x_ref is kept in (free-space wind-up guard)
       workspace_max_mm: [2560.0, 300.0, 700.0]     # assumed: x max just inside the reach with the held orientation

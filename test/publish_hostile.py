@@ -1,4 +1,4 @@
-"""Test publisher process: well-formed lies and fuzzed payloads into a running graph (issue 14).
+"""Test publisher process: well-formed lies and fuzzed payloads into a running graph (docs/decisions/0011-threat-model.md).
 
     python test/publish_hostile.py PLAN_JSON
 

@@ -115,7 +115,7 @@ def test_config_values_are_not_replaced_by_the_scenario_and_a_conflict_is_a_warn
     cfg.write_text("/**:\n  ros__parameters:\n    scenario:\n      loss_time_s: 5.3\n")
     code, out, err = run(SIM + ["--config", cfg], capsys)
     assert code == 0, err
-    assert json.loads(out)["contact_loss_time_s"] == 5.3  # was 7.62: the scenario file overrode --config
+    assert json.loads(out)["contact_loss_time_s"] == 5.3  # --config over the scenario file (its value: 7.62)
     assert "warning" in err and "scenario.loss_time_s = 5.3 over 7.62" in err
     code, out, err = run(SIM + ["--config", cfg, "--param", "scenario.loss_time_s=4.0"], capsys)
     assert json.loads(out)["contact_loss_time_s"] == 4.0

@@ -1,4 +1,4 @@
-"""Message fault injection (issue 7): drop, delay and freeze a topic in a running graph.
+"""Message fault injection (docs/decisions/0004-fault-injection.md): drop, delay and freeze a topic in a running graph.
 
 Each test runs the graph as `kiro run` does (run_graph: real node processes and the recorder) with
 one ``graph.inject`` spec and reads the effect back from the recorded bag: the messages themselves,

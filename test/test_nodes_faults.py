@@ -1,4 +1,4 @@
-"""Faults of the node graph (issue 7): malformed messages from a foreign process, the lockstep hold.
+"""Faults of the node graph: malformed messages from a foreign process, the lockstep hold.
 
 * A lockstep graph (real processes, as `kiro run` starts them) gets malformed messages on every
   topic its nodes subscribe to from a separate publisher process (test/publish_bad.py). Every node

@@ -38,7 +38,7 @@ def test_signal_stops_every_node_and_closes_the_bag(tmp_path, sig, code):
     logs = tmp_path / "logs"
     # as a terminal's foreground job: SIGINT not ignored (a test run started as a background job of a shell
     # without job control, e.g. `make test &` in a script, passes SIGINT ignored down to every child, and kiro
-    # run then rightly ignores the Ctrl-C: two fresh-clone failures)
+    # run then rightly ignores the Ctrl-C)
     proc = subprocess.Popen([sys.executable, "-m", "kiro_hydraulic.cli.main", "run", "--duration", "60",
                              "--bag", str(tmp_path / "run.mcap"), "--log-dir", str(logs)], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -104,8 +104,8 @@ def test_a_loop_that_stops_blocking_is_demoted_before_the_hard_limit_and_goes_on
 def test_a_realtime_run_gets_the_settings_in_every_process_and_reports_any_demotion(tmp_path):
     """kiro run --mode realtime --param rt.enabled=true in the split layout: each process (the recorder too)
     runs at SCHED_FIFO with its memory locked and every node says so once on /diagnostics (in the bag). A
-    process the guard demoted (a pass that ran rt.guard_ms without blocking: seen once in a fresh clone, the
-    split container at start-up) says so: ERROR on /diagnostics, ``demoted`` in the summary."""
+    process the guard demoted (a pass that ran rt.guard_ms without blocking, e.g. the split container's
+    start-up on a loaded machine) says so: ERROR on /diagnostics, ``demoted`` in the summary."""
     over = {"scenario.duration_s": 2.0, "rt.enabled": True}
     cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "realtime", True))
     bag = tmp_path / "rt.mcap"

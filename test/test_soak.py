@@ -1,4 +1,4 @@
-"""Soak (issue 7), the CI version of bench/bench_soak.py: a short realtime run of the whole graph.
+"""Soak, the CI version of bench/bench_soak.py: a short realtime run of the whole graph.
 
 45 s of realtime (the bench runs 10 minutes): each node's resident memory must not grow by more than
 5 % after a 10 s warm-up, and the deadline figures must not trend: the plant's real-time factor per

@@ -65,10 +65,10 @@ flooding the topic (6 kHz measured in the test) cannot push the controller's new
 before the plant takes it: every period takes all queued samples and keeps the newest of the controller's."""
 VALVE_INPUT_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                                   durability=DurabilityPolicy.VOLATILE)
-"""Lockstep valve input: reliable and keep-all. keep_last 1000 lost the controller's command of the awaited
-period when a foreign writer flooded the topic (6 kHz) while the plant was descheduled on a loaded machine:
-the reader's history overflowed and dropped its oldest sample, and the watchdog tripped 2 s later
-(test_nodes_hostile.py). Keep-all never drops; the flooding writer is throttled by flow control instead."""
+"""Lockstep valve input: reliable and keep-all. With a bounded history, a foreign writer flooding the topic
+(6 kHz in test_nodes_hostile.py) while the plant is descheduled overflows it and pushes out the controller's
+command of the awaited period, and the watchdog trips. Keep-all never drops; the flooding writer is throttled
+by flow control instead."""
 REFRESH_S = 0.05
 """[s, wall] Shortest interval between two discovery look-ups for an unknown valve_command writer."""
 TRIPPED_WAIT_S = 0.05

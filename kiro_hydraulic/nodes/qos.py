@@ -17,13 +17,12 @@ LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Reliab
 Best effort, not reliable: a reliable reader delivers in order, so after a stall it holds every sample
 behind a gap (up to the writer's depth, 1000 per topic) until the writer's repairs fill it, and acts on
 samples up to seconds old meanwhile; Fast DDS grows its change and payload pools to that backlog and
-never shrinks them (the controller's RSS steps of bench_soak.py: ~12 MB in StatefulReader::processDataMsg).
+never shrinks them (bench/bench_soak.py watches the nodes' memory).
 A best-effort reader keeps only the newest sample and drops what it missed, which is what these
 readers want (the staleness checks and the valve watchdog handle losses). It matches the reliable writers."""
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-# who reads what inside the graph (the handshake waits for these matches)
 LATCHED_TOPICS = (T.ROBOT_DESCRIPTION, T.VALVES_ENABLED)  # transient local: the newest value reaches late joiners
 
 
