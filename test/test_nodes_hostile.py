@@ -1,5 +1,6 @@
-"""Hostile input into a running graph in contact (docs/decisions/0011-threat-model.md): lying sensors, stamps far off, a rogue
-valve_command writer, and (lockstep) thousands of fuzzed payloads on every topic the nodes read.
+"""Hostile input into a running graph in contact (decision 0011, the threat model): lying sensors, stamps
+far off, a rogue valve_command writer, and (lockstep) thousands of fuzzed payloads on every topic the
+nodes read.
 
 One graph run per mode, the cases one after another in steady contact (case 1 is in steady contact
 from ≈ 1.5 s), recorded by kiro run's recorder:

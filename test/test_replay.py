@@ -21,6 +21,7 @@ from ros_procs import ROOT, node_args, output, ros_env, start, stop, wait_until
 from kiro_hydraulic.bag import read_messages, topic_counts
 from kiro_hydraulic.bag.check import check
 from kiro_hydraulic.bag.replay import open_bag, parse_remaps, qos_from_yaml, select_topics
+from kiro_hydraulic.launcher.observer import GraphObserver
 from kiro_hydraulic.sim.recording import METADATA_NAME, read_metadata
 
 GOLDEN = ROOT / "bags" / "step_wall_tank_replay.mcap"
@@ -62,19 +63,26 @@ def test_replayed_sensors_reproduce_estimator_and_impedance_outputs(tmp_path):
     params = tmp_path / "params.yaml"
     params.write_text(read_metadata(GOLDEN, METADATA_NAME)["config_yaml"])
     out_bag = tmp_path / "out.mcap"
+    # the nodes wait for the recorder (graph.extra_subscribers) to have matched every writer of theirs before
+    # they take input, and say so ("taking input"); the replay starts after that
+    recorded = OUTPUTS + ["ee_pose_desired", "/diagnostics"]
+    join = ["-p", "graph.extra_subscribers:=1"]
+    observer = GraphObserver(int(env["ROS_DOMAIN_ID"]))
     procs = {
         "rec": start(node_args("kiro_hydraulic.nodes.recorder_node", {
-            "bag_path": str(out_bag), "topics": "[" + ", ".join(OUTPUTS) + "]", "diagnostics_period_s": "0.0"}), env),
-        "est": start(["-m", "kiro_hydraulic.nodes.estimator_node", "--ros-args", "--params-file", str(params)], env),
-        "imp": start(["-m", "kiro_hydraulic.nodes.impedance_node", "--ros-args", "--params-file", str(params)], env),
+            "bag_path": str(out_bag), "topics": "[" + ", ".join(recorded) + "]", "diagnostics_period_s": "0.0"}),
+            env),
+        "est": start(["-m", "kiro_hydraulic.nodes.estimator_node", "--ros-args", "--params-file", str(params), *join],
+                     env),
+        "imp": start(["-m", "kiro_hydraulic.nodes.impedance_node", "--ros-args", "--params-file", str(params), *join],
+                     env),
     }
     n = topic_counts(GOLDEN)["joint_states"]
     try:
+        assert observer.wait(lambda: {"kiro_estimator", "kiro_impedance"} <= observer.joined, 120), observer.joined
         r = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "replay", str(GOLDEN),
                             "--topics", "joint_states", "wrench", "--clock", "--rate", "0.25",
-                            # the delay also covers the recorder matching the nodes' output writers, which the
-                            # nodes run standalone do not wait for (2 s lost the first 122 periods once, fresh clone)
-                            "--wait-for-subscribers", "60", "--subscribers", "3", "--delay", "5.0"],
+                            "--wait-for-subscribers", "60", "--subscribers", "3"],
                            capture_output=True, text=True, timeout=250, env=env)
         for name, p in procs.items():
             assert p.poll() is None, f"{name} exited early: {output(p)[1][-2000:]}"
@@ -87,6 +95,7 @@ def test_replayed_sensors_reproduce_estimator_and_impedance_outputs(tmp_path):
     finally:
         # the nodes first (at exit they wait for the recorder's acknowledgements), the recorder last
         results = {name: stop(procs[name]) for name in ("est", "imp", "rec")}
+        observer.close()
     assert results["rec"][0] == 0, results["rec"][2]
 
     got_counts = topic_counts(out_bag)

@@ -1,7 +1,8 @@
 """``kiro run``'s own node on the graph's domain: what the graph says about itself, and what kiro run says.
 
 It reads /diagnostics for the plant's ``topics.GRAPH_STEPPING`` (every node is ready, period 0 is out:
-fault injections count their times from it), each node's ``topics.GRAPH_DONE`` (its outputs of the last
+fault injections count their times from it), each node's ``topics.GRAPH_JOINED`` (it takes its inputs),
+each node's ``topics.GRAPH_DONE`` (its outputs of the last
 period are out: the run can be stopped) and each node's ``topics.TIMING_FINAL`` timing status (the
 summary a node sends when it stops), and publishes kiro run's own statuses (``kiro run: inject``). It is
 one more reliable reader of /diagnostics, so a stopping node's last status is acknowledged before it goes.
@@ -39,6 +40,7 @@ class GraphObserver:
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.stepping_at: float | None = None  # perf_counter() when the plant said it steps
+        self.joined: set[str] = set()  # the nodes that have joined: they take every input from now on
         self.done: set[str] = set()  # the nodes that have published their outputs of the last period
         self.timing: dict[str, dict] = {}  # node name -> its final timing summary
         self.received = 0  # /diagnostics messages taken
@@ -52,6 +54,8 @@ class GraphObserver:
             plant_steps = node == "kiro_plant" and (what == "timing" or stepping)
             if plant_steps and self.stepping_at is None:
                 self.stepping_at = time.perf_counter()
+            if (what, st.message) == ("graph", T.GRAPH_JOINED):
+                self.joined.add(node)
             if (what, st.message) == ("graph", T.GRAPH_DONE):
                 self.done.add(node)
             if what == "timing" and st.message == T.TIMING_FINAL:
@@ -69,8 +73,12 @@ class GraphObserver:
 
     def wait_done(self, nodes, timeout_s: float) -> bool:
         """Wait until each of ``nodes`` has said ``topics.GRAPH_DONE`` (False after ``timeout_s``)."""
+        return self.wait(lambda: set(nodes) <= self.done, timeout_s)
+
+    def wait(self, condition, timeout_s: float) -> bool:
+        """Take /diagnostics until ``condition()`` holds (False after ``timeout_s``)."""
         deadline = time.monotonic() + timeout_s
-        while not set(nodes) <= self.done:
+        while not condition():
             if time.monotonic() >= deadline:
                 return False
             self.spin(0.02)

@@ -123,9 +123,10 @@ class Joining:
         acknowledgement comes with that heartbeat, so a restart waits up to ~3 s). /diagnostics is this
         node's last writer, and a participant announces its writers in creation order, so a reader that
         has matched it has matched the others. The inputs queued meanwhile (up to DEPTH periods old) are
-        dropped: a joining node starts from the newest period. At the start of a run nothing is queued
-        yet (the plant steps once every node has said it is ready). Discovery runs in the middleware's
-        threads, so this polls."""
+        dropped: a joining node starts from the newest period, and says ``topics.GRAPH_JOINED`` (a tool
+        feeding a standalone node waits for it). At the start of a run nothing is queued yet (the plant
+        steps once every node has said it is ready). Discovery runs in the middleware's threads, so this
+        polls."""
         if not int(self.cfg["graph.extra_subscribers"]):
             return
         t0 = time.monotonic()
@@ -145,6 +146,7 @@ class Joining:
         if not self.running:
             return
         dropped = self.loop.drain(keep=LATCHED_TOPICS)
+        self.publish_diag([(0, f"{self.name}: graph", T.GRAPH_JOINED, "kiro", [("dropped", str(dropped))])])
         line = (f"extra readers (graph.extra_subscribers) matched after {t1 - t0:.3f} s"
                 f"{'' if matched else ' (timed out)'}, acknowledged after {time.monotonic() - t1:.3f} s"
                 f"{'' if acked else ' (timed out)'}; {dropped} queued input message(s) dropped")
