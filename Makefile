@@ -33,6 +33,10 @@ $(STAMP): $(VENV)/.deps-installed $(PKG_SOURCES)
 	@rm -rf build  # setuptools would copy a deleted or moved module from an old build/lib into the wheel
 	$(PY) -m pip install -q --no-deps --force-reinstall .
 	@cd / && env -u NUMBA_CACHE_DIR $(abspath $(PY)) -c '$(PRUNE_KERNELS)'
+	@# compile the engine's kernels now (~30 s of CPU once per source change), as the tests and nodes of this
+	@# checkout load them: from the source tree, as `python -m` in it imports kiro_hydraulic
+	@for c in tank conventional; do $(PY) -m kiro_hydraulic.cli.main sim --duration 0.01 --quiet --controller $$c \
+		> /dev/null || exit 1; done
 	@touch $@
 
 demo: $(STAMP)

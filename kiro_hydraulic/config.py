@@ -12,7 +12,9 @@ the same bad values, with the same message::
 
 from __future__ import annotations
 
+import copy
 import difflib
+import functools
 import math
 import re
 from collections.abc import Iterable, Mapping
@@ -282,11 +284,17 @@ def scenario_path(name: str) -> Path:
                       "scenario YAML file")
 
 
+@functools.lru_cache(maxsize=64)
+def _parsed(text: str):
+    """The YAML document of ``text`` (parsed once per text: config/kiro.yaml is read by every load)."""
+    return yaml.load(text, Loader=ParamsLoader)
+
+
 def read_params_file(path: str | Path) -> dict[str, Any]:
     """Flattened ``ros__parameters`` of every node section of a ROS 2 params-file."""
     path = Path(path)
     try:
-        doc = yaml.load(path.read_text(), Loader=ParamsLoader)
+        doc = copy.deepcopy(_parsed(path.read_text()))
     except FileNotFoundError:
         raise ConfigError(f"params file not found: {path}") from None
     except IsADirectoryError:

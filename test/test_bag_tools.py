@@ -101,13 +101,17 @@ def test_unreadable_inputs(tmp_path, capsys):
         recover(bag, bag)
 
 
-def test_cli_errors_are_one_line_without_traceback(tmp_path):
+def test_cli_errors_are_one_line_without_traceback(tmp_path, capsys):
     text = tmp_path / "x.mcap"
     text.write_text("junk")
     for args in (["bag", "check", str(text)], ["bag", "recover", str(tmp_path / "none"), str(tmp_path / "o")],
                  ["replay", str(text)], ["replay", str(tmp_path / "none.mcap")]):
-        r = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", *args], capture_output=True, text=True,
-                           timeout=60)
-        assert r.returncode == 2, (args, r.stderr)
-        assert "Traceback" not in r.stderr + r.stdout
-        assert len((r.stderr or r.stdout).strip().splitlines()) == 1, r.stderr
+        code = main(args)
+        out, err = capsys.readouterr()
+        assert code == 2, (args, err)
+        assert len((err or out).strip().splitlines()) == 1, err
+    # and as a process: the exit status, nothing but the line
+    r = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "bag", "check", str(text)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr + r.stdout, r.stderr
+    assert len((r.stderr or r.stdout).strip().splitlines()) == 1, r.stderr

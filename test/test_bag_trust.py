@@ -173,7 +173,7 @@ def test_a_kiro_looking_bag_with_something_missing_gets_one_line_naming_it(tmp_p
     assert named in one_line(capsys.readouterr().err)
 
 
-def test_non_finite_numbers_become_null_with_the_reason_in_every_json_we_write(tmp_path, capsys):
+def test_non_finite_numbers_become_null_with_the_reason_in_the_summary_json(tmp_path, capsys):
     bag = kiro_bag(tmp_path / "run.mcap", end=COMPLETE, wrench_x=lambda k: float("nan") if k == 50 else 100.0)
     out_json = tmp_path / "s.json"
     assert main(["summary", str(bag), "--summary-json", str(out_json)]) == 0
@@ -182,6 +182,11 @@ def test_non_finite_numbers_become_null_with_the_reason_in_every_json_we_write(t
     assert printed == stored
     assert stored["force_rmse_contact_N"] is None and stored["max_force_N"] is None
     assert "not finite" in stored["null_reasons"]["force_rmse_contact_N"]
+
+
+@pytest.mark.slow  # kiro report draws its figures too
+def test_non_finite_numbers_become_null_in_the_report_metrics(tmp_path):
+    bag = kiro_bag(tmp_path / "run.mcap", end=COMPLETE, wrench_x=lambda k: float("nan") if k == 50 else 100.0)
     assert main(["report", str(bag), "--out", str(tmp_path / "rep")]) == 0
     metrics = strict_json((tmp_path / "rep" / "metrics.json").read_text())
     assert metrics[str(bag)]["force_rmse_contact_N"] is None

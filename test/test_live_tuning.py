@@ -47,8 +47,13 @@ def _engine(duration: float, param_at=()):
     return tr
 
 
-def test_retune_to_the_same_values_changes_nothing():
-    plain = _engine(4.0)
+@pytest.fixture(scope="module")
+def plain():
+    """The unchanged 4 s run both comparisons below hold a retuned run against."""
+    return _engine(4.0)
+
+
+def test_retune_to_the_same_values_changes_nothing(plain):
     cfg = load_config("step_wall")
     same = {n: cfg[n] for n in live_names("kiro_impedance")}
     retuned = _engine(4.0, [(CHANGE_AT_S, same)])
@@ -57,8 +62,7 @@ def test_retune_to_the_same_values_changes_nothing():
     np.testing.assert_allclose(retuned.tank_energy, plain.tank_energy, rtol=1e-9, atol=1e-9)
 
 
-def test_a_change_acts_from_its_period_on_and_not_before():
-    plain = _engine(4.0)
+def test_a_change_acts_from_its_period_on_and_not_before(plain):
     changed = _engine(4.0, [(CHANGE_AT_S, {"impedance.K_m": K_M_NEW})])
     k = int(CHANGE_AT_S * 1000)
     np.testing.assert_array_equal(changed.wrench[:k + 1], plain.wrench[:k + 1])  # r_k acts on the plant at k+1

@@ -21,6 +21,7 @@ from ros_procs import ROOT, node_args, output, ros_env, start, stop, wait_until
 from kiro_hydraulic.bag import read_messages, topic_counts
 from kiro_hydraulic.bag.check import check
 from kiro_hydraulic.bag.replay import open_bag, parse_remaps, qos_from_yaml, select_topics
+from kiro_hydraulic.cli.main import main
 from kiro_hydraulic.launcher.observer import GraphObserver
 from kiro_hydraulic.sim.recording import METADATA_NAME, read_metadata
 
@@ -49,11 +50,6 @@ def _by_stamp(bag, topic):
 def _detection_ns(tank: dict) -> int | None:
     det = [ns for ns, row in sorted(tank.items()) if row[2] < 0.5]  # beta
     return det[0] if det else None
-
-
-def kiro(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", *args], capture_output=True, text=True,
-                          timeout=timeout, env=ros_env())
 
 
 @pytest.mark.graph
@@ -124,7 +120,13 @@ def test_replayed_sensors_reproduce_estimator_and_impedance_outputs(tmp_path):
     assert p_err <= 1e-6, p_err
 
 
-def test_replay_topic_selection_and_errors(tmp_path):
+def kiro_here(capsys, *args) -> tuple[int, str]:
+    """``kiro ARGS`` in this process (no interpreter start per call): (exit status, stderr)."""
+    code = main(list(args))
+    return code, capsys.readouterr().err
+
+
+def test_replay_topic_selection_and_errors(tmp_path, capsys):
     info = open_bag(GOLDEN)
     assert select_topics(info, ["/wrench", "joint_states"], None) == ["joint_states", "wrench"]
     assert "wrench" not in select_topics(info, None, ["wrench"])
@@ -135,13 +137,13 @@ def test_replay_topic_selection_and_errors(tmp_path):
                          (["replay", str(GOLDEN), "--remap", "bad"], "bad remap"),
                          (["replay", str(GOLDEN), "--rate", "0"], "--rate must be > 0"),
                          (["replay", str(tmp_path / "missing.mcap")], "no such file")):
-        r = kiro(*args)
-        assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, r.stderr
-        assert len(r.stderr.strip().splitlines()) == 1
+        code, err = kiro_here(capsys, *args)
+        assert code == 2 and needle in err and "Traceback" not in err, err
+        assert len(err.strip().splitlines()) == 1
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(GOLDEN.read_bytes()[:len(GOLDEN.read_bytes()) // 2])
-    r = kiro("replay", str(cut))
-    assert r.returncode == 2 and "truncated" in r.stderr and "kiro bag recover" in r.stderr
+    code, err = kiro_here(capsys, "replay", str(cut))
+    assert code == 2 and "truncated" in err and "kiro bag recover" in err
 
 
 @pytest.mark.graph
