@@ -16,21 +16,32 @@ for, which the lockstep plant checks (an unstamped array cannot tell a late comm
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
+import numpy as np
 import yaml
 
-from kiro_hydraulic.bag import msgdefs
+from kiro_hydraulic.bag import cdr, msgdefs
 
 
 @dataclass(frozen=True)
 class Topic:
+    """One stream of the graph: who writes it, who in the graph reads it, how its bytes are made.
+
+    ``encode(stamp_ns, *values) -> bytes`` is the one encoder of the topic: the engine's bags
+    (sim/recording.py) and the publishing node call it with the same values, so a ``kiro sim`` bag and
+    a bag of the graph come from the same code per topic. ``readers``: the graph nodes that subscribe
+    (the start-up handshake waits for them; the recorder and other tools come on top)."""
+
     name: str
     schema: str  # pkg/msg/Type
     publisher: str  # node
     rate: str
     content: str
     qos: str = "reliable, volatile, keep_last 1000"
+    readers: tuple[str, ...] = ()
+    encode: Callable[..., bytes] | None = field(default=None, compare=False, repr=False)
 
 
 JOINT_STATES = "joint_states"
@@ -54,39 +65,102 @@ LATCHED_QOS = "reliable, transient_local, keep_last 1"
 TANK_STATE_LABELS = ("energy_J", "alpha", "beta", "gamma", "phi", "detected", "armed")
 PRESSURE_LABELS = tuple(f"P1_joint_{i}" for i in range(1, 7)) + tuple(f"P2_joint_{i}" for i in range(1, 7))
 BASE_FRAME = "base_link"
+JOINT_NAMES = tuple(f"joint_{i}" for i in range(1, 7))
+"""The six joints, in order: the names of every JointState of the graph (and of the URDF)."""
+NS_PER_S = 1_000_000_000
+
+PLANT, ESTIMATOR, CONTROLLER, IMPEDANCE = "kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance"
+
+
+# --- the encoders: (stamp [ns], values) -> CDR bytes; unstamped messages ignore the stamp -----------
+def _joint_state(ns: int, position=(), velocity=(), effort=()) -> bytes:
+    return cdr.encode_joint_state(ns, "", JOINT_NAMES, position, velocity, effort)
+
+
+def _measured_joints(ns: int, q, actuator_force) -> bytes:
+    return _joint_state(ns, q, (), actuator_force)
+
+
+def _pressures(_ns: int, p1, p2) -> bytes:
+    return cdr.encode_float64_multi_array(np.concatenate([p1, p2]), PRESSURE_LABELS)
+
+
+def _wrench(ns: int, wrench) -> bytes:
+    return cdr.encode_wrench_stamped(ns, BASE_FRAME, wrench[:3], wrench[3:])
+
+
+def _pose(ns: int, position, quat_xyzw) -> bytes:
+    return cdr.encode_pose_stamped(ns, BASE_FRAME, position, quat_xyzw)
+
+
+def _float64(_ns: int, x: float) -> bytes:
+    return cdr.encode_float64(x)
+
+
+def _valve_command(ns: int, u) -> bytes:
+    return _joint_state(ns, (), (), u)
+
+
+def _tank_state(_ns: int, energy: float, alpha, beta, gamma, phi, detected, armed) -> bytes:
+    """The row of :data:`TANK_STATE_LABELS` (flags as 0.0 / 1.0)."""
+    row = np.array([energy, alpha, beta, gamma, phi, detected, armed], dtype=float)
+    return cdr.encode_float64_multi_array(row, TANK_STATE_LABELS)
+
+
+def _bool(_ns: int, x: bool) -> bytes:
+    return cdr.encode_bool(x)
+
+
+def _string(_ns: int, text: str) -> bytes:
+    return cdr.encode_string(text)
+
+
+def _clock(ns: int) -> bytes:
+    return cdr.encode_clock(ns)
+
 
 TOPICS: tuple[Topic, ...] = (
-    Topic(JOINT_STATES, msgdefs.JOINT_STATE, "kiro_plant", "1 kHz",
+    Topic(JOINT_STATES, msgdefs.JOINT_STATE, PLANT, "1 kHz",
           "encoder angles `position` [rad]; `effort` = actuator force A1·P1 − A2·P2 from the pressure "
-          "sensors [N, joint 6: N·m]; no velocity (not measured)"),
-    Topic(CHAMBER_PRESSURES, msgdefs.FLOAT64_MULTI_ARRAY, "kiro_plant", "1 kHz",
-          "P1 (cap side) of joints 1-6 then P2 (rod side) [Pa gauge]; labels in the layout"),
-    Topic(WRENCH, msgdefs.WRENCH_STAMPED, "kiro_plant", "1 kHz",
-          "F/T sensor: force [N] and torque [N·m] the tool exerts on the environment, frame base_link"),
-    Topic(EE_POSE, msgdefs.POSE_STAMPED, "kiro_plant", "1 kHz", "true tool pose (tool0) in base_link [m]"),
-    Topic(WALL_POSITION, msgdefs.FLOAT64, "kiro_plant", "1 kHz", "scenario wall position x_env [m] (ground truth)"),
-    Topic(ESTIMATED, msgdefs.JOINT_STATE, "kiro_estimator", "1 kHz",
-          "SOED estimates: `position` z0 [rad], `velocity` z1 [rad/s], `effort` z2 = acceleration [rad/s²]"),
-    Topic(VALVE_COMMAND, msgdefs.JOINT_STATE, "kiro_controller", "1 kHz",
+          "sensors [N, joint 6: N·m]; no velocity (not measured)",
+          readers=(ESTIMATOR, CONTROLLER, IMPEDANCE), encode=_measured_joints),
+    Topic(CHAMBER_PRESSURES, msgdefs.FLOAT64_MULTI_ARRAY, PLANT, "1 kHz",
+          "P1 (cap side) of joints 1-6 then P2 (rod side) [Pa gauge]; labels in the layout",
+          readers=(CONTROLLER,), encode=_pressures),
+    Topic(WRENCH, msgdefs.WRENCH_STAMPED, PLANT, "1 kHz",
+          "F/T sensor: force [N] and torque [N·m] the tool exerts on the environment, frame base_link",
+          readers=(CONTROLLER, IMPEDANCE), encode=_wrench),
+    Topic(EE_POSE, msgdefs.POSE_STAMPED, PLANT, "1 kHz", "true tool pose (tool0) in base_link [m]", encode=_pose),
+    Topic(WALL_POSITION, msgdefs.FLOAT64, PLANT, "1 kHz", "scenario wall position x_env [m] (ground truth)",
+          encode=_float64),
+    Topic(ESTIMATED, msgdefs.JOINT_STATE, ESTIMATOR, "1 kHz",
+          "SOED estimates: `position` z0 [rad], `velocity` z1 [rad/s], `effort` z2 = acceleration [rad/s²]",
+          readers=(CONTROLLER,), encode=_joint_state),
+    Topic(VALVE_COMMAND, msgdefs.JOINT_STATE, CONTROLLER, "1 kHz",
           "valve voltages u of joints 1-6 in `effort` [V], saturated at ±valve_voltage_limit_v; stamped with the "
-          "period t_k of the measurement it was computed from (held over [t_k, t_k+1]); no position/velocity"),
-    Topic(JOINT_REFERENCE, msgdefs.JOINT_STATE, "kiro_impedance", "1 kHz",
-          "inner-loop reference q_d [rad], q̇_d [rad/s], `effort` = q̈_d [rad/s²]"),
-    Topic(EE_POSE_DESIRED, msgdefs.POSE_STAMPED, "kiro_impedance", "1 kHz",
-          "task trajectory x_d [m], held orientation"),
-    Topic(EE_POSE_COMMANDED, msgdefs.POSE_STAMPED, "kiro_impedance", "1 kHz",
-          "impedance output x_ref (faded after a detection) handed to IK [m]"),
-    Topic(TANK_STATE, msgdefs.FLOAT64_MULTI_ARRAY, "kiro_impedance", "1 kHz",
-          "[tank energy T (J), α, β, γ, φ, detected, armed]; NaN energy for the conventional variant"),
-    Topic(VALVES_ENABLED, msgdefs.BOOL, "kiro_plant", "on change",
+          "period t_k of the measurement it was computed from (held over [t_k, t_k+1]); no position/velocity",
+          readers=(PLANT,), encode=_valve_command),
+    Topic(JOINT_REFERENCE, msgdefs.JOINT_STATE, IMPEDANCE, "1 kHz",
+          "inner-loop reference q_d [rad], q̇_d [rad/s], `effort` = q̈_d [rad/s²]",
+          readers=(CONTROLLER, PLANT), encode=_joint_state),
+    Topic(EE_POSE_DESIRED, msgdefs.POSE_STAMPED, IMPEDANCE, "1 kHz",
+          "task trajectory x_d [m], held orientation", encode=_pose),
+    Topic(EE_POSE_COMMANDED, msgdefs.POSE_STAMPED, IMPEDANCE, "1 kHz",
+          "impedance output x_ref (faded after a detection) handed to IK [m]", encode=_pose),
+    Topic(TANK_STATE, msgdefs.FLOAT64_MULTI_ARRAY, IMPEDANCE, "1 kHz",
+          "[tank energy T (J), α, β, γ, φ, detected, armed]; NaN energy for the conventional variant",
+          encode=_tank_state),
+    Topic(VALVES_ENABLED, msgdefs.BOOL, PLANT, "on change",
           "valve amplifier enabled (false while the valve watchdog has the valves centred for longer than a "
           "blip: the outer and inner loops hold the measured pose and re-initialise from it on resume)",
-          LATCHED_QOS),
+          LATCHED_QOS, readers=(CONTROLLER, IMPEDANCE), encode=_bool),
     Topic(DIAGNOSTICS, msgdefs.DIAGNOSTIC_ARRAY, "every node", "on change + 1 Hz",
           "contact-loss fault (impedance: ERROR once β switches, armed state); valve watchdog (plant: ERROR); "
           "dropped inputs (WARN `<node>: inputs`); sensor faults (ERROR `<node>: sensor fault`); foreign "
-          "valve_command writers (plant: ERROR `kiro_plant: command integrity`); loop timing (`<node>: timing`)"),
-    Topic(CLOCK, msgdefs.CLOCK, "kiro_plant", "1 kHz (lockstep)", "sim time", "best_effort, volatile, keep_last 1"),
+          "valve_command writers (plant: ERROR `kiro_plant: command integrity`); loop timing (`<node>: timing`)",
+          readers=(PLANT,), encode=cdr.encode_diagnostic_array),
+    Topic(CLOCK, msgdefs.CLOCK, PLANT, "1 kHz (lockstep)", "sim time", "best_effort, volatile, keep_last 1",
+          encode=_clock),
     Topic(PARAMETER_EVENTS, msgdefs.PARAMETER_EVENT, "every node (rclpy)", "on change",
           "parameter declarations at start-up and every accepted `ros2 param set` (live tuning; the change is "
           "applied at the next period, announced as `<node>: parameters` on /diagnostics with its sim time)"),
@@ -94,12 +168,41 @@ TOPICS: tuple[Topic, ...] = (
 """The streams of a run: what the engine's bags and the recorder (by default) hold."""
 
 ROBOT_DESCRIPTION_TOPIC = Topic(
-    ROBOT_DESCRIPTION, msgdefs.STRING, "kiro_plant", "once, at start",
+    ROBOT_DESCRIPTION, msgdefs.STRING, PLANT, "once, at start",
     "URDF of the arm generated from the DH table (as urdf/kiro.urdf), for RViz / Foxglove / robot_state_publisher; "
-    "recorded only when asked for (recorder `topics`)", LATCHED_QOS)
+    "recorded only when asked for (recorder `topics`)", LATCHED_QOS, encode=_string)
 
 PUBLISHED: tuple[Topic, ...] = TOPICS + (ROBOT_DESCRIPTION_TOPIC,)
 """Every topic the graph publishes: the README's topic table."""
+BY_NAME: dict[str, Topic] = {t.name: t for t in PUBLISHED}
+ENCODE: dict[str, Callable[..., bytes]] = {t.name: t.encode for t in PUBLISHED if t.encode is not None}
+"""topic -> its encoder ``(stamp_ns, *values) -> bytes`` (the engine's bags and the nodes)."""
+
+
+def published_by(node: str) -> tuple[str, ...]:
+    """The topics ``node`` writes (its publishers; /diagnostics, which every node writes, apart)."""
+    return tuple(t.name for t in PUBLISHED if t.publisher == node)
+
+
+def readers(topic: str) -> tuple[str, ...]:
+    """The graph nodes that read ``topic`` (none for an unknown topic)."""
+    return BY_NAME[topic].readers if topic in BY_NAME else ()
+
+
+class Cadence:
+    """When a status stream is due: on every change of its value, and at the first period of every second
+    of sim time (t_k with t_k mod 1 s < dt), whatever dt is. The engine's bags and the publishing node
+    both ask one of these, so both emit at the same stamps."""
+
+    def __init__(self, dt_ns: int):
+        self.dt_ns = int(dt_ns)
+        self.last = None
+
+    def due(self, value, stamp_ns: int) -> bool:
+        """True if ``value`` at ``stamp_ns`` is to be sent; remembers it."""
+        due = value != self.last or stamp_ns % NS_PER_S < self.dt_ns
+        self.last = value
+        return due
 
 
 def contact_loss_status(detected: int, armed: int):

@@ -50,6 +50,8 @@ class OuterState:
     gamma: int
     phi: float  # shaping φ on the force axis
     detected: bool
+    armed: bool  # the contact-loss detector is armed (steady contact seen; never for the conventional variant)
+    held_orientation: np.ndarray  # tool orientation IK holds, quaternion (x, y, z, w): the desired/commanded poses'
 
 
 class OuterLoop:
@@ -125,12 +127,25 @@ class OuterLoop:
         self.tank = self._disarmed_tank()
         self.fade.reset()
         self.ik.reset(q0, R0)
+        self._held = pin.Quaternion(R0).coeffs().copy()  # IK holds R0 from here on (hold() keeps it)
+        self._held.flags.writeable = False
+        self.q0 = np.asarray(q0, dtype=float).copy()
         self.x_ref = x0.copy()
         self._x_ref_at_detection: np.ndarray | None = None
         self.touched = False  # the F/T sensor has confirmed a contact (starts the force integral)
         self.reached = False  # the contact force has reached F_d once (ends the speed limit)
         self.state = OuterState(self.x_d0 * 1e-3, p0, p0, self.tank.energy if self.tank else float("nan"),
-                                1, 1, 1, 1.0, False)
+                                1, 1, 1, 1.0, False, False, self._held)
+
+    def initial_reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """r_{−1}: the joint reference of the period before the first outer step, (q0, 0, 0) at rest in the
+        configuration of the last :meth:`reset`; the inner loop's reference at t_0 (it uses r_{k−1} at t_k)."""
+        return self.q0.copy(), np.zeros(6), np.zeros(6)
+
+    @property
+    def armed(self) -> bool:
+        """The contact-loss detector is armed (False for the conventional variant)."""
+        return bool(self.tank is not None and self.tank.armed)
 
     def _disarmed_tank(self) -> EnergyTank | None:
         """The detector's tank, disarmed (transparent) until steady contact: the free approach would look
@@ -189,7 +204,7 @@ class OuterLoop:
             x_desired=x_d * 1e-3, x_commanded=x_ref * 1e-3, x_measured=x_meas * 1e-3,
             tank_energy=self.tank.energy if self.tank else float("nan"),
             alpha=alpha, beta=beta, gamma=gamma, phi=float(phi[0]),
-            detected=detected,
+            detected=detected, armed=self.armed, held_orientation=self._held,
         )
         return q_d, qd_d, qdd_d
 
@@ -220,7 +235,7 @@ class OuterLoop:
         s = self.state
         self.state = OuterState(x_d * 1e-3, x_meas * 1e-3, x_meas * 1e-3,
                                 self.tank.energy if self.tank else float("nan"), s.alpha, s.beta, s.gamma, s.phi,
-                                detected)
+                                detected, self.armed, self._held)
         return q_meas.copy(), np.zeros(6), np.zeros(6)
 
     def _force_reached(self, F_ext) -> bool:
@@ -253,8 +268,3 @@ class OuterLoop:
             self.imp.dx = np.where(clamped, x_d - np.clip(x_ref, self.ws_min, self.ws_max), self.imp.dx)
             self.imp.dxdot = np.where(clamped, v_d, self.imp.dxdot)
         return clamped
-
-    @property
-    def orientation(self) -> np.ndarray:
-        """Held tool orientation as a quaternion (x, y, z, w)."""
-        return pin.Quaternion(self.ik.R_ref).coeffs().copy()

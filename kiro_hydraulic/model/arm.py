@@ -17,8 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-N_JOINTS = 6
-JOINT_NAMES = tuple(f"joint_{i}" for i in range(1, N_JOINTS + 1))
+from kiro_hydraulic.topics import JOINT_NAMES
+
+N_JOINTS = len(JOINT_NAMES)
 LINK_NAMES = ("base_link",) + tuple(f"link_{i}" for i in range(1, N_JOINTS + 1))
 TOOL_FRAME = "tool0"
 _LOWER = np.tril_indices(N_JOINTS, -1)

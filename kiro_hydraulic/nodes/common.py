@@ -32,8 +32,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from kiro_hydraulic import graph
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import cdr, msgdefs
+from kiro_hydraulic.bag import cdr, msgdefs, qos_yaml_from_text
+from kiro_hydraulic.bag.replay import qos_from_yaml
 from kiro_hydraulic.config import ConfigError, parse_faults
 from kiro_hydraulic.nodes import rt
 from kiro_hydraulic.nodes.faults import wrap_publishers
@@ -57,19 +59,11 @@ readers want (the staleness checks and the valve watchdog handle losses). It mat
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-# who reads what inside the graph (the handshake waits for these matches)
-READERS: dict[str, tuple[str, ...]] = {
-    T.JOINT_STATES: ("kiro_estimator", "kiro_controller", "kiro_impedance"),
-    T.CHAMBER_PRESSURES: ("kiro_controller",),
-    T.WRENCH: ("kiro_controller", "kiro_impedance"),
-    T.ESTIMATED: ("kiro_controller",),
-    T.VALVE_COMMAND: ("kiro_plant",),
-    T.JOINT_REFERENCE: ("kiro_controller", "kiro_plant"),
-}
-LATCHED_TOPICS = (T.ROBOT_DESCRIPTION, T.VALVES_ENABLED)  # transient local: the newest value reaches late joiners
+LATCHED_TOPICS = tuple(t.name for t in T.PUBLISHED if t.qos == T.LATCHED_QOS)  # the newest value reaches late joiners
 STAMPED = (msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED)  # header stamp first
-PEERS = ("kiro_estimator", "kiro_controller", "kiro_impedance")
-GRAPH_NODES = ("kiro_plant",) + PEERS
+GRAPH_NODES = tuple(s.name for s in graph.GRAPH)
+PEERS = tuple(n for n in GRAPH_NODES if n != T.PLANT)
+"""The graph nodes the plant waits for ("graph: ready") before it steps."""
 READY = "graph: ready"
 JOIN_TIMEOUT_S = 10.0
 """[s] The longest a node waits for the extra readers to match its writers and acknowledge its first
@@ -316,6 +310,11 @@ class LoopGroup:
         self._stack.close()
 
 
+def writer_qos(topic: str) -> QoSProfile:
+    """The QoS of the topic table's ``qos`` text for a writer of ``topic``."""
+    return qos_from_yaml(qos_yaml_from_text(T.BY_NAME[topic].qos))
+
+
 def _taken(sub):
     """Every message queued on ``sub``, taken one by one: ``(message, info)``."""
     while (got := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
@@ -344,12 +343,11 @@ class GraphNode:
         self.rt = rt.Granted()  # what this process was granted (run_main / kiro_container apply it)
         self._rt_said = (False, False)  # (granted status sent, demotion sent)
         self.pub: dict = {}
-        schemas = {t.name: t.schema for t in T.TOPICS}
-        schemas[T.ROBOT_DESCRIPTION] = msgdefs.STRING
-        for topic in self.publishes:
-            qos = CLOCK_QOS if topic == T.CLOCK else LATCHED if topic in LATCHED_TOPICS else RELIABLE
-            self.pub[topic] = self.node.create_publisher(_msg_class(schemas[topic]), topic, qos)
-        self.diag_pub = self.node.create_publisher(_msg_class(msgdefs.DIAGNOSTIC_ARRAY), T.DIAGNOSTICS, RELIABLE)
+        schemas = {t.name: t.schema for t in T.PUBLISHED}
+        for topic in self.publishes:  # each with the QoS of the topic table
+            self.pub[topic] = self.node.create_publisher(_msg_class(schemas[topic]), topic, writer_qos(topic))
+        self.diag_pub = self.node.create_publisher(_msg_class(msgdefs.DIAGNOSTIC_ARRAY), T.DIAGNOSTICS,
+                                                   writer_qos(T.DIAGNOSTICS))
         self.stats = TimingStats(self.dt)
         self.guard = InputGuard(self, float(self.cfg["graph.fault_report_period_s"]), self.cfg)
         self.t_ns = 0  # newest sim time this node has seen [ns]
@@ -360,6 +358,10 @@ class GraphNode:
         self.running = True
         self._next_diag = time.monotonic() + 1.0
         self._next_wait_report = time.monotonic() + WAIT_REPORT_S
+
+    def send(self, topic: str, stamp_ns: int, *values) -> None:
+        """Publish ``values`` on ``topic`` with its encoder (``topics.ENCODE``, which the engine's bags use too)."""
+        self.pub[topic].publish(T.ENCODE[topic](stamp_ns, *values))
 
     def clock_ns(self) -> int:
         """This node's clock [ns] (sim time: the newest /clock) that input stamps are checked against."""
@@ -375,7 +377,7 @@ class GraphNode:
     def ready(self) -> bool:
         extra = int(self.cfg["graph.extra_subscribers"])
         for topic, pub in self.handshake_writers():
-            want = sum(1 for r in READERS.get(topic, ()) if r != self.name) + extra
+            want = sum(1 for r in T.readers(topic) if r != self.name) + extra
             if pub.get_subscription_count() < want:
                 return False
         return all(s.get_publisher_count() >= 1 for s in self.loop.raw_subscriptions())
@@ -385,7 +387,7 @@ class GraphNode:
         extra = int(self.cfg["graph.extra_subscribers"])
         out = []
         for topic, pub in self.handshake_writers():
-            graph_readers = [r for r in READERS.get(topic, ()) if r != self.name]
+            graph_readers = [r for r in T.readers(topic) if r != self.name]
             want, have = len(graph_readers) + extra, pub.get_subscription_count()
             if have < want:
                 who = graph_readers + ([f"{extra} more (graph.extra_subscribers, e.g. kiro_recorder)"] if extra else [])

@@ -33,9 +33,9 @@ from collections import deque
 import numpy as np
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import cdr, msgdefs
+from kiro_hydraulic.bag import msgdefs
 from kiro_hydraulic.control.backstepping import BacksteppingController
-from kiro_hydraulic.model.arm import JOINT_NAMES, KiroArm
+from kiro_hydraulic.model.arm import KiroArm
 from kiro_hydraulic.model.hydraulics import HydraulicParams
 from kiro_hydraulic.model.plant import Plant
 from kiro_hydraulic.nodes import inputs
@@ -53,7 +53,7 @@ class ControllerNode(GraphNode):
     """The inner-loop node (see the module docstring)."""
 
     name = "kiro_controller"
-    publishes = (T.VALVE_COMMAND,)
+    publishes = T.published_by(name)
 
     def __init__(self, args, group=None):
         super().__init__(args, group)
@@ -180,7 +180,7 @@ class ControllerNode(GraphNode):
         self.publish_u(u, src_ns)
 
     def publish_u(self, u: np.ndarray, src_ns: int) -> None:
-        self.pub[T.VALVE_COMMAND].publish(cdr.encode_joint_state(self.t_ns, "", JOINT_NAMES, (), (), u))
+        self.send(T.VALVE_COMMAND, self.t_ns, u)
         self.stats.latencies.append((time.time_ns() - src_ns) * 1e-9)
 
     def try_step(self) -> None:

@@ -24,9 +24,8 @@ import time
 import numpy as np
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import cdr, msgdefs
+from kiro_hydraulic.bag import msgdefs
 from kiro_hydraulic.control.soed import LevantDifferentiator
-from kiro_hydraulic.model.arm import JOINT_NAMES
 from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.common import GraphNode, run_main
 
@@ -35,7 +34,7 @@ class EstimatorNode(GraphNode):
     """The estimator node (see the module docstring)."""
 
     name = "kiro_estimator"
-    publishes = (T.ESTIMATED,)
+    publishes = T.published_by(name)
 
     def __init__(self, args, group=None):
         super().__init__(args, group)
@@ -78,7 +77,7 @@ class EstimatorNode(GraphNode):
         if not self.started:
             self.mark_started()
         z0, z1, z2 = self.soed.step(q)
-        self.pub[T.ESTIMATED].publish(cdr.encode_joint_state(ns, "", JOINT_NAMES, z0, z1, z2))
+        self.send(T.ESTIMATED, ns, z0, z1, z2)
 
     def check_frozen(self, ns: int, q: np.ndarray) -> bool:
         """True while the angles are frozen (see the module docstring); reports each change."""

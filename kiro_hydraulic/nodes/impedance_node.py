@@ -4,7 +4,7 @@ contact-loss detection, fade and CLIK.
 Subscribes to joint_states (angles [rad]) and wrench [N]; for each period t_k (both stamped t_k) it
 runs one outer step and publishes, stamped t_k: ee_pose_desired and ee_pose_commanded [m, held
 orientation], tank_state [J, switches, flags], the contact-loss status on /diagnostics (on change and
-every 1000 periods, ERROR once a loss is detected); then joint_reference (q_d [rad], q̇_d [rad/s],
+every second of sim time, ERROR once a loss is detected); then joint_reference (q_d [rad], q̇_d [rad/s],
 ``effort`` = q̈_d [rad/s²]) stamped t_{k+1}: the stamp is the control period the reference is for
 (the outer loop runs beside the inner loop, one period ahead; r_{−1} = (q0, 0, 0) is sent stamped 0).
 
@@ -40,12 +40,11 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import pinocchio as pin
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import cdr, msgdefs
+from kiro_hydraulic.bag import msgdefs
 from kiro_hydraulic.control.outer import OuterLoop
-from kiro_hydraulic.model.arm import JOINT_NAMES, KiroArm
+from kiro_hydraulic.model.arm import KiroArm
 from kiro_hydraulic.model.plant import initial_configuration
 from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.common import LATCHED, GraphNode, run_main
@@ -56,21 +55,20 @@ class ImpedanceNode(GraphNode):
     """The outer-loop node (see the module docstring)."""
 
     name = "kiro_impedance"
-    publishes = (T.EE_POSE_DESIRED, T.EE_POSE_COMMANDED, T.TANK_STATE, T.JOINT_REFERENCE)
+    publishes = T.published_by(name)
 
     def __init__(self, args, group=None):
         super().__init__(args, group)
         arm = KiroArm.from_config(self.cfg)
         self.q0 = initial_configuration(self.cfg, arm)
-        self.held = pin.Quaternion(arm.tool_pose(self.q0)[1]).coeffs().copy()  # = the plant's m_0 orientation
         self.outer = OuterLoop(self.cfg, arm, self.q0, self.cfg["controller.variant"])
         self.outer.step(0.0, np.zeros(6), self.q0)  # warm-up (first calls are slow); reset at the first period
         self.q: dict[int, np.ndarray] = {}
         self.w: dict[int, np.ndarray] = {}
         self.last_ns = -1
-        self.last_diag = None
         self.good: dict[str, np.ndarray] = {}
         self.q_d_good = self.q0.copy()
+        self.contact_loss = T.Cadence(self.dt_ns)
         self.input_timeout_ns = int(float(self.cfg["graph.input_timeout_s"]) * 1e9)
         self.newest: dict[str, int] = {}  # newest stamp per input topic [ns]
         self.stale: str | None = None  # realtime: what is stale, while the reference is held
@@ -136,8 +134,7 @@ class ImpedanceNode(GraphNode):
             self.guard.note(other, "stale")
             self.publish_diag([(1, f"{self.name}: stale input", f"{self.stale}: reference held", "kiro", [])])
         self.t_ns = ns
-        self.pub[T.JOINT_REFERENCE].publish(cdr.encode_joint_state(ns + self.dt_ns, "", JOINT_NAMES, self.q_d_good,
-                                                                   np.zeros(6), np.zeros(6)))
+        self.send(T.JOINT_REFERENCE, ns + self.dt_ns, self.q_d_good, np.zeros(6), np.zeros(6))
 
     def try_step(self, ns: int) -> None:
         if ns not in self.q or ns not in self.w:
@@ -155,7 +152,6 @@ class ImpedanceNode(GraphNode):
                                 f"{self.paused_ns * 1e-9:.3f} s in all", "kiro", [])])
             self.stale = None
         k = int(round(ns / self.dt_ns))
-        p = self.pub
         # valves disabled (or this node restarted mid-run): hold the measured pose, task time stands still
         if self.last_ns < 0 and k > 0:
             self.mid_run = True
@@ -168,8 +164,7 @@ class ImpedanceNode(GraphNode):
             self.mark_started()
             if k == 0:
                 self.outer.reset(self.q0)
-                p[T.JOINT_REFERENCE].publish(cdr.encode_joint_state(0, "", JOINT_NAMES, self.q0, np.zeros(6),
-                                                                    np.zeros(6)))
+                self.send(T.JOINT_REFERENCE, 0, *self.outer.initial_reference())  # r_{-1}
         self.last_ns = self.t_ns = ns
         t = self.task_t = k * self.dt - self.paused_ns * 1e-9
         self.live.apply(ns, lambda cfg: self.outer.retune(cfg, t))  # ros2 param set, at this period boundary
@@ -179,17 +174,14 @@ class ImpedanceNode(GraphNode):
             q_d, qd_d, qdd_d = self.q_d_good, np.zeros(6), np.zeros(6)
         self.q_d_good = np.asarray(q_d, dtype=float).copy()
         s = self.outer.state
-        armed = bool(self.outer.tank is not None and self.outer.tank.armed)
-        p[T.EE_POSE_DESIRED].publish(cdr.encode_pose_stamped(ns, T.BASE_FRAME, s.x_desired, self.held))
-        p[T.EE_POSE_COMMANDED].publish(cdr.encode_pose_stamped(ns, T.BASE_FRAME, s.x_commanded, self.held))
-        row = np.array([s.tank_energy, s.alpha, s.beta, s.gamma, s.phi, float(s.detected), float(armed)])
-        p[T.TANK_STATE].publish(cdr.encode_float64_multi_array(row, T.TANK_STATE_LABELS))
-        diag = (int(s.detected), int(armed))
-        if diag != self.last_diag or k % 1000 == 0:
+        self.send(T.EE_POSE_DESIRED, ns, s.x_desired, s.held_orientation)
+        self.send(T.EE_POSE_COMMANDED, ns, s.x_commanded, s.held_orientation)
+        self.send(T.TANK_STATE, ns, s.tank_energy, s.alpha, s.beta, s.gamma, s.phi, s.detected, s.armed)
+        diag = (int(s.detected), int(s.armed))
+        if self.contact_loss.due(diag, ns):
             self.publish_diag([T.contact_loss_status(*diag)])
-            self.last_diag = diag
         if self.mode == "realtime" or k + 1 < self.n_steps:
-            p[T.JOINT_REFERENCE].publish(cdr.encode_joint_state(ns + self.dt_ns, "", JOINT_NAMES, q_d, qd_d, qdd_d))
+            self.send(T.JOINT_REFERENCE, ns + self.dt_ns, q_d, qd_d, qdd_d)
 
     def extra_stats(self) -> dict:
         return {"parameter_changes": self.live.applied} if self.live.applied else {}

@@ -49,8 +49,8 @@ import numpy as np
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import cdr, msgdefs
-from kiro_hydraulic.model.arm import JOINT_NAMES, urdf_from_dh
+from kiro_hydraulic.bag import msgdefs
+from kiro_hydraulic.model.arm import urdf_from_dh
 from kiro_hydraulic.model.plant import Measurement, Plant
 from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.common import PEERS, READY, GraphNode, Samples, run_main
@@ -77,15 +77,14 @@ class PlantNode(GraphNode):
 
     name = "kiro_plant"
     drives = True
-    publishes = (T.CLOCK, T.JOINT_STATES, T.CHAMBER_PRESSURES, T.WRENCH, T.EE_POSE, T.WALL_POSITION,
-                 T.ROBOT_DESCRIPTION, T.VALVES_ENABLED)
+    publishes = T.published_by(name)
 
     def __init__(self, args, group=None):
         super().__init__(args, group)
         self.plant = Plant(self.cfg)
         self.plant.step(np.zeros(6))  # warm-up (first calls are slow), then back to t = 0
         self.plant.reset()
-        self.pub[T.ROBOT_DESCRIPTION].publish(cdr.encode_string(urdf_from_dh(self.plant.arm.params)))
+        self.send(T.ROBOT_DESCRIPTION, 0, urdf_from_dh(self.plant.arm.params))
         self.u = np.zeros(6)
         self.cmd: tuple[np.ndarray, int] | None = None  # the command to apply, its source time [ns, system clock]
         self.heard_cmd = False  # lockstep: a good command (any period) arrived since the flag was cleared
@@ -97,7 +96,7 @@ class PlantNode(GraphNode):
         self.watchdog_trips = 0  # lockstep: trips; realtime: steps run with the valves centred
         self.resumes = 0  # valves enabled again after a disable
         self.valves_enabled = True
-        self.pub[T.VALVES_ENABLED].publish(cdr.encode_bool(True))
+        self.send(T.VALVES_ENABLED, 0, True)
         self.u_limit = float(self.cfg["hydraulics.valve_voltage_limit_v"])
         self.trusted: set[bytes] = set()  # valve_command writers of kiro_controller (GIDs)
         self.foreign: dict[bytes, str] = {}  # other writers seen -> node name
@@ -173,14 +172,12 @@ class PlantNode(GraphNode):
             self.node.get_logger().error(f"non-finite plant state at step {self.k}: run stopped")
             self.rc = 1
             return False
-        p = self.pub
-        p[T.CLOCK].publish(cdr.encode_clock(ns))
-        p[T.JOINT_STATES].publish(cdr.encode_joint_state(ns, "", JOINT_NAMES, m.q, (), m.actuator_force))
-        p[T.CHAMBER_PRESSURES].publish(cdr.encode_float64_multi_array(np.concatenate([m.p1, m.p2]),
-                                                                      T.PRESSURE_LABELS))
-        p[T.WRENCH].publish(cdr.encode_wrench_stamped(ns, T.BASE_FRAME, m.wrench[:3], m.wrench[3:]))
-        p[T.EE_POSE].publish(cdr.encode_pose_stamped(ns, T.BASE_FRAME, m.tool_position, m.tool_quaternion))
-        p[T.WALL_POSITION].publish(cdr.encode_float64(m.wall_x))
+        self.send(T.CLOCK, ns)
+        self.send(T.JOINT_STATES, ns, m.q, m.actuator_force)
+        self.send(T.CHAMBER_PRESSURES, ns, m.p1, m.p2)
+        self.send(T.WRENCH, ns, m.wrench)
+        self.send(T.EE_POSE, ns, m.tool_position, m.tool_quaternion)
+        self.send(T.WALL_POSITION, ns, m.wall_x)
         return True
 
     # --- loop ----------------------------------------------------------------------------------------
@@ -268,7 +265,7 @@ class PlantNode(GraphNode):
         self.valves_enabled = enabled
         if enabled:
             self.resumes += 1
-        self.pub[T.VALVES_ENABLED].publish(cdr.encode_bool(enabled))
+        self.send(T.VALVES_ENABLED, self.t_ns, enabled)
         self.publish_diag([self.watchdog_status(not enabled, age)])
 
     def run_realtime(self) -> None:

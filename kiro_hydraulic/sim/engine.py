@@ -48,6 +48,7 @@ class Trace:
     wrench: np.ndarray = field(init=False)  # [N, N·m]
     x: np.ndarray = field(init=False)  # tool position (true) [m]
     quat: np.ndarray = field(init=False)
+    held_quat: np.ndarray = field(init=False)  # orientation the outer loop holds (x, y, z, w)
     x_desired: np.ndarray = field(init=False)
     x_commanded: np.ndarray = field(init=False)
     wall_x: np.ndarray = field(init=False)
@@ -64,6 +65,7 @@ class Trace:
         for name in ("x", "x_desired", "x_commanded"):
             setattr(self, name, np.zeros((n, 3)))
         self.quat = np.zeros((n, 4))
+        self.held_quat = np.zeros((n, 4))
         self.wall_x = np.zeros(n)
         self.tank_energy = np.zeros(n)
         self.switches = np.zeros((n, 4))
@@ -106,7 +108,7 @@ class Engine:
         self.soed.reset(m.q)
         self.inner.reset()
         self.outer.reset(self.plant.q0)
-        ref = (self.plant.q0.copy(), np.zeros(6), np.zeros(6))  # r_{-1}
+        ref = self.outer.initial_reference()  # r_{-1}
         tr = self.trace = Trace(self.n_steps)
         self.steps_done = 0
         wall0 = time.perf_counter()
@@ -139,8 +141,7 @@ class Engine:
         tr.q_est[k], tr.qd_est[k], tr.qdd_est[k] = z
         tr.q_ref[k], tr.qd_ref[k], tr.qdd_ref[k] = ref
         tr.valve[k] = u
-        tr.x_desired[k], tr.x_commanded[k] = s.x_desired, s.x_commanded
+        tr.x_desired[k], tr.x_commanded[k], tr.held_quat[k] = s.x_desired, s.x_commanded, s.held_orientation
         tr.tank_energy[k] = s.tank_energy
         tr.switches[k] = (s.alpha, s.beta, s.gamma, s.phi)
-        tank = self.outer.tank
-        tr.tank_flags[k] = (s.detected, bool(tank is not None and tank.armed))
+        tr.tank_flags[k] = (s.detected, s.armed)

@@ -15,8 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import BagWriter, cdr, qos_yaml_from_text, read_messages, read_metadata
-from kiro_hydraulic.model.arm import JOINT_NAMES
+from kiro_hydraulic.bag import BagWriter, qos_yaml_from_text, read_messages, read_metadata
 
 METADATA_NAME = T.RUN_METADATA
 END_NAME = T.RUN_END_METADATA
@@ -25,7 +24,10 @@ end_record = T.end_record
 
 
 class BagSink:
-    """Streams every engine period to an MCAP bag (``record`` is called once per period)."""
+    """Streams every engine period to an MCAP bag (``record`` is called once per period).
+
+    Each topic's bytes come from its encoder in the topic table (``topics.ENCODE``), called with the values
+    the publishing node sends, in the order the nodes publish them."""
 
     def __init__(self, path: str | Path, metadata: dict[str, str], window: tuple[float, float] | None = None):
         """``window`` = (t0, t1) [s]: record only periods with t0 <= t <= t1 (golden bags); None = all."""
@@ -33,36 +35,34 @@ class BagSink:
         self.writer = BagWriter(path)
         self.writer.add_metadata(METADATA_NAME, metadata)
         self.ch = {t.name: self.writer.add_topic(t.name, t.schema, qos_yaml_from_text(t.qos)) for t in T.TOPICS}
-        self._last_diag = None
+        self.contact_loss = T.Cadence(int(round(float(metadata["dt_s"]) * 1e9)))
 
     def record(self, k: int, tr) -> None:
         if self.window is not None and not (self.window[0] - 1e-9 <= tr.t[k] <= self.window[1] + 1e-9):
             return
         ns = int(round(tr.t[k] * 1e9))
-        w, ch = self.writer.write, self.ch
-        quat = tr.quat[k]
-        held = getattr(tr, "held_quat", None)
-        held = tr.quat[0] if held is None else held  # desired/commanded poses carry the held orientation
-        w(ch[T.CLOCK], ns, cdr.encode_clock(ns))
-        if self._last_diag is None:  # the first period recorded: the engine has no valve watchdog
-            w(ch[T.VALVES_ENABLED], ns, cdr.encode_bool(True))
-        w(ch[T.JOINT_STATES], ns, cdr.encode_joint_state(ns, "", JOINT_NAMES, tr.q[k], (), tr.actuator_force[k]))
-        w(ch[T.CHAMBER_PRESSURES], ns, cdr.encode_float64_multi_array(
-            np.concatenate([tr.p1[k], tr.p2[k]]), T.PRESSURE_LABELS))
-        w(ch[T.WRENCH], ns, cdr.encode_wrench_stamped(ns, T.BASE_FRAME, tr.wrench[k, :3], tr.wrench[k, 3:]))
-        w(ch[T.EE_POSE], ns, cdr.encode_pose_stamped(ns, T.BASE_FRAME, tr.x[k], quat))
-        w(ch[T.WALL_POSITION], ns, cdr.encode_float64(tr.wall_x[k]))
-        w(ch[T.ESTIMATED], ns, cdr.encode_joint_state(ns, "", JOINT_NAMES, tr.q_est[k], tr.qd_est[k], tr.qdd_est[k]))
-        w(ch[T.VALVE_COMMAND], ns, cdr.encode_joint_state(ns, "", JOINT_NAMES, (), (), tr.valve[k]))
-        w(ch[T.JOINT_REFERENCE], ns, cdr.encode_joint_state(ns, "", JOINT_NAMES, tr.q_ref[k], tr.qd_ref[k],
-                                                             tr.qdd_ref[k]))
-        w(ch[T.EE_POSE_DESIRED], ns, cdr.encode_pose_stamped(ns, T.BASE_FRAME, tr.x_desired[k], held))
-        w(ch[T.EE_POSE_COMMANDED], ns, cdr.encode_pose_stamped(ns, T.BASE_FRAME, tr.x_commanded[k], held))
-        w(ch[T.TANK_STATE], ns, cdr.encode_float64_multi_array(tank_row(tr, k), T.TANK_STATE_LABELS))
+        ch, enc = self.ch, T.ENCODE
+
+        def w(topic, *values):
+            self.writer.write(ch[topic], ns, enc[topic](ns, *values))
+
+        w(T.CLOCK)
+        if self.contact_loss.last is None:  # the first period recorded: the engine has no valve watchdog
+            w(T.VALVES_ENABLED, True)
+        w(T.JOINT_STATES, tr.q[k], tr.actuator_force[k])
+        w(T.CHAMBER_PRESSURES, tr.p1[k], tr.p2[k])
+        w(T.WRENCH, tr.wrench[k])
+        w(T.EE_POSE, tr.x[k], tr.quat[k])
+        w(T.WALL_POSITION, tr.wall_x[k])
+        w(T.ESTIMATED, tr.q_est[k], tr.qd_est[k], tr.qdd_est[k])
+        w(T.VALVE_COMMAND, tr.valve[k])
+        w(T.JOINT_REFERENCE, tr.q_ref[k], tr.qd_ref[k], tr.qdd_ref[k])
+        w(T.EE_POSE_DESIRED, tr.x_desired[k], tr.held_quat[k])
+        w(T.EE_POSE_COMMANDED, tr.x_commanded[k], tr.held_quat[k])
+        w(T.TANK_STATE, tr.tank_energy[k], *tr.switches[k], *tr.tank_flags[k])
         diag = (int(tr.tank_flags[k, 0]), int(tr.tank_flags[k, 1]))
-        if diag != self._last_diag or ns % 1_000_000_000 == 0:
-            w(ch[T.DIAGNOSTICS], ns, cdr.encode_diagnostic_array(ns, [T.contact_loss_status(*diag)]))
-            self._last_diag = diag
+        if self.contact_loss.due(diag, ns):
+            w(T.DIAGNOSTICS, [T.contact_loss_status(*diag)])
 
     def close(self, end: dict[str, str] | None = None) -> None:
         """Close the bag; ``end``: the :data:`END_NAME` record to write first (None: none, a crashed run)."""
@@ -114,19 +114,17 @@ class BackgroundBagSink:
 
 
 ROW_FIELDS = ("t", "q", "q_est", "qd_est", "qdd_est", "q_ref", "qd_ref", "qdd_ref", "p1", "p2", "actuator_force",
-              "valve", "wrench", "x", "quat", "x_desired", "x_commanded", "wall_x", "tank_energy", "switches",
-              "tank_flags")
+              "valve", "wrench", "x", "quat", "held_quat", "x_desired", "x_commanded", "wall_x", "tank_energy",
+              "switches", "tank_flags")
 
 
 class _Rows:
-    def __init__(self, fields: dict, held_quat):
+    def __init__(self, fields: dict):
         self.__dict__.update(fields)
-        self.held_quat = held_quat
 
 
 def _writer_process(conn, path: str, metadata: dict[str, str], window=None) -> None:
     sink = BagSink(path, metadata, window)
-    held = None
     end = None  # the engine died (pipe closed without the end record): the bag says so by lacking it
     try:
         while True:
@@ -139,16 +137,11 @@ def _writer_process(conn, path: str, metadata: dict[str, str], window=None) -> N
             if "end" in batch:
                 end = batch["end"]
                 continue
-            held = batch["quat"][0] if held is None else held
-            rows = _Rows(batch, held)
+            rows = _Rows(batch)
             for k in range(len(rows.t)):
                 sink.record(k, rows)
     finally:
         sink.close(end)
-
-
-def tank_row(tr, k: int) -> np.ndarray:
-    return np.array([tr.tank_energy[k], *tr.switches[k], *tr.tank_flags[k]])
 
 
 
