@@ -141,6 +141,7 @@
 
     controller:
       variant: tank                         # tank | conventional (paper, sec. 4.2 baseline)
+      inner: backstepping                   # the inner law: adaptive backstepping SMC (paper, eq. 9-27)
 
     graph:
       mode: lockstep                        # assumed: lockstep (reproducible) unless realtime is asked for

@@ -36,6 +36,8 @@ ParamsLoader.add_implicit_resolver(
 )
 SCENARIOS = ("step_wall", "rippled_wall", "friction")
 VARIANTS = ("tank", "conventional")
+INNER_LAWS = ("backstepping",)
+"""The inner control laws ``controller.inner`` may name (``control.inner.LAWS`` maps each to its class)."""
 
 
 class ConfigError(ValueError):
@@ -189,6 +191,7 @@ SCHEMA: tuple[Param, ...] = (
     _pos("shaping.fade_time_s", "fade blend time [s]"),
     _pos("shaping.delay_s", "time delay of the position comparison [s]"),
     _p("controller.variant", str, "outer-loop variant", choices=VARIANTS),
+    _p("controller.inner", str, "inner-loop control law", choices=INNER_LAWS),
     # scenario and task (config/scenarios/*.yaml)
     _p("scenario.name", str, "scenario", choices=SCENARIOS),
     _pos("scenario.duration_s", "run length [s]"),

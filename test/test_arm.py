@@ -256,3 +256,18 @@ def test_urdf_loaded_by_pinocchio_matches_kiro_arm(arm):
         M = np.triu(M) + np.triu(M, 1).T
         np.testing.assert_allclose(M, arm.mass_matrix(q), atol=1e-9)
         np.testing.assert_allclose(pin.computeGeneralizedGravity(model, data, q), arm.gravity(q), atol=1e-9)
+
+
+def test_the_engine_packs_the_arm_model_for_the_kernels_once(monkeypatch):
+    """Plant, inner loop, outer loop and IK step one arm: its kernel arrays are built once and shared."""
+    from kiro_hydraulic.model import rigid_body as rb
+    from kiro_hydraulic.sim.engine import Engine
+
+    calls = []
+    pack = rb.rigid_body_arrays
+    monkeypatch.setattr(rb, "rigid_body_arrays", lambda *a: calls.append(a) or pack(*a))
+    engine = Engine(load_config("step_wall", overrides={"scenario.duration_s": 0.01}))
+    assert len(calls) == 1
+    Rp, pp, *_, tool = engine.arm.arrays
+    for kin in (engine.outer._kin, engine.outer.ik._kin):
+        assert all(a is b for a, b in zip(kin, (Rp, pp, tool), strict=True))

@@ -64,3 +64,21 @@ def test_lumped_uncertainty_estimate_compensates_unmodelled_friction():
     rms = np.sqrt(np.mean(err[-1000:] ** 2, axis=0))
     assert np.all(rms < 1e-3), rms
     assert np.abs(dhat[-1]).max() > 1.0  # it did adapt
+
+
+def test_every_inner_law_of_the_schema_has_a_class_with_the_interface():
+    """controller.inner names a class of control.inner.LAWS; the engine steps the one configured."""
+    from kiro_hydraulic.config import INNER_LAWS
+    from kiro_hydraulic.control.inner import LAWS, inner_law
+    from kiro_hydraulic.sim.engine import Engine
+
+    assert set(LAWS) == set(INNER_LAWS)
+    for name in INNER_LAWS:
+        cfg = load_config("step_wall", overrides={"controller.inner": name, "scenario.duration_s": 0.01})
+        plant = Plant(cfg)
+        law = inner_law(cfg, plant.arm, plant.hp)
+        assert isinstance(law, LAWS[name]) and callable(law.reset) and callable(law.step)
+        m = plant.reset()
+        u = law.step(m.q, np.zeros(6), m.p1, m.p2, m.wrench, plant.q0, np.zeros(6), np.zeros(6))
+        assert u.shape == (6,) and np.isfinite(u).all()
+        assert isinstance(Engine(cfg).inner, LAWS[name])

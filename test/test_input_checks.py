@@ -226,21 +226,21 @@ def test_every_fuzzed_payload_is_dropped_and_counted_by_the_controller(ros_conte
     p1, p2 = Plant(CFG).initial_state().reshape(4, 6)[[2, 3]]
     for k in range(2_000, 2_003):
         src = {"source_timestamp": k}
-        node.on_joint_states(_js(k * DT, Q0), src)
-        node.on_pressures(cdr.encode_float64_multi_array(np.concatenate([p1, p2])), src)
-        node.on_estimate(cdr.encode_joint_state(k * DT, "", JOINT_NAMES, Q0, np.zeros(6), np.zeros(6)), {})
-        node.on_reference(cdr.encode_joint_state(k * DT, "", JOINT_NAMES, Q0, np.zeros(6), np.zeros(6)), {})
-        node.on_wrench(_wrench(k * DT, [100.0, 0, 0]), {})
-    assert node.k == 2_003 and node.guard.dropped == 0
-    handlers = {"joint_states": node.on_joint_states, "chamber_pressures": node.on_pressures,
-                "wrench": node.on_wrench, "joint_states_estimated": node.on_estimate,
-                "joint_reference": node.on_reference, "valves_enabled": node.on_valves_enabled}
+        node.inputs.on_joint_states(_js(k * DT, Q0), src)
+        node.inputs.on_pressures(cdr.encode_float64_multi_array(np.concatenate([p1, p2])), src)
+        node.inputs.on_estimate(cdr.encode_joint_state(k * DT, "", JOINT_NAMES, Q0, np.zeros(6), np.zeros(6)), {})
+        node.inputs.on_reference(cdr.encode_joint_state(k * DT, "", JOINT_NAMES, Q0, np.zeros(6), np.zeros(6)), {})
+        node.inputs.on_wrench(_wrench(k * DT, [100.0, 0, 0]), {})
+    assert node.inputs.k == 2_003 and node.guard.dropped == 0
+    handlers = {"joint_states": node.inputs.on_joint_states, "chamber_pressures": node.inputs.on_pressures,
+                "wrench": node.inputs.on_wrench, "joint_states_estimated": node.inputs.on_estimate,
+                "joint_reference": node.inputs.on_reference, "valves_enabled": node.on_valves_enabled}
     rng = np.random.default_rng(14)
     fed = 0
     for topic, handler in handlers.items():
         for _kind, buf in publish_hostile.mutations(topic, rng, 450):
             handler(buf, {"source_timestamp": 10})
             fed += 1
-    assert node.guard.dropped == fed and node.k == 2_003 and node.valves_enabled
+    assert node.guard.dropped == fed and node.inputs.k == 2_003 and node.valves_enabled
     node.loop.close()
     node.node.destroy_node()

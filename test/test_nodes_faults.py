@@ -137,22 +137,22 @@ def test_lockstep_controller_holds_the_last_good_input_for_the_awaited_period(ro
     p = cdr.encode_float64_multi_array(np.concatenate([p1, p2]))
 
     def period(k, wrench_force):
-        node.on_joint_states(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, (), np.zeros(6)),
+        node.inputs.on_joint_states(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, (), np.zeros(6)),
                              {"source_timestamp": time.time_ns()})
-        node.on_pressures(p, {"source_timestamp": time.time_ns()})
-        node.on_estimate(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, np.zeros(6), np.zeros(6)), {})
-        node.on_reference(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, np.zeros(6), np.zeros(6)), {})
-        node.on_wrench(cdr.encode_wrench_stamped(k * dt, "base_link", wrench_force, np.zeros(3)), {})
+        node.inputs.on_pressures(p, {"source_timestamp": time.time_ns()})
+        node.inputs.on_estimate(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, np.zeros(6), np.zeros(6)), {})
+        node.inputs.on_reference(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, np.zeros(6), np.zeros(6)), {})
+        node.inputs.on_wrench(cdr.encode_wrench_stamped(k * dt, "base_link", wrench_force, np.zeros(3)), {})
 
     period(0, np.zeros(3))
-    assert node.k == 1
+    assert node.inputs.k == 1
     period(1, [np.nan, 0, 0])  # the awaited period's wrench is NaN: held, the period is computed
-    assert node.k == 2
+    assert node.inputs.k == 2
     assert node.guard.counts == {"wrench: non-finite": 1, "wrench: held": 1}
-    node.on_wrench(cdr.encode_wrench_stamped(9 * dt, "base_link", [np.inf, 0, 0], np.zeros(3)), {})
-    node.on_wrench(cdr.encode_wrench_stamped(1 * dt, "base_link", np.zeros(3), np.zeros(3)), {})  # late: ignored
-    assert node.guard.counts == {"wrench: non-finite": 2, "wrench: held": 1} and 9 * dt not in node.w
-    assert 1 * dt not in node.w
+    node.inputs.on_wrench(cdr.encode_wrench_stamped(9 * dt, "base_link", [np.inf, 0, 0], np.zeros(3)), {})
+    node.inputs.on_wrench(cdr.encode_wrench_stamped(1 * dt, "base_link", np.zeros(3), np.zeros(3)), {})  # late: ignored
+    assert node.guard.counts == {"wrench: non-finite": 2, "wrench: held": 1} and 9 * dt not in node.inputs.w
+    assert 1 * dt not in node.inputs.w
     node.loop.close()
     node.node.destroy_node()
 
@@ -170,25 +170,26 @@ def test_lockstep_controller_goes_on_from_the_newest_complete_period_when_the_aw
     node.publish_u = lambda u, src: sent.append(node.t_ns // dt)
 
     def period(k, reference=True):
-        node.on_joint_states(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, (), np.zeros(6)),
+        node.inputs.on_joint_states(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, (), np.zeros(6)),
                              {"source_timestamp": time.time_ns()})
-        node.on_pressures(cdr.encode_float64_multi_array(np.concatenate([p1, p2])),
+        node.inputs.on_pressures(cdr.encode_float64_multi_array(np.concatenate([p1, p2])),
                           {"source_timestamp": time.time_ns()})
-        node.on_estimate(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, np.zeros(6), np.zeros(6)), {})
+        node.inputs.on_estimate(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, np.zeros(6), np.zeros(6)), {})
         if reference:
-            node.on_reference(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, np.zeros(6), np.zeros(6)), {})
-        node.on_wrench(cdr.encode_wrench_stamped(k * dt, "base_link", np.zeros(3), np.zeros(3)), {})
+            node.inputs.on_reference(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, np.zeros(6), np.zeros(6)), {})
+        node.inputs.on_wrench(cdr.encode_wrench_stamped(k * dt, "base_link", np.zeros(3), np.zeros(3)), {})
 
     period(0)
     period(1)
     for k in (2, 3, 4, 5):
         period(k, reference=False)
-    assert sent == [0, 1] and node.k == 2
+    assert sent == [0, 1] and node.inputs.k == 2
     period(6)
     period(7)
-    assert sent == [0, 1, 6, 7] and node.k == 8
+    assert sent == [0, 1, 6, 7] and node.inputs.k == 8
     assert node.guard.counts == {"joint_states: periods skipped": 4}
-    assert not [ns for store in (node.q, node.w, node.z, node.r) for ns in store if ns < 8 * dt]
+    i = node.inputs
+    assert not [ns for store in (i.q, i.w, i.z, i.r) for ns in store if ns < 8 * dt]
     node.loop.close()
     node.node.destroy_node()
 

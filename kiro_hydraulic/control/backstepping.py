@@ -47,7 +47,7 @@ class BacksteppingController:
         self.sigma2 = float(cfg["inner.sigma2"])
         self.w_c = 2.0 * np.pi * float(cfg["inner.y3d_derivative_cutoff_hz"])
         self._geom, self._chamber, self._scal = self.hp.geometry(), self.hp.chamber(), self.hp.scalars()
-        Rp, pp, mass, com, inertia, armature, gravity, tool = rb.rigid_body_arrays(arm.model, arm.tool_id)
+        Rp, pp, mass, com, inertia, armature, gravity, tool = arm.arrays
         self._rb = (Rp, pp, tool, mass, com, inertia, armature, gravity)  # for rigid_body.joint_space_terms
         self.reset()
 

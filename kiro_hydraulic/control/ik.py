@@ -165,7 +165,7 @@ def clik_step(q_d, qd_d, x_ref, xd_ref, R_ref, gain, dt, speed_limit, lower, upp
 
     q_d, qd_d: previous joint reference; x_ref [m], xd_ref [m/s]: tool reference (base frame); R_ref:
     held tool rotation; gain [1/s]; dt [s]; speed_limit [rad/s] (6,) (``inf`` = none); lower, upper:
-    joint limits [rad]; Rp, pp, tool: the arm's arrays (:func:`rigid_body.rigid_body_arrays`).
+    joint limits [rad]; Rp, pp, tool: the arm's arrays (``KiroArm.kinematic_arrays``).
     """
     R, o = rb.kinematics(q_d, Rp, pp, tool)
     twist = np.empty(6)
@@ -195,8 +195,7 @@ class ClosedLoopIK:
         self.dt = float(dt)
         self.lower = arm.params.lower + margin_rad
         self.upper = arm.params.upper - margin_rad
-        Rp, pp, _, _, _, _, _, tool = rb.rigid_body_arrays(arm.model, arm.tool_id)
-        self._kin = (Rp, pp, tool)
+        self._kin = arm.kinematic_arrays
 
     def reset(self, q0: np.ndarray, R_ref: np.ndarray) -> None:
         self.q_d = np.asarray(q0, dtype=float).copy()

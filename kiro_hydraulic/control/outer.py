@@ -71,8 +71,7 @@ class OuterLoop:
         self.ws_min = np.asarray(cfg["impedance.workspace_min_mm"], dtype=float)
         self.ws_max = np.asarray(cfg["impedance.workspace_max_mm"], dtype=float)
         self.ik = ClosedLoopIK(arm, float(cfg["impedance.ik_gain"]), self.dt, cfg["impedance.joint_speed_limit_rad_s"])
-        Rp, pp, *_, tool = rb.rigid_body_arrays(arm.model, arm.tool_id)
-        self._kin = (Rp, pp, tool)  # compiled forward kinematics of the same model (rigid_body.tool_pose)
+        self._kin = arm.kinematic_arrays  # compiled forward kinematics of the same model (rigid_body.tool_pose)
         self._phi_open = np.ones(3)  # φ of an open port (never written: the tank kernel copies it)
         self.reset(q0)
 

@@ -13,6 +13,7 @@ for RViz/Foxglove users; a test loads that URDF back and checks it gives the sam
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
@@ -136,6 +137,21 @@ class KiroArm:
     @classmethod
     def from_config(cls, cfg) -> KiroArm:
         return cls(ArmParams.from_config(cfg))
+
+    @cached_property
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """This model packed for the compiled kernels, ``(Rp, pp, mass, com, inertia, armature, gravity, tool)``
+        (:func:`kiro_hydraulic.model.rigid_body.rigid_body_arrays`): built once per arm, and shared by everything
+        that steps it (plant, inner loop, outer loop, IK). Treat as read-only."""
+        from kiro_hydraulic.model import rigid_body as rb  # numba's import is paid only by who compiles
+
+        return rb.rigid_body_arrays(self.model, self.tool_id)
+
+    @property
+    def kinematic_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(Rp, pp, tool)`` of :attr:`arrays`: what forward kinematics needs (``rigid_body.kinematics``)."""
+        Rp, pp, *_, tool = self.arrays
+        return Rp, pp, tool
 
     # --- kinematics -------------------------------------------------------------------------
     def tool_pose(self, q) -> tuple[np.ndarray, np.ndarray]:

@@ -100,7 +100,7 @@ class Plant:
         self.hp = hyd.HydraulicParams.from_config(cfg)
         self.dt = float(cfg["plant.dt_s"])
         self.substeps = int(cfg["plant.substeps"])
-        Rp, pp, mass, com, inertia, armature, gravity, tool = rb.rigid_body_arrays(self.arm.model, self.arm.tool_id)
+        Rp, pp, mass, com, inertia, armature, gravity, tool = self.arm.arrays
         self._args = (Rp, pp, tool, mass, com, inertia, armature, gravity, self.hp.geometry(),
                       self.hp.chamber(), self.hp.scalars(), env_mod.environment_vector(cfg))
         self.env = self._args[-1]
@@ -120,10 +120,8 @@ class Plant:
         return self.measure()
 
     def initial_state(self) -> np.ndarray:
-        q0 = self.q0
-        _, ja = hyd.actuator_position(q0, self.hp.geometry())
-        p1, p2 = hyd.holding_pressures(self.arm.gravity(q0) / ja, self.hp)
-        return np.concatenate([q0, np.zeros(N), p1, p2])
+        p1, p2 = resting_pressures(self.arm, self.hp, self.q0)
+        return np.concatenate([self.q0, np.zeros(N), p1, p2])
 
     @property
     def t(self) -> float:
@@ -177,6 +175,13 @@ class Plant:
             tool_quaternion=quat,
             wall_x=float(env_mod.wall_position(self.t, self.env)),
         )
+
+
+def resting_pressures(arm: KiroArm, hp: hyd.HydraulicParams, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Chamber pressures P1, P2 [Pa] that hold the arm at rest at ``q`` [rad] against gravity: the plant's
+    initial pressures (at ``q0``), which a controller can also use to warm up its law without a plant."""
+    _, ja = hyd.actuator_position(q, hp.geometry())
+    return hyd.holding_pressures(arm.gravity(q) / ja, hp)
 
 
 def initial_configuration(cfg, arm: KiroArm) -> np.ndarray:

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from kiro_hydraulic.control.backstepping import BacksteppingController
+from kiro_hydraulic.control.inner import inner_law
 from kiro_hydraulic.control.outer import OuterLoop
 from kiro_hydraulic.control.soed import LevantDifferentiator
 from kiro_hydraulic.model.plant import Measurement, Plant
@@ -82,7 +82,7 @@ class Engine:
         self.arm = self.plant.arm
         self.dt = self.plant.dt
         self.soed = LevantDifferentiator(6, np.asarray(cfg["estimator.lipschitz_rad_s3"]), self.dt)
-        self.inner = BacksteppingController(cfg, self.arm, self.plant.hp)
+        self.inner = inner_law(cfg, self.arm, self.plant.hp)
         self.outer = OuterLoop(cfg, self.arm, self.plant.q0, self.variant)
         self.n_steps = int(round(float(cfg["scenario.duration_s"]) / self.dt)) + 1
         # compile (or load from numba's cache, ~10 ms each) every kernel of the loop before any timing;
