@@ -110,15 +110,11 @@ def probe_bag(path, cfg, variant, msgs: dict[str, list[bytes]]) -> None:
                 w.write(ch, wire.stamp_ns(buf) if stamped else k * dt_ns, buf)
 
 
-@pytest.fixture(scope="module", params=tuple(LAYOUTS))
-def lockstep_run(request, tmp_path_factory):
-    """One lockstep graph run (case 1, DURATION s) per layout, seen by a probe, and the engine's bag of the same."""
-    layout = request.param
-    tmp = tmp_path_factory.mktemp(f"lockstep_{layout}")
+def run_lockstep(tmp, layout: str, overrides: dict) -> dict:
+    """One lockstep graph run of case 1 seen by a probe (and the recorder, when installed), and the engine's bag."""
     variant = "tank"
     recorder = recorder_available()
-    overrides = {"scenario.duration_s": DURATION, "controller.variant": variant,
-                 "graph.extra_subscribers": 1 + int(recorder)}
+    overrides = {**overrides, "controller.variant": variant, "graph.extra_subscribers": 1 + int(recorder)}
     cfg = load_config("step_wall", overrides=overrides)
     sim_bag = tmp / "sim.mcap"
     sim_summary = simulate("step_wall", variant, overrides, out=str(sim_bag))
@@ -130,18 +126,39 @@ def lockstep_run(request, tmp_path_factory):
                 expected=bag_messages(sim_bag), sim_summary=sim_summary, run_bag=run_bag)
 
 
-def test_lockstep_graph_reproduces_the_engine(lockstep_run):
-    r = lockstep_run
+@pytest.fixture(scope="module", params=tuple(LAYOUTS))
+def lockstep_run(request, tmp_path_factory):
+    """One lockstep graph run (case 1, DURATION s) per layout, seen by a probe, and the engine's bag of the same."""
+    layout = request.param
+    return run_lockstep(tmp_path_factory.mktemp(f"lockstep_{layout}"), layout, {"scenario.duration_s": DURATION})
+
+
+def assert_reproduces_the_engine(r, duration: float) -> None:
+    """The graph's messages (probe, recorder bag) equal the engine's on every topic, and so do the summaries."""
     assert r["result"]["returncodes"][r["result"]["plant_process"]] == 0
     assert r["result"]["processes"] == {p: list(n) for p, n in LAYOUTS[r["result"]["layout"]].items()}
     worst = assert_same(r["expected"], r["got"], "probe")
-    print(f"lockstep vs engine ({DURATION} s): max relative difference {worst:g}")
+    print(f"lockstep vs engine ({duration} s, dt {r['cfg']['plant.dt_s']} s): max relative difference {worst:g}")
     probe_bag(r["tmp"] / "probe.mcap", r["cfg"], r["variant"], r["got"])
     want = {k: v for k, v in r["sim_summary"].items() if k not in TIMING_KEYS}
     assert summarize(*load_signals(r["tmp"] / "probe.mcap")) == want
     if r["recorder"]:  # the recorder's bag: same messages, same summary (log time = its sim-time clock)
         assert_same(r["expected"], bag_messages(r["run_bag"]), "recorder bag")
         assert summarize(*load_signals(r["run_bag"])) == want
+
+
+def test_lockstep_graph_reproduces_the_engine(lockstep_run):
+    assert_reproduces_the_engine(lockstep_run, DURATION)
+
+
+def test_lockstep_graph_reproduces_the_engine_at_a_2_ms_period(tmp_path):
+    """plant.dt_s = 2 ms (RK4 sub-step as at 1 ms), over a sim-time second: the same messages, the contact-loss
+    status at t = 0 and t = 1 s in both (its cadence is by sim time, not by a count of periods)."""
+    dt, duration = 0.002, 1.1
+    r = run_lockstep(tmp_path, "per-node", {"scenario.duration_s": duration, "plant.dt_s": dt, "plant.substeps": 4})
+    assert_reproduces_the_engine(r, duration)
+    assert [row[:2] for row in contact_loss(r["expected"][T.DIAGNOSTICS])] == [[0, 0], [1, 0]]
+    assert len(r["got"][T.JOINT_STATES]) == int(round(duration / dt)) + 1
 
 
 def test_every_documented_topic_is_seen_with_its_type_and_rate(lockstep_run):
