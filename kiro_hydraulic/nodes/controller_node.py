@@ -41,8 +41,10 @@ from kiro_hydraulic.model.arm import KiroArm
 from kiro_hydraulic.model.hydraulics import HydraulicParams
 from kiro_hydraulic.model.plant import initial_configuration, resting_pressures
 from kiro_hydraulic.nodes import inputs
-from kiro_hydraulic.nodes.common import LATCHED, LATEST, RELIABLE, GraphNode, run_main
 from kiro_hydraulic.nodes.controller_inputs import MODES
+from kiro_hydraulic.nodes.graph_node import GraphNode
+from kiro_hydraulic.nodes.lifecycle import run_main
+from kiro_hydraulic.nodes.qos import LATCHED, LATEST, RELIABLE
 
 
 class ControllerNode(GraphNode):
