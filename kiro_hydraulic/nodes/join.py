@@ -1,12 +1,13 @@
 """The start-up and join protocol of the graph: who reads what, when a node is ready, how a restarted node joins.
 
-A node is *ready* when each of its publishers has matched the graph's subscribers of that topic
-(its ``readers`` in the topic table, + ``graph.extra_subscribers``, e.g. the recorder) and each of its
+A node is *ready* when each of its publishers has matched the graph's subscribers of that topic (its
+``readers`` in the topic table, + ``graph.extra_subscribers``, e.g. the recorder) and each of its
 subscriptions has a publisher. Until its first input arrives a ready node says ``topics.GRAPH_READY`` on
 /diagnostics every 0.1 s; the plant starts stepping only after it has heard that from every one of
-:data:`PEERS`, so no message of period 0 is published before its readers exist (reliable, volatile QoS would drop it otherwise), and
-then says ``topics.GRAPH_STEPPING`` (kiro run starts its fault injections on it). A node that is not ready after
-:data:`WAIT_REPORT_S` says what it waits for (log WARN and /diagnostics), again every :data:`WAIT_REPORT_S`.
+:data:`PEERS`, so no message of period 0 is published before its readers exist (reliable, volatile QoS would
+drop it otherwise), and then says ``topics.GRAPH_STEPPING`` (kiro run starts its fault injections on it). A
+node that is not ready after :data:`WAIT_REPORT_S` says what it waits for (log WARN and /diagnostics), again
+every :data:`WAIT_REPORT_S`.
 A node started into a running graph first waits for the extra readers to match and acknowledge
 (:meth:`Joining.wait_for_extra_readers`), then drops what queued meanwhile.
 """
