@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.kiro-installed
-PKG_SOURCES := $(shell find kiro_hydraulic config launch scripts urdf -type f -not -name '*.pyc' 2>/dev/null) \
+PKG_SOURCES := $(shell find kiro_hydraulic config launch urdf -type f -not -name '*.pyc' 2>/dev/null) \
                setup.py setup.cfg package.xml resource/kiro_hydraulic
 
 export PIP_DISABLE_PIP_VERSION_CHECK := 1

@@ -4,31 +4,63 @@ The same tree serves colcon users (a real Jazzy install) and pip users (a virtua
 
 * colcon runs ``setup.py develop/install`` directly, so ``setup.cfg`` puts the console scripts
   into ``lib/kiro_hydraulic`` where ``ros2 run`` looks for them;
-* pip builds a wheel, which ignores ``setup.cfg``'s ``install_scripts``; for that case the small
-  launcher scripts in ``scripts/`` are installed as data files into ``lib/kiro_hydraulic``.
-  They are added only when a wheel is built, so the two ways never write the same file.
+* pip builds a wheel, which ignores ``setup.cfg``'s ``install_scripts``; for that case a small
+  launcher script per executable is written to ``build/launchers/`` and installed as a data file
+  into ``lib/kiro_hydraulic``. They are added only when a wheel is built, so the two ways never
+  write the same file.
+
+The executables are ``EXECUTABLES`` of kiro_hydraulic/graph.py (the node graph's one list), read
+from the file itself: nothing of the package is imported at build time.
 
 See docs/decisions/0001-packaging.md.
 """
 
+import importlib.util
+import os
 import sys
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 PACKAGE = "kiro_hydraulic"
+HERE = Path(__file__).resolve().parent
+
+
+def _graph_module():
+    """kiro_hydraulic/graph.py loaded on its own (it imports only the standard library)."""
+    spec = importlib.util.spec_from_file_location("_kiro_graph", HERE / PACKAGE / "graph.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
 
 # executable name -> "module:function"; one list feeds console scripts and ros2-run launchers.
-EXECUTABLES = {
-    "kiro": "kiro_hydraulic.cli.main:main",
-    "kiro_plant": "kiro_hydraulic.nodes.plant_node:main",
-    "kiro_estimator": "kiro_hydraulic.nodes.estimator_node:main",
-    "kiro_controller": "kiro_hydraulic.nodes.controller_node:main",
-    "kiro_impedance": "kiro_hydraulic.nodes.impedance_node:main",
-    "kiro_recorder": "kiro_hydraulic.nodes.recorder_node:main",
-    "kiro_container": "kiro_hydraulic.nodes.container:main",
-    "kiro_foxglove": "kiro_hydraulic.nodes.foxglove_node:main",
-}
+EXECUTABLES = _graph_module().EXECUTABLES
+LAUNCHER = '''#!/usr/bin/env python3
+"""ros2-run launcher installed into lib/kiro_hydraulic by pip (see setup.py)."""
+import sys
+
+from {module} import {function}
+
+sys.exit({function}())
+'''
+
+
+def write_launchers(directory: str = "build/launchers") -> list[str]:
+    """One launcher script per executable in ``directory`` (relative to setup.py); their paths."""
+    out = HERE / directory
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, target in EXECUTABLES.items():
+        module, function = target.split(":")
+        path = out / name
+        path.write_text(LAUNCHER.format(module=module, function=function))
+        os.chmod(path, 0o755)
+        paths.append(f"{directory}/{name}")
+    return paths
+
 
 data_files = [
     ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
@@ -41,7 +73,7 @@ data_files = [
     (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
 ]
 if any(cmd in sys.argv for cmd in ("bdist_wheel", "editable_wheel", "dist_info")):
-    data_files.append((f"lib/{PACKAGE}", [f"scripts/{name}" for name in EXECUTABLES]))
+    data_files.append((f"lib/{PACKAGE}", write_launchers()))
 
 setup(
     name=PACKAGE,

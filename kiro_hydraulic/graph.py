@@ -55,6 +55,16 @@ def graph_nodes(recorded: bool) -> tuple[NodeSpec, ...]:
     return ((RECORDER,) if recorded else ()) + GRAPH
 
 
+EXECUTABLES: dict[str, str] = {
+    "kiro": "kiro_hydraulic.cli.main:main",
+    **{s.executable: f"{s.module}:main" for s in graph_nodes(recorded=True)},
+    "kiro_container": f"{CONTAINER_MODULE}:main",
+    "kiro_foxglove": "kiro_hydraulic.nodes.foxglove_node:main",
+}
+"""Every executable the package installs (``lib/kiro_hydraulic/``, for ``ros2 run``) -> ``module:function``:
+setup.py makes the console scripts and the pip launchers from it, so a new node is an entry in :data:`GRAPH`."""
+
+
 def run_overrides(scenario: str | None, controller: str, mode: str, recorded: bool,
                   overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """The schema parameters of one run on top of the params file: scenario (None: the file's),

@@ -14,7 +14,7 @@ from kiro_hydraulic.nodes import qos as node_qos
 from kiro_hydraulic.nodes.graph_node import GraphNode
 
 ROOT = Path(__file__).resolve().parents[1]
-TREES = ("kiro_hydraulic", "config", "docs", "test", "bench", "launch", "scripts")
+TREES = ("kiro_hydraulic", "config", "docs", "test", "bench", "launch")
 OUTSIDE = ("EQUATIONS" + ".md", "DESIGN" + ".md", "../" + "shared", "/work/" + "shared")  # split: not a hit here
 
 
