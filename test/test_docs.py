@@ -91,3 +91,17 @@ def test_readme_topic_table_lists_every_published_topic(module):
     for cls in node_classes:
         for topic in (*cls.publishes, T.DIAGNOSTICS):
             assert topic in published and f"| `{topic}` |" in readme, (cls.name, topic)
+
+
+@pytest.mark.parametrize("module", ["plant_node", "estimator_node", "controller_node", "impedance_node"])
+def test_the_topics_a_node_reads_are_those_the_topic_table_lists_it_for(module):
+    """Each ``self.listen(T.X, ...)`` of a node's source against the ``readers`` of the topic table, both ways:
+    the join handshake waits for exactly the readers the table names."""
+    import ast
+    import importlib
+
+    mod = importlib.import_module(f"kiro_hydraulic.nodes.{module}")
+    (cls,) = [c for c in vars(mod).values() if isinstance(c, type) and issubclass(c, GraphNode) and c is not GraphNode]
+    listened = {getattr(T, call.args[0].attr) for call in ast.walk(ast.parse(Path(mod.__file__).read_text()))
+                if isinstance(call, ast.Call) and isinstance(call.func, ast.Attribute) and call.func.attr == "listen"}
+    assert listened == {t.name for t in T.PUBLISHED if cls.name in t.readers} - {T.DIAGNOSTICS}, cls.name

@@ -35,7 +35,6 @@ import time
 import numpy as np
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import msgdefs
 from kiro_hydraulic.control.inner import inner_law
 from kiro_hydraulic.model.arm import KiroArm
 from kiro_hydraulic.model.hydraulics import HydraulicParams
@@ -65,13 +64,13 @@ class ControllerNode(GraphNode):
         self.inputs = MODES[self.mode](self)
         qos = LATEST if self.mode == "realtime" else RELIABLE
         i = self.inputs
-        self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, i.on_joint_states, qos)
-        self.loop.subscribe(T.CHAMBER_PRESSURES, msgdefs.FLOAT64_MULTI_ARRAY, i.on_pressures, qos)
-        self.loop.subscribe(T.WRENCH, msgdefs.WRENCH_STAMPED, i.on_wrench, qos)
-        self.loop.subscribe(T.ESTIMATED, msgdefs.JOINT_STATE, i.on_estimate, qos)
-        self.loop.subscribe(T.JOINT_REFERENCE, msgdefs.JOINT_STATE, i.on_reference, qos)
+        self.listen(T.JOINT_STATES, i.on_joint_states, qos)
+        self.listen(T.CHAMBER_PRESSURES, i.on_pressures, qos)
+        self.listen(T.WRENCH, i.on_wrench, qos)
+        self.listen(T.ESTIMATED, i.on_estimate, qos)
+        self.listen(T.JOINT_REFERENCE, i.on_reference, qos)
         self.valves_enabled = True
-        self.loop.subscribe(T.VALVES_ENABLED, msgdefs.BOOL, self.on_valves_enabled, LATCHED)
+        self.listen(T.VALVES_ENABLED, self.on_valves_enabled, LATCHED)
 
     def on_valves_enabled(self, buf: bytes, _info) -> None:
         enabled = self.guard.check(T.VALVES_ENABLED, inputs.bool_, buf)

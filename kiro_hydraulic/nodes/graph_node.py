@@ -25,7 +25,7 @@ from kiro_hydraulic.nodes.faults import wrap_publishers
 from kiro_hydraulic.nodes.inputs import InputGuard
 from kiro_hydraulic.nodes.join import WAIT_REPORT_S, Joining
 from kiro_hydraulic.nodes.params import declare_config
-from kiro_hydraulic.nodes.qos import publisher_qos
+from kiro_hydraulic.nodes.qos import RELIABLE, publisher_qos
 from kiro_hydraulic.nodes.stats import TimingStats
 from kiro_hydraulic.nodes.waitloop import LoopGroup, WaitLoop
 
@@ -71,6 +71,13 @@ class GraphNode(Joining):
         self.running = True
         self._next_diag = time.monotonic() + 1.0
         self._next_wait_report = time.monotonic() + WAIT_REPORT_S
+
+    def listen(self, topic: str, handler, qos=RELIABLE, with_gid: bool = False):
+        """A raw subscription of ``topic`` (its message type from the topic table) for ``handler(bytes, info)``.
+        The table must list this node among the topic's ``readers`` (the handshake counts on it)."""
+        if self.name not in T.readers(topic):
+            raise ValueError(f"{self.name} reads {topic}, but topics.py does not list it among its readers")
+        return self.loop.subscribe(topic, T.BY_NAME[topic].schema, handler, qos, with_gid=with_gid)
 
     def send(self, topic: str, stamp_ns: int, *values) -> None:
         """Publish ``values`` on ``topic`` with its encoder (``topics.ENCODE``, which the engine's bags use too)."""

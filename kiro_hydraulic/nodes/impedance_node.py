@@ -42,7 +42,6 @@ import time
 import numpy as np
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import msgdefs
 from kiro_hydraulic.control.outer import OuterLoop
 from kiro_hydraulic.model.arm import KiroArm
 from kiro_hydraulic.model.plant import initial_configuration
@@ -79,9 +78,9 @@ class ImpedanceNode(GraphNode):
         self.mid_run = False  # started after t = 0 (a restart): hold until the valves are known to be enabled
         self.task_t = 0.0  # task time of the newest period [s]
         self.live = LiveParams(self, lambda cfg: self.outer.retune(cfg, self.task_t, dry_run=True))
-        self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states)
-        self.loop.subscribe(T.WRENCH, msgdefs.WRENCH_STAMPED, self.on_wrench)
-        self.loop.subscribe(T.VALVES_ENABLED, msgdefs.BOOL, self.on_valves_enabled, LATCHED)
+        self.listen(T.JOINT_STATES, self.on_joint_states)
+        self.listen(T.WRENCH, self.on_wrench)
+        self.listen(T.VALVES_ENABLED, self.on_valves_enabled, LATCHED)
 
     def on_valves_enabled(self, buf: bytes, _info) -> None:
         enabled = self.guard.check(T.VALVES_ENABLED, inputs.bool_, buf)

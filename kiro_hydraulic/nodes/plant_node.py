@@ -49,7 +49,6 @@ import numpy as np
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import msgdefs
 from kiro_hydraulic.model.arm import urdf_from_dh
 from kiro_hydraulic.model.plant import Measurement, Plant
 from kiro_hydraulic.nodes import inputs
@@ -104,10 +103,10 @@ class PlantNode(GraphNode):
         self.trusted: set[bytes] = set()  # valve_command writers of kiro_controller (GIDs)
         self.foreign: dict[bytes, str] = {}  # other writers seen -> node name
         self._next_refresh = 0.0
-        self.loop.subscribe(T.VALVE_COMMAND, msgdefs.JOINT_STATE, self.on_command,
-                            VALVE_INPUT if self.mode == "realtime" else VALVE_INPUT_LOCKSTEP, with_gid=True)
+        self.listen(T.VALVE_COMMAND, self.on_command, VALVE_INPUT if self.mode == "realtime" else VALVE_INPUT_LOCKSTEP,
+                    with_gid=True)
         # lockstep: the barrier on the outer loop; realtime: only read (keeps the handshake mode-independent)
-        self.loop.subscribe(T.JOINT_REFERENCE, msgdefs.JOINT_STATE, self.on_reference)
+        self.listen(T.JOINT_REFERENCE, self.on_reference)
         from diagnostic_msgs.msg import DiagnosticArray
 
         self._diag_sub = self.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self.on_diag, 50)
