@@ -1,5 +1,10 @@
 """The graph's topics: one table that the engine's bags, the nodes and the README share.
 
+Each row (:class:`Topic`) says what a topic carries, who publishes it, which graph nodes read it, its
+rate and QoS, and holds its encoder: the engine's recording (sim/recording.py) and the publishing node
+(``GraphNode.send``) make every message with it, the nodes' publishers take their QoS from it and the
+join handshake waits for its readers (docs/architecture.md, "One graph description").
+
 Names are relative (a namespace or remap moves the whole graph) except ``/clock``,
 ``/diagnostics`` and ``/parameter_events``, which ROS tools expect at the root. Units are SI
 (REP 103); poses and wrenches are in ``base_link`` (DH frame 0 of Table A1). QoS: sensor and command streams are
