@@ -227,6 +227,11 @@ GRAPH_READY = "graph: ready"
 """A node's "<node>: graph" message, every 0.1 s until its first input, once its writers and readers have matched."""
 GRAPH_STEPPING = "stepping"
 """The plant's "kiro_plant: graph" message when every node is ready and period 0 goes out."""
+GRAPH_JOINED = "taking input"
+"""A node's "<node>: graph" message once it has joined (its extra readers matched and acknowledged, the
+inputs queued meanwhile dropped): from here on it takes every input. Only with graph.extra_subscribers > 0."""
+GRAPH_DONE = "run complete"
+"""A node's "<node>: graph" message once it has published its outputs of the run's last period."""
 TIMING_FINAL = "final"
 """A node's last "<node>: timing" message; its value ``summary`` is the node's whole timing summary as JSON."""
 
