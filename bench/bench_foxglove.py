@@ -1,6 +1,7 @@
 """What the kiro_foxglove bridge costs the 1 kHz graph (real processes, as `kiro run --foxglove` starts them).
 
     python bench/bench_foxglove.py [--duration 5] [--runs 3] [--rates 50,1000] [--modes realtime,lockstep]
+                                   [--param rt.enabled=true ...]
 
 Runs of case 1 without and with the bridge alternate (so a change of the machine's load hits both
 alike); with it, a Foxglove WebSocket client (websockets) is connected and subscribed to every channel,
@@ -8,7 +9,9 @@ as the Foxglove app would be. Printed per mode: medians over --runs of the locks
 the realtime controller rate, its period p99, the plant's missed deadlines, the share of plant steps
 whose newest command was older than 2 ms and the watchdog trips; and the bridge's own CPU (every thread
 of its process) as a share of one core. ``--rates``: the bridge's sweeps per second (``rate_hz``; 1000 =
-every sample of each 1 kHz topic). The recorder is off (it is measured in bench_recorder.py).
+every sample of each 1 kHz topic). ``--param NAME=VALUE`` overrides a parameter of every run (e.g.
+``rt.enabled=true``: the graph's nodes at real-time priority, the bridge, a tool, at normal priority). The
+recorder is off (it is measured in bench_recorder.py).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ sys.path.insert(0, str(ROOT))
 import websockets  # noqa: E402
 
 from kiro_hydraulic.cli.run import claim_domain, run_graph  # noqa: E402
-from kiro_hydraulic.config import load_config  # noqa: E402
+from kiro_hydraulic.config import load_config, parse_override  # noqa: E402
 from kiro_hydraulic.nodes.foxglove_node import READY_LINE  # noqa: E402
 
 
@@ -67,9 +70,9 @@ def _client(log: Path, stop: threading.Event, counts: dict) -> None:
         time.sleep(0.05)
 
 
-def run(mode: str, duration: float, tmp: Path, tag: str, rate: float | None) -> dict:
+def run(mode: str, duration: float, tmp: Path, tag: str, rate: float | None, params: dict) -> dict:
     extra = 0 if rate is None else 1
-    cfg = load_config("step_wall", overrides={"scenario.duration_s": duration, "graph.mode": mode,
+    cfg = load_config("step_wall", overrides={**params, "scenario.duration_s": duration, "graph.mode": mode,
                                               "graph.extra_subscribers": extra})
     logs = tmp / tag
     logs.mkdir()
@@ -110,9 +113,12 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--rates", default="50,1000")
     ap.add_argument("--modes", default="realtime,lockstep")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="override a parameter of every run (repeatable)")
     a = ap.parse_args()
+    params = dict(parse_override(p) for p in a.param)
     rates = [float(x) for x in a.rates.split(",")]
-    print(f"load average at start: {os.getloadavg()}  (2 cores shared with other jobs)")
+    print(f"load average at start: {os.getloadavg()}  (2 cores shared with other jobs), params {params}")
     with tempfile.TemporaryDirectory() as t:
         tmp = Path(t)
         for mode in a.modes.split(","):
@@ -120,7 +126,7 @@ def main() -> int:
             for i in range(a.runs):
                 for rate in [None, *rates]:
                     name = "no bridge" if rate is None else f"bridge {rate:g}/s"
-                    f = figures(mode, run(mode, a.duration, tmp, f"{mode}{i}_{rate}", rate), a.duration)
+                    f = figures(mode, run(mode, a.duration, tmp, f"{mode}{i}_{rate}", rate, params), a.duration)
                     rows.setdefault(name, []).append(f)
                     print(f"{mode} run {i}, {name}: " + ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else
                                                                 f"{k} {v}" for k, v in f.items()), flush=True)
