@@ -20,11 +20,11 @@ from ros_procs import ROOT, ros_env
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag.msgdefs import message_class
-from kiro_hydraulic.cli.run import claim_domain, graph_overrides, recorder_available, run_graph
+from kiro_hydraulic.cli.run import claim_domain, graph_overrides, run_graph
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.nodes import wire
 
-pytestmark = [pytest.mark.graph, pytest.mark.skipif(not recorder_available(), reason="needs the recorder node")]
+pytestmark = pytest.mark.graph
 MS = 1_000_000
 
 

@@ -19,7 +19,12 @@ VENV = ROOT / ".venv"
 LAUNCH = VENV / "share/kiro_hydraulic/launch/kiro.launch.py"
 SHARE_CONFIG = VENV / "share/kiro_hydraulic/config"
 
-pytestmark = pytest.mark.skipif(not (VENV / "bin" / "python").exists(), reason="no .venv: run make venv")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def installed_package():
+    """These tests read the files `make venv` installs: without them they fail, saying so."""
+    assert (VENV / "bin" / "python").exists(), "no .venv: run make venv"
 
 
 @pytest.fixture(scope="module")

@@ -18,8 +18,13 @@ EXECUTABLES = ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedanc
                "kiro_container")
 NODES = EXECUTABLES[:4]
 
-pytestmark = [pytest.mark.graph,  # starts the installed node executables
-              pytest.mark.skipif(not (VENV / "bin" / "python").exists(), reason="no .venv: run make venv")]
+pytestmark = pytest.mark.graph  # starts the installed node executables
+
+
+@pytest.fixture(autouse=True, scope="module")
+def installed_package():
+    """These tests start the executables `make venv` installs: without them they fail, saying so."""
+    assert (VENV / "bin" / "python").exists(), "no .venv: run make venv"
 
 
 def sourced(cmd: str) -> subprocess.CompletedProcess:

@@ -112,7 +112,8 @@ def test_a_third_run_computes_nothing(resumed, capsys):
 
 @pytest.mark.slow
 def test_dask_backend_gives_the_same_rows_as_the_local_one(resumed, tmp_path):
-    distributed = pytest.importorskip("distributed")
+    import distributed  # a pinned requirement: its absence is a failure, not a skip
+
     local_out = resumed[0]
     points = grid_points("rippled_wall", [2.0], [1.0, 3.0], overrides=SHORT)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -175,10 +176,7 @@ def test_lockstep_points_in_parallel_each_have_their_own_domain_and_no_cross_tal
     each recorder would record both graphs: the counts would double and the trajectories would differ
     from the engine's.
     """
-    from kiro_hydraulic.cli import run as graph
 
-    if not graph.recorder_available():
-        pytest.skip("no recorder node")
     from kiro_hydraulic.config import load_config
     from kiro_hydraulic.sim.engine import Engine
     from kiro_hydraulic.sim.recording import load_signals
