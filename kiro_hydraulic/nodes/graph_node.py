@@ -18,7 +18,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import cdr, msgdefs
+from kiro_hydraulic.bag import msgdefs
 from kiro_hydraulic.config import parse_faults
 from kiro_hydraulic.nodes import rt
 from kiro_hydraulic.nodes.faults import wrap_publishers
@@ -89,7 +89,7 @@ class GraphNode(Joining):
         return self.node.get_clock().now().nanoseconds
 
     def publish_diag(self, statuses) -> None:
-        self.diag_pub.publish(cdr.encode_diagnostic_array(self.t_ns, statuses))
+        self.diag_pub.publish(T.ENCODE[T.DIAGNOSTICS](self.t_ns, statuses))
 
     def timing_status(self, final: dict | None = None):
         """The ``<node>: timing`` status: the loop's figures; ``final`` (the whole summary at the end of the
