@@ -18,7 +18,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import cdr, msgdefs
+from kiro_hydraulic.bag import msgdefs
 from kiro_hydraulic.config import parse_faults
 from kiro_hydraulic.nodes import rt
 from kiro_hydraulic.nodes.faults import wrap_publishers
@@ -55,13 +55,12 @@ class GraphNode(Joining):
         self.rt = rt.Granted()  # what this process was granted (run_main / kiro_container apply it)
         self._rt_said = (False, False)  # (granted status sent, demotion sent)
         self.pub: dict = {}
-        schemas = {t.name: t.schema for t in T.TOPICS}
-        schemas[T.ROBOT_DESCRIPTION] = msgdefs.STRING
-        for topic in self.publishes:
+        schemas = {t.name: t.schema for t in T.PUBLISHED}
+        for topic in self.publishes:  # each with the QoS of its row of the topic table
             self.pub[topic] = self.node.create_publisher(msgdefs.message_class(schemas[topic]), topic,
                                                          publisher_qos(topic))
         self.diag_pub = self.node.create_publisher(msgdefs.message_class(msgdefs.DIAGNOSTIC_ARRAY), T.DIAGNOSTICS,
-                                                   RELIABLE)
+                                                   publisher_qos(T.DIAGNOSTICS))
         self.stats = TimingStats(self.dt)
         self.guard = InputGuard(self, float(self.cfg["graph.fault_report_period_s"]), self.cfg)
         self.t_ns = 0  # newest sim time this node has seen [ns]
@@ -74,12 +73,23 @@ class GraphNode(Joining):
         self._next_diag = time.monotonic() + 1.0
         self._next_wait_report = time.monotonic() + WAIT_REPORT_S
 
+    def listen(self, topic: str, handler, qos=RELIABLE, with_gid: bool = False):
+        """A raw subscription of ``topic`` (its message type from the topic table) for ``handler(bytes, info)``.
+        The table must list this node among the topic's ``readers`` (the handshake counts on it)."""
+        if self.name not in T.readers(topic):
+            raise ValueError(f"{self.name} reads {topic}, but topics.py does not list it among its readers")
+        return self.loop.subscribe(topic, T.BY_NAME[topic].schema, handler, qos, with_gid=with_gid)
+
+    def send(self, topic: str, stamp_ns: int, *values) -> None:
+        """Publish ``values`` on ``topic`` with its encoder (``topics.ENCODE``, which the engine's bags use too)."""
+        self.pub[topic].publish(T.ENCODE[topic](stamp_ns, *values))
+
     def clock_ns(self) -> int:
         """This node's clock [ns] (sim time: the newest /clock) that input stamps are checked against."""
         return self.node.get_clock().now().nanoseconds
 
     def publish_diag(self, statuses) -> None:
-        self.diag_pub.publish(cdr.encode_diagnostic_array(self.t_ns, statuses))
+        self.diag_pub.publish(T.ENCODE[T.DIAGNOSTICS](self.t_ns, statuses))
 
     def timing_status(self, final: dict | None = None):
         """The ``<node>: timing`` status: the loop's figures; ``final`` (the whole summary at the end of the

@@ -1,12 +1,13 @@
 """The start-up and join protocol of the graph: who reads what, when a node is ready, how a restarted node joins.
 
-A node is *ready* when each of its publishers has matched the graph's subscribers of that topic
-(:data:`READERS`, + ``graph.extra_subscribers``, e.g. the recorder) and each of its subscriptions has a
-publisher. Until its first input arrives a ready node says ``topics.GRAPH_READY`` on /diagnostics every 0.1 s;
-the plant starts stepping only after it has heard that from every one of :data:`PEERS`, so no message of
-period 0 is published before its readers exist (reliable, volatile QoS would drop it otherwise), and
-then says ``topics.GRAPH_STEPPING`` (kiro run starts its fault injections on it). A node that is not ready after
-:data:`WAIT_REPORT_S` says what it waits for (log WARN and /diagnostics), again every :data:`WAIT_REPORT_S`.
+A node is *ready* when each of its publishers has matched the graph's subscribers of that topic (its
+``readers`` in the topic table, + ``graph.extra_subscribers``, e.g. the recorder) and each of its
+subscriptions has a publisher. Until its first input arrives a ready node says ``topics.GRAPH_READY`` on
+/diagnostics every 0.1 s; the plant starts stepping only after it has heard that from every one of
+:data:`PEERS`, so no message of period 0 is published before its readers exist (reliable, volatile QoS would
+drop it otherwise), and then says ``topics.GRAPH_STEPPING`` (kiro run starts its fault injections on it). A
+node that is not ready after :data:`WAIT_REPORT_S` says what it waits for (log WARN and /diagnostics), again
+every :data:`WAIT_REPORT_S`.
 A node started into a running graph first waits for the extra readers to match and acknowledge
 (:meth:`Joining.wait_for_extra_readers`), then drops what queued meanwhile.
 """
@@ -17,20 +18,13 @@ import time
 
 from rclpy.duration import Duration
 
+from kiro_hydraulic import graph
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.nodes.qos import LATCHED_TOPICS
 
-# who reads what inside the graph (the handshake waits for these matches)
-READERS: dict[str, tuple[str, ...]] = {
-    T.JOINT_STATES: ("kiro_estimator", "kiro_controller", "kiro_impedance"),
-    T.CHAMBER_PRESSURES: ("kiro_controller",),
-    T.WRENCH: ("kiro_controller", "kiro_impedance"),
-    T.ESTIMATED: ("kiro_controller",),
-    T.VALVE_COMMAND: ("kiro_plant",),
-    T.JOINT_REFERENCE: ("kiro_controller", "kiro_plant"),
-}
-PEERS = ("kiro_estimator", "kiro_controller", "kiro_impedance")
-GRAPH_NODES = ("kiro_plant",) + PEERS
+GRAPH_NODES = tuple(s.name for s in graph.GRAPH)
+PEERS = tuple(n for n in GRAPH_NODES if n != T.PLANT)
+"""The graph nodes the plant waits for before it steps."""
 JOIN_TIMEOUT_S = 10.0
 """[s] The longest a node waits for the extra readers to match its writers and acknowledge its first
 status (:meth:`Joining.wait_for_extra_readers`; measured: up to ~3 s); a reader that never matches or
@@ -59,7 +53,7 @@ class Joining:
     def ready(self) -> bool:
         extra = int(self.cfg["graph.extra_subscribers"])
         for topic, pub in self.handshake_writers():
-            want = sum(1 for r in READERS.get(topic, ()) if r != self.name) + extra
+            want = sum(1 for r in T.readers(topic) if r != self.name) + extra
             if pub.get_subscription_count() < want:
                 return False
         return all(s.get_publisher_count() >= 1 for s in self.loop.raw_subscriptions())
@@ -69,7 +63,7 @@ class Joining:
         extra = int(self.cfg["graph.extra_subscribers"])
         out = []
         for topic, pub in self.handshake_writers():
-            graph_readers = [r for r in READERS.get(topic, ()) if r != self.name]
+            graph_readers = [r for r in T.readers(topic) if r != self.name]
             want, have = len(graph_readers) + extra, pub.get_subscription_count()
             if have < want:
                 who = graph_readers + ([f"{extra} more (graph.extra_subscribers, e.g. kiro_recorder)"] if extra else [])

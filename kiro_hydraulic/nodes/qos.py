@@ -5,6 +5,8 @@ from __future__ import annotations
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag import qos_yaml_from_text
+from kiro_hydraulic.bag.replay import qos_from_yaml
 
 DEPTH = 1000  # 1 s of 1 kHz samples: a reader (recorder, probe) may stall that long without a loss
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
@@ -23,10 +25,10 @@ readers want (the staleness checks and the valve watchdog handle losses). It mat
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-LATCHED_TOPICS = (T.ROBOT_DESCRIPTION, T.VALVES_ENABLED)  # transient local: the newest value reaches late joiners
+LATCHED_TOPICS = tuple(t.name for t in T.PUBLISHED if t.qos == T.LATCHED_QOS)
+"""Transient local: the newest value reaches late joiners."""
 
 
 def publisher_qos(topic: str) -> QoSProfile:
-    """The QoS of a node's writer of ``topic``: /clock best effort, the latched topics transient local,
-    the rest reliable."""
-    return CLOCK_QOS if topic == T.CLOCK else LATCHED if topic in LATCHED_TOPICS else RELIABLE
+    """The QoS of a node's writer of ``topic``: the ``qos`` text of its row of the topic table (topics.py)."""
+    return qos_from_yaml(qos_yaml_from_text(T.BY_NAME[topic].qos))
