@@ -4,9 +4,9 @@
 
 PLAN_JSON: {"stamps_at": T, "rogue_at": T, "rogue_s": D, "fuzz_at": T or null, "fuzz_until": T,
 "fuzz_per_topic": N, "seed": S}; times are sim time [s] read from /clock. Waits (≤ 60 s) until every
-topic it writes has its graph readers matched (on its side; the stamps phase waits for the readers'
-acknowledgements, so it reaches a reader that matched it later by repair), then, each phase once sim
-time reaches it:
+topic it writes has its graph readers matched (on its side: a reader whose side of the match comes later
+gets what was sent by repair, and the end waits for every reader's acknowledgement), then, each phase
+once sim time reaches it:
 
 * stamps: on joint_states and wrench, a copy of a valid message stamped +10 000 s ahead of sim time,
   one stamped −10 000 s from it (a negative stamp) and one 0.5 s behind it (3 per topic);
@@ -34,7 +34,6 @@ import numpy as np
 import rclpy
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_procs import acknowledged
 from rosgraph_msgs.msg import Clock
 
 from kiro_hydraulic.bag import cdr
@@ -142,8 +141,6 @@ def main():
         neg[4:8] = int(t // NS - 10_000).to_bytes(4, "little", signed=True)
         send(topic, "negative", bytes(neg))
         send(topic, "behind", valid(topic, t - NS // 2, rng))
-    # every reader has them (one that matched us only on our side gets them repaired at its match)
-    acked = acknowledged([pubs["joint_states"], pubs["wrench"]])
     wait_until(plan["rogue_at"])
     end = (plan["rogue_at"] + plan["rogue_s"]) * NS
     n_rogue, w0, volt = 0, time.perf_counter(), 100.0
@@ -156,6 +153,7 @@ def main():
         time.sleep(0.0005)
     rogue_hz = n_rogue / max(time.perf_counter() - w0, 1e-9)
     sent["valve_command"] = {"rogue": n_rogue}
+    acked = True
     if plan.get("fuzz_at") is not None:
         wait_until(plan["fuzz_at"])
         streams = {tp: mutations(tp, rng, plan["fuzz_per_topic"]) for tp in TYPES}
@@ -171,6 +169,7 @@ def main():
                     done = False
                     send(topic, "fuzz " + item[0], item[1])
             time.sleep(max(0.0, 0.02 - (time.perf_counter() - tick)))
+    # every reader has everything: one that had matched us only on our side when a phase began got it repaired
     acked &= all([p.wait_for_all_acked(Duration(seconds=10)) for p in pubs.values()])
     print(json.dumps({"sent": sent, "rogue_hz": round(rogue_hz), "acked": acked}), flush=True)
     os._exit(0)  # the spin thread is still in rclpy: a normal interpreter exit aborts in its destructor
