@@ -11,7 +11,7 @@ process (kiro_container) share one wait set (:class:`LoopGroup`).
 from __future__ import annotations
 
 from contextlib import ExitStack
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -20,8 +20,15 @@ from rclpy.qos import QoSProfile
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.nodes.qos import RELIABLE
 
-if TYPE_CHECKING:
-    from kiro_hydraulic.nodes.graph_node import GraphNode
+
+class PassOwner(Protocol):
+    """What a loop's owner (a graph node) does around the passes another node of its process starts."""
+
+    def timeout(self) -> float:
+        """The longest this owner lets a pass wait [s]."""
+
+    def after_pass(self) -> None:
+        """Its work after every pass (housekeeping, a due tick)."""
 
 
 class WaitLoop:
@@ -29,10 +36,10 @@ class WaitLoop:
 
     In a process hosting several nodes (:class:`LoopGroup`, kiro_container) the loops of all its nodes
     share one wait set: a pass started by any node takes every node's ready messages, then runs the
-    other nodes' :meth:`GraphNode.after_pass`, and waits no longer than their :meth:`GraphNode.timeout`.
+    other nodes' :meth:`PassOwner.after_pass`, and waits no longer than their :meth:`PassOwner.timeout`.
     """
 
-    def __init__(self, node: Node, owner: GraphNode | None = None, group: LoopGroup | None = None):
+    def __init__(self, node: Node, owner: PassOwner | None = None, group: LoopGroup | None = None):
         self.node = node
         self.owner = owner
         self.raw_handlers: dict = {}
