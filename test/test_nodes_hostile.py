@@ -13,11 +13,15 @@ from ≈ 1.5 s), recorded by kiro run's recorder:
 The first three must not change the run: lockstep is compared with the in-process engine's run (the
 clean run), bit for bit up to the fuzzing, within 5 mm through it. A sensor fault makes the arm hold
 with its task time paused, so afterwards the run lags the clean one by design; there the tool's motion
-over the fault and 0.3 s after, less the desired trajectory's, must stay within 5 mm. Realtime has no
-reference (it depends on the machine): the tool must stay inside the workspace box, and, when the run
-is in steady contact, the same measure over each fault must stay within 5 mm of its largest value over
-the fault-free stretches of the same run (a realtime run that never reaches the wall, as on a loaded
-2-core machine, cannot show the 5 mm: it is printed, not asserted).
+over the fault and 0.3 s after, less the desired trajectory's, must stay within 5 mm. In both modes
+every joint reference sent for a faulty period is a hold (zero velocity and acceleration).
+
+Realtime has no reproducible clean run (it depends on the machine's load): the tool's displacement
+from its pose at the start of each lie, over the lie, must stay within 5 mm of the largest such
+displacement over the fault-free windows of the same length in the same run; the rogue's samples are
+all refused; the tool stays inside the workspace box. This holds whether or not a loaded machine's
+realtime run reaches the wall. What happens after a hold ends is printed, not judged: on a loaded
+machine the resume is the realtime graph's own business (docs/decisions/0011, "Realtime").
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.main import simulate
 from kiro_hydraulic.cli.run import claim_domain, run_graph
 from kiro_hydraulic.config import load_config
-from kiro_hydraulic.nodes import wire
+from kiro_hydraulic.nodes import inputs, wire
 
 NS = 1_000_000_000
 INJECT = "offset:wrench@3.0:1e9:0.1,offset:joint_states@3.6:0.5236:0.1"
@@ -122,6 +126,18 @@ def final_counts_timing(msgs) -> dict:
     return rows[-1] if rows else {}
 
 
+def first_trip_ns(msgs) -> int | None:
+    """Sim time [ns] of the plant's first valve watchdog ERROR on /diagnostics, or None."""
+    cls = message_class("diagnostic_msgs/msg/DiagnosticArray")
+    for buf in msgs[T.DIAGNOSTICS]:
+        arr = deserialize_message(buf, cls)
+        for st in arr.status:
+            level = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level)
+            if level == 2 and st.name == "kiro_plant: valve watchdog":
+                return arr.header.stamp.sec * NS + arr.header.stamp.nanosec
+    return None
+
+
 def result_line(msgs) -> str:
     """The plant's final timing status (steps, watchdog trips, RTF) from the bag."""
     rows = [v for _lv, name, _m, v in statuses(msgs) if name == "kiro_plant: timing"]
@@ -160,10 +176,16 @@ def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_w
     t_ref, x_ref = poses(bag_messages(tmp_path / "clean.mcap")[T.EE_POSE])
     t, x = poses(msgs[T.EE_POSE])
     assert np.array_equal(t, t_ref), (len(t), len(t_ref))
-    clean = t < 2.1 * NS  # up to the fuzzing: the stamp lies and the rogue writer changed nothing, bit for bit
+    # A lockstep watchdog trip (no command for 2 s of wall time) centres the valves and makes the run leave the
+    # clean one by design. It needs a node starved of CPU for 2 s: once in six runs, at load 16 with the graph at
+    # nice 19 during the 6 kHz flood (valves centred 63 ms of sim time, then 3.2 mm off the clean run at most for
+    # 1 s). Then the clean run is the reference only up to the trip, and for the hold and 0.5 s after it.
+    trip = first_trip_ns(msgs)
+    print("lockstep: plant watchdog", "never tripped" if trip is None else f"tripped at {trip * 1e-9:.3f} s")
+    clean = t < min(2.1 * NS, trip or 2.1 * NS)  # up to the fuzzing: the stamp lies and the rogue changed nothing
     assert np.array_equal(x[clean], x_ref[clean])
     dev = np.linalg.norm(x - x_ref, axis=1)
-    fuzzed = t < 3.0 * NS
+    fuzzed = t < min(3.0 * NS, (trip or 3.0 * NS) + NS // 2)
     moved = fault_motion(msgs, t, x)
     print("lockstep: max deviation from the clean run up to the sensor faults",
           round(float(dev[fuzzed].max()) * 1e3, 4),
@@ -172,60 +194,113 @@ def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_w
           round(float(dev[-1]) * 1e3, 3), "mm; rogue", report["rogue_hz"], "Hz; fuzz", fuzz, "acked", report["acked"])
     assert dev[fuzzed].max() <= LIMIT_M
     assert max(moved.values()) <= LIMIT_M, moved
+    assert check_holds(msgs) == sum(round(d / cfg["plant.dt_s"]) for _a, d in FAULTS.values())
     sts = statuses(msgs)
     seen = check_faults_in_bag(sts)
     # none applied (the bit-equality above); counted: each that arrived (the flooding writer's keep-last history
     # drops what the plant has not acknowledged yet: 19 531 of 25 408 arrived in one run)
     assert 0 < seen <= sent["valve_command"]["rogue"] + fuzz["valve_command"], seen
-    # every bad sample that reached a node is counted: exactly for the estimator (one 1000-deep reliable queue,
-    # a light node); the others' queues can overflow while the node is descheduled on a loaded machine
-    # (valves_enabled readers are 1 deep), so there: the injected faults exactly, the rest at most what was
-    # sent (the exact count per payload: test_input_checks.py, fed straight into the controller)
+    # every bad sample sent on a topic a node reads is counted by that node, exactly: the data topics' readers are
+    # reliable and 1000 deep (2 s of the 500/s fuzz; in lockstep the graph's own traffic stops while a node is
+    # descheduled), so nothing is lost before the take. Not valves_enabled: its readers are latched and 1 deep
+    # (a late joiner wants the newest value only), so of each burst of 10 fuzzed samples a reader keeps the
+    # newest it has not taken yet: there, at most what was sent
+    rows = []
     for node, topics in SUBSCRIBED.items():
-        want = sum(sum(sent.get(tp, {}).values()) for tp in topics) + sum(INJECTED.get(tp, 0) for tp in topics)
         counts = final_counts(sts, node)
-        got = int(counts["dropped"])
-        print(node, "dropped", got, "of", want, "sent or injected")
-        if node == "kiro_estimator":
-            assert got == want, (node, got, want, counts)
-        assert sum(INJECTED.get(tp, 0) for tp in topics) < got <= want, (node, got, want, counts)
-        for tp in topics:  # (valves_enabled: its readers are 1 deep, none of the fuzz reached them in a run)
-            assert tp == "valves_enabled" or any(k.startswith(f"{tp}: ") for k in counts), (node, tp, counts)
+        for tp in topics:
+            rows.append((node, tp, drops(counts, tp), sum(sent.get(tp, {}).values()) + INJECTED.get(tp, 0)))
+        assert int(counts["dropped"]) == sum(r[2] for r in rows if r[0] == node), (node, counts)
+    print("counted / sent (+ injected) per node and topic:", [f"{n} {tp} {got}/{want}" for n, tp, got, want in rows])
+    for node, tp, got, want in rows:
+        if tp == "valves_enabled":
+            assert got <= want, (node, tp, got, want)
+        else:
+            assert got == want, (node, tp, got, want)
     # the recorder kept writing: every period's pose, up to the end, is in the bag (compared above)
     assert wire.stamp_ns(msgs[T.EE_POSE][-1]) == (steps - 1) * cfg["plant.dt_s"] * NS
 
 
-def test_realtime_graph_in_contact_holds_against_lying_sensors_bad_stamps_and_a_rogue_writer(tmp_path):
+DROP_REASONS = ("undecodable", "non-finite", "wrong length", "wrong joint names", "bad stamp", "stamp ahead",
+                "stamp behind", "force beyond rated range", "torque beyond rated range", "pressure out of range",
+                "angle beyond joint limit", "angle jump beyond joint rate limit")
+"""The reasons nodes/inputs.py drops a message for (the other counts of a node's inputs status are events:
+held, gap, stale, ...)."""
+
+
+def drops(counts: dict, topic: str) -> int:
+    """Messages of ``topic`` a node dropped, from its final ``<node>: inputs`` status values."""
+    return sum(int(counts.get(f"{topic}: {r}", 0)) for r in DROP_REASONS)
+
+
+def hold_motion(t, x, windows) -> dict[str, float]:
+    """Per window (start, duration [s]): the largest distance [m] of the tool from where it was at the window's
+    start, over the window."""
+    out = {}
+    for name, (a, d) in windows.items():
+        win = (t >= a * NS) & (t <= (a + d) * NS)
+        out[name] = float(np.linalg.norm(x[win] - x[int(np.argmax(win))], axis=1).max())
+    return out
+
+
+def fault_free(busy, length: float, start: float, end: float) -> dict[str, tuple[float, float]]:
+    """Windows of ``length`` [s] every 50 ms in [start, end] that overlap none of the ``busy`` (lo, hi) spans."""
+    return {f"{a:.2f}": (a, length) for a in np.arange(start, end - length, 0.05)
+            if not any(lo < a + length - 1e-9 and a + 1e-9 < hi for lo, hi in busy)}
+
+
+def check_holds(msgs, windows=FAULTS) -> int:
+    """Every joint reference the impedance node sent for a period of a sensor fault (stamped t + dt for period t,
+    t in [a, a + d)) is a hold: zero velocity and acceleration, whatever the machine's timing. Returns how many.
+    (The bag also holds the fuzz sent on joint_reference: undecodable, or stamped long before the faults.)"""
+    refs = []
+    for buf in msgs[T.JOINT_REFERENCE]:
+        try:
+            refs.append(inputs.joint_state(buf, ("position", "velocity", "effort")))
+        except inputs.Malformed:
+            pass
+    n = 0
+    for name, (a, d) in windows.items():
+        for ns, _q, qd, qdd in refs:
+            if a * NS < ns <= (a + d) * NS + 1:
+                assert not qd.any() and not qdd.any(), (name, ns, qd, qdd)
+                n += 1
+    return n
+
+
+def test_realtime_graph_holds_against_lying_sensors_bad_stamps_and_a_rogue_writer(tmp_path):
     duration = 4.1
     cfg, msgs, report, steps = run_hostile(tmp_path, "realtime", duration, PLAN)
     sent = report["sent"]
     t, x = poses(msgs[T.EE_POSE])
-    faults = {**FAULTS, "rogue valve_command": (PLAN["rogue_at"], PLAN["rogue_s"])}
-    moved = fault_motion(msgs, t, x, faults)
-    # the same measure over the fault-free stretches of this run (steady contact from 1.4 s): what realtime
-    # itself does on this machine (on a loaded 2-core host the plant falls behind and its watchdog centres the
-    # valves for most steps), so the faults are judged by what they add to it
-    busy = [(a, a + d + 0.3) for a, d in faults.values()]  # (the stamp lies change nothing: lockstep, bit for bit)
-    free = {f"{a:.2f}": (a, 0.1) for a in np.arange(1.4, duration - 0.4, 0.05)
-            if not any(lo < a + 0.4 - 1e-9 and a + 1e-9 < hi for lo, hi in busy)}
-    assert free, busy
-    baseline = max(fault_motion(msgs, t, x, free).values())
-    print("realtime: tool motion beyond the desired over each fault [mm]:",
-          {k: round(v * 1e3, 3) for k, v in moved.items()}, "; over fault-free windows at most",
-          round(baseline * 1e3, 3), "mm; rogue", report["rogue_hz"], "Hz; plant", result_line(msgs))
-    # What realtime guarantees whatever the machine: the lies and the rogue's ±100 V never drive the tool out of
-    # the workspace box (applied, they took it to x 1270 mm, z -831 mm). The 5 mm criterion needs steady contact,
-    # which realtime did not reach on this 2-core machine at load 12-20 (tool at x ~1994 mm, wall at 2200 mm)
+    rogue = {"rogue valve_command": (PLAN["rogue_at"], PLAN["rogue_s"])}
+    faults = {**FAULTS, **rogue}
+    # What realtime guarantees whatever the machine's load: no lie reaches a control law, so while a lie lasts
+    # the graph holds the tool where it was (the impedance node's reference is a hold, the controller centres
+    # the valves under faulty encoders). The tool's motion over the lie is judged against what this realtime
+    # run does anyway: the same measure over its fault-free stretches (on a loaded 2-core machine the plant
+    # falls behind, its watchdog centres the valves for most steps and the tool oscillates by several mm:
+    # realtime has no reproducible clean run to compare with). Applied, the lies took the tool to x 108 mm
+    # (1e9 N, lockstep) and x 1270 mm / z -831 mm (the rogue writer, realtime).
+    busy = [(a, a + d + 0.3) for a, d in faults.values()] + [(0.0, 1.0)]  # (the stamp lies change nothing)
+    held = hold_motion(t, x, faults)
+    base = {d: max(hold_motion(t, x, fault_free(busy, d, 1.0, duration)).values()) for d in {0.1, PLAN["rogue_s"]}}
+    after = fault_motion(msgs, t, x, faults)
+    in_contact = float(np.median(x[(t > 1.4 * NS) & (t < 3.0 * NS), 0])) > cfg["scenario.wall_x_mm"] * 1e-3 + 0.01
+    print("realtime: tool displacement from its pose at the start of each lie, over the lie [mm]:",
+          {k: round(v * 1e3, 2) for k, v in held.items()}, "; over fault-free windows of 0.1 / 0.3 s at most",
+          {k: round(v * 1e3, 2) for k, v in base.items()}, "; motion beyond the desired over the lie and 0.3 s "
+          "after [mm]:", {k: round(v * 1e3, 2) for k, v in after.items()}, f"; in contact {in_contact}; rogue",
+          report["rogue_hz"], "Hz; plant", result_line(msgs))
+    for name, (_a, d) in faults.items():
+        assert held[name] <= base[d] + LIMIT_M, (name, held, base)
+    n_held = check_holds(msgs)
+    assert n_held > 0
+    # the lies and the rogue's +-100 V never drive the tool out of the workspace box
     lo = np.asarray(cfg["impedance.workspace_min_mm"]) * 1e-3 - 0.02
     hi = np.asarray(cfg["impedance.workspace_max_mm"]) * 1e-3 + 0.02
-    after = t > 1.0 * NS
-    assert ((x[after] >= lo) & (x[after] <= hi)).all(), (x[after].min(0), x[after].max(0))
-    in_contact = float(np.median(x[(t > 1.4 * NS) & (t < 3.0 * NS), 0])) > cfg["scenario.wall_x_mm"] * 1e-3 + 0.01
-    rtf = float(final_counts_timing(msgs).get("realtime_factor", 0))
-    judged = in_contact and rtf >= 0.9  # realtime only means something when the plant keeps real time
-    print(f"realtime: in contact {in_contact}, RTF {rtf}:", "5 mm judged" if judged else "5 mm NOT judged")
-    if judged:
-        assert max(moved.values()) <= baseline + LIMIT_M, (moved, baseline)
+    late = t > 1.0 * NS
+    assert ((x[late] >= lo) & (x[late] <= hi)).all(), (x[late].min(0), x[late].max(0))
     sts = statuses(msgs)
     # the reliable readers see every lie; the controller's realtime inputs are best effort, 1 deep (it may see none)
     for topic in ("wrench", "joint_states"):  # (kiro run's realtime bag misses some samples, /diagnostics too)
@@ -233,8 +308,12 @@ def test_realtime_graph_in_contact_holds_against_lying_sensors_bad_stamps_and_a_
                    for lv, name, _m, v in sts), topic
     seen = check_faults_in_bag(sts, nodes=())
     assert 0 < seen <= sent["valve_command"]["rogue"]  # best-effort reader: not every rogue sample arrives
+    # every rogue sample is +-100 V: one that passed the writer check would be counted beyond the valve limit
+    assert int(final_counts(sts, "kiro_plant").get("valve_command: beyond valve limit", 0)) == 0
     est = final_counts(sts, "kiro_estimator")  # a reliable reader: each stamp lie is counted
     assert (int(est.get("joint_states: stamp ahead", 0)), int(est.get("joint_states: bad stamp", 0)),
             int(est.get("joint_states: stamp behind", 0))) == (1, 1, 1), est
+    print("realtime:", n_held, "joint references sent for faulty periods, all holds;", seen,
+          "rogue samples refused of", sent["valve_command"]["rogue"])
     # no node stopped: the estimator published up to the end
     assert wire.stamp_ns(msgs[T.ESTIMATED][-1]) >= (duration - 0.1) * NS

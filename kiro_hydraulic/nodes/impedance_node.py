@@ -28,7 +28,9 @@ has heard that the valves are enabled (the latched value arrives when discovery 
 Sensor fault (an implausible joint_states or wrench, nodes/inputs.py: ERROR ``kiro_impedance: sensor
 fault``): the faulty sample's period is computed with the last good value of that input, and every
 period while the fault lasts holds the measured pose the same way (:meth:`OuterLoop.hold`, task time
-paused), until a plausible sample of the input comes again.
+paused), until a plausible sample of the input comes again. A period whose sample was faulty is held
+even when a later plausible sample has already ended the fault (realtime: the two topics' samples of
+one period can arrive after the next good joint_states).
 
 Live tuning (nodes/live.py): ``ros2 param set /kiro_impedance impedance.K_pf "[1.5, 1.5, 1.5]"`` (the
 impedance gains, the tank group, shaping) is validated at once and applied at the start of the next
@@ -70,6 +72,7 @@ class ImpedanceNode(GraphNode):
         self.last_ns = -1
         self.last_diag = None
         self.good: dict[str, np.ndarray] = {}
+        self.fault_periods: set[int] = set()  # periods [ns] whose joint_states or wrench was a sensor fault (held)
         self.q_d_good = self.q0.copy()
         self.input_timeout_ns = int(float(self.cfg["graph.input_timeout_s"]) * 1e9)
         self.newest: dict[str, int] = {}  # newest stamp per input topic [ns]
@@ -114,6 +117,9 @@ class ImpedanceNode(GraphNode):
                 return
             self.guard.note(topic, "held")
             store[ns] = self.good[topic]
+            if isinstance(self.guard.bad, inputs.Implausible):  # the stream is alive (not stale): its period holds
+                self.fault_periods.add(ns)
+                self.newest[topic] = max(ns, self.newest.get(topic, ns))
         else:
             ns = got[0]
             store[ns] = self.good[topic] = got[1]
@@ -143,6 +149,8 @@ class ImpedanceNode(GraphNode):
         if ns not in self.q or ns not in self.w:
             return
         q, w = self.q.pop(ns), self.w.pop(ns)
+        faulty = ns in self.fault_periods
+        self.fault_periods = {s for s in self.fault_periods if s > ns}
         if ns <= self.last_ns:
             return
         for old in [s for s in self.q if s < ns] + [s for s in self.w if s < ns]:  # realtime: drop stale halves
@@ -160,7 +168,7 @@ class ImpedanceNode(GraphNode):
         if self.last_ns < 0 and k > 0:
             self.mid_run = True
         hold = self.valves_enabled is False or (self.mid_run and (self.valves_enabled is None or self.last_ns < 0)) \
-            or bool(self.guard.faults.keys() & {T.JOINT_STATES, T.WRENCH})  # a sensor fault: safe hold
+            or faulty or bool(self.guard.faults.keys() & {T.JOINT_STATES, T.WRENCH})  # a sensor fault: safe hold
         if hold and self.last_ns >= 0:
             self.paused_ns += ns - self.last_ns
         if self.last_ns < 0:
