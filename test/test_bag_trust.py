@@ -142,6 +142,20 @@ def test_a_damaged_summary_section_is_refused(tmp_path, capsys):
     assert code == 2 and "kiro bag recover" in line
 
 
+def test_a_damaged_metadata_record_outside_the_chunks_is_refused(tmp_path, capsys):
+    """The run's metadata (scenario, config, contact-loss time) is in no chunk: the data section's CRC (DataEnd)
+    covers it. One digit changed stays valid UTF-8 and parses, so only that CRC can tell."""
+    bag = kiro_bag(tmp_path / "run.mcap", end=COMPLETE)
+    data = bytearray(bag.read_bytes())
+    at = data.index(b"force_desired_n")
+    digit = next(i for i in range(at, at + 80) if data[i:i + 1] == b"1")  # in "[100.0, 0.0, 0.0]"
+    data[digit] = ord("9")
+    bag.write_bytes(bytes(data))
+    code, _, err = summary(bag, capsys=capsys)
+    line = one_line(err)
+    assert code == 2 and "data section" in line and "fails its CRC" in line and "kiro bag recover" in line
+
+
 def test_sweep_refuses_to_resume_over_a_damaged_point_bag(tmp_path, capsys):
     args = ["sweep", "--scenario", "step_wall", "--kpf", "1.75", "--kif", "2", "--duration", "0.05", "--jobs", "1",
             "--no-figures", "--quiet", "--out", str(tmp_path)]

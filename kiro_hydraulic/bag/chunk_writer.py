@@ -8,9 +8,14 @@ channel's message index as an ``array('Q')`` of (log time, offset) pairs, so a m
 message index, chunk index, schema, channel, metadata, statistics, summary offsets, footer) is
 written with ``mcap.records``, in the same order and with the same options as
 ``Writer(chunk_size, compression, index_types=IndexType.ALL, repeat_channels=True,
-repeat_schemas=True, use_chunking=True, use_statistics=True, use_summary_offsets=True)``: for the
+repeat_schemas=True, use_chunking=True, use_statistics=True, use_summary_offsets=True,
+enable_data_crcs=True)``: for the
 same calls both produce the same bytes (test/test_chunk_writer.py), so readers see rosbag2's MCAP
 layout unchanged.
+
+The DataEnd record carries the CRC-32 of the whole data section (magic to DataEnd): it covers what
+no chunk CRC does, the Header and the Metadata records (the run's scenario and config, its end
+record), so ``bag.verify`` can refuse a bag whose metadata was damaged.
 
 Sequence numbers are assigned here (0, 1, 2, ... per channel), as :class:`~.writer.BagWriter`
 always did.
@@ -91,13 +96,18 @@ class ChunkWriter:
         self._message_count = 0
         self._start_time = 0
         self._end_time = 0
+        self._data_crc = 0  # CRC-32 of everything written so far, up to DataEnd
+
+    def _write(self, data: bytes) -> None:
+        self._data_crc = zlib.crc32(data, self._data_crc)
+        self._stream.write(data)
 
     def _emit(self) -> None:
-        self._stream.write(self._records.end())
+        self._write(self._records.end())
 
     def start(self, profile: str, library: str) -> None:
         """Magic and Header record."""
-        self._stream.write(MCAP0_MAGIC)
+        self._write(MCAP0_MAGIC)
         Header(profile, library).write(self._records)
         self._emit()
 
@@ -184,7 +194,7 @@ class ChunkWriter:
             parts += (header, pairs.tobytes())
             position += len(header) + 8 * len(pairs)
             self._index[channel_id] = array("Q")
-        self._stream.write(b"".join(parts))
+        self._write(b"".join(parts))
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=start, message_end_time=end, chunk_start_offset=chunk_offset,
             chunk_length=chunk_length, message_index_offsets=offsets, message_index_length=position - index_offset,
@@ -202,8 +212,9 @@ class ChunkWriter:
         """Last chunk, DataEnd, the summary (schemas, channels, statistics, chunk/attachment/metadata
         indexes, summary offsets), Footer and closing magic."""
         self._finalize_chunk()
-        DataEnd(0).write(self._records)
         self._emit()
+        DataEnd(self._data_crc).write(self._records)
+        self._stream.write(self._records.end())
         summary_start = self._stream.tell()
         summary = RecordBuilder()
         offsets: list[SummaryOffset] = []

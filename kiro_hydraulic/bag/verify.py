@@ -3,6 +3,9 @@
 A complete MCAP bag is trusted only if
 
 * its summary section matches the footer's CRC,
+* its data section (magic to DataEnd: the Header and Metadata records, which no chunk CRC covers)
+  matches the DataEnd record's CRC, when the writer computed one (kiro's writers do; 0 = not
+  computed, as in bags of other writers and kiro's before that),
 * every chunk the summary indexes is a chunk record whose decompressed bytes match the chunk's
   CRC (a chunk with CRC 0, "not computed", is only parsed),
 * every record in every chunk parses, and the messages counted per channel equal the summary's
@@ -24,7 +27,8 @@ from pathlib import Path
 
 from .check import MAGIC, OK, BagError, check
 
-_OP_CHUNK, _OP_MESSAGE, _OP_FOOTER = 0x06, 0x05, 0x02
+_OP_CHUNK, _OP_MESSAGE, _OP_FOOTER, _OP_DATA_END = 0x06, 0x05, 0x02, 0x0F
+_DATA_END = struct.Struct("<BQI")  # opcode, length (4), data section CRC
 _REC = struct.Struct("<BQ")  # opcode, record length
 _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression-name length
 _FOOTER = struct.Struct("<BQQQI")  # opcode, length (20), summary start, summary-offset start, crc
@@ -89,7 +93,21 @@ def verify(path: str | PathLike) -> Verified:
         if counts.get(cid, 0) != n:
             raise BagDamaged(f"{p}: damaged: topic {topics.get(cid, cid)}: {counts.get(cid, 0)} messages in the "
                              f"chunks, the statistics say {n}; {_way_out(p)}")
+    _check_data_section(p, data, summary_start)  # after the chunks: a damaged chunk is named by them
     return Verified(len(indexes), crc_checked, total, {topics.get(c, str(c)): n for c, n in counts.items()})
+
+
+def _check_data_section(p: Path, data: bytes, summary_start: int) -> None:
+    """The DataEnd record right before the summary, and its CRC of the data section when it has one."""
+    at = summary_start - _DATA_END.size
+    if at < len(MAGIC):
+        raise BagDamaged(f"{p}: damaged: no DataEnd record before the summary; {_way_out(p)}")
+    op, length, crc = _DATA_END.unpack_from(data, at)
+    if op != _OP_DATA_END or length != 4:
+        raise BagDamaged(f"{p}: damaged: no DataEnd record before the summary; {_way_out(p)}")
+    if crc and zlib.crc32(data[:at]) != crc:
+        raise BagDamaged(f"{p}: damaged: the data section (header, metadata and chunks) fails its CRC; "
+                         f"{_way_out(p)}")
 
 
 def _summary(p: Path):

@@ -109,7 +109,8 @@ class BagWriter:
         else:
             self._mcap = Writer(self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression],
                                 index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True,
-                                use_chunking=True, use_statistics=True, use_summary_offsets=True)
+                                use_chunking=True, use_statistics=True, use_summary_offsets=True,
+                                enable_data_crcs=True)
         self._mcap.start(profile="ros2", library=LIBRARY)
         self._schema_ids: dict[str, int] = {}
         self._channel_ids: dict[str, int] = {}
