@@ -244,3 +244,39 @@ def test_every_fuzzed_payload_is_dropped_and_counted_by_the_controller(ros_conte
     assert node.guard.dropped == fed and node.k == 2_003 and node.valves_enabled
     node.loop.close()
     node.node.destroy_node()
+
+
+def test_the_plant_applies_only_the_controllers_commands_and_a_command_beyond_the_limit_is_a_counted_warn(
+        ros_context):
+    """Command integrity (plant_node.on_command), in-process: the writer is told by its DDS GID. A command of
+    kiro_controller's writer beyond ±hydraulics.valve_voltage_limit_v is not applied (not just saturated):
+    counted, WARN on /diagnostics; any other writer's samples are never applied, whatever their values."""
+    from kiro_hydraulic.nodes.plant_node import PlantNode
+
+    node = PlantNode(None)
+    diags = []
+    node.publish_diag = diags.extend
+    ours, rogue, unknown = b"\x01" * 16, b"\x02" * 16, b"\x03" * 16
+    node.trusted = {ours}
+    node.foreign = {rogue: "/publish_hostile"}
+    node._next_refresh = float("inf")  # no discovery look-up in-process: an unknown writer stays unverified
+    node.k = 5
+    limit = CFG["hydraulics.valve_voltage_limit_v"]
+
+    def command(gid, u, k=5):
+        node.on_command(cdr.encode_joint_state(k * DT, "", JOINT_NAMES, (), (), np.full(6, u)),
+                        {"publisher_gid": gid, "source_timestamp": 1})
+
+    command(ours, 2 * limit)
+    command(ours, -limit * 1.001)
+    command(rogue, 3.0)  # plausible values: refused for who sent them
+    command(rogue, 100.0)
+    command(unknown, -3.0)
+    assert node.cmd is None and not node.heard_cmd
+    assert node.guard.counts == {"valve_command: beyond valve limit": 2, "valve_command: foreign publisher": 2,
+                                 "valve_command: unverified publisher": 1}
+    assert diags and diags[0][0] == 1 and diags[0][1] == "kiro_plant: inputs"  # WARN at the first one
+    command(ours, limit)  # at the limit: applied
+    assert node.heard_cmd and np.array_equal(node.cmd[0], np.full(6, limit))
+    node.loop.close()
+    node.node.destroy_node()
