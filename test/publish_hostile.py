@@ -15,6 +15,11 @@ topic it writes has its graph readers matched, then, each phase once sim time re
   ``mutations``), 10 per topic every 20 ms (500/s: a reader's 1000-deep queue holds 2 s of them, so
   a descheduled node loses none); stops at ``fuzz_until``.
 
+No payload is empty: Fast DDS never delivers an empty serialized payload, and a reliable reader then
+withholds every later sample of that writer (measured: 5 valid, one empty, 10 valid -> 5 arrive,
+never acknowledged), so one empty payload would silently end the fuzz of its topic. Payloads of
+1-3 bytes arrive, padded to 4 (every received payload is a multiple of 4 bytes long).
+
 Every payload is bad by construction: undecodable (truncated, extended, random bytes), or decodable
 with a stamp behind the graph's newest once the run is past 1.07 s (stamped 1 ns; bit flips after the
 seconds field give at most 1 ns + 2^30 ns, or an invalid nanosecond field), or absurd values, or absurd
@@ -84,12 +89,12 @@ def mutations(topic: str, rng, n: int):
     for i in range(n):
         kind = kinds[i % len(kinds)]
         base = valid(topic, stale, rng)
-        if kind == "truncated":
-            buf = base[:int(rng.integers(0, max(1, len(base) - 16)))]
+        if kind == "truncated":  # never empty (see the module docstring)
+            buf = base[:int(rng.integers(1, max(2, len(base) - 16)))]
         elif kind == "extended":
             buf = base + rng.bytes(int(rng.integers(9, 64)))
         elif kind == "random":
-            buf = rng.bytes(int(rng.integers(0, 9 if topic == "valves_enabled" else 300)))
+            buf = rng.bytes(int(rng.integers(1, 9 if topic == "valves_enabled" else 300)))
         elif kind == "absurd":
             buf = absurd(topic, stale, rng)
         else:  # bit flips anywhere after the stamp's seconds (the nanoseconds, names, values)

@@ -203,13 +203,12 @@ def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_w
     # none applied (the bit-equality above); counted: each that arrived (the flooding writer's keep-last history
     # drops what the plant has not acknowledged yet: 19 531 of 25 408 arrived in one run)
     assert 0 < seen <= sent["valve_command"]["rogue"] + fuzz["valve_command"], seen
-    # Every bad sample delivered to a node is counted by it, exactly. What was delivered: the recorder is a third
-    # reader of the same writers (reliable, 1000 deep like the nodes' data readers: 2 s of the 500/s fuzz, and in
-    # lockstep the graph's own traffic stops while a node is descheduled), so its bag holds, beyond the graph's own
-    # message per period, what the test publisher got out. Not everything: on wrench and chamber_pressures most of
-    # the fuzz never left its writer (the same samples missing at all three readers; wait_for_all_acked false),
-    # on the other topics all of it did. Not valves_enabled: its readers are latched and 1 deep (a late joiner
-    # wants the newest value only), so of each burst of 10 a reader keeps the newest not yet taken: at most sent.
+    # Every bad sample sent on a topic a node reads is counted by that node, exactly: the data topics' readers are
+    # reliable and 1000 deep (2 s of the 500/s fuzz; in lockstep the graph's own traffic stops while a node is
+    # descheduled), so nothing is lost before the take; the recorder, a third reader of the same writers, is the
+    # witness of what was delivered (its bag holds, beyond the graph's own message per period, what the test
+    # publisher got out). Not valves_enabled: its readers are latched and 1 deep (a late joiner wants the newest
+    # value only), so of each burst of 10 a node's reader keeps the newest not yet taken: there, at most sent.
     own = {"valves_enabled": 1}  # the graph's own messages per topic in the bag (the plant's start-up value)
     delivered = {tp: len(msgs[tp]) - own.get(tp, steps) for tp in TOPICS_READ}
     rows = []
@@ -224,8 +223,8 @@ def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_w
     for node, tp, got, dlv, want in rows:
         assert got <= want, (node, tp, got, want)
         if tp != "valves_enabled":
-            assert got == dlv, (node, tp, got, dlv)
-    assert sum(delivered.values()) >= 1000, delivered  # thousands sent, more than a thousand delivered
+            assert got == dlv == want, (node, tp, got, dlv, want)
+    assert report["acked"], report  # every reader acknowledged every sample (an empty payload would stall one)
     # the recorder kept writing: every period's pose, up to the end, is in the bag (compared above)
     assert wire.stamp_ns(msgs[T.EE_POSE][-1]) == (steps - 1) * cfg["plant.dt_s"] * NS
 
