@@ -253,5 +253,50 @@ def test_realtime_impedance_holds_the_reference_on_a_stale_wrench_and_resumes_wh
     node.node.destroy_node()
 
 
+def test_realtime_impedance_holds_every_faulty_period_even_when_the_fault_ended_first_and_is_never_stale(
+        ros_context):
+    """A sensor fault's periods are holds (zero velocity and acceleration) however the two topics' samples
+    interleave: in realtime the wrench of a faulty period can arrive after the next, plausible, joint_states
+    has already ended the fault. A faulty stream is alive, not stale: no stale-input WARN while it lasts."""
+    from sensor_msgs.msg import JointState
+
+    from kiro_hydraulic.nodes.impedance_node import ImpedanceNode
+
+    node = ImpedanceNode(["--ros-args", "-p", "graph.mode:=realtime"])
+    dt, q0 = node.dt_ns, node.q0
+    node.clock_ns = lambda: 10**12
+    refs, diags = [], []
+    node.pub[T.JOINT_REFERENCE].publish = lambda buf: refs.append(deserialize_message(buf, JointState))
+    node.publish_diag = lambda statuses: diags.extend(statuses)
+
+    def joints(k, off=0.0):
+        node.on_joint_states(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0 + off, (), np.zeros(6)), {})
+
+    def wrench(k, f=0.0):
+        node.on_wrench(cdr.encode_wrench_stamped(k * dt, "base_link", (f, 0.0, 0.0), np.zeros(3)), {})
+
+    for k in range(100):
+        joints(k)
+        wrench(k)
+    for k in range(100, 189):  # encoders +30 deg for 89 ms (beyond the 50 ms stale timeout), each after its wrench
+        wrench(k)
+        joints(k, 0.5236)
+    joints(189, 0.5236)  # the last faulty period's wrench comes after the next, plausible, joint_states
+    joints(190)
+    wrench(189)
+    wrench(190)
+    by_stamp = {r.header.stamp.sec * 10**9 + r.header.stamp.nanosec: r for r in refs}
+    for k in range(100, 190):  # the reference for period k is stamped k + 1
+        r = by_stamp[(k + 1) * dt]
+        assert not np.any(r.velocity) and not np.any(r.effort), (k, r.velocity)
+    assert np.any(by_stamp[191 * dt].velocity) or np.any(by_stamp[191 * dt].effort)  # running again after
+    assert not [d for d in diags if "stale" in d[1]], [d[:3] for d in diags if "stale" in d[1]]
+    counts = node.guard.counts
+    assert counts.get("joint_states: angle beyond joint limit", 0) + counts.get(
+        "joint_states: angle jump beyond joint rate limit", 0) == 90, counts
+    node.loop.close()
+    node.node.destroy_node()
+
+
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-v"]))
