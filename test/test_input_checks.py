@@ -211,8 +211,8 @@ def ros_context():
 
 def test_every_fuzzed_payload_is_dropped_and_counted_by_the_controller(ros_context):
     """The graph test's payloads (test/publish_hostile.py), fed straight into the controller's handlers after
-    a few good periods: none is used, none raises, every one is counted (a graph run on a loaded machine can
-    lose some in a reader's queue, so the exact count is checked here)."""
+    a few good periods: none is used, none raises, every one is counted (test_nodes_hostile.py counts the same
+    payloads through DDS in a running graph)."""
     import sys
 
     sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
