@@ -109,13 +109,9 @@ class BackgroundBagSink:
         self._proc.join(timeout=60)
 
     def _send(self, tr, k1: int) -> None:
-        self._conn.send({name: getattr(tr, name)[self._k0:k1] for name in ROW_FIELDS})
+        # every per-period array of the trace (engine.Trace: one row per period), rows k0..k1-1
+        self._conn.send({name: a[self._k0:k1] for name, a in vars(tr).items() if isinstance(a, np.ndarray)})
         self._k0 = k1
-
-
-ROW_FIELDS = ("t", "q", "q_est", "qd_est", "qdd_est", "q_ref", "qd_ref", "qdd_ref", "p1", "p2", "actuator_force",
-              "valve", "wrench", "x", "quat", "held_quat", "x_desired", "x_commanded", "wall_x", "tank_energy",
-              "switches", "tank_flags")
 
 
 class _Rows:
