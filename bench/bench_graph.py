@@ -28,22 +28,18 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from kiro_hydraulic.cli.run import (  # noqa: E402
-    LAYOUTS,
-    claim_domain,
-    graph_env,
-    graph_overrides,
-    recorder_available,
-    run_graph,
-    summary_from_bag,
-)
+from kiro_hydraulic.cli.run import summary_from_bag  # noqa: E402
 from kiro_hydraulic.config import load_config  # noqa: E402
+from kiro_hydraulic.launcher.domain import claim_domain, graph_env  # noqa: E402
+from kiro_hydraulic.launcher.processes import LAYOUTS, recorder_available  # noqa: E402
+from kiro_hydraulic.launcher.run import graph_overrides, run_graph  # noqa: E402
 
 RING_CHILD = r'''
 import sys, time, rclpy
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
-from kiro_hydraulic.nodes.common import RELIABLE, WaitLoop
+from kiro_hydraulic.nodes.qos import RELIABLE
+from kiro_hydraulic.nodes.waitloop import WaitLoop
 from kiro_hydraulic.bag import cdr
 i, n, kind, cycles = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], int(sys.argv[4])
 rclpy.init()

@@ -12,7 +12,9 @@ the same bad values, with the same message::
 
 from __future__ import annotations
 
+import copy
 import difflib
+import functools
 import math
 import re
 from collections.abc import Iterable, Mapping
@@ -36,6 +38,8 @@ ParamsLoader.add_implicit_resolver(
 )
 SCENARIOS = ("step_wall", "rippled_wall", "friction")
 VARIANTS = ("tank", "conventional")
+INNER_LAWS = ("backstepping",)
+"""The inner control laws ``controller.inner`` may name (``control.inner.LAWS`` maps each to its class)."""
 
 
 class ConfigError(ValueError):
@@ -189,6 +193,7 @@ SCHEMA: tuple[Param, ...] = (
     _pos("shaping.fade_time_s", "fade blend time [s]"),
     _pos("shaping.delay_s", "time delay of the position comparison [s]"),
     _p("controller.variant", str, "outer-loop variant", choices=VARIANTS),
+    _p("controller.inner", str, "inner-loop control law", choices=INNER_LAWS),
     # scenario and task (config/scenarios/*.yaml)
     _p("scenario.name", str, "scenario", choices=SCENARIOS),
     _pos("scenario.duration_s", "run length [s]"),
@@ -282,11 +287,17 @@ def scenario_path(name: str) -> Path:
                       "scenario YAML file")
 
 
+@functools.lru_cache(maxsize=64)
+def _parsed(text: str):
+    """The YAML document of ``text`` (parsed once per text: config/kiro.yaml is read by every load)."""
+    return yaml.load(text, Loader=ParamsLoader)
+
+
 def read_params_file(path: str | Path) -> dict[str, Any]:
     """Flattened ``ros__parameters`` of every node section of a ROS 2 params-file."""
     path = Path(path)
     try:
-        doc = yaml.load(path.read_text(), Loader=ParamsLoader)
+        doc = copy.deepcopy(_parsed(path.read_text()))
     except FileNotFoundError:
         raise ConfigError(f"params file not found: {path}") from None
     except IsADirectoryError:

@@ -1,5 +1,6 @@
-"""Hostile input into a running graph in contact (issue 14): lying sensors, stamps far off, a rogue
-valve_command writer, and (lockstep) thousands of fuzzed payloads on every topic the nodes read.
+"""Hostile input into a running graph in contact (decision 0011, the threat model): lying sensors, stamps
+far off, a rogue valve_command writer, and (lockstep) thousands of fuzzed payloads on every topic the
+nodes read.
 
 One graph run per mode, the cases one after another in steady contact (case 1 is in steady contact
 from ≈ 1.5 s), recorded by kiro run's recorder:
@@ -39,8 +40,9 @@ from test_nodes_lockstep import bag_messages
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.main import simulate
-from kiro_hydraulic.cli.run import claim_domain, run_graph
 from kiro_hydraulic.config import load_config
+from kiro_hydraulic.launcher.domain import claim_domain
+from kiro_hydraulic.launcher.run import run_graph
 from kiro_hydraulic.nodes import inputs, wire
 
 NS = 1_000_000_000

@@ -49,11 +49,13 @@ import numpy as np
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import cdr, msgdefs
-from kiro_hydraulic.model.arm import JOINT_NAMES, urdf_from_dh
+from kiro_hydraulic.model.arm import urdf_from_dh
 from kiro_hydraulic.model.plant import Measurement, Plant
 from kiro_hydraulic.nodes import inputs
-from kiro_hydraulic.nodes.common import PEERS, READY, GraphNode, Samples, run_main
+from kiro_hydraulic.nodes.graph_node import GraphNode
+from kiro_hydraulic.nodes.join import PEERS
+from kiro_hydraulic.nodes.lifecycle import run_main
+from kiro_hydraulic.nodes.stats import Samples
 
 VALVE_INPUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=32, reliability=ReliabilityPolicy.BEST_EFFORT,
                          durability=DurabilityPolicy.VOLATILE)
@@ -62,10 +64,10 @@ flooding the topic (6 kHz measured in the test) cannot push the controller's new
 before the plant takes it: every period takes all queued samples and keeps the newest of the controller's."""
 VALVE_INPUT_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                                   durability=DurabilityPolicy.VOLATILE)
-"""Lockstep valve input: reliable and keep-all. keep_last 1000 lost the controller's command of the awaited
-period when a foreign writer flooded the topic (6 kHz) while the plant was descheduled on a loaded machine:
-the reader's history overflowed and dropped its oldest sample, and the watchdog tripped 2 s later
-(test_nodes_hostile.py). Keep-all never drops; the flooding writer is throttled by flow control instead."""
+"""Lockstep valve input: reliable and keep-all. With a bounded history, a foreign writer flooding the topic
+(6 kHz in test_nodes_hostile.py) while the plant is descheduled overflows it and pushes out the controller's
+command of the awaited period, and the watchdog trips. Keep-all never drops; the flooding writer is throttled
+by flow control instead."""
 REFRESH_S = 0.05
 """[s, wall] Shortest interval between two discovery look-ups for an unknown valve_command writer."""
 TRIPPED_WAIT_S = 0.05
@@ -77,15 +79,14 @@ class PlantNode(GraphNode):
 
     name = "kiro_plant"
     drives = True
-    publishes = (T.CLOCK, T.JOINT_STATES, T.CHAMBER_PRESSURES, T.WRENCH, T.EE_POSE, T.WALL_POSITION,
-                 T.ROBOT_DESCRIPTION, T.VALVES_ENABLED)
+    publishes = T.published_by(name)
 
     def __init__(self, args, group=None):
         super().__init__(args, group)
         self.plant = Plant(self.cfg)
         self.plant.step(np.zeros(6))  # warm-up (first calls are slow), then back to t = 0
         self.plant.reset()
-        self.pub[T.ROBOT_DESCRIPTION].publish(cdr.encode_string(urdf_from_dh(self.plant.arm.params)))
+        self.send(T.ROBOT_DESCRIPTION, 0, urdf_from_dh(self.plant.arm.params))
         self.u = np.zeros(6)
         self.cmd: tuple[np.ndarray, int] | None = None  # the command to apply, its source time [ns, system clock]
         self.heard_cmd = False  # lockstep: a good command (any period) arrived since the flag was cleared
@@ -97,15 +98,15 @@ class PlantNode(GraphNode):
         self.watchdog_trips = 0  # lockstep: trips; realtime: steps run with the valves centred
         self.resumes = 0  # valves enabled again after a disable
         self.valves_enabled = True
-        self.pub[T.VALVES_ENABLED].publish(cdr.encode_bool(True))
+        self.send(T.VALVES_ENABLED, 0, True)
         self.u_limit = float(self.cfg["hydraulics.valve_voltage_limit_v"])
         self.trusted: set[bytes] = set()  # valve_command writers of kiro_controller (GIDs)
         self.foreign: dict[bytes, str] = {}  # other writers seen -> node name
         self._next_refresh = 0.0
-        self.loop.subscribe(T.VALVE_COMMAND, msgdefs.JOINT_STATE, self.on_command,
-                            VALVE_INPUT if self.mode == "realtime" else VALVE_INPUT_LOCKSTEP, with_gid=True)
+        self.listen(T.VALVE_COMMAND, self.on_command, VALVE_INPUT if self.mode == "realtime" else VALVE_INPUT_LOCKSTEP,
+                    with_gid=True)
         # lockstep: the barrier on the outer loop; realtime: only read (keeps the handshake mode-independent)
-        self.loop.subscribe(T.JOINT_REFERENCE, msgdefs.JOINT_STATE, self.on_reference)
+        self.listen(T.JOINT_REFERENCE, self.on_reference)
         from diagnostic_msgs.msg import DiagnosticArray
 
         self._diag_sub = self.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self.on_diag, 50)
@@ -159,7 +160,7 @@ class PlantNode(GraphNode):
 
     def on_diag(self, msg) -> None:
         for st in msg.status:
-            if st.message == READY:
+            if st.message == T.GRAPH_READY:
                 self.heard.add(st.name.split(":")[0])
 
     # --- outputs -----------------------------------------------------------------------------------
@@ -173,14 +174,12 @@ class PlantNode(GraphNode):
             self.node.get_logger().error(f"non-finite plant state at step {self.k}: run stopped")
             self.rc = 1
             return False
-        p = self.pub
-        p[T.CLOCK].publish(cdr.encode_clock(ns))
-        p[T.JOINT_STATES].publish(cdr.encode_joint_state(ns, "", JOINT_NAMES, m.q, (), m.actuator_force))
-        p[T.CHAMBER_PRESSURES].publish(cdr.encode_float64_multi_array(np.concatenate([m.p1, m.p2]),
-                                                                      T.PRESSURE_LABELS))
-        p[T.WRENCH].publish(cdr.encode_wrench_stamped(ns, T.BASE_FRAME, m.wrench[:3], m.wrench[3:]))
-        p[T.EE_POSE].publish(cdr.encode_pose_stamped(ns, T.BASE_FRAME, m.tool_position, m.tool_quaternion))
-        p[T.WALL_POSITION].publish(cdr.encode_float64(m.wall_x))
+        self.send(T.CLOCK, ns)
+        self.send(T.JOINT_STATES, ns, m.q, m.actuator_force)
+        self.send(T.CHAMBER_PRESSURES, ns, m.p1, m.p2)
+        self.send(T.WRENCH, ns, m.wrench)
+        self.send(T.EE_POSE, ns, m.tool_position, m.tool_quaternion)
+        self.send(T.WALL_POSITION, ns, m.wall_x)
         return True
 
     # --- loop ----------------------------------------------------------------------------------------
@@ -188,7 +187,8 @@ class PlantNode(GraphNode):
         return self.ready() and set(PEERS) <= self.heard
 
     def waiting_for(self) -> list[str]:
-        return super().waiting_for() + [f"'{READY}' on {T.DIAGNOSTICS} from {n}" for n in PEERS if n not in self.heard]
+        return super().waiting_for() + [f"'{T.GRAPH_READY}' on {T.DIAGNOSTICS} from {n}"
+                                        for n in PEERS if n not in self.heard]
 
     def spin(self) -> int:
         while self.running and not self.graph_ready():
@@ -198,6 +198,7 @@ class PlantNode(GraphNode):
             return 0
         self.node.destroy_subscription(self._diag_sub)
         self.started = True
+        self.publish_diag([(0, "kiro_plant: graph", T.GRAPH_STEPPING, "kiro", [("periods", str(self.n_steps - 1))])])
         self.node.get_logger().info(f"graph ready, {self.mode} run of {self.n_steps - 1} periods")
         if self.mode == "lockstep":
             self.run_lockstep()
@@ -268,7 +269,7 @@ class PlantNode(GraphNode):
         self.valves_enabled = enabled
         if enabled:
             self.resumes += 1
-        self.pub[T.VALVES_ENABLED].publish(cdr.encode_bool(enabled))
+        self.send(T.VALVES_ENABLED, self.t_ns, enabled)
         self.publish_diag([self.watchdog_status(not enabled, age)])
 
     def run_realtime(self) -> None:
@@ -321,8 +322,8 @@ class PlantNode(GraphNode):
         msg = "commands resumed: valves enabled" if self.resumes else "commands fresh"
         return (0, "kiro_plant: valve watchdog", msg, "kiro", counts)
 
-    def timing_status(self):
-        level, name, msg, hw, values = super().timing_status()
+    def timing_status(self, final: dict | None = None):
+        level, name, msg, hw, values = super().timing_status(final)
         return level, name, msg, hw, values + [(k, str(v)) for k, v in self.extra_stats().items()]
 
     def extra_stats(self) -> dict:
