@@ -4,8 +4,8 @@
 
 PLAN_JSON: {"stamps_at": T, "rogue_at": T, "rogue_s": D, "fuzz_at": T or null, "fuzz_until": T,
 "fuzz_per_topic": N, "seed": S}; times are sim time [s] read from /clock. Waits (≤ 60 s) until every
-topic it writes has its graph readers matched (on its side; the stamps phase waits for the readers'
-acknowledgements, so it reaches a reader that matched it later by repair), then, each phase once sim
+topic it writes has its graph readers matched (on its side; after the rogue phase it waits for the
+readers' acknowledgements of the stamps, so they reach a reader that matched it later by repair), then, each phase once sim
 time reaches it:
 
 * stamps: on joint_states and wrench, a copy of a valid message stamped +10 000 s ahead of sim time,
@@ -147,8 +147,6 @@ def main():
         neg[4:8] = int(t // NS - 10_000).to_bytes(4, "little", signed=True)
         send(topic, "negative", bytes(neg))
         send(topic, "behind", valid(topic, t - NS // 2, rng))
-    # every reader has them (one that matched us only on our side gets them repaired at its match)
-    acked = acknowledged([pubs["joint_states"], pubs["wrench"]])
     wait_until(plan["rogue_at"])
     end = (plan["rogue_at"] + plan["rogue_s"]) * NS
     n_rogue, w0, volt = 0, time.perf_counter(), 100.0
@@ -161,6 +159,9 @@ def main():
         time.sleep(0.0005)
     rogue_hz = n_rogue / max(time.perf_counter() - w0, 1e-9)
     sent["valve_command"] = {"rogue": n_rogue}
+    # every reader has the stamps (one that matched us only on our side gets them repaired at its match);
+    # waited for after the rogue, whose window in sim time a slow acknowledgement must not eat
+    acked = acknowledged([pubs["joint_states"], pubs["wrench"]])
     if plan.get("fuzz_at") is not None:
         wait_until(plan["fuzz_at"])
         streams = {tp: mutations(tp, rng, plan["fuzz_per_topic"]) for tp in TYPES}
