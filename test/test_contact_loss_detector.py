@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from kiro_hydraulic.config import load_config
-from kiro_hydraulic.control.tank import ContactArming, contact_anchor
+from kiro_hydraulic.control.tank import ContactArming, ContactLossDetector, contact_anchor
 from kiro_hydraulic.sim.engine import Engine
 
 LOSS = 4.0
@@ -76,6 +76,43 @@ def test_loss_is_detected_within_15ms_and_the_tool_stops_within_15mm(overrides):
     assert r["t_det"] is not None and 0.0 < r["t_det"] - t_lost <= 0.015
     k = np.searchsorted(r["t"], t_lost)
     assert (r["x"][k:] - r["x"][k]).max() <= 15.0
+
+
+def test_loss_at_the_workspace_box_is_detected_within_15ms():
+    """The reach limit: the wall recedes 130 mm over 1 s, the box holds x_ref at 2280 mm, the tool stops
+    there and the receding wall leaves it. The box refuses the advance the impedance commands; the
+    detector counts it, so the trip comes within 15 ms of the physical loss, not ≈ 50 ms after it."""
+    box = [2280.0, 300.0, 700.0]
+    r = run(**{"scenario.wall_x_after_mm": 2330.0, "scenario.wall_ramp_s": 1.0,
+               "impedance.workspace_max_mm": box, "scenario.duration_s": LOSS + 1.3})
+    t_lost = lost_at(r)
+    assert t_lost is not None and LOSS < t_lost < LOSS + 1.0  # lost while the wall still recedes
+    assert r["t_det"] is not None and r["t_det"] - t_lost <= 0.015
+    k = np.flatnonzero(r["t"] >= r["t_det"])[0]
+    assert r["F"][k] < 0.2 * r["F_d"]  # not while the contact was held
+
+
+def test_held_advance_is_booked_as_spring_energy_keeping_the_tank_invariant():
+    """x_ref held on the box with no contact force: u_cl = −150 N, Δx = −200 mm, K_m = 0.2, B_m = 0.1:
+    the impedance commands ẋ_ref = (150 − 40)/0.1 = 1100 mm/s, i.e. 1.1 mm per 1 ms period; the tank gains
+    ½K_m(a² − (a − 1.1)²) with a = Δx − c and T + ½K_m(Δx − c)² is unchanged."""
+    det = ContactLossDetector([100.0, 0.0, 0.0], 32.0, 0.1)
+    dx = np.array([-200.0, 0.0, 0.0])
+    K_m = np.full(3, 0.2)
+    det.tank.arm(31.0)
+    det.tank.anchor(contact_anchor(dx, det.F_d, [95.0, 0.0, 0.0], K_m, 5.0, 32.0, 0.1), K_m)  # a = ℓ = 475 mm
+
+    def stored():
+        return det.tank.T + 0.5 * float(K_m @ (dx - det.tank.offset) ** 2) * 1e-3
+
+    before, T0 = stored(), det.tank.T
+    det.count_held_advance([True, False, False], [-150.0, 0.0, 0.0], dx, np.zeros(3), K_m, np.full(3, 0.1), 1e-3)
+    assert det.tank.T - T0 == pytest.approx(0.5 * 0.2 * (475.0**2 - 473.9**2) * 1e-3)
+    assert stored() == pytest.approx(before)
+    det.confirmed = True  # the F/T sensor confirms the contact: nothing is counted
+    T1 = det.tank.T
+    det.count_held_advance([True, False, False], [-150.0, 0.0, 0.0], dx, np.zeros(3), K_m, np.full(3, 0.1), 1e-3)
+    assert det.tank.T == T1
 
 
 def test_anchor_preloads_the_spring_with_the_contact_force():

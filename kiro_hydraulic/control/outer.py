@@ -158,18 +158,25 @@ class OuterLoop:
             self.imp.integral = integral  # no force integral before the first contact: no wind-up in free space
         alpha = beta = gamma = 1
         phi = self._phi_open
+        u_cl = u_imp
         if self.tank is not None:
             self.detector.prepare(F_ext, t, x_meas, self.imp.dx, self.imp.K_m)
         if self.tank is None:
             self.imp.integrate(u_imp)
         else:
             phi = shaping_phi(self.x_ref - x_meas, self.F_d, *self.shaping) if self.tank.detected else phi
-            _, (alpha, beta, gamma) = self.tank.step(self.imp, u_imp, phi, t)
+            u_cl, (alpha, beta, gamma) = self.tank.step(self.imp, u_imp, phi, t)
         if guarded:
             self._limit_approach_speed(v_d)
         clamped = self._workspace_guard(x_d, v_d)
         if clamped.any():
             self.imp.integral = np.where(clamped, integral, self.imp.integral)  # anti-windup
+            if self.tank is not None:  # the advance along F_d the box refused still counts for the detector
+                x_box = x_d - self.imp.dx
+                ahead = np.where(self.F_d > 0.0, x_box >= self.ws_max, np.where(self.F_d < 0.0, x_box <= self.ws_min,
+                                                                                False))
+                self.detector.count_held_advance(clamped & ahead, u_cl, self.imp.dx, v_d, self.imp.K_m,
+                                                 self.imp.B_m, self.dt)
         x_imp, v_imp, _ = self.imp.reference(x_d, v_d, _ZERO3)
         detected = bool(self.tank is not None and self.tank.detected)
         if detected and self._x_ref_at_detection is None:

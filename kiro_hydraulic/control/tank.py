@@ -153,6 +153,18 @@ class EnergyTank:
         self.offset = np.asarray(anchor.offset, float).copy()
         self._offset_force = np.asarray(K_m, float) * self.offset
 
+    def shift_spring(self, dx, ddx, K_m) -> None:
+        """Book a change ddx [mm] of Δx that the impedance was commanded to make but did not (the workspace
+        box refused it) as if it had been made: the tank's spring coordinate Δx − c moves by ddx (c ← c −
+        ddx) and T gains the spring energy that releases, ½K_m((Δx − c)² − (Δx − c + ddx)²), so
+        T + ½K_m(Δx − c)² stays invariant (decision 0008, the reach limit). dx [mm], K_m [N/mm]."""
+        a = np.asarray(dx, float) - self.offset
+        b = a + np.asarray(ddx, float)
+        K_m = np.asarray(K_m, float)
+        self.T += 0.5 * float(np.sum(K_m * (a * a - b * b))) * MM_TO_J
+        self.offset = self.offset - np.asarray(ddx, float)
+        self._offset_force = K_m * self.offset
+
     def arm(self, T0: float, t: float | None = None) -> None:
         """Reset to T0 and enable detection (call when steady contact is established)."""
         self.reset(T0, armed=True)
@@ -396,11 +408,35 @@ class ContactLossDetector:
                                armed=False)
         self.arming.reset()
         self.anchor: Anchor | None = None
+        self.confirmed = False  # the last prepare()'s force confirmation
+
+    def count_held_advance(self, held, u_cl, dx, v_d, K_m, B_m, dt: float) -> None:
+        """The reach limit (decision 0008): on the axes in ``held`` the workspace box has just set x_ref back
+        onto its wall and Δẋ to ẋ_d, so the tank sees only the ≈ ½(u/D_m)dt² a from-rest impedance step
+        makes per period, not the advance the impedance commands. While the contact is not confirmed, count
+        that commanded advance as if x_ref had made it: along sign(F_d), at the impedance's quasi-static
+        speed ẋ_ref = ẋ_d − (u_cl − K_mΔx)/B_m (damping balancing the net input; D_m/B_m is 10 ms) over dt,
+        booked with :meth:`EnergyTank.shift_spring`. The tank then trips after the same δ_trip of
+        (commanded) advance without force as anywhere else. u_cl [N], dx [mm], v_d [mm/s], K_m [N/mm],
+        B_m [N·s/mm], dt [s]; ``held``: bool (3,), the box's clamped axes."""
+        if not self.tank.armed or self.tank.detected or self.confirmed:
+            return
+        s = np.sign(self.F_d)
+        axes = np.asarray(held, bool) & (s != 0.0)
+        if not axes.any():
+            return
+        B_m = np.asarray(B_m, float)
+        dxdot_qs = np.divide(np.asarray(u_cl, float) - np.asarray(K_m, float) * np.asarray(dx, float), B_m,
+                             out=np.zeros(3), where=B_m > 0.0)
+        advance = np.where(axes, np.maximum(s * (np.asarray(v_d, float) - dxdot_qs), 0.0) * dt, 0.0)
+        if advance.any():
+            self.tank.shift_spring(dx, -s * advance, K_m)
 
     def prepare(self, F_ext, t: float, x_meas, dx, K_m) -> bool:
         """Arm on steady contact, re-anchor while the contact is confirmed; F_ext [N], t [s], x_meas [mm]
         (tool position), dx = Δx [mm] and K_m [N/mm] of the impedance. Returns the force confirmation."""
         confirmed = self.arming.confirmed(F_ext)
+        self.confirmed = confirmed
         if not self.tank.armed and self.arming.update(F_ext, t, x_meas):
             self.tank.arm(self.tank.T, t)
         if self.tank.armed and not self.tank.detected and confirmed:
