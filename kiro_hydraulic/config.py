@@ -357,6 +357,10 @@ def _check_scalar(param: Param, value: Any, shown: str, index: int | None = None
     return value
 
 
+IMPEDANCE_POLE_DT_MAX = 20.0
+"""Largest |Re λ|·dt of the impedance's fastest pole whose exact step is computed to ~1e-9 (Van Loan)."""
+
+
 def _cross_checks(v: Mapping[str, Any]) -> None:
     """Relations between parameters (each message names the parameter that must change)."""
 
@@ -378,6 +382,27 @@ def _cross_checks(v: Mapping[str, Any]) -> None:
                                         strict=True)):
         if rod >= bore:
             fail("hydraulics.cylinder_rod_mm", f"element {i} must be < the bore ({bore:g} mm)")
+    dt = v["plant.dt_s"]
+    for i, (D, B, K) in enumerate(zip(v["impedance.D_m"], v["impedance.B_m"], v["impedance.K_m"], strict=True)):
+        # the exact (ZOH) impedance step and its energy integrals (Van Loan) hold e^{+|Re λ| dt} and
+        # e^{−|Re λ| dt} terms: beyond |Re λ| dt = 20 their product loses every digit (then overflows)
+        disc = B * B - 4.0 * D * K
+        fastest = (B + math.sqrt(disc)) / (2.0 * D) if disc > 0.0 else B / (2.0 * D)
+        if fastest * dt > IMPEDANCE_POLE_DT_MAX:
+            raise ConfigError(f"parameter 'impedance.D_m'[{i}] = {D:g} with impedance.B_m[{i}] = {B:g}, impedance.K_m"
+                              f"[{i}] = {K:g}: the impedance's fastest pole {fastest:.3g} 1/s is beyond "
+                              f"{IMPEDANCE_POLE_DT_MAX:g}/plant.dt_s = {IMPEDANCE_POLE_DT_MAX / dt:.3g} 1/s, its exact "
+                              "step cannot be computed in double precision (raise D_m or lower B_m)")
+    flat = v["robot.link_inertia_kgm2"]
+    for i in range(len(flat) // 6):
+        ixx, iyy, izz, ixy, ixz, iyz = flat[6 * i:6 * i + 6]
+        # positive semi-definite (every principal minor >= 0): the inertia of a body about its COM
+        minors = (ixx, iyy, izz, ixx * iyy - ixy * ixy, ixx * izz - ixz * ixz, iyy * izz - iyz * iyz,
+                  ixx * (iyy * izz - iyz * iyz) - ixy * (ixy * izz - iyz * ixz) + ixz * (ixy * iyz - iyy * ixz))
+        if min(minors) < 0.0:
+            raise ConfigError(f"parameter 'robot.link_inertia_kgm2' link {i + 1} (elements {6 * i}-{6 * i + 5}: "
+                              f"Ixx Iyy Izz Ixy Ixz Iyz = {', '.join(f'{x:g}' for x in flat[6 * i:6 * i + 6])}) "
+                              "is not the inertia of a body: the matrix must be positive semi-definite")
     for i, (lo, hi) in enumerate(zip(v["robot.joint_lower_deg"], v["robot.joint_upper_deg"], strict=True)):
         if lo >= hi:
             fail("robot.joint_lower_deg", f"element {i} must be < robot.joint_upper_deg[{i}] = {hi:g}")
