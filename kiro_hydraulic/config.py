@@ -201,7 +201,7 @@ SCHEMA: tuple[Param, ...] = (
     _nonneg("scenario.ripple_amplitude_mm", "wall ripple amplitude [mm]"),
     _pos("scenario.ripple_period_s", "wall ripple period [s]"),
     _nonneg("scenario.ripple_end_s", "ripple ends at this time [s]"),
-    _nonneg("scenario.friction_ratio", "friction along z: mu in F_fr = mu F_ext,x"),
+    _p("scenario.friction_ratio", F, "friction along z: mu in F_fr = mu F_ext,x (a Coulomb coefficient)", None, 0, 1),
     _p("task.x_initial_mm", F, "initial tool position [mm]", 3, -5000, 5000),
     _p("task.x_desired_start_mm", F, "desired trajectory at t = 0 [mm]", 3, -5000, 5000),
     _p("task.x_desired_velocity_mm_s", F, "desired trajectory velocity [mm/s]", 3, -1000, 1000),
@@ -393,6 +393,10 @@ def _cross_checks(v: Mapping[str, Any]) -> None:
                               f"[{i}] = {K:g}: the impedance's fastest pole {fastest:.3g} 1/s is beyond "
                               f"{IMPEDANCE_POLE_DT_MAX:g}/plant.dt_s = {IMPEDANCE_POLE_DT_MAX / dt:.3g} 1/s, its exact "
                               "step cannot be computed in double precision (raise D_m or lower B_m)")
+    w_dt = 2.0 * math.pi * v["inner.y3d_derivative_cutoff_hz"] * dt
+    if w_dt > 1.0:  # the filter is explicit Euler: beyond 1 it overshoots every period, beyond 2 it diverges
+        fail("inner.y3d_derivative_cutoff_hz", f"must be <= 1/(2 pi plant.dt_s) = {1.0 / (2.0 * math.pi * dt):.4g} Hz "
+             "(the discrete derivative filter is unstable beyond)")
     flat = v["robot.link_inertia_kgm2"]
     for i in range(len(flat) // 6):
         ixx, iyy, izz, ixy, ixz, iyz = flat[6 * i:6 * i + 6]
@@ -406,6 +410,14 @@ def _cross_checks(v: Mapping[str, Any]) -> None:
     for i, (lo, hi) in enumerate(zip(v["robot.joint_lower_deg"], v["robot.joint_upper_deg"], strict=True)):
         if lo >= hi:
             fail("robot.joint_lower_deg", f"element {i} must be < robot.joint_upper_deg[{i}] = {hi:g}")
+    for i, phi in enumerate(v["hydraulics.mount_phi_deg"]):
+        # θ = q + φ over the joint range must not reach a dead point (θ = k·180°): there the cylinder's moment
+        # arm a·b·sin θ / L vanishes and changes sign, and the joint cannot be driven through it
+        lo, hi = v["robot.joint_lower_deg"][i] + phi, v["robot.joint_upper_deg"][i] + phi
+        if math.floor(lo / 180.0) != math.floor(hi / 180.0) or lo % 180.0 == 0.0:
+            fail("hydraulics.mount_phi_deg", f"element {i}: q + phi spans [{lo:g}, {hi:g}] deg over the joint range "
+                 f"(robot.joint_lower_deg/upper_deg[{i}]), which reaches a dead point of the cylinder (a multiple "
+                 "of 180 deg): the mount angle must keep q + phi strictly between two")
     for i, (a, b) in enumerate(zip(v["hydraulics.mount_a_mm"], v["hydraulics.mount_b_mm"], strict=True)):
         if a == b:
             fail("hydraulics.mount_a_mm", f"element {i} must differ from mount_b_mm (zero-length cylinder)")
@@ -552,6 +564,14 @@ def validate(values: Mapping[str, Any], sources: Iterable[str] = ()) -> Config:
     checked = {p.name: check_value(p, values[p.name]) for p in SCHEMA}
     _cross_checks(checked)
     return Config(checked, sources)
+
+
+def changed_parameters(cfg: Mapping[str, Any], limit: int = 6) -> str:
+    """The parameters (names, comma-separated; at most ``limit``) whose values differ from the shipped
+    configuration of cfg's scenario, run length aside — the suspects when a run cannot be integrated."""
+    shipped = load_config(cfg["scenario.name"])
+    changed = [n for n in cfg if n != "scenario.duration_s" and cfg[n] != shipped[n]]
+    return (", ".join(changed[:limit]) + (", ..." if len(changed) > limit else "")) if changed else "none"
 
 
 def parse_override(text: str) -> tuple[str, Any]:

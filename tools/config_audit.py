@@ -154,6 +154,8 @@ def run_one(run: dict, default_duration: float) -> dict:
             Engine.run = engine_run
         wall = time.perf_counter() - t0
         lines = [x for x in err.getvalue().splitlines() if x.strip() and "warning" not in x]
+        if rc == 2 and "diverged at t =" in (lines[-1] if lines else ""):
+            return {**run, "status": "stopped", "message": lines[-1], "lines": len(lines)}
         if rc == 2:
             return {**run, "status": "refused", "message": lines[-1] if lines else f"exit {rc}",
                     "lines": len(lines)}
@@ -190,19 +192,23 @@ def main(argv=None) -> int:
     results = []
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         for r in pool.map(_work, [(r, args.duration) for r in todo]):
-            label = {"ran": "ran", "refused": "refused at start", "crash": "CRASH", "not run": "not run"}[r["status"]]
+            label = {"ran": "ran", "refused": "refused at start", "stopped": "stopped mid-run (diverged)",
+                     "crash": "CRASH", "not run": "not run"}[r["status"]]
             print(f"{r['name']:44s} {r['side']:>5s}={_shown(r['value']):28s} {label}: {r['message']}", flush=True)
             results.append(r)
     by_param: dict[str, set[str]] = {}
     for r in results:
         by_param.setdefault(r["name"], set()).add(r["status"])
     crashed = sorted(n for n, s in by_param.items() if "crash" in s)
-    refused = sorted(n for n, s in by_param.items() if "refused" in s and "crash" not in s)
+    stopped = sorted(n for n, s in by_param.items() if "stopped" in s and "crash" not in s)
+    refused = sorted(n for n, s in by_param.items() if "refused" in s and not s & {"crash", "stopped"})
     ran = sorted(n for n, s in by_param.items() if s <= {"ran", "not run"})
-    n = {k: sum(r["status"] == k for r in results) for k in ("ran", "refused", "crash", "not run")}
-    print(f"{len(results)} runs: {n['ran']} ran, {n['refused']} refused at start, {n['crash']} crashed, "
-          f"{n['not run']} not run; {len(by_param)} parameters: {len(ran)} ran at both ends, "
-          f"{len(refused)} refused at an end, {len(crashed)} crashed{': ' + ', '.join(crashed) if crashed else ''}")
+    n = {k: sum(r["status"] == k for r in results) for k in ("ran", "refused", "stopped", "crash", "not run")}
+    print(f"{len(results)} runs: {n['ran']} ran, {n['refused']} refused at start, {n['stopped']} stopped mid-run "
+          f"(diverged), {n['crash']} crashed, {n['not run']} not run; {len(by_param)} parameters: {len(ran)} ran at "
+          f"both ends, {len(refused)} refused at an end, {len(stopped)} stopped at an end"
+          f"{': ' + ', '.join(stopped) if stopped else ''}, {len(crashed)} crashed"
+          f"{': ' + ', '.join(crashed) if crashed else ''}")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1, default=str) + "\n")
     return 1 if crashed else 0

@@ -21,12 +21,14 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from kiro_hydraulic.config import ConfigError, changed_parameters
 from kiro_hydraulic.model import environment as env_mod
 from kiro_hydraulic.model import hydraulics as hyd
 from kiro_hydraulic.model import rigid_body as rb
 from kiro_hydraulic.model.arm import KiroArm
 
 N = 6
+PROBE_PERIODS = 50  # start-up check: periods the plant is held with centred valves (Plant._check_integrable)
 
 
 @dataclass(frozen=True)
@@ -108,7 +110,22 @@ class Plant:
                        float(cfg["sensors.force_noise_n"]))
         self._rng = np.random.default_rng(int(cfg["sensors.seed"]))
         self.q0 = initial_configuration(cfg, self.arm)
+        self._check_integrable()
         self.reset()
+
+    def _check_integrable(self, periods: int = PROBE_PERIODS) -> None:
+        """Start-up check: hold the valves centred for ``periods`` periods from the initial state; a state
+        that turns NaN or inf means the integration (plant.dt_s, plant.substeps) cannot resolve these
+        parameters — a ConfigError naming the suspects, before anything runs. The state is reset after."""
+        self.reset()
+        for _ in range(periods):
+            self.step(np.zeros(N))
+            if not np.isfinite(self.y).all():
+                raise ConfigError(
+                    f"the plant, held with centred valves from its initial state, diverged within {self.k} periods "
+                    f"(NaN or inf): these parameters are beyond what the integration resolves (plant.dt_s = "
+                    f"{self.dt:g}, plant.substeps = {self.substeps}); parameters changed from the shipped "
+                    f"{self.cfg['scenario.name']}: {changed_parameters(self.cfg)}")
 
     # --- state ------------------------------------------------------------------------------
     def reset(self, y0: np.ndarray | None = None) -> Measurement:

@@ -22,10 +22,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from kiro_hydraulic.config import ConfigError, changed_parameters
 from kiro_hydraulic.control.backstepping import BacksteppingController
 from kiro_hydraulic.control.outer import OuterLoop
 from kiro_hydraulic.control.soed import LevantDifferentiator
 from kiro_hydraulic.model.plant import Measurement, Plant
+
+
+class Diverged(ConfigError):
+    """The run's state became non-finite: a configuration the integration cannot resolve. A
+    :class:`ConfigError` (one line, exit 2, no traceback), raised at the first such period."""
 
 
 @dataclass
@@ -125,11 +131,21 @@ class Engine:
             if progress is not None and k % 1000 == 0:
                 progress(k, self.n_steps)
             ref = new_ref
+            if not (np.isfinite(u).all() and np.isfinite(new_ref[0]).all()):
+                raise Diverged(self._diverged_text(t, "the control"))
             if k + 1 < self.n_steps:
                 m = self.plant.step(u)
+                if not (np.isfinite(m.q).all() and np.isfinite(m.p1).all() and np.isfinite(m.p2).all()):
+                    raise Diverged(self._diverged_text(t + self.dt, "the plant"))
         wall = time.perf_counter() - wall0
         sim_time = (self.n_steps - 1) * self.dt
         return tr, {"sim_time_s": sim_time, "wall_time_s": wall, "realtime_factor": sim_time / wall}
+
+    def _diverged_text(self, t: float, what: str) -> str:
+        return (f"{what} diverged at t = {t:.3f} s (NaN or inf in its state): the configuration is beyond what "
+                f"the integration resolves (plant.dt_s = {self.cfg['plant.dt_s']:g}, plant.substeps = "
+                f"{self.cfg['plant.substeps']}); parameters changed from the shipped {self.cfg['scenario.name']}: "
+                f"{changed_parameters(self.cfg)}")
 
     def _record(self, tr: Trace, k, t, m: Measurement, z, ref, u) -> None:
         s = self.outer.state
