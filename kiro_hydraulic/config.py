@@ -206,7 +206,7 @@ SCHEMA: tuple[Param, ...] = (
     _nonneg("scenario.ripple_amplitude_mm", "wall ripple amplitude [mm]"),
     _pos("scenario.ripple_period_s", "wall ripple period [s]"),
     _nonneg("scenario.ripple_end_s", "ripple ends at this time [s]"),
-    _nonneg("scenario.friction_ratio", "friction along z: mu in F_fr = mu F_ext,x"),
+    _p("scenario.friction_ratio", F, "friction along z: mu in F_fr = mu F_ext,x (a Coulomb coefficient)", None, 0, 1),
     _p("task.x_initial_mm", F, "initial tool position [mm]", 3, -5000, 5000),
     _p("task.x_desired_start_mm", F, "desired trajectory at t = 0 [mm]", 3, -5000, 5000),
     _p("task.x_desired_velocity_mm_s", F, "desired trajectory velocity [mm/s]", 3, -1000, 1000),
@@ -368,6 +368,10 @@ def _check_scalar(param: Param, value: Any, shown: str, index: int | None = None
     return value
 
 
+IMPEDANCE_POLE_DT_MAX = 20.0
+"""Largest |Re λ|·dt of the impedance's fastest pole whose exact step is computed to ~1e-9 (Van Loan)."""
+
+
 def _cross_checks(v: Mapping[str, Any]) -> None:
     """Relations between parameters (each message names the parameter that must change)."""
 
@@ -389,9 +393,42 @@ def _cross_checks(v: Mapping[str, Any]) -> None:
                                         strict=True)):
         if rod >= bore:
             fail("hydraulics.cylinder_rod_mm", f"element {i} must be < the bore ({bore:g} mm)")
+    dt = v["plant.dt_s"]
+    for i, (D, B, K) in enumerate(zip(v["impedance.D_m"], v["impedance.B_m"], v["impedance.K_m"], strict=True)):
+        # the exact (ZOH) impedance step and its energy integrals (Van Loan) hold e^{+|Re λ| dt} and
+        # e^{−|Re λ| dt} terms: beyond |Re λ| dt = 20 their product loses every digit (then overflows)
+        disc = B * B - 4.0 * D * K
+        fastest = (B + math.sqrt(disc)) / (2.0 * D) if disc > 0.0 else B / (2.0 * D)
+        if fastest * dt > IMPEDANCE_POLE_DT_MAX:
+            raise ConfigError(f"parameter 'impedance.D_m'[{i}] = {D:g} with impedance.B_m[{i}] = {B:g}, impedance.K_m"
+                              f"[{i}] = {K:g}: the impedance's fastest pole {fastest:.3g} 1/s is beyond "
+                              f"{IMPEDANCE_POLE_DT_MAX:g}/plant.dt_s = {IMPEDANCE_POLE_DT_MAX / dt:.3g} 1/s, its exact "
+                              "step cannot be computed in double precision (raise D_m or lower B_m)")
+    w_dt = 2.0 * math.pi * v["inner.y3d_derivative_cutoff_hz"] * dt
+    if w_dt > 1.0:  # the filter is explicit Euler: beyond 1 it overshoots every period, beyond 2 it diverges
+        fail("inner.y3d_derivative_cutoff_hz", f"must be <= 1/(2 pi plant.dt_s) = {1.0 / (2.0 * math.pi * dt):.4g} Hz "
+             "(the discrete derivative filter is unstable beyond)")
+    flat = v["robot.link_inertia_kgm2"]
+    for i in range(len(flat) // 6):
+        ixx, iyy, izz, ixy, ixz, iyz = flat[6 * i:6 * i + 6]
+        # positive semi-definite (every principal minor >= 0): the inertia of a body about its COM
+        minors = (ixx, iyy, izz, ixx * iyy - ixy * ixy, ixx * izz - ixz * ixz, iyy * izz - iyz * iyz,
+                  ixx * (iyy * izz - iyz * iyz) - ixy * (ixy * izz - iyz * ixz) + ixz * (ixy * iyz - iyy * ixz))
+        if min(minors) < 0.0:
+            raise ConfigError(f"parameter 'robot.link_inertia_kgm2' link {i + 1} (elements {6 * i}-{6 * i + 5}: "
+                              f"Ixx Iyy Izz Ixy Ixz Iyz = {', '.join(f'{x:g}' for x in flat[6 * i:6 * i + 6])}) "
+                              "is not the inertia of a body: the matrix must be positive semi-definite")
     for i, (lo, hi) in enumerate(zip(v["robot.joint_lower_deg"], v["robot.joint_upper_deg"], strict=True)):
         if lo >= hi:
             fail("robot.joint_lower_deg", f"element {i} must be < robot.joint_upper_deg[{i}] = {hi:g}")
+    for i, phi in enumerate(v["hydraulics.mount_phi_deg"]):
+        # θ = q + φ over the joint range must not reach a dead point (θ = k·180°): there the cylinder's moment
+        # arm a·b·sin θ / L vanishes and changes sign, and the joint cannot be driven through it
+        lo, hi = v["robot.joint_lower_deg"][i] + phi, v["robot.joint_upper_deg"][i] + phi
+        if math.floor(lo / 180.0) != math.floor(hi / 180.0) or lo % 180.0 == 0.0:
+            fail("hydraulics.mount_phi_deg", f"element {i}: q + phi spans [{lo:g}, {hi:g}] deg over the joint range "
+                 f"(robot.joint_lower_deg/upper_deg[{i}]), which reaches a dead point of the cylinder (a multiple "
+                 "of 180 deg): the mount angle must keep q + phi strictly between two")
     for i, (a, b) in enumerate(zip(v["hydraulics.mount_a_mm"], v["hydraulics.mount_b_mm"], strict=True)):
         if a == b:
             fail("hydraulics.mount_a_mm", f"element {i} must differ from mount_b_mm (zero-length cylinder)")
@@ -538,6 +575,14 @@ def validate(values: Mapping[str, Any], sources: Iterable[str] = ()) -> Config:
     checked = {p.name: check_value(p, values[p.name]) for p in SCHEMA}
     _cross_checks(checked)
     return Config(checked, sources)
+
+
+def changed_parameters(cfg: Mapping[str, Any], limit: int = 6) -> str:
+    """The parameters (names, comma-separated; at most ``limit``) whose values differ from the shipped
+    configuration of cfg's scenario, run length aside — the suspects when a run cannot be integrated."""
+    shipped = load_config(cfg["scenario.name"])
+    changed = [n for n in cfg if n != "scenario.duration_s" and cfg[n] != shipped[n]]
+    return (", ".join(changed[:limit]) + (", ..." if len(changed) > limit else "")) if changed else "none"
 
 
 def parse_override(text: str) -> tuple[str, Any]:
