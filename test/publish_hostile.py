@@ -5,8 +5,8 @@
 PLAN_JSON: {"stamps_at": T, "rogue_at": T, "rogue_s": D, "fuzz_at": T or null, "fuzz_until": T,
 "fuzz_per_topic": N, "seed": S}; times are sim time [s] read from /clock. Waits (≤ 60 s) until every
 topic it writes has its graph readers matched (on its side; after the rogue phase it waits for the
-readers' acknowledgements of the stamps, so they reach a reader that matched it later by repair), then, each phase once sim
-time reaches it:
+readers' acknowledgements of the stamps, so they reach a reader that matched it later by repair),
+then, each phase once sim time reaches it:
 
 * stamps: on joint_states and wrench, a copy of a valid message stamped +10 000 s ahead of sim time,
   one stamped −10 000 s from it (a negative stamp) and one 0.5 s behind it (3 per topic);
