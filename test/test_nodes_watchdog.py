@@ -128,6 +128,18 @@ def _graph(tmp_path, cfg, bag):
             observer.close()
 
 
+def _log_time_s(bag, topic: str, text: bytes | str) -> float:
+    """The log time [s] of the first message on ``topic`` whose bytes hold ``text``."""
+    from mcap.reader import make_reader
+
+    needle = text.encode() if isinstance(text, str) else text
+    with open(bag, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=True):
+            if channel.topic == topic and needle in message.data:
+                return message.log_time * 1e-9
+    raise AssertionError(f"no {text!r} on {topic}")
+
+
 def _last_periods_out(observer, procs) -> bool:
     """Wait until every node still running has published its outputs of the last period (they go on after
     the plant's exit): its "run complete" status on /diagnostics."""
@@ -361,7 +373,11 @@ def test_realtime_controller_restarted_valves_disabled_then_enabled_by_its_fresh
     diags = [(_stamp_ns(m), st) for m in (_decode("diagnostic_msgs/msg/DiagnosticArray", b)
                                             for b in msgs[T.DIAGNOSTICS]) for st in m.status]
     wd = [(ns * 1e-9, st.message) for ns, st in diags if st.name == "kiro_plant: valve watchdog"]
-    disabled = [t for t, m in wd if "disabled" in m and t >= kill_s]
+    # the kill is timed in wall time; a realtime plant behind schedule is at an earlier sim time then: the
+    # recorder's sim-time log time of kiro run's inject status (sent right after the kill) says which. The
+    # trip comes disable_after_s after the last command, which may be stamped before that status arrives
+    kill_sim_s = _log_time_s(bag, T.DIAGNOSTICS, "kill kiro_controller")
+    disabled = [t for t, m in wd if "disabled" in m and t >= kill_sim_s - float(cfg["graph.disable_after_s"])]
     assert disabled, wd
     enabled_again = [t for t, m in wd if "valves enabled" in m and t > disabled[0]]
     assert enabled_again and enabled_again[0] < duration - 0.5, wd
