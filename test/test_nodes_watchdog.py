@@ -388,5 +388,5 @@ def test_realtime_controller_restarted_valves_disabled_then_enabled_by_its_fresh
     assert result["timing"]["kiro_plant"]["valve_resumes"] >= 1
     u = np.array([_decode("sensor_msgs/msg/JointState", b).effort for b in msgs[T.VALVE_COMMAND]])
     assert np.isfinite(u).all() and np.abs(u).max() <= float(cfg["hydraulics.valve_voltage_limit_v"])
-    print(f"realtime: controller killed at {kill_s} s (wall; sim {kill_sim_s:.3f} s), valves disabled at {disabled[0]:.3f} s, "
-          f"enabled again at {enabled_again[0]:.3f} s ({len(flags)} valves_enabled messages)")
+    print(f"realtime: controller killed at {kill_s} s (wall; sim {kill_sim_s:.3f} s), "
+          f"valves disabled at {disabled[0]:.3f} s, enabled again at {enabled_again[0]:.3f} s ({len(flags)} valves_enabled messages)")
