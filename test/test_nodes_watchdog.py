@@ -389,4 +389,5 @@ def test_realtime_controller_restarted_valves_disabled_then_enabled_by_its_fresh
     u = np.array([_decode("sensor_msgs/msg/JointState", b).effort for b in msgs[T.VALVE_COMMAND]])
     assert np.isfinite(u).all() and np.abs(u).max() <= float(cfg["hydraulics.valve_voltage_limit_v"])
     print(f"realtime: controller killed at {kill_s} s (wall; sim {kill_sim_s:.3f} s), "
-          f"valves disabled at {disabled[0]:.3f} s, enabled again at {enabled_again[0]:.3f} s ({len(flags)} valves_enabled messages)")
+          f"valves disabled at {disabled[0]:.3f} s, enabled again at {enabled_again[0]:.3f} s "
+          f"({len(flags)} valves_enabled messages)")
