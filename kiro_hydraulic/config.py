@@ -370,6 +370,9 @@ def _check_scalar(param: Param, value: Any, shown: str, index: int | None = None
 
 IMPEDANCE_POLE_DT_MAX = 20.0
 """Largest |Re λ|·dt of the impedance's fastest pole whose exact step is computed to ~1e-9 (Van Loan)."""
+STROKE_ROUNDING_MM = 0.5
+"""How far a cylinder's stroke may fall short of its travel over the joint range [mm]: the paper's strokes
+are that travel to the millimetre (joint 2: 180 mm for 180.05)."""
 
 
 def _cross_checks(v: Mapping[str, Any]) -> None:
@@ -432,6 +435,20 @@ def _cross_checks(v: Mapping[str, Any]) -> None:
     for i, (a, b) in enumerate(zip(v["hydraulics.mount_a_mm"], v["hydraulics.mount_b_mm"], strict=True)):
         if a == b:
             fail("hydraulics.mount_a_mm", f"element {i} must differ from mount_b_mm (zero-length cylinder)")
+    for i, stroke in enumerate(v["hydraulics.cylinder_stroke_mm"]):
+        # the stroke coordinate runs from 0 at the lower joint limit to the cylinder's travel at the upper one,
+        # and the end stops sit at 0 and at the stroke: a shorter stroke puts an end stop inside the joint range
+        # (the chambers' volumes then leave their physical range). Table 2 rounds the travel to the millimetre.
+        a, b, phi = v["hydraulics.mount_a_mm"][i], v["hydraulics.mount_b_mm"][i], v["hydraulics.mount_phi_deg"][i]
+
+        def length(q_deg, a=a, b=b, phi=phi):
+            return math.sqrt(a * a + b * b - 2.0 * a * b * math.cos(math.radians(q_deg + phi)))
+
+        travel = length(v["robot.joint_upper_deg"][i]) - length(v["robot.joint_lower_deg"][i])
+        if stroke < abs(travel) - STROKE_ROUNDING_MM:
+            fail("hydraulics.cylinder_stroke_mm", f"element {i} = {stroke:g} mm must be >= the cylinder's travel "
+                 f"over the joint range, {abs(travel):.4g} mm (less {STROKE_ROUNDING_MM:g} mm of rounding; "
+                 "from robot.joint_lower_deg/upper_deg and hydraulics.mount_a_mm/b_mm/phi_deg)")
     if v["graph.estimate_fallback_s"] >= v["graph.lockstep_cmd_timeout_s"]:
         fail("graph.estimate_fallback_s", f"must be < graph.lockstep_cmd_timeout_s = "
              f"{v['graph.lockstep_cmd_timeout_s']:g} (the controller must bridge a dead estimator before the "

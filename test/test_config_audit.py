@@ -42,6 +42,7 @@ def test_extremes_are_the_schema_bounds_or_just_inside_them():
     ("robot.link_inertia_kgm2", "min"),  # crashed in pinocchio before the cross-check
     ("robot.link_inertia_kgm2", "max"),
     ("hydraulics.mount_phi_deg", "max"),  # a cylinder through its dead point: NaN mid-run before the cross-check
+    ("hydraulics.cylinder_stroke_mm", "min"),  # stopped mid-run (diverged) before the stroke cross-check
     ("robot.joint_lower_deg", "min"),
     ("robot.dh_d_mm", "max"),
     ("hydraulics.bulk_modulus_pa", "min"),
@@ -70,6 +71,9 @@ def test_an_inertia_that_is_no_body_is_refused_naming_the_parameter():
     ({"impedance.D_m": [1e-9, 1e-3, 1e-3]}, r"impedance.D_m'\[0\] = 1e-09 .*fastest pole"),  # NaN before
     ({"impedance.B_m": [0.1, 1e5, 0.1]}, r"impedance.D_m'\[1\] .*impedance.B_m\[1\] = 100000"),
     ({"hydraulics.mount_phi_deg": [90.0, 130.0, 27.5, 112.5, -60.0]}, r"hydraulics.mount_phi_deg' .* element 4"),
+    # a stroke shorter than the cylinder's travel over the joint range: NaN mid-run before the cross-check
+    ({"hydraulics.cylinder_stroke_mm": [192.0, 180.0, 150.0, 175.0, 100.0]},
+     r"cylinder_stroke_mm' .* element 2 = 150 mm must be >= .* 200 mm"),
 ])
 def test_configurations_the_integration_cannot_resolve_are_refused_naming_the_parameter(overrides, name):
     with pytest.raises(ConfigError, match=name):
@@ -113,8 +117,26 @@ def test_a_plant_the_integration_cannot_resolve_is_refused_before_the_run():
 
 
 def test_a_run_that_diverges_mid_run_stops_with_one_line_naming_the_changed_parameters():
-    """Strokes of 0.2 µm: the closed loop drives the actuators into their end stops and the state diverges
-    at ≈ 0.15 s — a ConfigError (exit 2, one line, no traceback), not a run full of NaN."""
-    r = audit("hydraulics.cylinder_stroke_mm", "min", duration=0.3)
-    assert r["status"] == "stopped" and r["lines"] == 1
-    assert "hydraulics.cylinder_stroke_mm" in r["message"]
+    """No value of the schema is known to diverge mid-run any more (the audit's last one, 0.2 µm strokes,
+    is refused at start-up), so the plant is made to: from period 150 its joint angles are NaN. The run
+    stops there with a Diverged (a ConfigError: exit 2, one line), not a run full of NaN."""
+    import numpy as np
+
+    from kiro_hydraulic.sim.engine import Diverged, Engine
+
+    engine = Engine(load_config("step_wall", overrides={"scenario.duration_s": 0.3, "plant.substeps": 3}))
+    step, calls = engine.plant.step, [0]
+
+    def failing_step(u):
+        m = step(u)
+        calls[0] += 1
+        if calls[0] >= 150:
+            m.q[:] = np.nan
+        return m
+
+    engine.plant.step = failing_step
+    with pytest.raises(Diverged) as err:
+        engine.run()
+    text = str(err.value)
+    assert "\n" not in text and "the plant diverged at t = 0.150 s" in text and "plant.substeps" in text
+    assert engine.steps_done == 150
