@@ -153,10 +153,11 @@
       fault_report_period_s: 1.0            # assumed: input faults logged / sent to /diagnostics at most 1 Hz
       extra_subscribers: 0                  # assumed: kiro run sets 1 when the recorder runs
       inject: ""                            # assumed: no fault injection (kiro run --inject drop/delay/freeze sets it)
+      realtime_aux_rate_hz: 100.0           # assumed: ground truth / visualisation at 100 Hz in realtime (docs/architecture.md)
       realtime_clock_readers: true          # assumed: the stamp checks (nodes/inputs.py) need sim time; false saves ~3 % CPU
 
     rt:
-      enabled: false                        # assumed: OS defaults unless asked for (decision 0010: opt-in)
+      enabled: true                         # assumed: realtime runs get the rt.* settings below (decision 0010)
       policy: fifo                          # assumed: SCHED_FIFO, as ros2_control's controller manager uses
       priority_io: 40                       # assumed: one priority for the whole graph (staggered ones stalled it: docs/architecture.md)
       priority_inner: 40                    # assumed: equal to the I/O (a lower-priority node stalled the higher ones)

@@ -235,9 +235,12 @@ SCHEMA: tuple[Param, ...] = (
        "force [N] / pressure [Pa]); T, DUR sim time [s]; empty: none"),
     _p("graph.realtime_clock_readers", bool, "realtime: the graph nodes read /clock (use_sim_time true) like in "
        "lockstep; false: they run on the wall clock (their stamps are t_k all the same) and save a /clock reader each"),
+    _p("graph.realtime_aux_rate_hz", F, "realtime: rate of the ground-truth and visualisation topics (ee_pose, "
+       "wall_position, ee_pose_desired, ee_pose_commanded; no node reads them) [Hz]; every control stream and "
+       "lockstep stay at 1/plant.dt_s", None, 1, 1000),
     # real-time process settings of the graph's nodes (nodes/rt.py); applied in graph.mode realtime only
     _p("rt.enabled", bool, "realtime mode: give each node process its scheduling policy, priority, CPU and locked "
-       "memory below (opt-in: --param rt.enabled=true); false: the OS defaults"),
+       "memory below (default on; --param rt.enabled=false: the OS defaults)"),
     _p("rt.policy", str, "real-time scheduling policy of the node processes that have a priority below",
        choices=("fifo", "rr")),
     _p("rt.priority_io", int, "real-time priority of the robot I/O process (kiro_plant); 0: normal scheduling",

@@ -63,8 +63,8 @@ TOPICS: tuple[Topic, ...] = (
           "P1 (cap side) of joints 1-6 then P2 (rod side) [Pa gauge]; labels in the layout"),
     Topic(WRENCH, msgdefs.WRENCH_STAMPED, "kiro_plant", "1 kHz",
           "F/T sensor: force [N] and torque [N·m] the tool exerts on the environment, frame base_link"),
-    Topic(EE_POSE, msgdefs.POSE_STAMPED, "kiro_plant", "1 kHz", "true tool pose (tool0) in base_link [m]"),
-    Topic(WALL_POSITION, msgdefs.FLOAT64, "kiro_plant", "1 kHz", "scenario wall position x_env [m] (ground truth)"),
+    Topic(EE_POSE, msgdefs.POSE_STAMPED, "kiro_plant", "1 kHz", "true tool pose (tool0) in base_link [m]; realtime: at graph.realtime_aux_rate_hz"),
+    Topic(WALL_POSITION, msgdefs.FLOAT64, "kiro_plant", "1 kHz", "scenario wall position x_env [m] (ground truth); realtime: at graph.realtime_aux_rate_hz"),
     Topic(ESTIMATED, msgdefs.JOINT_STATE, "kiro_estimator", "1 kHz",
           "SOED estimates: `position` z0 [rad], `velocity` z1 [rad/s], `effort` z2 = acceleration [rad/s²]"),
     Topic(VALVE_COMMAND, msgdefs.JOINT_STATE, "kiro_controller", "1 kHz",
@@ -73,9 +73,9 @@ TOPICS: tuple[Topic, ...] = (
     Topic(JOINT_REFERENCE, msgdefs.JOINT_STATE, "kiro_impedance", "1 kHz",
           "inner-loop reference q_d [rad], q̇_d [rad/s], `effort` = q̈_d [rad/s²]"),
     Topic(EE_POSE_DESIRED, msgdefs.POSE_STAMPED, "kiro_impedance", "1 kHz",
-          "task trajectory x_d [m], held orientation"),
+          "task trajectory x_d [m], held orientation; realtime: at graph.realtime_aux_rate_hz"),
     Topic(EE_POSE_COMMANDED, msgdefs.POSE_STAMPED, "kiro_impedance", "1 kHz",
-          "impedance output x_ref (faded after a detection) handed to IK [m]"),
+          "impedance output x_ref (faded after a detection) handed to IK [m]; realtime: at graph.realtime_aux_rate_hz"),
     Topic(TANK_STATE, msgdefs.FLOAT64_MULTI_ARRAY, "kiro_impedance", "1 kHz",
           "[tank energy T (J), α, β, γ, φ, detected, armed]; NaN energy for the conventional variant"),
     Topic(VALVES_ENABLED, msgdefs.BOOL, "kiro_plant", "on change",
@@ -92,6 +92,23 @@ TOPICS: tuple[Topic, ...] = (
           "applied at the next period, announced as `<node>: parameters` on /diagnostics with its sim time)"),
 )
 """The streams of a run: what the engine's bags and the recorder (by default) hold."""
+
+AUX_TOPICS = (EE_POSE, WALL_POSITION, EE_POSE_DESIRED, EE_POSE_COMMANDED)
+"""Ground truth and visualisation: no node of the graph reads them. In realtime they are published every
+:func:`aux_every` periods (``graph.realtime_aux_rate_hz``), in lockstep every period."""
+
+
+def aux_every(mode: str, rate_hz: float, dt_s: float) -> int:
+    """Periods between two messages of an :data:`AUX_TOPICS` topic (1: every period)."""
+    if mode != "realtime":
+        return 1
+    return max(1, int(round(1.0 / (rate_hz * dt_s))))
+
+
+def expected_count(n_periods: int, every: int) -> int:
+    """Messages of a topic published at periods k = 0, every, 2·every, … of ``n_periods`` periods."""
+    return (n_periods + every - 1) // every
+
 
 ROBOT_DESCRIPTION_TOPIC = Topic(
     ROBOT_DESCRIPTION, msgdefs.STRING, "kiro_plant", "once, at start",

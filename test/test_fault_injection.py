@@ -14,13 +14,12 @@ import sys
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from probe import Probe
 from rclpy.serialization import deserialize_message
 from ros_procs import ROOT, ros_env
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag.msgdefs import message_class
-from kiro_hydraulic.cli.run import claim_domain, graph_overrides, recorder_available, run_graph
+from kiro_hydraulic.cli.run import graph_overrides, recorder_available, run_graph
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.nodes import wire
 
@@ -28,27 +27,20 @@ pytestmark = [pytest.mark.graph, pytest.mark.skipif(not recorder_available(), re
 MS = 1_000_000
 
 
-def run(tmp_path, spec: str, mode: str = "realtime", duration: float = 3.0, probe: bool = False):
-    """Run the graph with ``spec``; (result, topic -> [(time ns, bytes)]) from the recorder's bag (log time,
-    sim) or, with ``probe``, from a Probe subscriber instead of the recorder (the DDS source timestamp: the
-    wall time the publisher actually sent the message, whatever the subscriber's own lag)."""
+def run(tmp_path, spec: str, mode: str = "realtime", duration: float = 3.0):
+    """Run the graph with ``spec``; (result, topic -> [(log time ns, bytes)]) from the recorder's bag, each
+    topic in the order the recorder received it (log time: the sim time at reception; in realtime sim time
+    runs with the wall clock). The recorder runs at the graph's real-time priority (decision 0010), so it
+    sees every sample; a test subscriber at normal priority beside a real-time graph is not guaranteed to."""
     cfg = load_config("step_wall", overrides=graph_overrides({"scenario.duration_s": duration, "graph.inject": spec,
                                                               "graph.fault_report_period_s": 0.2},
                                                              "tank", mode, True))
     msgs: dict[str, list[tuple[int, bytes]]] = {}
-    if probe:
-        with claim_domain() as domain, Probe(domain, source_times=True) as pr:
-            result = run_graph(cfg, None, tmp_path, domain=domain)
-            assert pr.settle(), "the probe did not take its last messages"  # the nodes acknowledged them at exit
-        for topic, got in pr.messages.items():
-            msgs[topic if topic in (T.CLOCK, T.DIAGNOSTICS) else topic.lstrip("/")] = [(ns, buf) for buf, ns in got]
-        assert result["returncodes"]["kiro_plant"] == 0
-        return result, msgs
     bag = tmp_path / "run.mcap"
     result = run_graph(cfg, str(bag), tmp_path)
     assert result["returncodes"]["kiro_plant"] == 0
     with open(bag, "rb") as f:
-        for _, channel, message in make_reader(f).iter_messages(log_time_order=True):
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
             topic = channel.topic if channel.topic in (T.CLOCK, T.DIAGNOSTICS) else channel.topic.lstrip("/")
             msgs.setdefault(topic, []).append((message.log_time, bytes(message.data)))
     return result, msgs
@@ -99,16 +91,14 @@ def test_drop_withholds_about_the_fraction_and_the_estimator_counts_every_missin
 
 def test_delay_holds_messages_back_in_order_and_the_receiver_sees_their_age(tmp_path):
     spec = "delay:wrench@1:0.2:1"
-    result, msgs = run(tmp_path, spec, probe=True)  # a subscriber's wall-clock receive times
+    result, msgs = run(tmp_path, spec)  # the recorder's reception times (sim time, with the wall clock)
     inj = injection(result, "kiro_plant")
     assert inj["affected"] == inj["messages"] == 1000
-    # delayed, not lost: the wrenches arrive in order (a few may be lost by the probe itself when it lags
-    # more than its keep_last 1000 behind on a loaded machine; the drop test counts exactly, in the bag)
+    # delayed, not lost: every wrench is in the bag, in the order sent
     w = [(t, wire.stamp_ns(b)) for t, b in msgs[T.WRENCH]]
     stamps = [s for _, s in w]
-    missing = sorted({k * MS for k in range(3001)} - set(stamps))
-    assert stamps == sorted(stamps) and len(missing) <= 30, missing
-    # the age the receiver sees: the wrench was sent that long after the joint_states of the same stamp
+    assert stamps == [k * MS for k in range(3001)]
+    # the age the receiver sees: the wrench arrived that long after the joint_states of the same stamp
     js = {wire.stamp_ns(b): t for t, b in msgs[T.JOINT_STATES]}
     age = {s: (t - js[s]) * 1e-9 for t, s in w if s in js}
     before = np.median([a for s, a in age.items() if 300 * MS <= s < 1000 * MS])

@@ -61,9 +61,15 @@ def test_each_role_asks_for_its_priority_and_a_container_for_the_highest_of_its_
     assert rt.wanted(c, ["kiro_recorder"]) == {}  # tools: normal scheduling
 
 
+def test_realtime_asks_for_real_time_priority_by_default():
+    want = rt.wanted(load_config("step_wall", overrides={"graph.mode": "realtime"}), ["kiro_plant"])
+    assert want["policy"] == "fifo" and want["priority"] > 0
+
+
 def test_lockstep_disabled_or_priority_zero_change_nothing():
     assert rt.wanted(cfg("lockstep"), ["kiro_plant"]) == {}
-    assert rt.wanted(load_config("step_wall", overrides={"graph.mode": "realtime"}), ["kiro_plant"]) == {}
+    assert rt.wanted(load_config("step_wall", overrides={"graph.mode": "realtime", "rt.enabled": False}),
+                     ["kiro_plant"]) == {}
     assert rt.wanted(cfg(priority_io=0), ["kiro_plant"]) == {}
 
 

@@ -49,6 +49,7 @@ from pathlib import Path
 import yaml
 
 from kiro_hydraulic import graph
+from kiro_hydraulic import topics as T
 from kiro_hydraulic.config import FAULT_KINDS, ConfigError, load_layers, parse_faults, parse_override
 
 NODES = tuple(s.name for s in graph.GRAPH)
@@ -389,7 +390,8 @@ def summary_from_bag(bag: Path, cfg=None) -> dict:
         summary["warnings"] = warnings
     if cfg is not None:
         expected = int(round(float(cfg["scenario.duration_s"]) / float(cfg["plant.dt_s"]))) + 1
-        losses = recorder_losses(bag, expected)
+        every = T.aux_every(cfg["graph.mode"], float(cfg["graph.realtime_aux_rate_hz"]), float(cfg["plant.dt_s"]))
+        losses = recorder_losses(bag, expected, every)
         if losses is not None:
             summary["recorded_samples"] = losses
             summary["lost_samples"] = sum(v["lost"] for v in losses.values())

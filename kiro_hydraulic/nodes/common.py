@@ -339,6 +339,7 @@ class GraphNode:
             self.node.set_parameters([rclpy.parameter.Parameter("use_sim_time", value=sim_time)])
         self.dt = float(self.cfg["plant.dt_s"])
         self.dt_ns = int(round(self.dt * 1e9))
+        self.aux_every = T.aux_every(self.mode, float(self.cfg["graph.realtime_aux_rate_hz"]), self.dt)
         self.n_steps = int(round(float(self.cfg["scenario.duration_s"]) / self.dt)) + 1
         self.loop = WaitLoop(self.node, self, group)
         self.rt = rt.Granted()  # what this process was granted (run_main / kiro_container apply it)

@@ -180,8 +180,9 @@ class ImpedanceNode(GraphNode):
         self.q_d_good = np.asarray(q_d, dtype=float).copy()
         s = self.outer.state
         armed = bool(self.outer.tank is not None and self.outer.tank.armed)
-        p[T.EE_POSE_DESIRED].publish(cdr.encode_pose_stamped(ns, T.BASE_FRAME, s.x_desired, self.held))
-        p[T.EE_POSE_COMMANDED].publish(cdr.encode_pose_stamped(ns, T.BASE_FRAME, s.x_commanded, self.held))
+        if k % self.aux_every == 0:  # visualisation: every period in lockstep, graph.realtime_aux_rate_hz
+            p[T.EE_POSE_DESIRED].publish(cdr.encode_pose_stamped(ns, T.BASE_FRAME, s.x_desired, self.held))
+            p[T.EE_POSE_COMMANDED].publish(cdr.encode_pose_stamped(ns, T.BASE_FRAME, s.x_commanded, self.held))
         row = np.array([s.tank_energy, s.alpha, s.beta, s.gamma, s.phi, float(s.detected), float(armed)])
         p[T.TANK_STATE].publish(cdr.encode_float64_multi_array(row, T.TANK_STATE_LABELS))
         diag = (int(s.detected), int(armed))

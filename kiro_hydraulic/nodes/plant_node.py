@@ -179,8 +179,9 @@ class PlantNode(GraphNode):
         p[T.CHAMBER_PRESSURES].publish(cdr.encode_float64_multi_array(np.concatenate([m.p1, m.p2]),
                                                                       T.PRESSURE_LABELS))
         p[T.WRENCH].publish(cdr.encode_wrench_stamped(ns, T.BASE_FRAME, m.wrench[:3], m.wrench[3:]))
-        p[T.EE_POSE].publish(cdr.encode_pose_stamped(ns, T.BASE_FRAME, m.tool_position, m.tool_quaternion))
-        p[T.WALL_POSITION].publish(cdr.encode_float64(m.wall_x))
+        if self.k % self.aux_every == 0:  # ground truth: every period in lockstep, graph.realtime_aux_rate_hz
+            p[T.EE_POSE].publish(cdr.encode_pose_stamped(ns, T.BASE_FRAME, m.tool_position, m.tool_quaternion))
+            p[T.WALL_POSITION].publish(cdr.encode_float64(m.wall_x))
         return True
 
     # --- loop ----------------------------------------------------------------------------------------

@@ -78,7 +78,7 @@ def completion(end: dict | None, sig: dict, meta: dict) -> tuple[bool, str | Non
             duration = float(run_params(meta)["scenario"]["duration_s"])
         except (KeyError, TypeError, ValueError):
             return True, None
-        t = sig.get("t_" + T.EE_POSE, np.zeros(0))
+        t = sig.get("t_" + T.WRENCH, np.zeros(0))
         t_end = float(t.max()) if len(t) else 0.0
         if t_end < duration - 2 * _dt(meta):
             return False, (f"the signals end at {t_end:.3f} s of the run's {duration:g} s "
@@ -94,15 +94,18 @@ def stamp_gaps(sig: dict, dt: float) -> dict[str, tuple[int, int]]:
         if t is None or len(t) < 2:
             continue
         steps = np.round(np.diff(np.sort(t)) / dt)
+        if name in T.AUX_TOPICS:  # published every n periods in realtime (graph.realtime_aux_rate_hz)
+            steps = np.round(steps / max(1.0, steps.min()))
         missing = steps[steps > 1] - 1
         if len(missing):
             out[name] = (int(len(missing)), int(missing.sum()))
     return out
 
 
-def recorder_losses(path: str | Path, n_expected: int) -> dict | None:
+def recorder_losses(path: str | Path, n_expected: int, aux_every: int = 1) -> dict | None:
     """Per 1 kHz topic of a recorder bag: ``{"recorded", "expected", "lost", "publisher_gaps"}`` from the
-    recorder's ``kiro_run_end`` counts (None if the bag has no such record)."""
+    recorder's ``kiro_run_end`` counts (None if the bag has no such record); ``n_expected`` periods, the
+    :data:`topics.AUX_TOPICS` published every ``aux_every`` of them."""
     from kiro_hydraulic.sim.recording import END_NAME
 
     end = read_metadata(path, END_NAME)
@@ -115,6 +118,7 @@ def recorder_losses(path: str | Path, n_expected: int) -> dict | None:
     out = {}
     for topic, n in counts.items():
         if topic.lstrip("/") in KHZ_TOPICS:
-            out[topic] = {"recorded": int(n), "expected": n_expected, "lost": max(0, n_expected - int(n)),
+            want = T.expected_count(n_expected, aux_every) if topic.lstrip("/") in T.AUX_TOPICS else n_expected
+            out[topic] = {"recorded": int(n), "expected": want, "lost": max(0, want - int(n)),
                           "publisher_gaps": int(gaps.get(topic, 0))}
     return out
