@@ -63,8 +63,10 @@ TOPICS: tuple[Topic, ...] = (
           "P1 (cap side) of joints 1-6 then P2 (rod side) [Pa gauge]; labels in the layout"),
     Topic(WRENCH, msgdefs.WRENCH_STAMPED, "kiro_plant", "1 kHz",
           "F/T sensor: force [N] and torque [N·m] the tool exerts on the environment, frame base_link"),
-    Topic(EE_POSE, msgdefs.POSE_STAMPED, "kiro_plant", "1 kHz", "true tool pose (tool0) in base_link [m]; realtime: at graph.realtime_aux_rate_hz"),
-    Topic(WALL_POSITION, msgdefs.FLOAT64, "kiro_plant", "1 kHz", "scenario wall position x_env [m] (ground truth); realtime: at graph.realtime_aux_rate_hz"),
+    Topic(EE_POSE, msgdefs.POSE_STAMPED, "kiro_plant", "1 kHz",
+          "true tool pose (tool0) in base_link [m]; realtime: at graph.realtime_aux_rate_hz"),
+    Topic(WALL_POSITION, msgdefs.FLOAT64, "kiro_plant", "1 kHz",
+          "scenario wall position x_env [m] (ground truth); realtime: at graph.realtime_aux_rate_hz"),
     Topic(ESTIMATED, msgdefs.JOINT_STATE, "kiro_estimator", "1 kHz",
           "SOED estimates: `position` z0 [rad], `velocity` z1 [rad/s], `effort` z2 = acceleration [rad/s²]"),
     Topic(VALVE_COMMAND, msgdefs.JOINT_STATE, "kiro_controller", "1 kHz",
@@ -93,6 +95,8 @@ TOPICS: tuple[Topic, ...] = (
 )
 """The streams of a run: what the engine's bags and the recorder (by default) hold."""
 
+SENSOR_TOPICS = (JOINT_STATES, CHAMBER_PRESSURES, WRENCH)
+"""The robot's sensor streams (what drivers publish): best effort in realtime with graph.realtime_sensor_qos."""
 AUX_TOPICS = (EE_POSE, WALL_POSITION, EE_POSE_DESIRED, EE_POSE_COMMANDED)
 """Ground truth and visualisation: no node of the graph reads them. In realtime they are published every
 :func:`aux_every` periods (``graph.realtime_aux_rate_hz``), in lockstep every period."""
