@@ -81,10 +81,17 @@ def test_drop_withholds_about_the_fraction_and_the_estimator_counts_every_missin
     # the bag lacks exactly what was dropped (the recorder itself loses nothing)
     assert len(stamps) == 3001 - dropped
     assert 0.65 < np.sum(stamps >= 1000 * MS) / 2001 < 0.75
-    # the receiver: the estimator's last inputs report counts every missing period
+    # the receiver: the estimator's last inputs report counts every missing period. It estimates every period
+    # it received (its estimates carry the stamps), so what it missed is known from the bag: the dropped ones,
+    # and on a machine where the graph needs more CPU than there is, what it lost itself by lagging more than
+    # the writer's history (1 s) behind
     est = statuses(msgs, "kiro_estimator: inputs")
     assert est, "no estimator inputs status in the bag"
-    assert int(est[-1][2]["joint_states: missing"]) == dropped
+    got = np.array(sorted({wire.stamp_ns(b) for _, b in msgs[T.ESTIMATED]}))
+    assert not set(got) - set(stamps)  # it estimated only what was sent
+    missed = (got[-1] - got[0]) // MS + 1 - len(got)
+    assert missed >= np.setdiff1d(np.arange(got[0], got[-1] + 1, MS), stamps).size  # every dropped one
+    assert int(est[-1][2]["joint_states: missing"]) == missed
     assert "joint_states: frozen" not in est[-1][2]
     assert_started_and_ended(msgs, "kiro_plant", spec)
 
