@@ -95,7 +95,7 @@ def stamp_gaps(sig: dict, dt: float) -> dict[str, tuple[int, int]]:
             continue
         steps = np.round(np.diff(np.sort(t)) / dt)
         if name in T.AUX_TOPICS:  # published every n periods in realtime (graph.realtime_aux_rate_hz)
-            steps = np.round(steps / max(1.0, steps.min()))
+            steps = np.round(steps / max(1.0, float(np.median(steps))))
         missing = steps[steps > 1] - 1
         if len(missing):
             out[name] = (int(len(missing)), int(missing.sum()))
