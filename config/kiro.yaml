@@ -155,7 +155,6 @@
       extra_subscribers: 0                  # assumed: kiro run sets 1 when the recorder runs
       inject: ""                            # assumed: no fault injection (kiro run --inject drop/delay/freeze sets it)
       realtime_aux_rate_hz: 100.0           # assumed: ground truth / visualisation at 100 Hz in realtime (docs/architecture.md)
-      realtime_sensor_qos: reliable         # assumed: decided by measurement (docs/architecture.md, "What each lever bought")
       realtime_clock_readers: true          # assumed: the stamp checks (nodes/inputs.py) need sim time; false saves ~3 % CPU
 
     rt:

@@ -241,9 +241,6 @@ SCHEMA: tuple[Param, ...] = (
     _p("graph.realtime_aux_rate_hz", F, "realtime: rate of the ground-truth and visualisation topics (ee_pose, "
        "wall_position, ee_pose_desired, ee_pose_commanded; no node reads them) [Hz]; every control stream and "
        "lockstep stay at 1/plant.dt_s", None, 1, 1000),
-    _p("graph.realtime_sensor_qos", str, "realtime: QoS of the sensor streams joint_states, chamber_pressures and "
-       "wrench (writer, the event-driven readers, the recorder): reliable, or best_effort as drivers publish them; "
-       "lockstep is always reliable", choices=("reliable", "best_effort")),
     # real-time process settings of the graph's nodes (nodes/rt.py); applied in graph.mode realtime only
     _p("rt.enabled", bool, "realtime mode: give each node process its scheduling policy, priority, CPU and locked "
        "memory below (default on; --param rt.enabled=false: the OS defaults)"),

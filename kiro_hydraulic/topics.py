@@ -170,8 +170,6 @@ TOPICS: tuple[Topic, ...] = (
 )
 """The streams of a run: what the engine's bags and the recorder (by default) hold."""
 
-SENSOR_TOPICS = (JOINT_STATES, CHAMBER_PRESSURES, WRENCH)
-"""The robot's sensor streams (what drivers publish): best effort in realtime with graph.realtime_sensor_qos."""
 AUX_TOPICS = (EE_POSE, WALL_POSITION, EE_POSE_DESIRED, EE_POSE_COMMANDED)
 """Ground truth and visualisation: no node of the graph reads them. In realtime they are published every
 :func:`aux_every` periods (``graph.realtime_aux_rate_hz``), in lockstep every period."""

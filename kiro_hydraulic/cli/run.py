@@ -185,14 +185,10 @@ def last_line(log: Path, prefix: str) -> dict | None:
 
 
 def recorder_rt(cfg) -> dict:
-    """The recorder's realtime parameters (it does not read the schema): the sensor streams best effort when the
-    graph publishes them so (graph.realtime_sensor_qos), rt.priority_recorder with rt.enabled."""
-    if cfg["graph.mode"] != "realtime":
+    """The recorder's real-time parameters (it does not read the schema): rt.priority_recorder in realtime."""
+    if cfg["graph.mode"] != "realtime" or not cfg["rt.enabled"]:
         return {}
-    qos = {"best_effort_topics": list(T.SENSOR_TOPICS)} if cfg["graph.realtime_sensor_qos"] == "best_effort" else {}
-    if not cfg["rt.enabled"]:
-        return qos
-    return {**qos, "rt_priority": int(cfg["rt.priority_recorder"]), "rt_policy": cfg["rt.policy"],
+    return {"rt_priority": int(cfg["rt.priority_recorder"]), "rt_policy": cfg["rt.policy"],
             "rt_lock_memory": bool(cfg["rt.lock_memory"]), "rt_guard_ms": float(cfg["rt.guard_ms"])}
 
 

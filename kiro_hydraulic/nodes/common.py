@@ -56,11 +56,6 @@ samples up to seconds old meanwhile; Fast DDS grows its change and payload pools
 never shrinks them (the controller's RSS steps of bench_soak.py: ~12 MB in StatefulReader::processDataMsg).
 A best-effort reader keeps only the newest sample and drops what it missed, which is what these
 readers want (the staleness checks and the valve watchdog handle losses). It matches the reliable writers."""
-SENSOR_TOPICS = T.SENSOR_TOPICS  # best effort in realtime with graph.realtime_sensor_qos (GraphNode.data_qos)
-SENSOR_BEST_EFFORT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
-                                reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-"""A realtime sensor stream, writer and event-driven readers: no acknowledgements, no repairs; a reader that
-lags more than DEPTH samples loses the oldest, as it would at keep_last reliable."""
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -350,9 +345,8 @@ class GraphNode:
         self._rt_said = (False, False)  # (granted status sent, demotion sent)
         self.pub: dict = {}
         schemas = {t.name: t.schema for t in T.PUBLISHED}
-        for topic in self.publishes:  # each with the QoS of the topic table (the sensor streams: data_qos)
-            qos = self.data_qos(topic) if topic in SENSOR_TOPICS else writer_qos(topic)
-            self.pub[topic] = self.node.create_publisher(_msg_class(schemas[topic]), topic, qos)
+        for topic in self.publishes:  # each with the QoS of the topic table
+            self.pub[topic] = self.node.create_publisher(_msg_class(schemas[topic]), topic, writer_qos(topic))
         self.diag_pub = self.node.create_publisher(_msg_class(msgdefs.DIAGNOSTIC_ARRAY), T.DIAGNOSTICS,
                                                    writer_qos(T.DIAGNOSTICS))
         self.stats = TimingStats(self.dt)
@@ -376,14 +370,6 @@ class GraphNode:
     def clock_ns(self) -> int:
         """This node's clock [ns] (sim time: the newest /clock) that input stamps are checked against."""
         return self.node.get_clock().now().nanoseconds
-
-    def data_qos(self, topic: str) -> QoSProfile:
-        """QoS of a sensor stream (:data:`SENSOR_TOPICS`), writer and event-driven readers: :data:`SENSOR_BEST_EFFORT`
-        in realtime with ``graph.realtime_sensor_qos`` best_effort, else :data:`RELIABLE` (the topic table's)."""
-        if self.mode == "realtime" and self.cfg["graph.realtime_sensor_qos"] == "best_effort" \
-                and topic in SENSOR_TOPICS:
-            return SENSOR_BEST_EFFORT
-        return RELIABLE
 
     # --- start-up handshake ---------------------------------------------------------------------
     def handshake_writers(self, with_diagnostics: bool = False) -> list:

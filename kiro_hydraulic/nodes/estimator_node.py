@@ -45,8 +45,7 @@ class EstimatorNode(GraphNode):
         self.restart_ns = int(float(self.cfg["graph.input_timeout_s"]) * 1e9)
         self.same_since_ns = -1  # stamp since which the angles have not changed (frozen-sensor check)
         self.frozen = False
-        self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states,
-                            self.data_qos(T.JOINT_STATES))
+        self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states)
 
     def on_joint_states(self, buf: bytes, _info) -> None:
         got = self.guard.check(T.JOINT_STATES, inputs.joint_state, buf)

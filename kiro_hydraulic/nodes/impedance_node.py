@@ -77,8 +77,8 @@ class ImpedanceNode(GraphNode):
         self.mid_run = False  # started after t = 0 (a restart): hold until the valves are known to be enabled
         self.task_t = 0.0  # task time of the newest period [s]
         self.live = LiveParams(self, lambda cfg: self.outer.retune(cfg, self.task_t, dry_run=True))
-        self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states, self.data_qos(T.JOINT_STATES))
-        self.loop.subscribe(T.WRENCH, msgdefs.WRENCH_STAMPED, self.on_wrench, self.data_qos(T.WRENCH))
+        self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states)
+        self.loop.subscribe(T.WRENCH, msgdefs.WRENCH_STAMPED, self.on_wrench)
         self.loop.subscribe(T.VALVES_ENABLED, msgdefs.BOOL, self.on_valves_enabled, LATCHED)
 
     def on_valves_enabled(self, buf: bytes, _info) -> None:

@@ -73,8 +73,6 @@ TAKE_PERIOD_S = 0.005
 OWN_PARAMETERS = {"bag_path": "", "topics": [""], "run_metadata_json": "", "diagnostics_period_s": 1.0,
                   "flush_period_s": 0.5, "discovery_timeout_s": 5.0, "writer_backend": "chunk",
                   "take_period_s": TAKE_PERIOD_S,
-                  # topics recorded best effort (kiro run: the sensor streams in realtime, graph.realtime_sensor_qos)
-                  "best_effort_topics": [""],
                   # > 0: real-time priority (nodes/rt.py; kiro run: rt.priority_recorder)
                   "rt_priority": 0, "rt_policy": "fifo", "rt_lock_memory": False, "rt_guard_ms": 100.0}
 """The recorder's parameters besides the schema, with their defaults."""
@@ -156,7 +154,7 @@ class Recorder:
 
     def __init__(self, node: Node, bag_path: str, topics: list[str], metadata: dict[str, str] | None = None,
                  discovery_timeout_s: float = 5.0, flush_period_s: float = 0.5, writer_backend: str = "chunk",
-                 take_period_s: float = TAKE_PERIOD_S, best_effort: tuple[str, ...] = ()):
+                 take_period_s: float = TAKE_PERIOD_S):
         self.node = node
         table = table_entries()
         wanted = list(topics) or [t.name for t in T.TOPICS]
@@ -168,8 +166,6 @@ class Recorder:
         self.channels: list[_Channel] = []
         for name in wanted:
             schema, qos_text = table.get(name) or table.get(name.lstrip("/")) or discovered[name]
-            if name.lstrip("/") in best_effort:
-                qos_text = qos_text.replace("reliable", "best_effort")
             profile, offered = parse_qos(qos_text)
             profile.depth = max(profile.depth, RECORD_DEPTH)
             if profile.history == HistoryPolicy.KEEP_LAST and profile.reliability == ReliabilityPolicy.BEST_EFFORT:
@@ -449,8 +445,7 @@ def main(args: list[str] | None = None) -> int:
         metadata = metadata_record(p["run_metadata_json"]) or graph_metadata(node)
         topics = [t for t in p["topics"] if t]
         recorder = Recorder(node, p["bag_path"], topics, metadata,
-                            p["discovery_timeout_s"], p["flush_period_s"], p["writer_backend"], p["take_period_s"],
-                            tuple(t.lstrip("/") for t in p["best_effort_topics"] if t))
+                            p["discovery_timeout_s"], p["flush_period_s"], p["writer_backend"], p["take_period_s"])
     except (ValueError, OSError, ConfigError) as err:
         print(f"kiro_recorder: {err}", file=sys.stderr)
         node.destroy_node()
