@@ -110,10 +110,11 @@ def graph(mode: str, duration: float, tmp: Path, tag: str, layout: str, rt_enabl
 
 
 def case1(summary: dict) -> tuple[bool, str]:
-    """Case-1 acceptance: detection within 40 ms of the loss, shift <= 15 mm, force RMS <= 5 N."""
+    """Case-1 acceptance: detection within 40 ms after the loss (not before: a false one), shift <= 15 mm, force
+    RMS <= 5 N."""
     det, loss = summary.get("detection_time_s"), summary.get("contact_loss_time_s")
     shift, rms = summary.get("max_shift_after_detection_mm"), summary.get("force_rmse_contact_N")
-    ok = det is not None and loss is not None and det - loss <= 0.04 and shift is not None and shift <= 15 \
+    ok = det is not None and loss is not None and 0 <= det - loss <= 0.04 and shift is not None and shift <= 15 \
         and rms is not None and rms <= 5
     delay = f"{(det - loss) * 1e3:.0f} ms" if det is not None and loss is not None else "none"
     return ok, f"detection +{delay}, shift {shift} mm, F RMS {rms} N"
