@@ -108,7 +108,7 @@ def test_a_loop_that_stops_blocking_is_demoted_before_the_hard_limit_and_goes_on
 
 @pytest.mark.graph
 def test_a_realtime_run_gets_the_settings_in_every_process_and_reports_any_demotion(tmp_path):
-    """kiro run --mode realtime --param rt.enabled=true in the split layout: each process (the recorder too)
+    """kiro run --mode realtime (rt on by default) in the split layout: each process (the recorder too)
     runs at SCHED_FIFO with its memory locked and every node says so once on /diagnostics (in the bag). A
     process the guard demoted (a pass that ran rt.guard_ms without blocking: seen once in a fresh clone, the
     split container at start-up) says so: ERROR on /diagnostics, ``demoted`` in the summary."""
