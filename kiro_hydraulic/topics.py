@@ -1,5 +1,10 @@
 """The graph's topics: one table that the engine's bags, the nodes and the README share.
 
+Each row (:class:`Topic`) says what a topic carries, who publishes it, which graph nodes read it, its
+rate and QoS, and holds its encoder: the engine's recording (sim/recording.py) and the publishing node
+(``GraphNode.send``) make every message with it, the nodes' publishers take their QoS from it and the
+join handshake waits for its readers (docs/architecture.md, "One graph description").
+
 Names are relative (a namespace or remap moves the whole graph) except ``/clock``,
 ``/diagnostics`` and ``/parameter_events``, which ROS tools expect at the root. Units are SI
 (REP 103); poses and wrenches are in ``base_link`` (DH frame 0 of Table A1). QoS: sensor and command streams are
@@ -234,6 +239,21 @@ def contact_loss_status(detected: int, armed: int):
                 "kiro", [("detected", "true"), ("armed", str(bool(armed)).lower())])
     return (0, "kiro_impedance: contact loss", "armed" if armed else "not armed (no steady contact yet)",
             "kiro", [("detected", "false"), ("armed", str(bool(armed)).lower())])
+
+
+# What a graph node says about itself on /diagnostics, in statuses named "<node>: graph" and "<node>: timing"
+# (the nodes say it, ``kiro run`` and the plant read it)
+GRAPH_READY = "graph: ready"
+"""A node's "<node>: graph" message, every 0.1 s until its first input, once its writers and readers have matched."""
+GRAPH_STEPPING = "stepping"
+"""The plant's "kiro_plant: graph" message when every node is ready and period 0 goes out."""
+GRAPH_JOINED = "taking input"
+"""A node's "<node>: graph" message once it has joined (its extra readers matched and acknowledged, the
+inputs queued meanwhile dropped): from here on it takes every input. Only with graph.extra_subscribers > 0."""
+GRAPH_DONE = "run complete"
+"""A node's "<node>: graph" message once it has published its outputs of the run's last period."""
+TIMING_FINAL = "final"
+"""A node's last "<node>: timing" message; its value ``summary`` is the node's whole timing summary as JSON."""
 
 
 def topic_schemas() -> dict[str, str]:

@@ -1,10 +1,12 @@
-"""Test publisher process: well-formed lies and fuzzed payloads into a running graph (issue 14).
+"""Test publisher process: well-formed lies and fuzzed payloads into a running graph (decision 0011).
 
     python test/publish_hostile.py PLAN_JSON
 
 PLAN_JSON: {"stamps_at": T, "rogue_at": T, "rogue_s": D, "fuzz_at": T or null, "fuzz_until": T,
 "fuzz_per_topic": N, "seed": S}; times are sim time [s] read from /clock. Waits (≤ 60 s) until every
-topic it writes has its graph readers matched, then, each phase once sim time reaches it:
+topic it writes has its graph readers matched (on its side; after the rogue phase it waits for the
+readers' acknowledgements of the stamps, so they reach a reader that matched it later by repair),
+then, each phase once sim time reaches it:
 
 * stamps: on joint_states and wrench, a copy of a valid message stamped +10 000 s ahead of sim time,
   one stamped −10 000 s from it (a negative stamp) and one 0.5 s behind it (3 per topic);
@@ -14,6 +16,11 @@ topic it writes has its graph readers matched, then, each phase once sim time re
   than the 8 bytes of that bounded type) on every topic the nodes subscribe to except /clock (see
   ``mutations``), 10 per topic every 20 ms (500/s: a reader's 1000-deep queue holds 2 s of them, so
   a descheduled node loses none); stops at ``fuzz_until``.
+
+No payload is empty: Fast DDS never delivers an empty serialized payload, and a reliable reader then
+withholds every later sample of that writer (measured: 5 valid, one empty, 10 valid -> 5 arrive,
+never acknowledged), so one empty payload would silently end the fuzz of its topic. Payloads of
+1-3 bytes arrive, padded to 4 (every received payload is a multiple of 4 bytes long).
 
 Every payload is bad by construction: undecodable (truncated, extended, random bytes), or decodable
 with a stamp behind the graph's newest once the run is past 1.07 s (stamped 1 ns; bit flips after the
@@ -32,6 +39,7 @@ import numpy as np
 import rclpy
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from ros_procs import acknowledged
 from rosgraph_msgs.msg import Clock
 
 from kiro_hydraulic.bag import cdr
@@ -84,12 +92,12 @@ def mutations(topic: str, rng, n: int):
     for i in range(n):
         kind = kinds[i % len(kinds)]
         base = valid(topic, stale, rng)
-        if kind == "truncated":
-            buf = base[:int(rng.integers(0, max(1, len(base) - 16)))]
+        if kind == "truncated":  # never empty (see the module docstring)
+            buf = base[:int(rng.integers(1, max(2, len(base) - 16)))]
         elif kind == "extended":
             buf = base + rng.bytes(int(rng.integers(9, 64)))
         elif kind == "random":
-            buf = rng.bytes(int(rng.integers(0, 9 if topic == "valves_enabled" else 300)))
+            buf = rng.bytes(int(rng.integers(1, 9 if topic == "valves_enabled" else 300)))
         elif kind == "absurd":
             buf = absurd(topic, stale, rng)
         else:  # bit flips anywhere after the stamp's seconds (the nanoseconds, names, values)
@@ -120,7 +128,6 @@ def main():
     while time.monotonic() < deadline and any(p.get_subscription_count() < READERS[t] + extra
                                               for t, p in pubs.items()):
         time.sleep(0.05)
-    time.sleep(1.5)  # the readers must discover us too (writer-side match comes first)
     sent: dict[str, dict[str, int]] = {}
 
     def send(topic, kind, buf):
@@ -152,7 +159,9 @@ def main():
         time.sleep(0.0005)
     rogue_hz = n_rogue / max(time.perf_counter() - w0, 1e-9)
     sent["valve_command"] = {"rogue": n_rogue}
-    acked = True
+    # every reader has the stamps (one that matched us only on our side gets them repaired at its match);
+    # waited for after the rogue, whose window in sim time a slow acknowledgement must not eat
+    acked = acknowledged([pubs["joint_states"], pubs["wrench"]])
     if plan.get("fuzz_at") is not None:
         wait_until(plan["fuzz_at"])
         streams = {tp: mutations(tp, rng, plan["fuzz_per_topic"]) for tp in TYPES}

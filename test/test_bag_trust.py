@@ -142,6 +142,20 @@ def test_a_damaged_summary_section_is_refused(tmp_path, capsys):
     assert code == 2 and "kiro bag recover" in line
 
 
+def test_a_damaged_metadata_record_outside_the_chunks_is_refused(tmp_path, capsys):
+    """The run's metadata (scenario, config, contact-loss time) is in no chunk: the data section's CRC (DataEnd)
+    covers it. One digit changed stays valid UTF-8 and parses, so only that CRC can tell."""
+    bag = kiro_bag(tmp_path / "run.mcap", end=COMPLETE)
+    data = bytearray(bag.read_bytes())
+    at = data.index(b"force_desired_n")
+    digit = next(i for i in range(at, at + 80) if data[i:i + 1] == b"1")  # in "[100.0, 0.0, 0.0]"
+    data[digit] = ord("9")
+    bag.write_bytes(bytes(data))
+    code, _, err = summary(bag, capsys=capsys)
+    line = one_line(err)
+    assert code == 2 and "data section" in line and "fails its CRC" in line and "kiro bag recover" in line
+
+
 def test_sweep_refuses_to_resume_over_a_damaged_point_bag(tmp_path, capsys):
     args = ["sweep", "--scenario", "step_wall", "--kpf", "1.75", "--kif", "2", "--duration", "0.05", "--jobs", "1",
             "--no-figures", "--quiet", "--out", str(tmp_path)]
@@ -173,7 +187,7 @@ def test_a_kiro_looking_bag_with_something_missing_gets_one_line_naming_it(tmp_p
     assert named in one_line(capsys.readouterr().err)
 
 
-def test_non_finite_numbers_become_null_with_the_reason_in_every_json_we_write(tmp_path, capsys):
+def test_non_finite_numbers_become_null_with_the_reason_in_the_summary_json(tmp_path, capsys):
     bag = kiro_bag(tmp_path / "run.mcap", end=COMPLETE, wrench_x=lambda k: float("nan") if k == 50 else 100.0)
     out_json = tmp_path / "s.json"
     assert main(["summary", str(bag), "--summary-json", str(out_json)]) == 0
@@ -182,6 +196,11 @@ def test_non_finite_numbers_become_null_with_the_reason_in_every_json_we_write(t
     assert printed == stored
     assert stored["force_rmse_contact_N"] is None and stored["max_force_N"] is None
     assert "not finite" in stored["null_reasons"]["force_rmse_contact_N"]
+
+
+@pytest.mark.slow  # kiro report draws its figures too
+def test_non_finite_numbers_become_null_in_the_report_metrics(tmp_path):
+    bag = kiro_bag(tmp_path / "run.mcap", end=COMPLETE, wrench_x=lambda k: float("nan") if k == 50 else 100.0)
     assert main(["report", str(bag), "--out", str(tmp_path / "rep")]) == 0
     metrics = strict_json((tmp_path / "rep" / "metrics.json").read_text())
     assert metrics[str(bag)]["force_rmse_contact_N"] is None

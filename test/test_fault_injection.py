@@ -1,4 +1,4 @@
-"""Message fault injection (issue 7): drop, delay and freeze a topic in a running graph.
+"""Message fault injection (docs/decisions/0004-fault-injection.md): drop, delay and freeze a topic in a running graph.
 
 Each test runs the graph as `kiro run` does (run_graph: real node processes and the recorder) with
 one ``graph.inject`` spec and reads the effect back from the recorded bag: the messages themselves,
@@ -19,8 +19,8 @@ from ros_procs import ROOT, ros_env
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag.msgdefs import message_class
-from kiro_hydraulic.cli.run import graph_overrides, run_graph
 from kiro_hydraulic.config import load_config
+from kiro_hydraulic.launcher.run import graph_overrides, run_graph
 from kiro_hydraulic.nodes import wire
 
 pytestmark = pytest.mark.graph

@@ -1,4 +1,4 @@
-"""Soak (issue 7), the CI version of bench/bench_soak.py: a short realtime run of the whole graph.
+"""Soak, the CI version of bench/bench_soak.py: a short realtime run of the whole graph.
 
 45 s of realtime (the bench runs 10 minutes): each node's resident memory must not grow by more than
 5 % after a 10 s warm-up, and the deadline figures must not trend: the plant's real-time factor per
@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from ros_procs import ROOT
 
-from kiro_hydraulic.nodes.common import Samples, TimingStats
+from kiro_hydraulic.nodes.stats import Samples, TimingStats
 
 SLOPE_TOL = 0.25
 RTF_SLOPE_TOL = 0.15

@@ -28,7 +28,9 @@ has heard that the valves are enabled (the latched value arrives when discovery 
 Sensor fault (an implausible joint_states or wrench, nodes/inputs.py: ERROR ``kiro_impedance: sensor
 fault``): the faulty sample's period is computed with the last good value of that input, and every
 period while the fault lasts holds the measured pose the same way (:meth:`OuterLoop.hold`, task time
-paused), until a plausible sample of the input comes again.
+paused), until a plausible sample of the input comes again. A period whose sample was faulty is held
+even when a later plausible sample has already ended the fault (realtime: the two topics' samples of
+one period can arrive after the next good joint_states).
 
 Live tuning (nodes/live.py): ``ros2 param set /kiro_impedance impedance.K_pf "[1.5, 1.5, 1.5]"`` (the
 impedance gains, the tank group, shaping) is validated at once and applied at the start of the next
@@ -42,13 +44,14 @@ import time
 import numpy as np
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import msgdefs
 from kiro_hydraulic.control.outer import OuterLoop
 from kiro_hydraulic.model.arm import KiroArm
 from kiro_hydraulic.model.plant import initial_configuration
 from kiro_hydraulic.nodes import inputs
-from kiro_hydraulic.nodes.common import LATCHED, GraphNode, run_main
+from kiro_hydraulic.nodes.graph_node import GraphNode
+from kiro_hydraulic.nodes.lifecycle import run_main
 from kiro_hydraulic.nodes.live import LiveParams
+from kiro_hydraulic.nodes.qos import LATCHED
 
 
 class ImpedanceNode(GraphNode):
@@ -67,6 +70,7 @@ class ImpedanceNode(GraphNode):
         self.w: dict[int, np.ndarray] = {}
         self.last_ns = -1
         self.good: dict[str, np.ndarray] = {}
+        self.fault_periods: set[int] = set()  # periods [ns] whose joint_states or wrench was a sensor fault (held)
         self.q_d_good = self.q0.copy()
         self.contact_loss = T.Cadence(self.dt_ns)
         self.input_timeout_ns = int(float(self.cfg["graph.input_timeout_s"]) * 1e9)
@@ -77,9 +81,9 @@ class ImpedanceNode(GraphNode):
         self.mid_run = False  # started after t = 0 (a restart): hold until the valves are known to be enabled
         self.task_t = 0.0  # task time of the newest period [s]
         self.live = LiveParams(self, lambda cfg: self.outer.retune(cfg, self.task_t, dry_run=True))
-        self.loop.subscribe(T.JOINT_STATES, msgdefs.JOINT_STATE, self.on_joint_states)
-        self.loop.subscribe(T.WRENCH, msgdefs.WRENCH_STAMPED, self.on_wrench)
-        self.loop.subscribe(T.VALVES_ENABLED, msgdefs.BOOL, self.on_valves_enabled, LATCHED)
+        self.listen(T.JOINT_STATES, self.on_joint_states)
+        self.listen(T.WRENCH, self.on_wrench)
+        self.listen(T.VALVES_ENABLED, self.on_valves_enabled, LATCHED)
 
     def on_valves_enabled(self, buf: bytes, _info) -> None:
         enabled = self.guard.check(T.VALVES_ENABLED, inputs.bool_, buf)
@@ -112,6 +116,9 @@ class ImpedanceNode(GraphNode):
                 return
             self.guard.note(topic, "held")
             store[ns] = self.good[topic]
+            if isinstance(self.guard.bad, inputs.Implausible):  # the stream is alive (not stale): its period holds
+                self.fault_periods.add(ns)
+                self.newest[topic] = max(ns, self.newest.get(topic, ns))
         else:
             ns = got[0]
             store[ns] = self.good[topic] = got[1]
@@ -140,6 +147,8 @@ class ImpedanceNode(GraphNode):
         if ns not in self.q or ns not in self.w:
             return
         q, w = self.q.pop(ns), self.w.pop(ns)
+        faulty = ns in self.fault_periods
+        self.fault_periods = {s for s in self.fault_periods if s > ns}
         if ns <= self.last_ns:
             return
         for old in [s for s in self.q if s < ns] + [s for s in self.w if s < ns]:  # realtime: drop stale halves
@@ -156,7 +165,7 @@ class ImpedanceNode(GraphNode):
         if self.last_ns < 0 and k > 0:
             self.mid_run = True
         hold = self.valves_enabled is False or (self.mid_run and (self.valves_enabled is None or self.last_ns < 0)) \
-            or bool(self.guard.faults.keys() & {T.JOINT_STATES, T.WRENCH})  # a sensor fault: safe hold
+            or faulty or bool(self.guard.faults.keys() & {T.JOINT_STATES, T.WRENCH})  # a sensor fault: safe hold
         if hold and self.last_ns >= 0:
             self.paused_ns += ns - self.last_ns
         if self.last_ns < 0:

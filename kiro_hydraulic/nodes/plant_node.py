@@ -49,11 +49,13 @@ import numpy as np
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import msgdefs
 from kiro_hydraulic.model.arm import urdf_from_dh
 from kiro_hydraulic.model.plant import Measurement, Plant
 from kiro_hydraulic.nodes import inputs
-from kiro_hydraulic.nodes.common import PEERS, READY, GraphNode, Samples, run_main
+from kiro_hydraulic.nodes.graph_node import GraphNode
+from kiro_hydraulic.nodes.join import PEERS
+from kiro_hydraulic.nodes.lifecycle import run_main
+from kiro_hydraulic.nodes.stats import Samples
 
 VALVE_INPUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=32, reliability=ReliabilityPolicy.BEST_EFFORT,
                          durability=DurabilityPolicy.VOLATILE)
@@ -62,10 +64,10 @@ flooding the topic (6 kHz measured in the test) cannot push the controller's new
 before the plant takes it: every period takes all queued samples and keeps the newest of the controller's."""
 VALVE_INPUT_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                                   durability=DurabilityPolicy.VOLATILE)
-"""Lockstep valve input: reliable and keep-all. keep_last 1000 lost the controller's command of the awaited
-period when a foreign writer flooded the topic (6 kHz) while the plant was descheduled on a loaded machine:
-the reader's history overflowed and dropped its oldest sample, and the watchdog tripped 2 s later
-(test_nodes_hostile.py). Keep-all never drops; the flooding writer is throttled by flow control instead."""
+"""Lockstep valve input: reliable and keep-all. With a bounded history, a foreign writer flooding the topic
+(6 kHz in test_nodes_hostile.py) while the plant is descheduled overflows it and pushes out the controller's
+command of the awaited period, and the watchdog trips. Keep-all never drops; the flooding writer is throttled
+by flow control instead."""
 REFRESH_S = 0.05
 """[s, wall] Shortest interval between two discovery look-ups for an unknown valve_command writer."""
 TRIPPED_WAIT_S = 0.05
@@ -101,10 +103,10 @@ class PlantNode(GraphNode):
         self.trusted: set[bytes] = set()  # valve_command writers of kiro_controller (GIDs)
         self.foreign: dict[bytes, str] = {}  # other writers seen -> node name
         self._next_refresh = 0.0
-        self.loop.subscribe(T.VALVE_COMMAND, msgdefs.JOINT_STATE, self.on_command,
-                            VALVE_INPUT if self.mode == "realtime" else VALVE_INPUT_LOCKSTEP, with_gid=True)
+        self.listen(T.VALVE_COMMAND, self.on_command, VALVE_INPUT if self.mode == "realtime" else VALVE_INPUT_LOCKSTEP,
+                    with_gid=True)
         # lockstep: the barrier on the outer loop; realtime: only read (keeps the handshake mode-independent)
-        self.loop.subscribe(T.JOINT_REFERENCE, msgdefs.JOINT_STATE, self.on_reference)
+        self.listen(T.JOINT_REFERENCE, self.on_reference)
         from diagnostic_msgs.msg import DiagnosticArray
 
         self._diag_sub = self.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self.on_diag, 50)
@@ -158,7 +160,7 @@ class PlantNode(GraphNode):
 
     def on_diag(self, msg) -> None:
         for st in msg.status:
-            if st.message == READY:
+            if st.message == T.GRAPH_READY:
                 self.heard.add(st.name.split(":")[0])
 
     # --- outputs -----------------------------------------------------------------------------------
@@ -185,7 +187,8 @@ class PlantNode(GraphNode):
         return self.ready() and set(PEERS) <= self.heard
 
     def waiting_for(self) -> list[str]:
-        return super().waiting_for() + [f"'{READY}' on {T.DIAGNOSTICS} from {n}" for n in PEERS if n not in self.heard]
+        return super().waiting_for() + [f"'{T.GRAPH_READY}' on {T.DIAGNOSTICS} from {n}"
+                                        for n in PEERS if n not in self.heard]
 
     def spin(self) -> int:
         while self.running and not self.graph_ready():
@@ -195,6 +198,7 @@ class PlantNode(GraphNode):
             return 0
         self.node.destroy_subscription(self._diag_sub)
         self.started = True
+        self.publish_diag([(0, "kiro_plant: graph", T.GRAPH_STEPPING, "kiro", [("periods", str(self.n_steps - 1))])])
         self.node.get_logger().info(f"graph ready, {self.mode} run of {self.n_steps - 1} periods")
         if self.mode == "lockstep":
             self.run_lockstep()
@@ -318,8 +322,8 @@ class PlantNode(GraphNode):
         msg = "commands resumed: valves enabled" if self.resumes else "commands fresh"
         return (0, "kiro_plant: valve watchdog", msg, "kiro", counts)
 
-    def timing_status(self):
-        level, name, msg, hw, values = super().timing_status()
+    def timing_status(self, final: dict | None = None):
+        level, name, msg, hw, values = super().timing_status(final)
         return level, name, msg, hw, values + [(k, str(v)) for k, v in self.extra_stats().items()]
 
     def extra_stats(self) -> dict:
