@@ -135,8 +135,10 @@ TOPICS: tuple[Topic, ...] = (
     Topic(WRENCH, msgdefs.WRENCH_STAMPED, PLANT, "1 kHz",
           "F/T sensor: force [N] and torque [N·m] the tool exerts on the environment, frame base_link",
           readers=(CONTROLLER, IMPEDANCE), encode=_wrench),
-    Topic(EE_POSE, msgdefs.POSE_STAMPED, PLANT, "1 kHz", "true tool pose (tool0) in base_link [m]", encode=_pose),
-    Topic(WALL_POSITION, msgdefs.FLOAT64, PLANT, "1 kHz", "scenario wall position x_env [m] (ground truth)",
+    Topic(EE_POSE, msgdefs.POSE_STAMPED, PLANT, "1 kHz",
+          "true tool pose (tool0) in base_link [m]; realtime: at graph.realtime_aux_rate_hz", encode=_pose),
+    Topic(WALL_POSITION, msgdefs.FLOAT64, PLANT, "1 kHz",
+          "scenario wall position x_env [m] (ground truth); realtime: at graph.realtime_aux_rate_hz",
           encode=_float64),
     Topic(ESTIMATED, msgdefs.JOINT_STATE, ESTIMATOR, "1 kHz",
           "SOED estimates: `position` z0 [rad], `velocity` z1 [rad/s], `effort` z2 = acceleration [rad/s²]",
@@ -149,9 +151,10 @@ TOPICS: tuple[Topic, ...] = (
           "inner-loop reference q_d [rad], q̇_d [rad/s], `effort` = q̈_d [rad/s²]",
           readers=(CONTROLLER, PLANT), encode=_joint_state),
     Topic(EE_POSE_DESIRED, msgdefs.POSE_STAMPED, IMPEDANCE, "1 kHz",
-          "task trajectory x_d [m], held orientation", encode=_pose),
+          "task trajectory x_d [m], held orientation; realtime: at graph.realtime_aux_rate_hz", encode=_pose),
     Topic(EE_POSE_COMMANDED, msgdefs.POSE_STAMPED, IMPEDANCE, "1 kHz",
-          "impedance output x_ref (faded after a detection) handed to IK [m]", encode=_pose),
+          "impedance output x_ref (faded after a detection) handed to IK [m]; realtime: at graph.realtime_aux_rate_hz",
+          encode=_pose),
     Topic(TANK_STATE, msgdefs.FLOAT64_MULTI_ARRAY, IMPEDANCE, "1 kHz",
           "[tank energy T (J), α, β, γ, φ, detected, armed]; NaN energy for the conventional variant",
           encode=_tank_state),
@@ -171,6 +174,23 @@ TOPICS: tuple[Topic, ...] = (
           "applied at the next period, announced as `<node>: parameters` on /diagnostics with its sim time)"),
 )
 """The streams of a run: what the engine's bags and the recorder (by default) hold."""
+
+AUX_TOPICS = (EE_POSE, WALL_POSITION, EE_POSE_DESIRED, EE_POSE_COMMANDED)
+"""Ground truth and visualisation: no node of the graph reads them. In realtime they are published every
+:func:`aux_every` periods (``graph.realtime_aux_rate_hz``), in lockstep every period."""
+
+
+def aux_every(mode: str, rate_hz: float, dt_s: float) -> int:
+    """Periods between two messages of an :data:`AUX_TOPICS` topic (1: every period)."""
+    if mode != "realtime":
+        return 1
+    return max(1, int(round(1.0 / (rate_hz * dt_s))))
+
+
+def expected_count(n_periods: int, every: int) -> int:
+    """Messages of a topic published at periods k = 0, every, 2·every, … of ``n_periods`` periods."""
+    return (n_periods + every - 1) // every
+
 
 ROBOT_DESCRIPTION_TOPIC = Topic(
     ROBOT_DESCRIPTION, msgdefs.STRING, PLANT, "once, at start",

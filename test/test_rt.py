@@ -61,9 +61,15 @@ def test_each_role_asks_for_its_priority_and_a_container_for_the_highest_of_its_
     assert rt.wanted(c, ["kiro_recorder"]) == {}  # tools: normal scheduling
 
 
+def test_realtime_asks_for_real_time_priority_by_default():
+    want = rt.wanted(load_config("step_wall", overrides={"graph.mode": "realtime"}), ["kiro_plant"])
+    assert want["policy"] == "fifo" and want["priority"] > 0
+
+
 def test_lockstep_disabled_or_priority_zero_change_nothing():
     assert rt.wanted(cfg("lockstep"), ["kiro_plant"]) == {}
-    assert rt.wanted(load_config("step_wall", overrides={"graph.mode": "realtime"}), ["kiro_plant"]) == {}
+    assert rt.wanted(load_config("step_wall", overrides={"graph.mode": "realtime", "rt.enabled": False}),
+                     ["kiro_plant"]) == {}
     assert rt.wanted(cfg(priority_io=0), ["kiro_plant"]) == {}
 
 
@@ -102,7 +108,7 @@ def test_a_loop_that_stops_blocking_is_demoted_before_the_hard_limit_and_goes_on
 
 @pytest.mark.graph
 def test_a_realtime_run_gets_the_settings_in_every_process_and_reports_any_demotion(tmp_path):
-    """kiro run --mode realtime --param rt.enabled=true in the split layout: each process (the recorder too)
+    """kiro run --mode realtime (rt on by default) in the split layout: each process (the recorder too)
     runs at SCHED_FIFO with its memory locked and every node says so once on /diagnostics (in the bag). A
     process the guard demoted (a pass that ran rt.guard_ms without blocking, e.g. the split container's
     start-up on a loaded machine) says so: ERROR on /diagnostics, ``demoted`` in the summary."""

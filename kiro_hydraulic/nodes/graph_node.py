@@ -50,6 +50,7 @@ class GraphNode(Joining):
             self.node.set_parameters([rclpy.parameter.Parameter("use_sim_time", value=sim_time)])
         self.dt = float(self.cfg["plant.dt_s"])
         self.dt_ns = int(round(self.dt * 1e9))
+        self.aux_every = T.aux_every(self.mode, float(self.cfg["graph.realtime_aux_rate_hz"]), self.dt)
         self.n_steps = int(round(float(self.cfg["scenario.duration_s"]) / self.dt)) + 1
         self.loop = WaitLoop(self.node, self, group)
         self.rt = rt.Granted()  # what this process was granted (run_main / kiro_container apply it)
@@ -81,7 +82,10 @@ class GraphNode(Joining):
         return self.loop.subscribe(topic, T.BY_NAME[topic].schema, handler, qos, with_gid=with_gid)
 
     def send(self, topic: str, stamp_ns: int, *values) -> None:
-        """Publish ``values`` on ``topic`` with its encoder (``topics.ENCODE``, which the engine's bags use too)."""
+        """Publish ``values`` on ``topic`` with its encoder (``topics.ENCODE``, which the engine's bags use too);
+        a topic of ``topics.AUX_TOPICS`` only every ``aux_every`` periods (realtime: graph.realtime_aux_rate_hz)."""
+        if self.aux_every > 1 and topic in T.AUX_TOPICS and (stamp_ns // self.dt_ns) % self.aux_every:
+            return
         self.pub[topic].publish(T.ENCODE[topic](stamp_ns, *values))
 
     def clock_ns(self) -> int:
