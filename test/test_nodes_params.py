@@ -37,6 +37,9 @@ def env_for(domain: int) -> dict:
     ("kiro_controller", "controller.variant:=adaptive", "controller.variant"),
     ("kiro_impedance", "plant.dt_s:=0.5", "plant.dt_s"),
     ("kiro_controller", "inner.K11:=[1.0]", "inner.K11"),
+    # inside the schema, but no joint angles reach it: found by the inverse kinematics at construction
+    ("kiro_impedance", "task.x_initial_mm:=[4000.0, 0.0, 150.0]", "task.x_initial_mm"),
+    ("kiro_plant", "task.x_initial_mm:=[4000.0, 0.0, 150.0]", "task.x_initial_mm"),
 ])
 def test_invalid_parameter_refuses_start_up(node, arg, name):
     with claim_domain() as domain:

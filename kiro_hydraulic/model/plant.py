@@ -209,10 +209,10 @@ def initial_configuration(cfg, arm: KiroArm) -> np.ndarray:
         q = arm.inverse_kinematics(p, R, np.deg2rad(cfg["robot.q_initial_guess_deg"]))
     except RuntimeError as err:  # no joint angles reach the pose: a parameter error, not a crash
         shown = ", ".join(f"{v:g}" for v in cfg["task.x_initial_mm"])
-        raise ValueError(f"parameter 'task.x_initial_mm' = [{shown}] is not reachable with tool orientation "
+        raise ConfigError(f"parameter 'task.x_initial_mm' = [{shown}] is not reachable with tool orientation "
                          f"task.tool_rpy_deg: {err}") from None
     lower, upper = arm.params.lower, arm.params.upper
     if np.any(q < lower) or np.any(q > upper):
-        raise ValueError(f"parameter 'task.x_initial_mm': its initial configuration {np.rad2deg(q).round(2)} deg "
+        raise ConfigError(f"parameter 'task.x_initial_mm': its initial configuration {np.rad2deg(q).round(2)} deg "
                          "is outside the joint limits")
     return q
