@@ -21,6 +21,11 @@ NaN or inf in its trace (a silent failure). Exit 1 if a run crashed.
 
     .venv/bin/python tools/config_audit.py                     # the whole schema (~300 runs)
     .venv/bin/python tools/config_audit.py --params plant.dt_s,tank.T_u_j --jobs 2
+    .venv/bin/python tools/config_audit.py --graph              # graph.* and rt.*: kiro run, real nodes
+
+The ``graph.*`` and ``rt.*`` parameters only the node graph reads (kiro sim ignores them) are audited with
+``--graph``: a ``kiro run`` of 0.5 s each (realtime, except graph.mode and graph.lockstep_cmd_timeout_s),
+where a traceback, an exit other than 0 or 2, or no end within 120 s (HUNG) is a crash.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ import contextlib
 import io
 import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -168,8 +174,40 @@ def run_one(run: dict, default_duration: float) -> dict:
             "summary": {k: s.get(k) for k in ("max_force_N", "detection_time_s", "arm_time_s")}}
 
 
+GRAPH_PREFIXES = ("graph.", "rt.")
+"""Parameters only the node graph reads (``kiro sim`` ignores them): audited with ``--graph`` through ``kiro run``."""
+GRAPH_LOCKSTEP = ("graph.lockstep_cmd_timeout_s", "graph.mode")  # the rest matter in realtime, so they run there
+GRAPH_TIMEOUT_S = 120.0
+
+
+def run_graph_one(run: dict, duration: float) -> dict:
+    """``kiro run`` (real node processes) with one graph parameter: ran / refused / crash / hung."""
+    if run["not_run"]:
+        return {**run, "status": "not run", "message": run["not_run"]}
+    kiro = Path(sys.executable).with_name("kiro")
+    mode = [] if run["name"] in GRAPH_LOCKSTEP else ["--mode", "realtime"]
+    argv = [str(kiro), "run", "--scenario", run["scenario"], "--duration", repr(duration), *mode]
+    for name, value in run["overrides"].items():
+        argv += ["--param", f"{name}={json.dumps(value)}"]
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run(argv, capture_output=True, text=True, timeout=GRAPH_TIMEOUT_S, cwd=tempfile.gettempdir())
+    except subprocess.TimeoutExpired:
+        return {**run, "status": "hung", "message": f"no end within {GRAPH_TIMEOUT_S:g} s"}
+    wall = time.perf_counter() - t0
+    text = proc.stdout + proc.stderr
+    lines = [x for x in proc.stderr.splitlines() if x.strip() and "warning" not in x.lower()]
+    if "Traceback" in text or proc.returncode not in (0, 2):
+        where = next((x for x in reversed(text.splitlines()) if x.strip()), "")
+        return {**run, "status": "crash", "message": f"exit {proc.returncode}: {where}"}
+    if proc.returncode == 2:
+        return {**run, "status": "refused", "message": lines[-1] if lines else "exit 2", "lines": len(lines)}
+    return {**run, "status": "ran", "message": f"{duration:g} s sim, {wall:.1f} s wall"}
+
+
 def _work(args):
-    return run_one(*args)
+    graph, *rest = args
+    return run_graph_one(*rest) if graph else run_one(*rest)
 
 
 def _shown(value) -> str:
@@ -185,25 +223,29 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=1.0, help="run length of the start-up parameters [s]")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--json", help="also write every run's result to this file")
+    ap.add_argument("--graph", action="store_true", help="audit the graph.* and rt.* parameters instead, each "
+                    "through a `kiro run` of --duration (default here 0.5 s) as real node processes")
     args = ap.parse_args(argv)
     names = {n.strip() for n in args.params.split(",")} if args.params else None
-    todo = runs(names)
+    todo = [r for r in runs(names) if r["name"].startswith(GRAPH_PREFIXES) == args.graph]
+    duration = 0.5 if args.graph and args.duration == 1.0 else args.duration
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     results = []
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        for r in pool.map(_work, [(r, args.duration) for r in todo]):
+        for r in pool.map(_work, [(args.graph, r, duration) for r in todo]):
             label = {"ran": "ran", "refused": "refused at start", "stopped": "stopped mid-run (diverged)",
-                     "crash": "CRASH", "not run": "not run"}[r["status"]]
+                     "crash": "CRASH", "not run": "not run", "hung": "HUNG"}[r["status"]]
             print(f"{r['name']:44s} {r['side']:>5s}={_shown(r['value']):28s} {label}: {r['message']}", flush=True)
             results.append(r)
     by_param: dict[str, set[str]] = {}
     for r in results:
         by_param.setdefault(r["name"], set()).add(r["status"])
-    crashed = sorted(n for n, s in by_param.items() if "crash" in s)
+    crashed = sorted(n for n, s in by_param.items() if s & {"crash", "hung"})
     stopped = sorted(n for n, s in by_param.items() if "stopped" in s and "crash" not in s)
     refused = sorted(n for n, s in by_param.items() if "refused" in s and not s & {"crash", "stopped"})
     ran = sorted(n for n, s in by_param.items() if s <= {"ran", "not run"})
-    n = {k: sum(r["status"] == k for r in results) for k in ("ran", "refused", "stopped", "crash", "not run")}
+    n = {k: sum(r["status"] == k for r in results) for k in ("ran", "refused", "stopped", "crash", "not run", "hung")}
+    n["crash"] += n["hung"]
     print(f"{len(results)} runs: {n['ran']} ran, {n['refused']} refused at start, {n['stopped']} stopped mid-run "
           f"(diverged), {n['crash']} crashed, {n['not run']} not run; {len(by_param)} parameters: {len(ran)} ran at "
           f"both ends, {len(refused)} refused at an end, {len(stopped)} stopped at an end"
