@@ -4,9 +4,9 @@
 
 PLAN_JSON: {"stamps_at": T, "rogue_at": T, "rogue_s": D, "fuzz_at": T or null, "fuzz_until": T,
 "fuzz_per_topic": N, "seed": S}; times are sim time [s] read from /clock. Waits (≤ 60 s) until every
-topic it writes has its graph readers matched (on its side; after the rogue phase it waits for the
-readers' acknowledgements of the stamps, so they reach a reader that matched it later by repair),
-then, each phase once sim time reaches it:
+topic it writes has its graph readers matched (on its side; at the end it waits for the readers'
+acknowledgements, so every sample reaches a reader that matched it later, by repair), then, each phase
+once sim time reaches it:
 
 * stamps: on joint_states and wrench, a copy of a valid message stamped +10 000 s ahead of sim time,
   one stamped −10 000 s from it (a negative stamp) and one 0.5 s behind it (3 per topic);
@@ -37,7 +37,6 @@ import time
 
 import numpy as np
 import rclpy
-from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_procs import acknowledged
 from rosgraph_msgs.msg import Clock
@@ -159,9 +158,6 @@ def main():
         time.sleep(0.0005)
     rogue_hz = n_rogue / max(time.perf_counter() - w0, 1e-9)
     sent["valve_command"] = {"rogue": n_rogue}
-    # every reader has the stamps (one that matched us only on our side gets them repaired at its match);
-    # waited for after the rogue, whose window in sim time a slow acknowledgement must not eat
-    acked = acknowledged([pubs["joint_states"], pubs["wrench"]])
     if plan.get("fuzz_at") is not None:
         wait_until(plan["fuzz_at"])
         streams = {tp: mutations(tp, rng, plan["fuzz_per_topic"]) for tp in TYPES}
@@ -177,7 +173,9 @@ def main():
                     done = False
                     send(topic, "fuzz " + item[0], item[1])
             time.sleep(max(0.0, 0.02 - (time.perf_counter() - tick)))
-    acked &= all([p.wait_for_all_acked(Duration(seconds=10)) for p in pubs.values()])
+    # every reader has every sample (one that matched us only on our side gets them repaired at its match);
+    # waited for only now: the phases are timed in sim time, and a slow acknowledgement must not eat one
+    acked = acknowledged(list(pubs.values()))
     print(json.dumps({"sent": sent, "rogue_hz": round(rogue_hz), "acked": acked}), flush=True)
     os._exit(0)  # the spin thread is still in rclpy: a normal interpreter exit aborts in its destructor
 

@@ -294,6 +294,9 @@ def run_sweep(points: list[dict], out_dir: str | Path, jobs: int = 2, backend: s
 
 
 POOL_START = "fork" if sys.platform.startswith("linux") else "spawn"
+"""Start method of engine points' workers. Node-graph points always spawn: run_graph starts rclpy (its
+/diagnostics observer), and a child forked from a process that has used rclpy (or has its threads) can
+hang for ever in rclpy.init on a lock held at the fork."""
 
 
 def _run_local(todo: list[dict], out: Path, jobs: int, address=None):
@@ -301,7 +304,9 @@ def _run_local(todo: list[dict], out: Path, jobs: int, address=None):
         for spec in todo:
             yield spec, run_point(spec, str(out))
         return
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context(POOL_START), initializer=_worker_init)
+    graph = any(spec.get("mode", "engine") != "engine" for spec in todo)
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn" if graph else POOL_START),
+                               initializer=_worker_init)
     try:
         pending = {pool.submit(run_point, spec, str(out)): spec for spec in todo}
         while pending:
