@@ -10,8 +10,8 @@ A grid point is one in-process engine run (what ``kiro sim`` does) with some par
 
 so an interrupted sweep keeps its finished points and a re-run skips them (a point whose spec changed
 is recomputed). Backends: ``local`` (process pool, ``jobs`` workers; fork context on Linux for engine
-points, spawn for node-graph points; the default) and ``dask`` (an existing ``distributed`` scheduler at ``address``; the bag bytes come back to the client,
-so workers need no shared filesystem).
+points, spawn for node-graph points; the default) and ``dask`` (an existing ``distributed`` scheduler
+at ``address``; the bag bytes come back to the client, so workers need no shared filesystem).
 
 In a sweep the bag is written in the worker process after the run, not by ``kiro sim``'s background
 writer process: with one worker per core the extra process only competes for the same cores.
