@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kiro_hydraulic.config import INF, SCHEMA, load_config
+from kiro_hydraulic.config import INF, SCHEMA, load_config, parse_override
 
 LATE = ("tank.", "shaping.", "scenario.", "task.force_desired_n", "impedance.guarded_approach",
         "impedance.approach_speed_mm_s", "controller.variant")
@@ -225,9 +225,13 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="also write every run's result to this file")
     ap.add_argument("--graph", action="store_true", help="audit the graph.* and rt.* parameters instead, each "
                     "through a `kiro run` of --duration (default here 0.5 s) as real node processes")
+    ap.add_argument("--with", dest="extra", action="append", default=[], metavar="NAME=VALUE",
+                    help="also set this parameter in every run (repeatable), e.g. rt.enabled=false")
     args = ap.parse_args(argv)
     names = {n.strip() for n in args.params.split(",")} if args.params else None
-    todo = [r for r in runs(names) if r["name"].startswith(GRAPH_PREFIXES) == args.graph]
+    extra = dict(parse_override(x) for x in args.extra)
+    todo = [{**r, "overrides": {**extra, **r["overrides"]}} for r in runs(names)
+            if r["name"].startswith(GRAPH_PREFIXES) == args.graph]
     duration = 0.5 if args.graph and args.duration == 1.0 else args.duration
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     results = []
