@@ -66,9 +66,12 @@ pytestmark = pytest.mark.graph  # starts the node graph (kiro run / run_graph)
 
 
 def run_hostile(tmp_path, mode: str, duration: float, plan: dict):
+    # rt.enabled false: the hostile publisher is a normal-priority process, which a FIFO graph on a saturated
+    # machine starves so long that the plant may never see its writer (decision 0010, "Restarts"); the checks
+    # here are the nodes' input checks, which do not depend on the scheduling
     cfg = load_config("step_wall", overrides={"scenario.duration_s": duration, "graph.extra_subscribers": 1,
                                               "graph.fault_report_period_s": 0.2, "graph.inject": INJECT,
-                                              "graph.mode": mode})
+                                              "graph.mode": mode, "rt.enabled": False})
     bag = tmp_path / f"{mode}.mcap"
     result: dict = {}
     with claim_domain() as domain:
