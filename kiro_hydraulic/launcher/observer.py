@@ -43,6 +43,7 @@ class GraphObserver:
         self.joined: set[str] = set()  # the nodes that have joined: they take every input from now on
         self.done: set[str] = set()  # the nodes that have published their outputs of the last period
         self.timing: dict[str, dict] = {}  # node name -> its final timing summary
+        self.waiting: dict[str, str] = {}  # node name -> its latest "waiting for ..." (before it is ready)
         self.received = 0  # /diagnostics messages taken
 
     def _on_diagnostics(self, msg) -> None:
@@ -58,6 +59,8 @@ class GraphObserver:
                 self.joined.add(node)
             if (what, st.message) == ("graph", T.GRAPH_DONE):
                 self.done.add(node)
+            if what == "graph" and st.message.startswith("waiting for "):
+                self.waiting[node] = st.message
             if what == "timing" and st.message == T.TIMING_FINAL:
                 summary = next((v.value for v in st.values if v.key == "summary"), None)
                 if summary is not None:

@@ -170,10 +170,9 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
                                        + tail(log_dir / f"{dead[0]}.log"))
                 if time.perf_counter() - t0 > timeout_s:
                     if observer.stepping_at is None:  # never started: say what the nodes still wait for
-                        waits = [ln for ln in (log_dir / f"{plant_proc}.log").read_text(errors="replace").splitlines()
-                                 if "waiting for" in ln]
+                        waits = [f"{n} {m}" for n, m in observer.waiting.items()]
                         raise RuntimeError(f"the graph did not start within {timeout_s:.0f} s: "
-                                           + (waits[-1].split("]: ", 1)[-1] if waits else "no node said why")
+                                           + ("; ".join(waits) if waits else "no node said why")
                                            + f" (graph.extra_subscribers = {cfg['graph.extra_subscribers']} "
                                            "subscribers besides the graph's own must join)")
                     raise RuntimeError(f"run did not end within {timeout_s:.0f} s")
