@@ -28,11 +28,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from kiro_hydraulic.cli.run import summary_from_bag  # noqa: E402
 from kiro_hydraulic.config import load_config  # noqa: E402
 from kiro_hydraulic.launcher.domain import claim_domain, graph_env  # noqa: E402
 from kiro_hydraulic.launcher.processes import LAYOUTS, recorder_available  # noqa: E402
 from kiro_hydraulic.launcher.run import graph_overrides, run_graph  # noqa: E402
+from kiro_hydraulic.sim.bag_summary import summary_from_bag  # noqa: E402
 
 RING_CHILD = r'''
 import sys, time, rclpy

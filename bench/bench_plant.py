@@ -61,7 +61,7 @@ def bench_step(plant: Plant, U: np.ndarray) -> float:
 
 
 def bench_advance(plant: Plant, U: np.ndarray) -> float:
-    args, dt, substeps = plant._args, plant.dt, plant.substeps
+    args, dt, substeps = plant.model_args, plant.dt, plant.substeps
 
     def run():
         y = plant.initial_state()
@@ -87,7 +87,7 @@ def main() -> None:
     period_us = plant.dt * 1e6
     for u in U[:50]:  # warm-up: numba compilation (or cache load) and Pinocchio first calls
         plant.step(u)
-    plant_advance(0.0, plant.dt, configured, plant.y, U[0], *plant._args)
+    plant_advance(0.0, plant.dt, configured, plant.y, U[0], *plant.model_args)
 
     print(
         f"plant benchmark: {RUNS} runs x {N_STEPS} periods of {plant.dt * 1e3:g} ms, median; "

@@ -191,14 +191,14 @@ def main() -> int:
                     help="as kiro run records: the publisher sends /clock (k ms) before each step, "
                     "the recorder runs on use_sim_time")
     ap.add_argument("--runs", type=int, default=1, help="repeat, and print the median CPU share and drops")
-    ap.add_argument("--_publish", action="store_true", help=argparse.SUPPRESS)
-    ap.add_argument("--_ste", metavar="BAG", help=argparse.SUPPRESS)
+    ap.add_argument("--_publish", dest="child_publish", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--_ste", dest="child_ste", metavar="BAG", help=argparse.SUPPRESS)
     a = ap.parse_args()
-    if a._publish:
+    if a.child_publish:
         publisher(a.topics, a.rate, a.seconds, a.pub_depth, a.sim_time)
         return 0
-    if a._ste:
-        executor_recorder(a._ste, a.topics)
+    if a.child_ste:
+        executor_recorder(a.child_ste, a.topics)
         return 0
     for executor in ([False, True] if a.executor else [False]):
         results = []

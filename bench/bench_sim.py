@@ -48,7 +48,7 @@ def profile_blocks(duration_s: float = 12.0) -> dict[str, float]:
         c2 = clock()
         new_ref = e.outer.step(t, m.wrench, m.q)
         c3 = clock()
-        e._record(tr, k, t, m, z, ref, u)
+        e.record_period(tr, k, t, m, z, ref, u)
         c4 = clock()
         ref = new_ref
         if k + 1 < e.n_steps:

@@ -1,9 +1,11 @@
 """The graph's topics: one table that the engine's bags, the nodes and the README share.
 
 Each row (:class:`Topic`) says what a topic carries, who publishes it, which graph nodes read it, its
-rate and QoS, and holds its encoder: the engine's recording (sim/recording.py) and the publishing node
-(``GraphNode.send``) make every message with it, the nodes' publishers take their QoS from it and the
-join handshake waits for its readers (docs/architecture.md, "One graph description").
+rate and QoS, and holds its encoder and its decoder: the engine's recording (sim/recording.py) and the
+publishing node (``GraphNode.send``) make every message with the encoder, the reading nodes
+(``InputGuard.check``) and the bag readers (``sim.recording.load_signals``) read it with the decoder;
+the nodes' publishers take their QoS from the row and the join handshake waits for its readers
+(docs/architecture.md, "One graph description").
 
 Names are relative (a namespace or remap moves the whole graph) except ``/clock``,
 ``/diagnostics`` and ``/parameter_events``, which ROS tools expect at the root. Units are SI
@@ -27,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
-from kiro_hydraulic.bag import cdr, msgdefs
+from kiro_hydraulic.bag import cdr, msgdefs, wire
 
 
 @dataclass(frozen=True)
@@ -36,8 +38,11 @@ class Topic:
 
     ``encode(stamp_ns, *values) -> bytes`` is the one encoder of the topic: the engine's bags
     (sim/recording.py) and the publishing node call it with the same values, so a ``kiro sim`` bag and
-    a bag of the graph come from the same code per topic. ``readers``: the graph nodes that subscribe
-    (the start-up handshake waits for them; the recorder and other tools come on top)."""
+    a bag of the graph come from the same code per topic. ``decode(buf, finite=True)`` is its inverse,
+    ``(stamp_ns, *values)`` (stamp None for an unstamped message), or :class:`~kiro_hydraulic.bag.wire.Malformed`
+    with the reason when the bytes are not such a message (wrong type, lengths, joint names, stamp; with
+    ``finite``, a NaN or ±Inf value). ``readers``: the graph nodes that subscribe (the start-up handshake
+    waits for them; the recorder and other tools come on top)."""
 
     name: str
     schema: str  # pkg/msg/Type
@@ -47,6 +52,7 @@ class Topic:
     qos: str = "reliable, volatile, keep_last 1000"
     readers: tuple[str, ...] = ()
     encode: Callable[..., bytes] | None = field(default=None, compare=False, repr=False)
+    decode: Callable[..., tuple] | None = field(default=None, compare=False, repr=False)
 
 
 JOINT_STATES = "joint_states"
@@ -124,44 +130,94 @@ def _clock(ns: int) -> bytes:
     return cdr.encode_clock(ns)
 
 
+# --- the decoders: CDR bytes -> (stamp [ns] or None, values), the inverse of the encoder above --------
+_NAMES = tuple(n.encode() for n in JOINT_NAMES)
+_ALL = ("position", "velocity", "effort")
+
+
+def _joint_state_in(buf: bytes, finite: bool = True):
+    return wire.read_joint_state(buf, _NAMES, _ALL, finite)
+
+
+def _measured_joints_in(buf: bytes, finite: bool = True):
+    ns, q, _velocity, force = wire.read_joint_state(buf, _NAMES, ("position",), finite)  # a velocity: checked
+    return ns, q, force
+
+
+def _pressures_in(buf: bytes, finite: bool = True):
+    p = wire.read_float64_multi_array(buf, len(PRESSURE_LABELS), finite)
+    return None, p[:6], p[6:]
+
+
+def _wrench_in(buf: bytes, finite: bool = True):
+    return wire.read_stamped_doubles(buf, 6, finite)
+
+
+def _pose_in(buf: bytes, finite: bool = True):
+    ns, v = wire.read_stamped_doubles(buf, 7, finite)
+    return ns, v[:3], v[3:]
+
+
+def _float64_in(buf: bytes, finite: bool = True):
+    return None, wire.read_float64(buf, finite)
+
+
+def _valve_command_in(buf: bytes, finite: bool = True):
+    ns, _, _, u = wire.read_joint_state(buf, _NAMES, ("effort",), finite)
+    return ns, u
+
+
+def _tank_state_in(buf: bytes, finite: bool = True):
+    row = wire.read_float64_multi_array(buf, len(TANK_STATE_LABELS), finite=False)
+    if finite:  # the energy is NaN for the conventional variant (no tank)
+        wire.check_finite(row[1:])
+    return (None, *(float(v) for v in row))
+
+
+def _bool_in(buf: bytes, _finite: bool = True):
+    return None, wire.read_bool(buf)
+
+
 TOPICS: tuple[Topic, ...] = (
     Topic(JOINT_STATES, msgdefs.JOINT_STATE, PLANT, "1 kHz",
           "encoder angles `position` [rad]; `effort` = actuator force A1·P1 − A2·P2 from the pressure "
           "sensors [N, joint 6: N·m]; no velocity (not measured)",
-          readers=(ESTIMATOR, CONTROLLER, IMPEDANCE), encode=_measured_joints),
+          readers=(ESTIMATOR, CONTROLLER, IMPEDANCE), encode=_measured_joints, decode=_measured_joints_in),
     Topic(CHAMBER_PRESSURES, msgdefs.FLOAT64_MULTI_ARRAY, PLANT, "1 kHz",
           "P1 (cap side) of joints 1-6 then P2 (rod side) [Pa gauge]; labels in the layout",
-          readers=(CONTROLLER,), encode=_pressures),
+          readers=(CONTROLLER,), encode=_pressures, decode=_pressures_in),
     Topic(WRENCH, msgdefs.WRENCH_STAMPED, PLANT, "1 kHz",
           "F/T sensor: force [N] and torque [N·m] the tool exerts on the environment, frame base_link",
-          readers=(CONTROLLER, IMPEDANCE), encode=_wrench),
+          readers=(CONTROLLER, IMPEDANCE), encode=_wrench, decode=_wrench_in),
     Topic(EE_POSE, msgdefs.POSE_STAMPED, PLANT, "1 kHz",
-          "true tool pose (tool0) in base_link [m]; realtime: at graph.realtime_aux_rate_hz", encode=_pose),
+          "true tool pose (tool0) in base_link [m]; realtime: at graph.realtime_aux_rate_hz",
+          encode=_pose, decode=_pose_in),
     Topic(WALL_POSITION, msgdefs.FLOAT64, PLANT, "1 kHz",
           "scenario wall position x_env [m] (ground truth); realtime: at graph.realtime_aux_rate_hz",
-          encode=_float64),
+          encode=_float64, decode=_float64_in),
     Topic(ESTIMATED, msgdefs.JOINT_STATE, ESTIMATOR, "1 kHz",
           "SOED estimates: `position` z0 [rad], `velocity` z1 [rad/s], `effort` z2 = acceleration [rad/s²]",
-          readers=(CONTROLLER,), encode=_joint_state),
+          readers=(CONTROLLER,), encode=_joint_state, decode=_joint_state_in),
     Topic(VALVE_COMMAND, msgdefs.JOINT_STATE, CONTROLLER, "1 kHz",
           "valve voltages u of joints 1-6 in `effort` [V], saturated at ±valve_voltage_limit_v; stamped with the "
           "period t_k of the measurement it was computed from (held over [t_k, t_k+1]); no position/velocity",
-          readers=(PLANT,), encode=_valve_command),
+          readers=(PLANT,), encode=_valve_command, decode=_valve_command_in),
     Topic(JOINT_REFERENCE, msgdefs.JOINT_STATE, IMPEDANCE, "1 kHz",
           "inner-loop reference q_d [rad], q̇_d [rad/s], `effort` = q̈_d [rad/s²]",
-          readers=(CONTROLLER, PLANT), encode=_joint_state),
+          readers=(CONTROLLER, PLANT), encode=_joint_state, decode=_joint_state_in),
     Topic(EE_POSE_DESIRED, msgdefs.POSE_STAMPED, IMPEDANCE, "1 kHz",
-          "task trajectory x_d [m], held orientation; realtime: at graph.realtime_aux_rate_hz", encode=_pose),
+          "task trajectory x_d [m], held orientation; realtime: at graph.realtime_aux_rate_hz",
+          encode=_pose, decode=_pose_in),
     Topic(EE_POSE_COMMANDED, msgdefs.POSE_STAMPED, IMPEDANCE, "1 kHz",
           "impedance output x_ref (faded after a detection) handed to IK [m]; realtime: at graph.realtime_aux_rate_hz",
-          encode=_pose),
+          encode=_pose, decode=_pose_in),
     Topic(TANK_STATE, msgdefs.FLOAT64_MULTI_ARRAY, IMPEDANCE, "1 kHz",
           "[tank energy T (J), α, β, γ, φ, detected, armed]; NaN energy for the conventional variant",
-          encode=_tank_state),
+          encode=_tank_state, decode=_tank_state_in),
     Topic(VALVES_ENABLED, msgdefs.BOOL, PLANT, "on change",
           "valve amplifier enabled (false while the valve watchdog has the valves centred for longer than a "
           "blip: the outer and inner loops hold the measured pose and re-initialise from it on resume)",
-          LATCHED_QOS, readers=(CONTROLLER, IMPEDANCE), encode=_bool),
+          LATCHED_QOS, readers=(CONTROLLER, IMPEDANCE), encode=_bool, decode=_bool_in),
     Topic(DIAGNOSTICS, msgdefs.DIAGNOSTIC_ARRAY, "every node", "on change + 1 Hz",
           "contact-loss fault (impedance: ERROR once β switches, armed state); valve watchdog (plant: ERROR); "
           "dropped inputs (WARN `<node>: inputs`); sensor faults (ERROR `<node>: sensor fault`); foreign "
@@ -202,6 +258,8 @@ PUBLISHED: tuple[Topic, ...] = TOPICS + (ROBOT_DESCRIPTION_TOPIC,)
 BY_NAME: dict[str, Topic] = {t.name: t for t in PUBLISHED}
 ENCODE: dict[str, Callable[..., bytes]] = {t.name: t.encode for t in PUBLISHED if t.encode is not None}
 """topic -> its encoder ``(stamp_ns, *values) -> bytes`` (the engine's bags and the nodes)."""
+DECODE: dict[str, Callable[..., tuple]] = {t.name: t.decode for t in PUBLISHED if t.decode is not None}
+"""topic -> its decoder ``(buf, finite=True) -> (stamp_ns or None, *values)`` (the nodes' inputs, the bag readers)."""
 
 
 def published_by(node: str) -> tuple[str, ...]:

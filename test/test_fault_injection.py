@@ -18,10 +18,10 @@ from rclpy.serialization import deserialize_message
 from ros_procs import ROOT, ros_env
 
 from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag import wire
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.launcher.run import graph_overrides, run_graph
-from kiro_hydraulic.nodes import wire
 
 pytestmark = pytest.mark.graph
 MS = 1_000_000

@@ -9,13 +9,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import cdr
+from kiro_hydraulic.bag.wire import joint_state, wrench_stamped
 from kiro_hydraulic.config import ConfigError, load_config, parse_faults
 from kiro_hydraulic.model.arm import JOINT_NAMES
 from kiro_hydraulic.model.plant import Plant
 from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.faults import offset_message
-from kiro_hydraulic.nodes.wire import joint_state, wrench_stamped
 
 CFG = load_config("step_wall")
 DT = 1_000_000
@@ -71,17 +72,16 @@ def test_wrench_beyond_the_rated_range_is_a_sensor_fault_reported_once_and_clear
     g = FakeNode()
     guard = inputs.InputGuard(g, 1.0, CFG)
     g.now_ns = 10 * DT
-    assert guard.check("wrench", inputs.wrench_stamped, _wrench(1 * DT, [100.0, 0, 0])) is not None
+    assert guard.check("wrench", _wrench(1 * DT, [100.0, 0, 0])) is not None
     for k in (2, 3, 4):
-        assert guard.check("wrench", inputs.wrench_stamped, _wrench(k * DT, [1e9, 0, 0])) is None
+        assert guard.check("wrench", _wrench(k * DT, [1e9, 0, 0])) is None
         assert isinstance(guard.bad, inputs.Implausible) and guard.bad.stamp_ns == k * DT
     assert guard.faults == {"wrench": "force beyond rated range"}
-    assert guard.check("wrench", inputs.wrench_stamped, _wrench(5 * DT, [1999.0, 0, 0])) is not None
+    assert guard.check("wrench", _wrench(5 * DT, [1999.0, 0, 0])) is not None
     assert guard.faults == {} and guard.counts["wrench: force beyond rated range"] == 3 and guard.dropped == 3
     faults = [st for st in g.diag if st[1] == "test_node: sensor fault"]
     assert [st[0] for st in faults] == [2, 0], faults  # one ERROR when it starts, one OK when it ends
-    assert guard.check("wrench", inputs.wrench_stamped,
-                       cdr.encode_wrench_stamped(6 * DT, "base_link", np.zeros(3), [0, 201.0, 0])) is None
+    assert guard.check("wrench", cdr.encode_wrench_stamped(6 * DT, "base_link", np.zeros(3), [0, 201.0, 0])) is None
     assert guard.bad.reason == "torque beyond rated range"
 
 
@@ -90,13 +90,11 @@ def test_pressures_below_the_floor_or_above_one_and_a_half_supply_are_sensor_fau
     guard = inputs.InputGuard(g, 1.0, CFG)
     ps = CFG["hydraulics.supply_pressure_pa"]
     ok = np.full(12, 0.5 * ps)
-    assert guard.check("chamber_pressures", inputs.float64_multi_array, cdr.encode_float64_multi_array(ok), 12) \
-        is not None
+    assert guard.check("chamber_pressures", cdr.encode_float64_multi_array(ok)) is not None
     for bad in (CFG["sensors.pressure_min_pa"] - 1e3, 1.5 * ps * 1.001):
         p = ok.copy()
         p[7] = bad
-        assert guard.check("chamber_pressures", inputs.float64_multi_array, cdr.encode_float64_multi_array(p),
-                           12) is None
+        assert guard.check("chamber_pressures", cdr.encode_float64_multi_array(p)) is None
         assert guard.bad.reason == "pressure out of range"
 
 
@@ -105,17 +103,17 @@ def test_joint_states_30_degrees_off_are_rejected_until_the_real_angles_return()
     guard = inputs.InputGuard(g, 1.0, CFG)
     g.now_ns = 10**12
     q = Q0.copy()
-    assert guard.check("joint_states", inputs.joint_state, _js(0, q)) is not None
+    assert guard.check("joint_states", _js(0, q)) is not None
     off = q + np.radians([0, 30, 0, 0, 0, 0])  # inside the joint limits: only the rate check can tell
     for k in range(1, 201):  # 200 ms of a sustained offset: never taken for motion
-        assert guard.check("joint_states", inputs.joint_state, _js(k * DT, off)) is None, k
+        assert guard.check("joint_states", _js(k * DT, off)) is None, k
         assert guard.bad.reason == "angle jump beyond joint rate limit"
     back = q + 1e-4  # the held arm barely moved meanwhile
-    assert guard.check("joint_states", inputs.joint_state, _js(201 * DT, back)) is not None
+    assert guard.check("joint_states", _js(201 * DT, back)) is not None
     assert guard.faults == {} and guard.counts == {"joint_states: angle jump beyond joint rate limit": 200}
     beyond = back.copy()
     beyond[4] = np.radians(CFG["robot.joint_upper_deg"][4] + CFG["sensors.joint_limit_margin_deg"] + 0.1)
-    assert guard.check("joint_states", inputs.joint_state, _js(202 * DT, beyond)) is None
+    assert guard.check("joint_states", _js(202 * DT, beyond)) is None
     assert guard.bad.reason == "angle beyond joint limit"
 
 
@@ -124,10 +122,10 @@ def test_a_self_consistent_faulty_stream_is_accepted_again_after_the_reaccept_ti
     g = FakeNode()
     guard = inputs.InputGuard(g, 1.0, CFG)
     g.now_ns = 10**13
-    guard.check("joint_states", inputs.joint_state, _js(0, Q0))
+    guard.check("joint_states", _js(0, Q0))
     off = Q0 + np.radians([0, 30, 0, 0, 0, 0])
     n = int(inputs.REACCEPT_S * 1e9 / DT)
-    results = [guard.check("joint_states", inputs.joint_state, _js(k * DT, off)) is not None for k in range(1, n + 2)]
+    results = [guard.check("joint_states", _js(k * DT, off)) is not None for k in range(1, n + 2)]
     assert not any(results[:n]) and results[n]
 
 
@@ -136,17 +134,17 @@ def test_stamps_ahead_of_the_clock_or_behind_the_newest_accepted_are_dropped_and
     guard = inputs.InputGuard(g, 1.0, CFG)
     tol = int(CFG["graph.stamp_tolerance_s"] * 1e9)
     g.now_ns = 5 * 10**9
-    assert guard.check("joint_states", inputs.joint_state, _js(g.now_ns, Q0)) is not None
-    assert guard.check("joint_states", inputs.joint_state, _js(g.now_ns + 10_000 * 10**9, Q0)) is None
+    assert guard.check("joint_states", _js(g.now_ns, Q0)) is not None
+    assert guard.check("joint_states", _js(g.now_ns + 10_000 * 10**9, Q0)) is None
     assert guard.bad.reason == "stamp ahead"
-    assert guard.check("joint_states", inputs.joint_state, _js(g.now_ns + tol + 1, Q0)) is None
-    assert guard.check("joint_states", inputs.joint_state, _js(g.now_ns - DT, Q0)) is None
+    assert guard.check("joint_states", _js(g.now_ns + tol + 1, Q0)) is None
+    assert guard.check("joint_states", _js(g.now_ns - DT, Q0)) is None
     assert guard.bad.reason == "stamp behind"
     # -10 000 s from 5 s is a negative stamp: not even a time
     neg = bytearray(_js(0, Q0))
     neg[4:8] = (-9995).to_bytes(4, "little", signed=True)
-    assert guard.check("joint_states", inputs.joint_state, bytes(neg)) is None and guard.bad.reason == "bad stamp"
-    assert guard.check("joint_states", inputs.joint_state, _js(g.now_ns + tol, Q0)) is not None
+    assert guard.check("joint_states", bytes(neg)) is None and guard.bad.reason == "bad stamp"
+    assert guard.check("joint_states", _js(g.now_ns + tol, Q0)) is not None
     assert guard.counts == {"joint_states: stamp ahead": 2, "joint_states: stamp behind": 1,
                             "joint_states: bad stamp": 1}
 
@@ -155,11 +153,11 @@ def test_payloads_that_are_not_plain_cdr_or_carry_trailing_bytes_are_undecodable
     good = _js(0, Q0)
     for bad in (b"\x00\x00\x00\x00" + good[4:], good + bytes(9), good[:-9], good[:20], b"", bytes(3)):
         with pytest.raises(inputs.Malformed):
-            inputs.joint_state(bad)
+            T.DECODE[T.JOINT_STATES](bad)
     full = cdr.encode_joint_state(0, "", JOINT_NAMES, Q0, np.zeros(6), np.zeros(6))  # ends without padding
-    inputs.joint_state(full + bytes(8))  # the padding a serializer may add
+    T.DECODE[T.JOINT_STATES](full + bytes(8))  # the padding a serializer may add
     with pytest.raises(inputs.Malformed):
-        inputs.bool_(cdr.encode_bool(True) + bytes(8))
+        T.DECODE[T.VALVES_ENABLED](cdr.encode_bool(True) + bytes(8))
 
 
 def test_the_estimator_survives_stamps_ten_thousand_seconds_ahead_and_behind(ros_context):

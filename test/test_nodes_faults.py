@@ -23,7 +23,7 @@ from ros_procs import ROOT, finish, ros_env, start
 from test_nodes_lockstep import bag_messages
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import cdr
+from kiro_hydraulic.bag import cdr, wire
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.main import simulate
 from kiro_hydraulic.config import load_config
@@ -31,7 +31,6 @@ from kiro_hydraulic.launcher.domain import claim_domain
 from kiro_hydraulic.launcher.run import run_graph
 from kiro_hydraulic.model.arm import JOINT_NAMES
 from kiro_hydraulic.model.plant import Plant
-from kiro_hydraulic.nodes import wire
 
 pytestmark = pytest.mark.graph  # starts ROS node processes
 

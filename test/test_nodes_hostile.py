@@ -38,12 +38,12 @@ from ros_procs import ROOT, finish, ros_env, start
 from test_nodes_lockstep import bag_messages
 
 from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag import wire
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.main import simulate
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.launcher.domain import claim_domain
 from kiro_hydraulic.launcher.run import run_graph
-from kiro_hydraulic.nodes import inputs, wire
 
 NS = 1_000_000_000
 INJECT = "offset:wrench@3.0:1e9:0.1,offset:joint_states@3.6:0.5236:0.1"
@@ -269,8 +269,8 @@ def check_holds(msgs, windows=FAULTS) -> int:
     refs = []
     for buf in msgs[T.JOINT_REFERENCE]:
         try:
-            refs.append(inputs.joint_state(buf, ("position", "velocity", "effort")))
-        except inputs.Malformed:
+            refs.append(T.DECODE[T.JOINT_REFERENCE](buf))
+        except wire.Malformed:
             pass
     n = 0
     for name, (a, d) in windows.items():

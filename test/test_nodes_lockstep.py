@@ -14,14 +14,13 @@ from probe import Probe
 from rclpy.serialization import deserialize_message
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import BagWriter, qos_yaml
+from kiro_hydraulic.bag import BagWriter, qos_yaml, wire
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.main import simulate
 from kiro_hydraulic.config import BY_NAME, load_config
 from kiro_hydraulic.launcher.domain import claim_domain
 from kiro_hydraulic.launcher.processes import LAYOUTS, recorder_available
 from kiro_hydraulic.launcher.run import run_graph
-from kiro_hydraulic.nodes import wire
 from kiro_hydraulic.nodes.join import GRAPH_NODES
 from kiro_hydraulic.nodes.params import ROS_OWN
 from kiro_hydraulic.sim.recording import load_signals, run_metadata

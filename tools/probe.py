@@ -8,7 +8,7 @@
 Not part of the installed package: tests and bench/ put tools/ on ``sys.path``.
 
 It counts as one of ``graph.extra_subscribers``. Messages are kept as bytes; decode them with
-:mod:`kiro_hydraulic.nodes.wire` or ``rclpy.serialization.deserialize_message``.
+:mod:`kiro_hydraulic.bag.wire` or ``rclpy.serialization.deserialize_message``.
 """
 
 from __future__ import annotations

@@ -3,7 +3,8 @@
 * :mod:`.cdr` -- ``encode_*`` functions, plain values -> CDR bytes identical to rclpy's;
 * :mod:`.msgdefs` -- complete ``ros2msg`` schema texts and the schema-name constants;
 * :mod:`.writer` -- :class:`BagWriter` (MCAP, profile ``ros2``) and :func:`qos_yaml`;
-* :mod:`.reader` -- :func:`read_messages` and :func:`topic_counts` for reading bags back.
+* :mod:`.reader` -- :func:`read_raw`, :func:`read_messages` and :func:`topic_counts` for reading bags back;
+* :mod:`.wire` -- reading the CDR bytes back (field readers and the checked readers of the topic decoders).
 
 All stamps and times are integer nanoseconds.
 """
@@ -31,7 +32,7 @@ from .msgdefs import (
     STRING,
     WRENCH_STAMPED,
 )
-from .reader import read_messages, read_metadata, topic_counts
+from .reader import read_messages, read_metadata, read_raw, topic_counts
 from .writer import BagWriter, qos_policies, qos_yaml, qos_yaml_from_text
 
 __all__ = [
@@ -60,5 +61,6 @@ __all__ = [
     "qos_yaml_from_text",
     "read_messages",
     "read_metadata",
+    "read_raw",
     "topic_counts",
 ]

@@ -1,4 +1,5 @@
-"""Reading MCAP bags back (tests, summaries): messages decoded by ``mcap_ros2``."""
+"""Reading MCAP bags back: the raw CDR bytes of each message (summaries decode them with the topic
+table's decoders), or messages decoded by ``mcap_ros2`` (tests, any message type)."""
 
 from collections.abc import Iterable, Iterator
 from os import PathLike
@@ -20,6 +21,13 @@ def read_messages(path: str | PathLike, topics: Iterable[str] | None = None
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for schema, channel, message, decoded in reader.iter_decoded_messages(topics=topics):
             yield channel.topic, schema.name, message.log_time, message.publish_time, decoded
+
+
+def read_raw(path: str | PathLike, topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, int, bytes]]:
+    """Yield ``(topic, schema_name, log_time_ns, cdr_bytes)`` in log-time order (``topics``: only those)."""
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages(topics=topics):
+            yield channel.topic, schema.name if schema is not None else "", message.log_time, message.data
 
 
 def topic_counts(path: str | PathLike) -> dict[str, int]:

@@ -41,28 +41,11 @@ import tempfile
 from pathlib import Path
 
 from kiro_hydraulic import graph
-from kiro_hydraulic import topics as T
 from kiro_hydraulic.config import ConfigError, load_layers, parse_override
 from kiro_hydraulic.launcher.domain import claim_domain, requested_domain
 from kiro_hydraulic.launcher.processes import LAYOUTS, recorder_available
 from kiro_hydraulic.launcher.run import graph_faults, graph_overrides, parse_injections, run_graph, run_report
-
-
-def summary_from_bag(bag: Path, cfg=None) -> dict:
-    """The bag's summary (complete or not), with the recorder's lost samples per 1 kHz topic given ``cfg``."""
-    from kiro_hydraulic.sim.bag_summary import recorder_losses, summarize_bag
-
-    summary, warnings = summarize_bag(bag)
-    if warnings:
-        summary["warnings"] = warnings
-    if cfg is not None:
-        expected = int(round(float(cfg["scenario.duration_s"]) / float(cfg["plant.dt_s"]))) + 1
-        every = T.aux_every(cfg["graph.mode"], float(cfg["graph.realtime_aux_rate_hz"]), float(cfg["plant.dt_s"]))
-        losses = recorder_losses(bag, expected, every)
-        if losses is not None:
-            summary["recorded_samples"] = losses
-            summary["lost_samples"] = sum(v["lost"] for v in losses.values())
-    return summary
+from kiro_hydraulic.sim.bag_summary import summary_from_bag
 
 
 class Terminated(Exception):

@@ -103,9 +103,11 @@ class Plant:
         self.dt = float(cfg["plant.dt_s"])
         self.substeps = int(cfg["plant.substeps"])
         Rp, pp, mass, com, inertia, armature, gravity, tool = self.arm.arrays
-        self._args = (Rp, pp, tool, mass, com, inertia, armature, gravity, self.hp.geometry(),
-                      self.hp.chamber(), self.hp.scalars(), env_mod.environment_vector(cfg))
-        self.env = self._args[-1]
+        self.model_args = (Rp, pp, tool, mass, com, inertia, armature, gravity, self.hp.geometry(),
+                           self.hp.chamber(), self.hp.scalars(), env_mod.environment_vector(cfg))
+        """The compiled model's arrays, in the order :func:`plant_rhs` and :func:`plant_advance` take them
+        after the state and the valve voltages (benchmarks call the kernels with them)."""
+        self.env = self.model_args[-1]
         self._noise = (float(cfg["sensors.encoder_noise_rad"]), float(cfg["sensors.pressure_noise_pa"]),
                        float(cfg["sensors.force_noise_n"]))
         self._rng = np.random.default_rng(int(cfg["sensors.seed"]))
@@ -148,18 +150,18 @@ class Plant:
     def step(self, u) -> Measurement:
         """Hold valve voltages ``u`` [V] for one period; return the sensors at the period's end."""
         self.u = np.asarray(u, dtype=float).copy()
-        self.y = plant_advance(self.t, self.dt, self.substeps, self.y, self.u, *self._args)
+        self.y = plant_advance(self.t, self.dt, self.substeps, self.y, self.u, *self.model_args)
         self.k += 1
         return self.measure()
 
     def rhs(self, t: float, y: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The compiled right-hand side (for reference integrators and tests)."""
-        return plant_rhs(t, np.asarray(y, float), np.asarray(u, float), *self._args)[0]
+        return plant_rhs(t, np.asarray(y, float), np.asarray(u, float), *self.model_args)[0]
 
     def rhs_pinocchio(self, t: float, y: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The same right-hand side with the rigid-body part from Pinocchio's ABA (reference)."""
         q, v, p1, p2 = y[0:6], y[6:12], y[12:18], y[18:24]
-        geom, chamber, scal = self._args[8:11]
+        geom, chamber, scal = self.model_args[8:11]
         p_tool, _ = self.arm.tool_pose(q)
         v_tool = self.arm.jacobian(q)[:3] @ v
         f_ext = env_mod.contact_force(p_tool, v_tool, t, self.env)
@@ -172,7 +174,7 @@ class Plant:
     # --- sensors ----------------------------------------------------------------------------
     def measure(self) -> Measurement:
         q, v, p1, p2 = self.y[0:6], self.y[6:12], self.y[12:18], self.y[18:24]
-        p_tool, quat, v_tool = rb.tool_state(q, v, *self._args[0:3])  # compiled, same model as arm.tool_pose
+        p_tool, quat, v_tool = rb.tool_state(q, v, *self.model_args[0:3])  # compiled, same model as arm.tool_pose
         f = env_mod.contact_force(p_tool, v_tool, self.t, self.env)
         n_q, n_p, n_f = self._noise
         if n_q or n_p or n_f:
@@ -180,7 +182,7 @@ class Plant:
             p1 = p1 + n_p * self._rng.standard_normal(N)
             p2 = p2 + n_p * self._rng.standard_normal(N)
             f = f + n_f * self._rng.standard_normal(3)
-        chamber = self._args[9]
+        chamber = self.model_args[9]
         return Measurement(
             t=self.t,
             q=q.copy(),

@@ -43,47 +43,49 @@ class ControllerInputs:
         self.z: dict[int, np.ndarray] = {}
         self.r: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         # (DDS source time [ns], pressures); unstamped: a period's are the first sent after its joint_states
-        self.p: deque[tuple[int, np.ndarray]] = deque(maxlen=MAX_PENDING)
+        self.p: deque[tuple[int, tuple[np.ndarray, np.ndarray]]] = deque(maxlen=MAX_PENDING)
         self.p_wall = 0.0  # monotonic time the newest pressures arrived [s]
-        self.p_good: np.ndarray | None = None  # the last plausible pressures [Pa]
+        self.p_good: tuple[np.ndarray, np.ndarray] | None = None  # the last plausible (P1, P2) [Pa]
         self.good: dict[str, object] = {}  # last good value per stamped input
 
     # --- handlers (bytes, info) --------------------------------------------------------------------
     def on_joint_states(self, buf: bytes, info) -> None:
-        got = self._take(T.JOINT_STATES, self.q, inputs.joint_state, buf)
+        got = self._take(T.JOINT_STATES, self.q, buf)
         if got is not None:
             self.put(T.JOINT_STATES, self.q, got[0], (got[1], info["source_timestamp"]))
 
     def on_pressures(self, buf: bytes, info) -> None:
-        p = self.guard.check(T.CHAMBER_PRESSURES, inputs.float64_multi_array, buf, 12)
-        if p is None:  # a sensor fault stands in for its period with the last good pressures; malformed: dropped
+        got = self.guard.check(T.CHAMBER_PRESSURES, buf)
+        if got is None:  # a sensor fault stands in for its period with the last good pressures; malformed: dropped
             if not isinstance(self.guard.bad, inputs.Implausible) or self.p_good is None:
                 return
             self.guard.note(T.CHAMBER_PRESSURES, "held")
             p = self.p_good
+        else:
+            p = got[1:]  # (P1, P2)
         self.p_good = p
         self.put_pressures(info["source_timestamp"], p)
         self.p_wall = time.monotonic()
         self.arrived()
 
     def on_wrench(self, buf: bytes, _info) -> None:
-        got = self._take(T.WRENCH, self.w, inputs.wrench_stamped, buf)
+        got = self._take(T.WRENCH, self.w, buf)
         if got is not None:
             self.put(T.WRENCH, self.w, *got)
 
     def on_estimate(self, buf: bytes, _info) -> None:
-        got = self._take(T.ESTIMATED, self.z, inputs.joint_state, buf, ("position", "velocity", "effort"))
+        got = self._take(T.ESTIMATED, self.z, buf)
         if got is not None:
             self.estimate_arrived(got[0])
             self.put(T.ESTIMATED, self.z, got[0], got[2])
 
     def on_reference(self, buf: bytes, _info) -> None:
-        got = self._take(T.JOINT_REFERENCE, self.r, inputs.joint_state, buf, ("position", "velocity", "effort"))
+        got = self._take(T.JOINT_REFERENCE, self.r, buf)
         if got is not None:
             self.put(T.JOINT_REFERENCE, self.r, got[0], tuple(got[1:]))
 
-    def _take(self, topic: str, store: dict, checker, buf: bytes, *args):
-        got = self.guard.check(topic, checker, buf, *args)
+    def _take(self, topic: str, store: dict, buf: bytes):
+        got = self.guard.check(topic, buf)
         if got is None:
             self.bad(topic, store)
         return got
@@ -92,7 +94,7 @@ class ControllerInputs:
     def put(self, topic: str, store: dict, ns: int, value) -> None:
         raise NotImplementedError
 
-    def put_pressures(self, src_ns: int, p: np.ndarray) -> None:
+    def put_pressures(self, src_ns: int, p: tuple[np.ndarray, np.ndarray]) -> None:
         raise NotImplementedError
 
     def bad(self, topic: str, store: dict) -> None:

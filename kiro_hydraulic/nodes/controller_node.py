@@ -39,7 +39,6 @@ from kiro_hydraulic.control.inner import inner_law
 from kiro_hydraulic.model.arm import KiroArm
 from kiro_hydraulic.model.hydraulics import HydraulicParams
 from kiro_hydraulic.model.plant import initial_configuration, resting_pressures
-from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.controller_inputs import MODES
 from kiro_hydraulic.nodes.graph_node import GraphNode
 from kiro_hydraulic.nodes.lifecycle import run_main
@@ -73,13 +72,13 @@ class ControllerNode(GraphNode):
         self.listen(T.VALVES_ENABLED, self.on_valves_enabled, LATCHED)
 
     def on_valves_enabled(self, buf: bytes, _info) -> None:
-        enabled = self.guard.check(T.VALVES_ENABLED, inputs.bool_, buf)
-        if enabled is not None:
-            self.valves_enabled = enabled
+        got = self.guard.check(T.VALVES_ENABLED, buf)
+        if got is not None:
+            self.valves_enabled = got[1]
 
     # --- the law ---------------------------------------------------------------------------------------
     def compute(self, q, src_ns: int, p, w, z1, r) -> None:
-        """u for the period ``self.t_ns`` from its inputs (pressures ``p`` = P1 then P2), published."""
+        """u for the period ``self.t_ns`` from its inputs (pressures ``p`` = (P1, P2)), published."""
         if not self.started or not self.valves_enabled:  # valves disabled: nothing may wind up
             self.inner.reset()
             if not self.started:
@@ -88,7 +87,7 @@ class ControllerNode(GraphNode):
             self.inner.reset()
             self.publish_u(np.zeros(6), src_ns)
             return
-        u = self.inner.step(q, z1, p[:6], p[6:], w, *r)
+        u = self.inner.step(q, z1, *p, w, *r)
         if not np.isfinite(u).all():  # never command a non-finite voltage: centre, restart the law
             self.guard.note(T.VALVE_COMMAND, "non-finite output")
             u = np.zeros(6)

@@ -25,7 +25,6 @@ import numpy as np
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.control.soed import LevantDifferentiator
-from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.graph_node import GraphNode
 from kiro_hydraulic.nodes.lifecycle import run_main
 
@@ -48,7 +47,7 @@ class EstimatorNode(GraphNode):
         self.listen(T.JOINT_STATES, self.on_joint_states)
 
     def on_joint_states(self, buf: bytes, _info) -> None:
-        got = self.guard.check(T.JOINT_STATES, inputs.joint_state, buf)
+        got = self.guard.check(T.JOINT_STATES, buf)
         if got is None:  # lockstep: the awaited period goes on with the last good angles
             bad = self.guard.bad.stamp_ns
             if self.mode != "lockstep" or self.last_q is None or bad != self.last_ns + self.dt_ns:

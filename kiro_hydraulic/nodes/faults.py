@@ -30,9 +30,8 @@ from collections import deque
 
 import numpy as np
 
-from kiro_hydraulic.bag import cdr
+from kiro_hydraulic.bag import cdr, wire
 from kiro_hydraulic.config import Fault
-from kiro_hydraulic.nodes import wire
 from kiro_hydraulic.topics import PRESSURE_LABELS
 
 

@@ -86,9 +86,10 @@ class ImpedanceNode(GraphNode):
         self.listen(T.VALVES_ENABLED, self.on_valves_enabled, LATCHED)
 
     def on_valves_enabled(self, buf: bytes, _info) -> None:
-        enabled = self.guard.check(T.VALVES_ENABLED, inputs.bool_, buf)
-        if enabled is None or enabled == self.valves_enabled:
+        got = self.guard.check(T.VALVES_ENABLED, buf)
+        if got is None or got[1] == self.valves_enabled:
             return
+        enabled = got[1]
         before, self.valves_enabled = self.valves_enabled, enabled
         if before is None and enabled and not self.mid_run:  # the normal start
             return
@@ -102,10 +103,10 @@ class ImpedanceNode(GraphNode):
         self.node.get_logger().info(status[2])
 
     def on_joint_states(self, buf: bytes, _info) -> None:
-        self._take(T.JOINT_STATES, self.q, self.guard.check(T.JOINT_STATES, inputs.joint_state, buf))
+        self._take(T.JOINT_STATES, self.q, self.guard.check(T.JOINT_STATES, buf))
 
     def on_wrench(self, buf: bytes, _info) -> None:
-        self._take(T.WRENCH, self.w, self.guard.check(T.WRENCH, inputs.wrench_stamped, buf))
+        self._take(T.WRENCH, self.w, self.guard.check(T.WRENCH, buf))
 
     def _take(self, topic: str, store: dict, got) -> None:
         if got is None:  # lockstep: the awaited period uses the last good value; both modes: a sensor fault's

@@ -1,11 +1,13 @@
 """Input checks of the nodes: malformed, insane and implausible messages are dropped, counted and
 reported, never used.
 
-Every raw message a node takes goes through one of the checkers below before any of its values
-reaches the physics or a control law. A message is *malformed* when it cannot be decoded, a float
-is NaN or ±Inf, an array has the wrong length, a JointState's names are not the six joints in
-order (``model.arm.JOINT_NAMES``), or the stamp is negative / has nanosec ≥ 1e9. The checker raises
-:class:`Malformed`; :class:`InputGuard` counts it per ``topic: reason``, logs a throttled warning
+Every raw message a node takes goes through :meth:`InputGuard.check` before any of its values
+reaches the physics or a control law; it decodes with the topic's decoder in the topic table
+(``topics.Topic.decode``, the inverse of the encoder the publisher used). A message is *malformed*
+when it cannot be decoded, a float is NaN or ±Inf, an array has the wrong length, a JointState's
+names are not the six joints in order (``topics.JOINT_NAMES``), or the stamp is negative / has
+nanosec ≥ 1e9. The decoder raises :class:`~kiro_hydraulic.bag.wire.Malformed`; :class:`InputGuard`
+counts it per ``topic: reason``, logs a throttled warning
 and publishes a WARN status ``<node>: inputs`` on /diagnostics (on the first drop, then at most
 every ``graph.fault_report_period_s`` while the counts change, and once at the end of the run).
 
@@ -47,32 +49,17 @@ What a node does *instead* of the dropped message (docs/architecture.md, "Faults
 
 from __future__ import annotations
 
-import struct
 import time
 
 import numpy as np
 
-from kiro_hydraulic.model.arm import JOINT_NAMES
-from kiro_hydraulic.nodes import wire
-
-_NAMES = tuple(n.encode() for n in JOINT_NAMES)
-_FIELDS = ("position", "velocity", "effort")
-
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.bag.wire import Malformed
 
 REACCEPT_S = 1.0
 """[s of stamps] A faulty joint_states stream that has moved no faster than the rate bound for this
 long is accepted again, even though it does not join up with the last good sample (see the module
 docstring)."""
-ENCAPSULATION = b"\x00\x01\x00\x00"  # plain CDR, little endian: what every ROS 2 writer here sends
-
-
-class Malformed(ValueError):
-    """A message that must not be used; ``stamp_ns`` is its stamp when that much could be read."""
-
-    def __init__(self, reason: str, stamp_ns: int | None = None):
-        super().__init__(reason)
-        self.reason = reason
-        self.stamp_ns = stamp_ns
 
 
 class Implausible(Malformed):
@@ -99,8 +86,8 @@ class SensorBounds:
         if np.abs(w[3:]).max() > self.torque:
             raise Implausible("torque beyond rated range", ns)
 
-    def pressures(self, p: np.ndarray) -> None:
-        if p.min() < self.p_lo or p.max() > self.p_hi:
+    def pressures(self, p1: np.ndarray, p2: np.ndarray) -> None:
+        if min(p1.min(), p2.min()) < self.p_lo or max(p1.max(), p2.max()) > self.p_hi:
             raise Implausible("pressure out of range")
 
     def angles(self, ns: int, q: np.ndarray) -> None:
@@ -146,84 +133,6 @@ class JointRate:
         self.fault_ns = self.prev = None
 
 
-def _stamp(buf: bytes) -> int:
-    if buf[:4] != ENCAPSULATION:
-        raise Malformed("undecodable")
-    try:
-        sec, nanosec = struct.unpack_from("<iI", buf, 4)
-    except struct.error:
-        raise Malformed("undecodable") from None
-    if sec < 0 or nanosec >= 1_000_000_000:
-        raise Malformed("bad stamp")
-    return sec * 1_000_000_000 + nanosec
-
-
-def _no_tail(buf: bytes, end: int, ns: int | None) -> None:
-    """Bytes after the message's end beyond the ≤ 8 bytes of padding a writer adds (rclpy's serializer: up to 8,
-    after an empty last sequence): not a message of this type (a writer of another type, a damaged payload)."""
-    if len(buf) - end > 8:
-        raise Malformed("undecodable", ns)
-
-
-def _finite(a: np.ndarray, ns: int | None) -> None:
-    if not np.isfinite(a).all():
-        raise Malformed("non-finite", ns)
-
-
-def joint_state(buf: bytes, need: tuple[str, ...] = ("position",)):
-    """A JointState of the six joints -> (stamp [ns], position, velocity, effort).
-
-    Fields in ``need`` must hold 6 values, the others 0 or 6; all values finite.
-    """
-    ns = _stamp(buf)
-    try:
-        _, names, *arrays, end = wire.joint_state_sized(buf)
-    except (struct.error, IndexError, ValueError, MemoryError, OverflowError):
-        raise Malformed("undecodable", ns) from None
-    _no_tail(buf, end, ns)
-    if names != _NAMES:
-        raise Malformed("wrong joint names", ns)
-    for field, a in zip(_FIELDS, arrays, strict=True):
-        if len(a) != 6 and (field in need or len(a)):
-            raise Malformed("wrong length", ns)
-        _finite(a, ns)
-    return (ns, *arrays)
-
-
-def wrench_stamped(buf: bytes):
-    """A WrenchStamped -> (stamp [ns], [Fx, Fy, Fz, Mx, My, Mz]), all finite."""
-    ns = _stamp(buf)
-    try:
-        _, w, end = wire.wrench_stamped_sized(buf)
-    except (struct.error, IndexError, ValueError):
-        raise Malformed("undecodable", ns) from None
-    _no_tail(buf, end, ns)
-    _finite(w, ns)
-    return ns, w
-
-
-def float64_multi_array(buf: bytes, n: int) -> np.ndarray:
-    """A Float64MultiArray of exactly ``n`` finite values (no stamp)."""
-    if buf[:4] != ENCAPSULATION:
-        raise Malformed("undecodable")
-    try:
-        data, end = wire.float64_multi_array_sized(buf)
-    except (struct.error, IndexError, ValueError, MemoryError, OverflowError):
-        raise Malformed("undecodable") from None
-    _no_tail(buf, end, None)
-    if len(data) != n:
-        raise Malformed("wrong length")
-    _finite(data, None)
-    return data
-
-
-def bool_(buf: bytes) -> bool:
-    """A std_msgs/Bool -> its value (the byte must be 0 or 1)."""
-    if len(buf) < 5 or len(buf) > 8 or buf[:4] != ENCAPSULATION or buf[4] > 1:
-        raise Malformed("undecodable")
-    return bool(buf[4])
-
-
 class InputGuard:
     """Counts dropped inputs (and other input events: gaps, holds) of one node; reports them throttled.
 
@@ -248,12 +157,12 @@ class InputGuard:
         self.faults: dict[str, str] = {}  # topics in a sensor fault -> what
         self.fault_samples: dict[str, int] = {}
 
-    def check(self, topic: str, checker, buf: bytes, *args):
-        """``checker(buf, *args)`` + time sanity + plausibility, or None (counted) when the message must not be
-        used; ``self.bad`` = the error."""
+    def check(self, topic: str, buf: bytes):
+        """``topic``'s decoder (``topics.DECODE``: ``(stamp_ns or None, *values)``) + time sanity + plausibility,
+        or None (counted) when the message must not be used; ``self.bad`` = the error."""
         try:
-            got = checker(buf, *args)
-            ns = got[0] if isinstance(got, tuple) else None
+            got = T.DECODE[topic](buf)
+            ns = got[0]
             if ns is not None and self.tolerance_ns is not None:
                 self._check_time(topic, ns)
             if self.bounds is not None and topic in self.SENSOR_TOPICS:
@@ -289,7 +198,7 @@ class InputGuard:
         if topic == "wrench":
             b.wrench(*got)
         elif topic == "chamber_pressures":
-            b.pressures(got)
+            b.pressures(*got[1:])
         else:
             b.angles(got[0], got[1])
             self.rates.setdefault(topic, JointRate(b)).check(got[0], got[1])

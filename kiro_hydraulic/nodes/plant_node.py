@@ -51,7 +51,6 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.model.arm import urdf_from_dh
 from kiro_hydraulic.model.plant import Measurement, Plant
-from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.graph_node import GraphNode
 from kiro_hydraulic.nodes.join import PEERS
 from kiro_hydraulic.nodes.lifecycle import run_main
@@ -120,15 +119,15 @@ class PlantNode(GraphNode):
         Only the controller's commands, within the valve limit (module docstring)."""
         if not self.from_controller(info["publisher_gid"]):
             return
-        got = self.guard.check(T.VALVE_COMMAND, inputs.joint_state, buf, ("effort",))
+        got = self.guard.check(T.VALVE_COMMAND, buf)
         if got is None:
             return
-        if np.abs(got[3]).max() > self.u_limit * (1 + 1e-12):
+        if np.abs(got[1]).max() > self.u_limit * (1 + 1e-12):
             self.guard.note(T.VALVE_COMMAND, "beyond valve limit")
             return
         self.heard_cmd = True
         if self.mode == "realtime" or got[0] == self.k * self.dt_ns:
-            self.cmd = (got[3], info["source_timestamp"])
+            self.cmd = (got[1], info["source_timestamp"])
 
     def from_controller(self, gid: bytes) -> bool:
         """Is ``gid`` a valve_command writer of kiro_controller? Others are counted and reported once."""
@@ -154,7 +153,7 @@ class PlantNode(GraphNode):
         return False
 
     def on_reference(self, buf: bytes, _info) -> None:
-        got = self.guard.check(T.JOINT_REFERENCE, inputs.joint_state, buf, ("position", "velocity", "effort"))
+        got = self.guard.check(T.JOINT_REFERENCE, buf)
         if got is not None:
             self.ref_ns = max(self.ref_ns, got[0])
 

@@ -33,6 +33,21 @@ def summarize_bag(path: str | Path) -> tuple[dict, list[str]]:
     return summary_of(path, sig, meta)
 
 
+def summary_from_bag(bag: Path, cfg=None) -> dict:
+    """The bag's summary (complete or not), with the recorder's lost samples per 1 kHz topic given ``cfg``."""
+    summary, warnings = summarize_bag(bag)
+    if warnings:
+        summary["warnings"] = warnings
+    if cfg is not None:
+        expected = int(round(float(cfg["scenario.duration_s"]) / float(cfg["plant.dt_s"]))) + 1
+        every = T.aux_every(cfg["graph.mode"], float(cfg["graph.realtime_aux_rate_hz"]), float(cfg["plant.dt_s"]))
+        losses = recorder_losses(bag, expected, every)
+        if losses is not None:
+            summary["recorded_samples"] = losses
+            summary["lost_samples"] = sum(v["lost"] for v in losses.values())
+    return summary
+
+
 def summary_of(path: str | Path, sig: dict, meta: dict) -> tuple[dict, list[str]]:
     """:func:`summarize_bag` for signals already read from ``path``."""
     from kiro_hydraulic.sim.recording import END_NAME

@@ -126,7 +126,7 @@ class Engine:
                 cfg = cfg.with_overrides(changes[k])
                 self.outer.retune(cfg, t)
             new_ref = self.outer.step(t, m.wrench, m.q)
-            self._record(tr, k, t, m, (z0, z1, z2), ref, u)
+            self.record_period(tr, k, t, m, (z0, z1, z2), ref, u)
             self.steps_done = k + 1
             if sink is not None:
                 sink.record(k, tr)
@@ -149,7 +149,8 @@ class Engine:
                 f"{self.cfg['plant.substeps']}); parameters changed from the shipped {self.cfg['scenario.name']}: "
                 f"{changed_parameters(self.cfg)}")
 
-    def _record(self, tr: Trace, k, t, m: Measurement, z, ref, u) -> None:
+    def record_period(self, tr: Trace, k, t, m: Measurement, z, ref, u) -> None:
+        """Row ``k`` of the trace: period t [s], its measurement, estimate, reference, command and outer state."""
         s = self.outer.state
         tr.t[k] = t
         tr.q[k], tr.p1[k], tr.p2[k], tr.actuator_force[k], tr.wrench[k] = m.q, m.p1, m.p2, m.actuator_force, m.wrench

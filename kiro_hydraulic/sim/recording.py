@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.bag import BagWriter, qos_yaml_from_text, read_messages, read_metadata
+from kiro_hydraulic.bag import BagWriter, qos_yaml_from_text, read_metadata, read_raw
+from kiro_hydraulic.bag.wire import Malformed
 
 METADATA_NAME = T.RUN_METADATA
 END_NAME = T.RUN_END_METADATA
@@ -144,8 +145,6 @@ def _writer_process(conn, path: str, metadata: dict[str, str], window=None) -> N
 # --- reading ------------------------------------------------------------------------------------
 SIGNAL_TOPICS = (T.WRENCH, T.EE_POSE, T.EE_POSE_DESIRED, T.EE_POSE_COMMANDED, T.TANK_STATE, T.WALL_POSITION)
 """The topics the summary and the reports read; a kiro bag has at least one message on each."""
-_WIDTH = {T.WRENCH: 6, T.EE_POSE: 3, T.EE_POSE_DESIRED: 3, T.EE_POSE_COMMANDED: 3,
-          T.TANK_STATE: len(T.TANK_STATE_LABELS), T.WALL_POSITION: None}
 
 
 def load_signals(path: str | Path, verify: bool = True) -> tuple[dict[str, np.ndarray], dict[str, str]]:
@@ -154,7 +153,8 @@ def load_signals(path: str | Path, verify: bool = True) -> tuple[dict[str, np.nd
     Returns ``(signals, metadata)``; signals: t_* time vectors [s] and values per topic. The bag is
     first verified (:func:`kiro_hydraulic.bag.verify.verify`: chunk CRCs, counts against the
     statistics) unless ``verify`` is False; then the ``kiro_run`` record and every signal topic
-    are checked (present, right number of values per message).
+    are checked (present, of its type, each message decoded by its decoder in the topic table:
+    ``topics.Topic.decode``, the nodes' too, non-finite values let through).
 
     Raises:
         ValueError: one line naming what is wrong (damaged chunk, missing key or topic, short array).
@@ -176,31 +176,29 @@ def load_signals(path: str | Path, verify: bool = True) -> tuple[dict[str, np.nd
     rows: dict[str, list] = {name: [] for name in wanted}
     times: dict[str, list] = {name: [] for name in wanted}
     # a kiro_recorder bag names topics fully qualified ("/wrench", as rosbag2 does), a kiro sim bag relative
-    messages = read_messages(path, topics=sorted(wanted | {"/" + n for n in wanted}))
-    topic = None
-    try:
-        for topic, _, log_ns, _, msg in messages:
-            topic = topic.lstrip("/")
-            if hasattr(msg, "header"):
-                stamp = msg.header.stamp
-                times[topic].append(stamp.sec + stamp.nanosec * 1e-9)
-            else:
-                times[topic].append(log_ns * 1e-9)
-            rows[topic].append(_values(topic, msg))
-    except Exception as err:  # mcap_ros2 raises several types for bytes that do not decode
-        where = f"a {topic} message" if topic else "a message"
-        raise ValueError(f"{path}: {where} does not decode ({type(err).__name__}); not a readable kiro bag") from None
+    for topic, schema, log_ns, data in read_raw(path, topics=sorted(wanted | {"/" + n for n in wanted})):
+        topic = topic.lstrip("/")
+        row = T.BY_NAME[topic]
+        if schema != row.schema:
+            raise ValueError(f"{path}: topic '{topic}' has type {schema or 'none'}, expected {row.schema}")
+        try:
+            ns, *values = row.decode(data, finite=False)  # NaN is the summary's to report, not a damaged bag
+        except Malformed as err:
+            if err.reason == "wrong length":
+                labels = f" ({', '.join(T.TANK_STATE_LABELS)})" if topic == T.TANK_STATE else ""
+                raise ValueError(f"{path}: {topic} message {len(rows[topic])} {err.detail}{labels}") from None
+            raise ValueError(f"{path}: a {topic} message does not decode ({err.reason}); not a readable kiro bag") \
+                from None
+        if ns is None:
+            times[topic].append(log_ns * 1e-9)
+        else:
+            sec, nanosec = divmod(ns, 1_000_000_000)
+            times[topic].append(sec + nanosec * 1e-9)
+        rows[topic].append(values if topic == T.TANK_STATE else values[0])  # poses: the position
     sig = {}
     for name in SIGNAL_TOPICS:
         if not rows[name]:
             raise ValueError(f"{path}: no messages on topic '{name}'; the summary needs {', '.join(SIGNAL_TOPICS)}")
-        width = _WIDTH[name]
-        if width is not None:
-            bad = next((i for i, r in enumerate(rows[name]) if len(r) != width), None)
-            if bad is not None:
-                labels = f" ({', '.join(T.TANK_STATE_LABELS)})" if name == T.TANK_STATE else ""
-                raise ValueError(f"{path}: {name} message {bad} has {len(rows[name][bad])} values, expected "
-                                 f"{width}{labels}")
         sig["t_" + name] = np.asarray(times[name], dtype=float)
         sig[name] = np.asarray(rows[name], dtype=float)
     return sig, meta
@@ -226,15 +224,3 @@ def check_run_metadata(meta: dict[str, str], path="bag") -> None:
     if not ok:
         raise ValueError(f"{path}: '{METADATA_NAME}' metadata 'force_desired_n' = {meta['force_desired_n'][:40]!r} "
                          "is not a JSON list of finite numbers")
-
-
-def _values(topic: str, msg) -> list[float] | float:
-    if topic == T.WRENCH:
-        f, m = msg.wrench.force, msg.wrench.torque
-        return [f.x, f.y, f.z, m.x, m.y, m.z]
-    if topic in (T.EE_POSE, T.EE_POSE_DESIRED, T.EE_POSE_COMMANDED):
-        p = msg.pose.position
-        return [p.x, p.y, p.z]
-    if topic == T.WALL_POSITION:
-        return msg.data
-    return list(msg.data)
