@@ -5,7 +5,8 @@ Units that share a rank are siblings and import nothing from each other: the eng
 deployment (``nodes``) are two runtimes of the same maths, and what both put on the wire lives below
 them (``topics``, ``bag``). The pure maths (``model``, ``control``) never imports rclpy. Across units
 only public names are imported (no ``_name``). The runtime package never imports tools/ (the probe,
-the README table generator), which is not installed.
+the README table generator), which is not installed; bench/ and tools/ import anything public and reach no
+private attribute (``plant._args``) of what they import.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ PURE = ("model", "control")
 SOURCES = sorted(p for p in PKG.rglob("*.py") if "__pycache__" not in p.parts)
 OUTSIDE = sorted([*(ROOT / "test").glob("*.py"), *(ROOT / "bench").glob("*.py"), *(ROOT / "tools").glob("*.py")])
 TOOLS = {p.stem for p in (ROOT / "tools").glob("*.py")}
+SCRIPTS = sorted([*(ROOT / "bench").glob("*.py"), *(ROOT / "tools").glob("*.py")])
 
 
 def rel(path: Path) -> str:
@@ -103,6 +105,22 @@ def test_only_public_names_are_imported_from_another_unit(path):
     assert not bad, f"{_id(path)} imports private names of another unit: {bad}"
 
 
+def private_attributes(path: Path) -> list[str]:
+    """``obj._name`` in ``path`` on anything but ``self`` / ``cls`` (dunders apart), with its line."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.endswith("__"):
+            if not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls")):
+                found.append(f"{ast.unparse(node)} (line {node.lineno})")
+    return found
+
+
+@pytest.mark.parametrize("path", SCRIPTS, ids=_id)
+def test_bench_and_tools_reach_no_private_attribute(path):
+    bad = private_attributes(path)
+    assert not bad, f"{_id(path)} uses private attributes: {bad}"
+
+
 @pytest.mark.parametrize("path", [p for p in SOURCES if p.relative_to(PKG).parts[0] in PURE], ids=rel)
 def test_pure_layers_do_not_import_ros(path):
     bad = [m for m, _ in imports(path) if m == "rclpy" or m.startswith("rclpy.")]
@@ -122,7 +140,8 @@ def test_every_unit_of_the_package_has_a_layer():
 
 
 def test_the_checker_sees_an_upward_import_a_sibling_and_a_private_name(tmp_path, monkeypatch):
-    """The rule can fail: a control module importing sim, a sim module importing nodes, a private name."""
+    """The rule can fail: a control module importing sim, a sim module importing nodes, a private name, a
+    benchmark reaching a private attribute."""
     pkg = tmp_path / "kiro_hydraulic"
     (pkg / "control").mkdir(parents=True)
     (pkg / "sim").mkdir()
@@ -136,3 +155,7 @@ def test_the_checker_sees_an_upward_import_a_sibling_and_a_private_name(tmp_path
             test_modules_import_only_their_own_unit_and_the_layers_below(path)
     with pytest.raises(AssertionError, match="private"):
         test_only_public_names_are_imported_from_another_unit(pkg / "sim" / "z.py")
+    (tmp_path / "bench").mkdir()
+    (tmp_path / "bench" / "b.py").write_text("def f(plant, e):\n    return plant._args, e.__doc__\n")
+    with pytest.raises(AssertionError, match=r"plant\._args \(line 2\)"):
+        test_bench_and_tools_reach_no_private_attribute(tmp_path / "bench" / "b.py")
