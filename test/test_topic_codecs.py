@@ -44,8 +44,8 @@ VALUES = {
 
 
 def same(got, want) -> bool:
-    return len(got) == len(want) and all(
-        np.array_equal(np.asarray(a, float), np.asarray(b, float), equal_nan=True) for a, b in zip(got, want, strict=True))
+    return len(got) == len(want) and all(np.array_equal(np.asarray(a, float), np.asarray(b, float), equal_nan=True)
+                                         for a, b in zip(got, want, strict=True))
 
 
 def test_every_topic_a_node_or_the_summary_reads_has_a_decoder_and_a_sample_here():
