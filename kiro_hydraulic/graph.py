@@ -18,34 +18,39 @@ PACKAGE = "kiro_hydraulic"
 
 @dataclass(frozen=True)
 class NodeSpec:
-    """One node process: its node name, the executable installed under ``lib/kiro_hydraulic/`` and
-    the module ``python -m`` runs (the same entry point)."""
+    """One node process: its node name, the executable installed under ``lib/kiro_hydraulic/``, the module
+    ``python -m`` runs (the same entry point) and its real-time role (``rt.priority_<role>``,
+    ``rt.cpu_<role>``; None: no real-time settings)."""
 
     name: str
     executable: str
     module: str
+    rt_role: str | None = None
 
 
-def _spec(short: str) -> NodeSpec:
-    return NodeSpec(f"kiro_{short}", f"kiro_{short}", f"kiro_hydraulic.nodes.{short}_node")
+def _spec(short: str, rt_role: str | None = None) -> NodeSpec:
+    return NodeSpec(f"kiro_{short}", f"kiro_{short}", f"kiro_hydraulic.nodes.{short}_node", rt_role)
 
 
 RECORDER = _spec("recorder")
-GRAPH = tuple(_spec(s) for s in ("impedance", "controller", "estimator", "plant"))
+GRAPH = (_spec("impedance", "outer"), _spec("controller", "inner"), _spec("estimator", "outer"), _spec("plant", "io"))
 """The four graph nodes in start order: the plant last (it steps once the others said they are ready)."""
+PLANT = "kiro_plant"
+_CREATED = tuple(s.name for s in reversed(GRAPH))  # a container creates its nodes plant first
 
 CONTAINER_MODULE = "kiro_hydraulic.nodes.container"
 """``kiro_container``: several graph nodes in one process (one thread, one wait set)."""
 
 LAYOUTS: dict[str, dict[str, tuple[str, ...]]] = {
     "per-node": {s.name: (s.name,) for s in GRAPH},
-    "split": {"kiro_control": ("kiro_estimator", "kiro_controller", "kiro_impedance"), "kiro_plant": ("kiro_plant",)},
-    "single": {"kiro_graph": ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance")},
+    "split": {"kiro_control": tuple(n for n in _CREATED if n != PLANT), PLANT: (PLANT,)},
+    "single": {"kiro_graph": _CREATED},
 }
 """Process name -> the graph nodes it hosts (several: a kiro_container, which creates them in this order), the
 processes started in this order; the recorder is always a process of its own. per-node: one process per node
-(the default, and what the launch file starts); split: robot I/O | controller PC; single: the whole graph in one
-process (docs/architecture.md, "Process layouts")."""
+(the default, and what the launch file starts); split: robot I/O (the plant) | controller PC (every other node);
+single: the whole graph in one process (docs/architecture.md, "Process layouts"). All three follow from
+:data:`GRAPH`."""
 LAYOUT = "per-node"
 """The default layout."""
 

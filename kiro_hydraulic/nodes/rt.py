@@ -30,8 +30,11 @@ import resource
 import signal
 from dataclasses import dataclass, field
 
-ROLES = {"kiro_plant": "io", "kiro_controller": "inner", "kiro_estimator": "outer", "kiro_impedance": "outer"}
-"""The real-time role of each graph node (its ``rt.priority_<role>``, ``rt.cpu_<role>``); others: none."""
+from kiro_hydraulic.graph import GRAPH
+
+ROLES = {s.name: s.rt_role for s in GRAPH if s.rt_role is not None}
+"""The real-time role of each graph node (its ``rt.priority_<role>``, ``rt.cpu_<role>``; ``graph.GRAPH``); others:
+none."""
 POLICIES = {"fifo": os.SCHED_FIFO, "rr": os.SCHED_RR}
 MCL_CURRENT, MCL_FUTURE = 1, 2
 
