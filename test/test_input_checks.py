@@ -11,7 +11,7 @@ import pytest
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import cdr
-from kiro_hydraulic.bag.wire import joint_state, wrench_stamped
+from kiro_hydraulic.bag.wire import float64_multi_array, joint_state, wrench_stamped
 from kiro_hydraulic.config import ConfigError, load_config, parse_faults
 from kiro_hydraulic.model.arm import JOINT_NAMES
 from kiro_hydraulic.model.plant import Plant
@@ -195,6 +195,9 @@ def test_offset_fault_adds_its_value_to_every_angle_force_and_pressure():
     assert ns == 7 * DT and np.array_equal(w, [100 + 1e9, 1 + 1e9, 2 + 1e9, 0, 0, 0])
     ns, q, _, eff = joint_state(offset_message("joint_states", _js(3 * DT, Q0), 0.5))
     assert ns == 3 * DT and np.allclose(q, Q0 + 0.5, rtol=0, atol=1e-15) and not eff.any()
+    p = np.arange(12.0) * 1e5
+    assert np.array_equal(float64_multi_array(offset_message("chamber_pressures", cdr.encode_float64_multi_array(p),
+                                                             2e5)), p + 2e5)
 
 
 @pytest.fixture(scope="module")

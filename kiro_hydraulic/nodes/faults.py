@@ -30,9 +30,8 @@ from collections import deque
 
 import numpy as np
 
-from kiro_hydraulic.bag import cdr, wire
+from kiro_hydraulic import topics as T
 from kiro_hydraulic.config import Fault
-from kiro_hydraulic.topics import PRESSURE_LABELS
 
 
 class _Active:
@@ -151,14 +150,16 @@ class FaultyPublisher:
 
 
 def offset_message(topic: str, buf: bytes, value: float) -> bytes:
-    """``buf`` with ``value`` added to its angles (joint_states), forces (wrench) or pressures."""
-    if topic == "joint_states":
-        ns, names, pos, vel, eff = wire.joint_state_named(buf)
-        return cdr.encode_joint_state(ns, "", [n.decode() for n in names], pos + value, vel, eff)
-    if topic == "wrench":
-        ns, w = wire.wrench_stamped(buf)
-        return cdr.encode_wrench_stamped(ns, "base_link", w[:3] + value, w[3:])
-    return cdr.encode_float64_multi_array(wire.float64_multi_array(buf) + value, PRESSURE_LABELS)
+    """``buf`` (the plant's message) with ``value`` added to its angles (joint_states), forces (wrench) or
+    pressures (both chambers), through the topic's decoder and encoder."""
+    ns, *values = T.DECODE[topic](buf, finite=False)
+    if topic == T.JOINT_STATES:
+        values[0] = values[0] + value
+    elif topic == T.WRENCH:
+        values[0] = np.concatenate([values[0][:3] + value, values[0][3:]])
+    else:
+        values = [p + value for p in values]
+    return T.ENCODE[topic](ns or 0, *values)
 
 
 def wrap_publishers(gnode, faults, schemas: dict[str, str], stamped_schemas: tuple[str, ...], seed: int) -> list:
