@@ -140,7 +140,7 @@ def _joint_state_in(buf: bytes, finite: bool = True):
 
 
 def _measured_joints_in(buf: bytes, finite: bool = True):
-    ns, q, _velocity, force = wire.read_joint_state(buf, _NAMES, ("position",), finite)  # a velocity, if sent: checked, not used
+    ns, q, _velocity, force = wire.read_joint_state(buf, _NAMES, ("position",), finite)  # a velocity: checked only
     return ns, q, force
 
 

@@ -75,10 +75,13 @@ class GraphNode(Joining):
         self._next_wait_report = time.monotonic() + WAIT_REPORT_S
 
     def listen(self, topic: str, handler, qos=RELIABLE, with_gid: bool = False):
-        """A raw subscription of ``topic`` (its message type from the topic table) for ``handler(bytes, info)``.
-        The table must list this node among the topic's ``readers`` (the handshake counts on it)."""
+        """A raw subscription of ``topic`` (its message type from the topic table) for ``handler(bytes, info)``,
+        which reads the bytes with ``self.guard.check(topic, buf)`` (the row's decoder). The table must list this
+        node among the topic's ``readers`` (the handshake counts on it) and give the topic a decoder."""
         if self.name not in T.readers(topic):
             raise ValueError(f"{self.name} reads {topic}, but topics.py does not list it among its readers")
+        if topic not in T.DECODE:
+            raise ValueError(f"{self.name} reads {topic}, but its row in topics.py has no decoder")
         return self.loop.subscribe(topic, T.BY_NAME[topic].schema, handler, qos, with_gid=with_gid)
 
     def send(self, topic: str, stamp_ns: int, *values) -> None:
