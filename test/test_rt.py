@@ -16,6 +16,7 @@ import pytest
 
 from kiro_hydraulic.bag.reader import read_messages
 from kiro_hydraulic.config import load_config
+from kiro_hydraulic.launcher.processes import start, startup_priority
 from kiro_hydraulic.launcher.run import graph_overrides, run_graph, run_report
 from kiro_hydraulic.nodes import rt
 
@@ -104,6 +105,49 @@ def test_a_loop_that_stops_blocking_is_demoted_before_the_hard_limit_and_goes_on
     assert out["policies_after"] == [os.SCHED_OTHER]  # every thread, not only the runaway one
     assert 20.0 <= out["demoted_after_ms"] < 1000.0  # not before the guard; before the hard limit kills it
     assert out["after"][0] == 2 and "demoted" in out["after"][2]
+
+
+STARTUP_CHILD = r'''
+import json, os, resource, sys, time
+first = {"policy": os.sched_getscheduler(0), "rttime_soft_us": resource.getrlimit(resource.RLIMIT_RTTIME)[0]}
+t0 = time.process_time()
+while time.process_time() - t0 < 0.3:  # a start-up that runs 300 ms without blocking (imports, model build)
+    pass
+from kiro_hydraulic.nodes import rt
+g = rt.apply(json.loads(sys.argv[1]))
+t0 = time.perf_counter()
+while time.perf_counter() - t0 < 0.01:  # the loop guard counts from apply's block on
+    pass
+soft_us = resource.getrlimit(resource.RLIMIT_RTTIME)[0]
+print(json.dumps({"first": first, "granted": g.summary(), "rttime_soft_us": soft_us,
+                  "policy": os.sched_getscheduler(0)}))
+'''
+
+
+@pytest.mark.graph  # started the way kiro run starts a node (with --ros-args), though the probe is no node
+def test_a_started_process_runs_its_start_up_at_its_priority_under_the_start_up_guard_then_the_loop_guard(tmp_path):
+    """kiro run's children enter their real-time priority before exec, so a restarted node's start-up is
+    not starved by a running FIFO graph; the start-up may run longer than rt.guard_ms without blocking (it
+    is under rt.startup_guard_s), and apply() then arms the loop guard without demoting the process."""
+    c = cfg(guard_ms=100.0, startup_guard_s=7.0)
+    (tmp_path / "startup_probe.py").write_text(STARTUP_CHILD)
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    want = rt.wanted(c, ["kiro_controller"])
+    proc = start("startup_probe", [], env, tmp_path / "probe.log", args=(json.dumps(want),),
+                 rt_start=startup_priority(c, ["kiro_controller"]))
+    assert proc.wait(60) == 0, (tmp_path / "probe.log").read_text()
+    out = json.loads((tmp_path / "probe.log").read_text().splitlines()[-1])
+    assert out["first"] == {"policy": os.SCHED_FIFO, "rttime_soft_us": 7_000_000}
+    assert out["granted"]["policy"] == "fifo" and not out["granted"].get("demoted"), out
+    assert out["rttime_soft_us"] == 100_000 and out["policy"] == os.SCHED_FIFO
+
+
+def test_start_up_priority_only_for_realtime_runs_with_rt_enabled_and_the_recorder_at_its_own():
+    assert startup_priority(cfg(mode="lockstep"), ["kiro_plant"]) is None
+    assert startup_priority(cfg(enabled=False), ["kiro_plant"]) is None
+    assert startup_priority(cfg(priority_recorder=0), ["kiro_recorder"]) is None
+    assert startup_priority(cfg(), ["kiro_recorder"]) is not None
+    assert startup_priority(cfg(), ["kiro_plant"]) is not None
 
 
 @pytest.mark.graph

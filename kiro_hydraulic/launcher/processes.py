@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from kiro_hydraulic import graph
+from kiro_hydraulic.nodes import rt
 
 NODES = tuple(s.name for s in graph.GRAPH)
 MODULES = {s.name: s.module for s in graph.graph_nodes(recorded=True)}
@@ -32,12 +33,32 @@ def _die_with_parent() -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
-def start(module: str, ros_args: list[str], env: dict, log: Path, args: tuple[str, ...] = ()) -> subprocess.Popen:
-    """``python -m module [args] --ros-args ...`` (the entry point of the executable of the same name)."""
+def start(module: str, ros_args: list[str], env: dict, log: Path, args: tuple[str, ...] = (),
+          rt_start=None) -> subprocess.Popen:
+    """``python -m module [args] --ros-args ...`` (the entry point of the executable of the same name).
+    ``rt_start``: :func:`startup_priority` of the process, which then starts at its real-time priority."""
     out = open(log, "w")  # noqa: SIM115 - closed by the child's exit / stop()
+
+    def before_exec() -> None:
+        _die_with_parent()
+        if rt_start is not None:
+            rt_start()
     return subprocess.Popen([sys.executable, "-m", module, *args, "--ros-args", *ros_args], env=env, stdout=out,
                             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
-                            preexec_fn=_die_with_parent)
+                            preexec_fn=before_exec)
+
+
+def startup_priority(cfg, nodes) -> object | None:
+    """The ``rt_start`` of a process hosting ``nodes`` (names; the recorder: its rt.priority_recorder): None
+    in lockstep, with rt.enabled false or without a priority (nodes/rt.py, "Start-up")."""
+    if cfg["graph.mode"] != "realtime" or not cfg["rt.enabled"]:
+        return None
+    if list(nodes) == [graph.RECORDER.name]:
+        want = {"policy": cfg["rt.policy"], "priority": int(cfg["rt.priority_recorder"])}
+        want = want if want["priority"] > 0 else {}
+    else:
+        want = rt.wanted(cfg, nodes)
+    return rt.enter_before_exec(want, float(cfg["rt.startup_guard_s"]))
 
 
 def stop(procs: dict[str, subprocess.Popen], grace_s: float = 8.0, idle=lambda: time.sleep(0.02)) -> None:
@@ -66,12 +87,14 @@ def recorder_rt(cfg) -> dict:
             "rt_lock_memory": bool(cfg["rt.lock_memory"]), "rt_guard_ms": float(cfg["rt.guard_ms"])}
 
 
-def start_process(name: str, layout: str, ros_args: list[str], env: dict, log: Path) -> subprocess.Popen:
-    """Process ``name`` of ``layout``: a node's own module, or a kiro_container hosting several."""
+def start_process(name: str, layout: str, ros_args: list[str], env: dict, log: Path, cfg=None) -> subprocess.Popen:
+    """Process ``name`` of ``layout``: a node's own module, or a kiro_container hosting several; with ``cfg``
+    it starts at its real-time priority (:func:`startup_priority`)."""
     nodes = LAYOUTS[layout][name]
+    rt_start = startup_priority(cfg, nodes) if cfg is not None else None
     if len(nodes) == 1:
-        return start(MODULES[nodes[0]], ros_args, env, log)
-    return start(CONTAINER_MODULE, ros_args, env, log, nodes)
+        return start(MODULES[nodes[0]], ros_args, env, log, rt_start=rt_start)
+    return start(CONTAINER_MODULE, ros_args, env, log, nodes, rt_start=rt_start)
 
 
 def tail(log: Path, n: int = 15) -> str:

@@ -29,6 +29,7 @@ from kiro_hydraulic.launcher.processes import (
     recorder_rt,
     start,
     start_process,
+    startup_priority,
     stop,
     tail,
 )
@@ -140,11 +141,11 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
                 files = [params, log_dir / f"{spec.name}.yaml"]  # a params file, not -p: a value is never
                 files[-1].write_text(yaml.safe_dump({spec.name: {"ros__parameters": own}}))  # re-typed (1.mcap)
                 procs[spec.name] = start(spec.module, [a for f in files for a in ("--params-file", str(f))], env,
-                                         log_dir / f"{spec.name}.log")
+                                         log_dir / f"{spec.name}.log", rt_start=startup_priority(cfg, [spec.name]))
             if foxglove is not None:
                 procs["kiro_foxglove"] = start(FOXGLOVE_MODULE, foxglove, env, log_dir / "kiro_foxglove.log")
             for name in processes:
-                procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.log")
+                procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.log", cfg)
             plant = procs[plant_proc]
             while plant.poll() is None:
                 t_step = observer.stepping_at
@@ -160,7 +161,8 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
                         killed.discard(name)
                         if procs[name].poll() is None:
                             continue
-                        procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.{len(done)}.log")
+                        procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.{len(done)}.log",
+                                                    cfg)
                     t = round(time.perf_counter() - t_step, 3)
                     observer.publish(t, f"{kind} {node}")
                     done.append({"kind": kind, "node": node, "at_s": at, "done_s": t})

@@ -19,6 +19,13 @@ count exactly that (CPU time at real-time priority since the thread last blocked
 the soft limit; the handler demotes every thread of the process to SCHED_OTHER and the node reports it
 (ERROR on /diagnostics). If the handler cannot run (stuck in C code), the hard limit, 1 s later, kills
 the process; the kernel's RT throttling (95 % per second) is the last resort behind that.
+
+Start-up: a process that ``kiro run`` starts (at the start of a run or restarted mid-run) enters its
+real-time priority before it executes (:func:`enter_before_exec`, a ``preexec_fn``), so its imports,
+model build and discovery are not starved by a running FIFO graph that needs most of both cores.
+Start-up runs seconds without blocking, which the loop guard would take for a runaway: until the node
+applies its settings (:func:`apply`, which tightens the limit to ``rt.guard_ms``) the limit is
+``rt.startup_guard_s``, and since no Python handler exists yet, SIGXCPU at that limit ends the process.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ import ctypes
 import os
 import resource
 import signal
+import time
 from dataclasses import dataclass, field
 
 ROLES = {"kiro_plant": "io", "kiro_controller": "inner", "kiro_estimator": "outer", "kiro_impedance": "outer"}
@@ -71,6 +79,24 @@ def wanted(cfg, names) -> dict:
     pinned_all = all(int(cfg[f"rt.cpu_{r}"]) >= 0 for r in roles)
     return {"policy": cfg["rt.policy"], "priority": prio, "cpus": cpus if pinned_all else None,
             "lock_memory": bool(cfg["rt.lock_memory"]), "guard_ms": float(cfg["rt.guard_ms"])}
+
+
+def enter_before_exec(want: dict, startup_guard_s: float):
+    """A ``preexec_fn`` for a node process that will ask for ``want`` (:func:`wanted`): its policy and
+    priority from the first instruction, guarded by ``RLIMIT_RTTIME`` at ``startup_guard_s`` [s] of CPU
+    without blocking (killed beyond it: no handler runs before exec). None when ``want`` is empty."""
+    if not want:
+        return None
+    policy, prio = POLICIES[want["policy"]], int(want["priority"])
+    soft_us = int(startup_guard_s * 1e6)
+
+    def enter() -> None:
+        try:  # the guard first: never at real-time priority unguarded
+            resource.setrlimit(resource.RLIMIT_RTTIME, (soft_us, soft_us + 1_000_000))
+            os.sched_setscheduler(0, policy, os.sched_param(prio))
+        except (OSError, ValueError):
+            pass  # refused: the node starts at normal priority and its apply() reports the refusal
+    return enter
 
 
 def _threads() -> list[int]:
@@ -127,6 +153,9 @@ def apply(want: dict) -> Granted:
         else:
             g.refused.append(f"mlockall: {os.strerror(ctypes.get_errno())}")
     soft_us = int(want["guard_ms"] * 1e3)
+    if os.sched_getscheduler(0) in POLICIES.values():
+        time.sleep(0.001)  # started at real-time priority (enter_before_exec): block once, so the kernel's
+        # count of CPU time without blocking starts again before the limit drops to the loop guard
     try:  # before the policy: a thread must never run at real-time priority unguarded
         signal.signal(signal.SIGXCPU, _demote)
         resource.setrlimit(resource.RLIMIT_RTTIME, (soft_us, soft_us + 1_000_000))
