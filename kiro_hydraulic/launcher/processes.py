@@ -48,6 +48,17 @@ def start(module: str, ros_args: list[str], env: dict, log: Path, args: tuple[st
                             preexec_fn=before_exec)
 
 
+def launcher_priority(cfg) -> dict:
+    """What kiro run's own process asks for during a run (:func:`rt.apply`): the recorder's priority in a
+    realtime run with rt.enabled, no locked memory (the caller may be a test runner), {} otherwise. Its
+    hard limit (``kill_ms``) is the children's start-up one: they inherit it and cannot raise it."""
+    if cfg["graph.mode"] != "realtime" or not cfg["rt.enabled"] or int(cfg["rt.priority_recorder"]) <= 0:
+        return {}
+    return {"policy": cfg["rt.policy"], "priority": int(cfg["rt.priority_recorder"]), "cpus": None,
+            "lock_memory": False, "guard_ms": float(cfg["rt.guard_ms"]),
+            "kill_ms": float(cfg["rt.startup_guard_s"]) * 1e3 + 1000.0}
+
+
 def startup_priority(cfg, nodes) -> object | None:
     """The ``rt_start`` of a process hosting ``nodes`` (names; the recorder: its rt.priority_recorder): None
     in lockstep, with rt.enabled false or without a priority (nodes/rt.py, "Start-up")."""

@@ -25,6 +25,7 @@ from kiro_hydraulic.launcher.processes import (
     FOXGLOVE_MODULE,
     LAYOUTS,
     NODES,
+    launcher_priority,
     recorder_available,
     recorder_rt,
     start,
@@ -33,6 +34,7 @@ from kiro_hydraulic.launcher.processes import (
     stop,
     tail,
 )
+from kiro_hydraulic.nodes import rt
 
 FOXGLOVE_LINE = "KIRO_FOXGLOVE "
 DONE_TIMEOUT_S = 2.0
@@ -135,6 +137,9 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
         env = graph_env(domain_id)
         try:
             observer = GraphObserver(domain_id)  # first: its reader is matched when the plant starts stepping
+            # kiro run's statuses (injections) must reach a recorder beside a FIFO graph: this process runs the
+            # run at the recorder's priority (it blocks in observer.spin between passes), and normally after it
+            rt.apply(launcher_priority(cfg))
             if recorder:
                 spec = graph.RECORDER
                 own = {**graph.node_parameters(spec, str(Path(bag).resolve())), **recorder_rt(cfg)}
@@ -190,6 +195,7 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
             idle = (lambda: observer.spin(0.02)) if observer is not None else (lambda: time.sleep(0.02))
             stop({n: p for n, p in procs.items() if n != "kiro_recorder"}, idle=idle)
             stop(procs, idle=idle)
+            rt.release()
             if observer is not None:
                 observer.spin(0)
                 found = observer.timing

@@ -94,8 +94,9 @@ def enter_before_exec(want: dict, startup_guard_s: float):
         try:  # the guard first: never at real-time priority unguarded
             resource.setrlimit(resource.RLIMIT_RTTIME, (soft_us, soft_us + 1_000_000))
             os.sched_setscheduler(0, policy, os.sched_param(prio))
-        except (OSError, ValueError):
-            pass  # refused: the node starts at normal priority and its apply() reports the refusal
+        except (OSError, ValueError):  # refused (e.g. a hard limit below it, inherited from kiro run): normal
+            with contextlib.suppress(OSError):  # priority, not the parent's policy under its tighter guard;
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # apply() reports the refusal
     return enter
 
 
@@ -129,8 +130,11 @@ def release() -> None:
     demoted = _STATE["granted"].demoted
     _demote()
     _STATE["granted"].demoted = demoted
-    with contextlib.suppress(OSError, ValueError):
-        resource.setrlimit(resource.RLIMIT_RTTIME, (resource.RLIM_INFINITY, resource.RLIM_INFINITY))
+    hard = resource.getrlimit(resource.RLIMIT_RTTIME)[1]
+    for limit in (resource.RLIM_INFINITY, hard):  # raising the hard limit needs CAP_SYS_RESOURCE
+        with contextlib.suppress(OSError, ValueError):
+            resource.setrlimit(resource.RLIMIT_RTTIME, (limit, limit))
+            break
 
 
 def apply(want: dict) -> Granted:
@@ -158,7 +162,8 @@ def apply(want: dict) -> Granted:
         # count of CPU time without blocking starts again before the limit drops to the loop guard
     try:  # before the policy: a thread must never run at real-time priority unguarded
         signal.signal(signal.SIGXCPU, _demote)
-        resource.setrlimit(resource.RLIMIT_RTTIME, (soft_us, soft_us + 1_000_000))
+        kill_us = int(want.get("kill_ms", want["guard_ms"] + 1000.0) * 1e3)
+        resource.setrlimit(resource.RLIMIT_RTTIME, (soft_us, kill_us))
         g.guard_ms = want["guard_ms"]
     except (OSError, ValueError) as err:
         g.refused.append(f"RLIMIT_RTTIME guard: {err}: no real-time priority without it")
