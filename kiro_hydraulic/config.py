@@ -243,7 +243,7 @@ SCHEMA: tuple[Param, ...] = (
     _p("graph.realtime_aux_rate_hz", F, "realtime: rate of the ground-truth and visualisation topics (ee_pose, "
        "wall_position, ee_pose_desired, ee_pose_commanded; no node reads them) [Hz]; every control stream and "
        "lockstep stay at 1/plant.dt_s", None, 1, 1000),
-    # real-time process settings of the graph's nodes (nodes/rt.py); applied in graph.mode realtime only
+    # real-time process settings of the graph's nodes (kiro_hydraulic/rt.py); applied in graph.mode realtime only
     _p("rt.enabled", bool, "realtime mode: give each node process its scheduling policy, priority, CPU and locked "
        "memory below (default on; --param rt.enabled=false: the OS defaults)"),
     _p("rt.policy", str, "real-time scheduling policy of the node processes that have a priority below",

@@ -22,7 +22,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("bag", "jsonsafe"),  # MCAP/CDR formats and the ROS message definitions; JSON without NaN: nothing of the project
     ("topics",),  # the topic table: names, schemas, QoS (and what /diagnostics says on contact loss)
     ("config",),  # the one parameter schema
-    ("graph",),  # the graph's nodes, executables and run parameters (kiro run and the launch file)
+    ("graph", "rt"),  # the graph's nodes, executables and run parameters; real-time process settings
     ("model",),  # arm, hydraulics, environment, plant
     ("control",),  # SOED, backstepping, impedance, energy tank, IK
     ("launcher",),  # starting and watching the graph's processes (by module name: it imports no node)

@@ -1,4 +1,4 @@
-"""Real-time process settings (nodes/rt.py): who asks for what, what a process gets, the runaway guard.
+"""Real-time process settings (kiro_hydraulic/rt.py): who asks for what, what a process gets, the runaway guard.
 
 The settings are applied in child processes (a scheduling change must not leak into the test runner).
 The machine runs these tests as root, so SCHED_FIFO is granted; the refusal is checked in a child that
@@ -14,15 +14,15 @@ import sys
 
 import pytest
 
+from kiro_hydraulic import rt
 from kiro_hydraulic.bag.reader import read_messages
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.launcher.processes import start, startup_priority
 from kiro_hydraulic.launcher.run import graph_overrides, run_graph, run_report
-from kiro_hydraulic.nodes import rt
 
 CHILD = r'''
 import json, os, sys, time
-from kiro_hydraulic.nodes import rt
+from kiro_hydraulic import rt
 want = json.loads(sys.argv[1])
 if sys.argv[2] == "nobody":
     os.setgid(65534); os.setuid(65534)
@@ -113,7 +113,7 @@ first = {"policy": os.sched_getscheduler(0), "rttime_soft_us": resource.getrlimi
 t0 = time.process_time()
 while time.process_time() - t0 < 0.3:  # a start-up that runs 300 ms without blocking (imports, model build)
     pass
-from kiro_hydraulic.nodes import rt
+from kiro_hydraulic import rt
 g = rt.apply(json.loads(sys.argv[1]))
 t0 = time.perf_counter()
 while time.perf_counter() - t0 < 0.01:  # the loop guard counts from apply's block on

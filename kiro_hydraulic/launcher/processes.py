@@ -13,8 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from kiro_hydraulic import graph
-from kiro_hydraulic.nodes import rt
+from kiro_hydraulic import graph, rt
 
 NODES = tuple(s.name for s in graph.GRAPH)
 MODULES = {s.name: s.module for s in graph.graph_nodes(recorded=True)}
@@ -61,7 +60,7 @@ def launcher_priority(cfg) -> dict:
 
 def startup_priority(cfg, nodes) -> object | None:
     """The ``rt_start`` of a process hosting ``nodes`` (names; the recorder: its rt.priority_recorder): None
-    in lockstep, with rt.enabled false or without a priority (nodes/rt.py, "Start-up")."""
+    in lockstep, with rt.enabled false or without a priority (kiro_hydraulic/rt.py, "Start-up")."""
     if cfg["graph.mode"] != "realtime" or not cfg["rt.enabled"]:
         return None
     if list(nodes) == [graph.RECORDER.name]:

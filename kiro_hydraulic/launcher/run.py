@@ -17,7 +17,7 @@ from pathlib import Path
 
 import yaml
 
-from kiro_hydraulic import graph
+from kiro_hydraulic import graph, rt
 from kiro_hydraulic.config import FAULT_KINDS, ConfigError, parse_faults
 from kiro_hydraulic.launcher.domain import claim_domain, graph_env
 from kiro_hydraulic.launcher.observer import GraphObserver
@@ -34,7 +34,6 @@ from kiro_hydraulic.launcher.processes import (
     stop,
     tail,
 )
-from kiro_hydraulic.nodes import rt
 
 FOXGLOVE_LINE = "KIRO_FOXGLOVE "
 DONE_TIMEOUT_S = 2.0

@@ -7,7 +7,7 @@ Each node stays the rclpy node it is in its own process (its name, parameters, t
 /diagnostics); what the process shares is one wait set over all their subscriptions and services
 (nodes/waitloop.py :class:`LoopGroup`: one thread, no executor per node), the middleware participant
 (a message between two of its nodes is delivered in-process) and one real-time setting (the highest
-priority of its nodes, nodes/rt.py). With kiro_plant among them, the plant's stepping loop drives the
+priority of its nodes, kiro_hydraulic/rt.py). With kiro_plant among them, the plant's stepping loop drives the
 wait set; otherwise one loop serves all. The process ends when the plant's run ends, or on SIGINT /
 SIGTERM (every node then stops as it would alone).
 """

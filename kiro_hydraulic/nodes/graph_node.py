@@ -17,10 +17,10 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node
 
+from kiro_hydraulic import rt
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import msgdefs
 from kiro_hydraulic.config import parse_faults
-from kiro_hydraulic.nodes import rt
 from kiro_hydraulic.nodes.faults import wrap_publishers
 from kiro_hydraulic.nodes.inputs import InputGuard
 from kiro_hydraulic.nodes.join import WAIT_REPORT_S, Joining

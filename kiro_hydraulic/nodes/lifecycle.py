@@ -13,8 +13,8 @@ import sys
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
+from kiro_hydraulic import rt
 from kiro_hydraulic.config import ConfigError
-from kiro_hydraulic.nodes import rt
 from kiro_hydraulic.nodes.graph_node import GraphNode
 from kiro_hydraulic.nodes.waitloop import LoopGroup
 
@@ -46,7 +46,7 @@ def run_main(cls, argv: list[str] | None = None) -> int:
 def run_nodes(classes, argv: list[str] | None, prog: str, doc: str | None) -> int:
     """Entry point of a process hosting the nodes ``classes`` (one, or several: kiro_container): their
     loops share one wait set (:class:`LoopGroup`), the process gets their real-time settings
-    (nodes/rt.py); exit 0 on a clean stop, 2 on a parameter error."""
+    (kiro_hydraulic/rt.py); exit 0 on a clean stop, 2 on a parameter error."""
     argv = sys.argv if argv is None else argv
     bad = _bad_params_file(argv)
     if bad:

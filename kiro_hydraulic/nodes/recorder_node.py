@@ -53,10 +53,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from kiro_hydraulic import rt
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import BagWriter, msgdefs, qos_policies, qos_yaml
 from kiro_hydraulic.config import ConfigError
-from kiro_hydraulic.nodes import rt
 
 METADATA_NAME = T.RUN_METADATA
 END_NAME = T.RUN_END_METADATA
@@ -73,7 +73,7 @@ TAKE_PERIOD_S = 0.005
 OWN_PARAMETERS = {"bag_path": "", "topics": [""], "run_metadata_json": "", "diagnostics_period_s": 1.0,
                   "flush_period_s": 0.5, "discovery_timeout_s": 5.0, "writer_backend": "chunk",
                   "take_period_s": TAKE_PERIOD_S,
-                  # > 0: real-time priority (nodes/rt.py; kiro run: rt.priority_recorder)
+                  # > 0: real-time priority (kiro_hydraulic/rt.py; kiro run: rt.priority_recorder)
                   "rt_priority": 0, "rt_policy": "fifo", "rt_lock_memory": False, "rt_guard_ms": 100.0}
 """The recorder's parameters besides the schema, with their defaults."""
 
