@@ -19,6 +19,13 @@ count exactly that (CPU time at real-time priority since the thread last blocked
 the soft limit; the handler demotes every thread of the process to SCHED_OTHER and the node reports it
 (ERROR on /diagnostics). If the handler cannot run (stuck in C code), the hard limit, 1 s later, kills
 the process; the kernel's RT throttling (95 % per second) is the last resort behind that.
+
+Start-up: a process that ``kiro run`` starts (at the start of a run or restarted mid-run) enters its
+real-time priority before it executes (:func:`enter_before_exec`, a ``preexec_fn``), so its imports,
+model build and discovery are not starved by a running FIFO graph that needs most of both cores.
+Start-up runs seconds without blocking, which the loop guard would take for a runaway: until the node
+applies its settings (:func:`apply`, which tightens the limit to ``rt.guard_ms``) the limit is
+``rt.startup_guard_s``, and since no Python handler exists yet, SIGXCPU at that limit ends the process.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ import ctypes
 import os
 import resource
 import signal
+import time
 from dataclasses import dataclass, field
 
 from kiro_hydraulic.graph import GRAPH
@@ -76,6 +84,25 @@ def wanted(cfg, names) -> dict:
             "lock_memory": bool(cfg["rt.lock_memory"]), "guard_ms": float(cfg["rt.guard_ms"])}
 
 
+def enter_before_exec(want: dict, startup_guard_s: float):
+    """A ``preexec_fn`` for a node process that will ask for ``want`` (:func:`wanted`): its policy and
+    priority from the first instruction, guarded by ``RLIMIT_RTTIME`` at ``startup_guard_s`` [s] of CPU
+    without blocking (killed beyond it: no handler runs before exec). None when ``want`` is empty."""
+    if not want:
+        return None
+    policy, prio = POLICIES[want["policy"]], int(want["priority"])
+    soft_us = int(startup_guard_s * 1e6)
+
+    def enter() -> None:
+        try:  # the guard first: never at real-time priority unguarded
+            resource.setrlimit(resource.RLIMIT_RTTIME, (soft_us, soft_us + 1_000_000))
+            os.sched_setscheduler(0, policy, os.sched_param(prio))
+        except (OSError, ValueError):  # refused (e.g. a hard limit below it, inherited from kiro run): normal
+            with contextlib.suppress(OSError):  # priority, not the parent's policy under its tighter guard;
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # apply() reports the refusal
+    return enter
+
+
 def _threads() -> list[int]:
     try:
         return [int(t) for t in os.listdir("/proc/self/task")]
@@ -106,8 +133,11 @@ def release() -> None:
     demoted = _STATE["granted"].demoted
     _demote()
     _STATE["granted"].demoted = demoted
-    with contextlib.suppress(OSError, ValueError):
-        resource.setrlimit(resource.RLIMIT_RTTIME, (resource.RLIM_INFINITY, resource.RLIM_INFINITY))
+    hard = resource.getrlimit(resource.RLIMIT_RTTIME)[1]
+    for limit in (resource.RLIM_INFINITY, hard):  # raising the hard limit needs CAP_SYS_RESOURCE
+        with contextlib.suppress(OSError, ValueError):
+            resource.setrlimit(resource.RLIMIT_RTTIME, (limit, limit))
+            break
 
 
 def apply(want: dict) -> Granted:
@@ -130,9 +160,13 @@ def apply(want: dict) -> Granted:
         else:
             g.refused.append(f"mlockall: {os.strerror(ctypes.get_errno())}")
     soft_us = int(want["guard_ms"] * 1e3)
+    if os.sched_getscheduler(0) in POLICIES.values():
+        time.sleep(0.001)  # started at real-time priority (enter_before_exec): block once, so the kernel's
+        # count of CPU time without blocking starts again before the limit drops to the loop guard
     try:  # before the policy: a thread must never run at real-time priority unguarded
         signal.signal(signal.SIGXCPU, _demote)
-        resource.setrlimit(resource.RLIMIT_RTTIME, (soft_us, soft_us + 1_000_000))
+        kill_us = int(want.get("kill_ms", want["guard_ms"] + 1000.0) * 1e3)
+        resource.setrlimit(resource.RLIMIT_RTTIME, (soft_us, kill_us))
         g.guard_ms = want["guard_ms"]
     except (OSError, ValueError) as err:
         g.refused.append(f"RLIMIT_RTTIME guard: {err}: no real-time priority without it")
