@@ -23,7 +23,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("bag", "jsonsafe"),  # MCAP/CDR formats and the ROS message definitions; JSON without NaN: nothing of the project
     ("topics",),  # the topic table: names, schemas, QoS (and what /diagnostics says on contact loss)
     ("config",),  # the one parameter schema
-    ("graph", "rt"),  # the graph's nodes, executables and run parameters; real-time process settings
+    ("graph",),  # the graph's nodes (with their real-time roles), executables and run parameters
+    ("rt",),  # real-time process settings (a node's role from graph)
     ("model",),  # arm, hydraulics, environment, plant
     ("control",),  # SOED, backstepping, impedance, energy tank, IK
     ("launcher",),  # starting and watching the graph's processes (by module name: it imports no node)
