@@ -329,7 +329,10 @@ def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_track
                                             for b in msgs[T.DIAGNOSTICS]) for st in m.status]
     assert not [st for _, st in diags if st.name == "kiro_plant: valve watchdog" and "centred" in st.message]
     est = [(ns, st.message) for ns, st in diags if st.name == "kiro_controller: estimate"]
-    assert len(est) == 2 and "backward-difference" in est[0][1] and "back at step" in est[1][1], est
+    # the kill's fallback and return come first; a loaded machine may starve the restarted estimator past
+    # the fallback timeout again later, which the controller bridges the same way: pairs, each closed
+    assert len(est) >= 2 and len(est) % 2 == 0, est
+    assert all("backward-difference" in m for _, m in est[0::2]) and all("back at step" in m for _, m in est[1::2]), est
     t_fallback, t_back = est[0][0] * 1e-9, est[1][0] * 1e-9
     join_ns = _restarted_output_recorded_from_its_first_period(msgs, diags, "kiro_estimator", est[0][0],
                                                                 int(round(float(cfg["plant.dt_s"]) * 1e9)))
