@@ -329,14 +329,16 @@ def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_track
                                             for b in msgs[T.DIAGNOSTICS]) for st in m.status]
     assert not [st for _, st in diags if st.name == "kiro_plant: valve watchdog" and "centred" in st.message]
     est = [(ns, st.message) for ns, st in diags if st.name == "kiro_controller: estimate"]
-    # the kill's fallback and return come first; a loaded machine may starve the restarted estimator past
-    # the fallback timeout again later, which the controller bridges the same way: pairs, each closed
+    # a loaded machine may starve the estimator past the fallback timeout before or after the kill too, which
+    # the controller bridges the same way: closed (fallback, return) pairs, one of them the kill's
     assert len(est) >= 2 and len(est) % 2 == 0, est
     assert all("backward-difference" in m for _, m in est[0::2]) and all("back at step" in m for _, m in est[1::2]), est
-    t_fallback, t_back = est[0][0] * 1e-9, est[1][0] * 1e-9
-    join_ns = _restarted_output_recorded_from_its_first_period(msgs, diags, "kiro_estimator", est[0][0],
+    fallback, back = next((f, b) for f, b in zip(est[0::2], est[1::2], strict=True)
+                          if f[0] * 1e-9 >= KILL_AT_S - 0.01)
+    t_fallback, t_back = fallback[0] * 1e-9, back[0] * 1e-9
+    join_ns = _restarted_output_recorded_from_its_first_period(msgs, diags, "kiro_estimator", fallback[0],
                                                                 int(round(float(cfg["plant.dt_s"]) * 1e9)))
-    assert est[0][0] < join_ns <= est[1][0], (est, join_ns)
+    assert fallback[0] < join_ns <= back[0], (est, join_ns)
     assert KILL_AT_S - 0.01 <= t_fallback < t_back < duration - 1.0, (t_fallback, t_back)
 
     u = np.array([_decode("sensor_msgs/msg/JointState", b).effort for b in msgs[T.VALVE_COMMAND]])
