@@ -62,6 +62,7 @@ def thread_cpu_s(pid: int) -> dict[str, float]:
 
 def publisher(topics: int, rate: float, seconds: float, depth: int, sim_time: bool = False) -> None:
     import rclpy
+    from rclpy.duration import Duration
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
@@ -76,22 +77,26 @@ def publisher(topics: int, rate: float, seconds: float, depth: int, sim_time: bo
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and not all(p.get_subscription_count() for p in pubs + [clock] if p):
         time.sleep(0.02)
-    time.sleep(0.5)
-    print("START", flush=True)
     n = int(seconds * rate)
-    t0 = time.perf_counter()
     names = [f"joint_{i}" for i in range(1, 7)]
+    t0 = time.perf_counter()
     for k in range(n):
         if clock is not None:  # the plant's order: /clock first (serialized Clock = 4 bytes + the stamp)
             clock.publish(cdr.encode_clock(k * 1_000_000))
         data = cdr.encode_joint_state(k * 1_000_000, "", names, [0.1 * k] * 6, [0.0] * 6, [1.0] * 6)
         for p in pubs:
             p.publish(data)
+        if k == 0:  # the recorder has matched us too once it acknowledged the first messages
+            if not all(p.wait_for_all_acked(Duration(seconds=30)) for p in pubs):
+                sys.exit("bench publisher: the first messages were not acknowledged within 30 s")
+            print("START", flush=True)
+            t0 = time.perf_counter() - 1 / rate
         delay = t0 + (k + 1) / rate - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
     print("END " + json.dumps({"published": n * topics, "wall_s": time.perf_counter() - t0}), flush=True)
-    time.sleep(1.0)
+    for p in pubs:  # a destroyed writer's unacknowledged samples are lost, not "dropped by the recorder"
+        p.wait_for_all_acked(Duration(seconds=30))
     node.destroy_node()
     rclpy.try_shutdown()
 

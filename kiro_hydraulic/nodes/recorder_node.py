@@ -29,17 +29,24 @@ received before it (both reception times from the middleware); the publish time 
 stamp of stamped types and ``rosgraph_msgs/Clock`` (read from the CDR bytes at offset 4), else the
 log time.
 
-The node runs its own take loop (:class:`Recorder`) instead of an executor: a SingleThreadedExecutor
-costs far more per message (see docs/recording.md for the numbers). On the wall clock it drains
-every queue each ``take_period_s`` (5 ms) instead of waking per arrival: one wake-up per ~60
-messages instead of per ~9; the queues (1000 deep) hold 1 s. ``take_period_s`` = 0 restores the
-loop that waits on a wait set and takes after each arrival (log time = the clock at the take).
-SIGINT/SIGTERM stop the loop and close the bag properly (summary, indexes, statistics). The
-parameter services are served from the same loop (``ros2 param get /kiro_recorder bag_path``).
+The node runs the wait-set loop every node runs (:class:`~kiro_hydraulic.nodes.waitloop.WaitLoop`), not an
+executor: a SingleThreadedExecutor costs far more per message (see docs/recording.md for the numbers).
+Its subscriptions are batch subscriptions (one handler call per topic and pass). It sweeps every queue
+each ``take_period_s`` (5 ms) instead of waking per arrival: one wake-up per ~60 messages instead of
+per ~9; the queues (1000 deep) hold 1 s. ``take_period_s`` = 0 wakes on every arrival instead. SIGINT/SIGTERM
+stop the loop and close the bag properly (summary, indexes, statistics). The parameter services are
+served from the same wait set (``ros2 param get /kiro_recorder bag_path``).
+
+Reports: every ``diagnostics_period_s`` a ``kiro_recorder: recording`` status (received counts); when
+it stops, after closing the bag, the status once more with the message ``topics.TIMING_FINAL`` and
+under ``summary`` a JSON object with the counts, the sequence gaps and the real-time settings granted
+(``kiro run`` takes those settings from it; the counts it reports come from the bag's ``kiro_run_end``
+record, written at the close), and a ``kiro_recorder counts`` line on stdout for a reader.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import signal
 import struct
@@ -48,7 +55,7 @@ import time
 from bisect import bisect_right
 
 import rclpy
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -57,6 +64,8 @@ from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import BagWriter, msgdefs, qos_policies, qos_yaml
 from kiro_hydraulic.config import ConfigError
 from kiro_hydraulic.nodes import rt
+from kiro_hydraulic.nodes.qos import publisher_qos
+from kiro_hydraulic.nodes.waitloop import WaitLoop
 
 METADATA_NAME = T.RUN_METADATA
 END_NAME = T.RUN_END_METADATA
@@ -66,6 +75,9 @@ RECORD_DEPTH = 1000
 
 WAIT_TIMEOUT_NS = 50_000_000
 """Longest blocking wait [ns]; bounds the reaction time to SIGINT/SIGTERM."""
+
+FINAL_ACK_S = 2.0
+"""[s] The longest the recorder waits at exit for its readers to acknowledge its final status."""
 
 TAKE_PERIOD_S = 0.005
 """Wall clock: the queues are drained this often (5 ms = 5 messages per 1 kHz topic of the 1000-deep queues)."""
@@ -118,20 +130,11 @@ def metadata_record(text: str) -> dict[str, str] | None:
     return {str(k): v if isinstance(v, str) else json.dumps(v) for k, v in data.items()}
 
 
-
-def _drain(c) -> list:
-    """Every message waiting in channel ``c``'s subscription queue, as rclpy's raw take gives them."""
-    batch = []
-    while (taken := c.take(c.msg_type, True)) is not None:
-        batch.append(taken)
-    return batch
-
 class _Channel:
-    __slots__ = ("topic", "schema", "sub", "channel_id", "count", "stamped", "last_seq", "gaps", "take", "msg_type")
+    __slots__ = ("topic", "schema", "sub", "channel_id", "count", "stamped", "last_seq", "gaps")
 
-    def __init__(self, topic: str, schema: str, sub, channel_id: int):
-        self.topic, self.schema, self.sub, self.channel_id = topic, schema, sub, channel_id
-        self.take, self.msg_type = sub.handle.take_message, sub.msg_type
+    def __init__(self, schema: str):
+        self.topic, self.schema, self.sub, self.channel_id = "", schema, None, -1
         self.count = 0
         self.stamped = schema in _STAMPED
         self.last_seq = None
@@ -139,7 +142,7 @@ class _Channel:
 
 
 class Recorder:
-    """Raw subscriptions + BagWriter + a take loop (5 ms sweeps, or wait-set wake-ups) on one node.
+    """Batch subscriptions on a :class:`WaitLoop` + BagWriter (5 ms sweeps, or wake-ups per arrival) on one node.
 
     Args:
         node: the node the subscriptions are created on (its clock gives log times).
@@ -163,6 +166,8 @@ class Recorder:
         self.writer = BagWriter(bag_path, backend=writer_backend)
         if metadata:
             self.writer.add_metadata(METADATA_NAME, metadata)
+        self.loop = WaitLoop(node)  # the parameter services and rclpy's /clock (use_sim_time) are in it too
+        self._pending: list[tuple[_Channel, list]] = []  # (channel, [(bytes, info)]) taken in this pass
         self.channels: list[_Channel] = []
         for name in wanted:
             schema, qos_text = table.get(name) or table.get(name.lstrip("/")) or discovered[name]
@@ -170,15 +175,11 @@ class Recorder:
             profile.depth = max(profile.depth, RECORD_DEPTH)
             if profile.history == HistoryPolicy.KEEP_LAST and profile.reliability == ReliabilityPolicy.BEST_EFFORT:
                 profile.depth = RECORD_DEPTH
-            sub = node.create_subscription(msgdefs.message_class(schema), name, lambda _msg: None, profile, raw=True)
-            channel_id = self.writer.add_topic(sub.topic_name, schema, offered)
-            self.channels.append(_Channel(sub.topic_name, schema, sub, channel_id))
-        raw = {id(c.sub) for c in self.channels}
-        self._others = [s for s in node.subscriptions if id(s) not in raw]  # e.g. the /clock time source
-        self._by_handle = {c.sub.handle.pointer: c for c in self.channels}
-        self._other_by_handle = {s.handle.pointer: s for s in self._others}
-        self._wait_set = _rclpy.WaitSet(len(self.channels) + len(self._others), 0, 0, 0, 0, 0,
-                                        node.context.handle)
+            c = _Channel(schema)
+            c.sub = self.loop.subscribe(name, schema, lambda batch, c=c: self._pending.append((c, batch)), profile,
+                                        batch=True)
+            c.topic, c.channel_id = c.sub.topic_name, self.writer.add_topic(c.sub.topic_name, schema, offered)
+            self.channels.append(c)
         self._sim_time = node.get_parameter("use_sim_time").value
         self._clock = node.get_clock()
         self.flush_period_s = flush_period_s
@@ -186,10 +187,9 @@ class Recorder:
         self._sweeping = take_period_s > 0
         self._clock_recv: list[int] = []  # reception times [ns, system clock] of the /clock messages taken
         self._clock_sim: list[int] = []  # ... and their sim times [ns]
-        if self._sweeping and self._sim_time:  # after _others: not dispatched, not in the wait set
-            self._clock_sub = node.create_subscription(
-                msgdefs.message_class(msgdefs.CLOCK), "/clock", lambda _msg: None,
-                QoSProfile(depth=RECORD_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
+        if self._sweeping and self._sim_time:  # after the channels: a sweep takes it after their messages
+            self.loop.subscribe(T.CLOCK, msgdefs.CLOCK, self._clock_history,
+                                QoSProfile(depth=RECORD_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT), batch=True)
         self._next_sweep = time.monotonic()
         self._last_flush = time.monotonic()
         self.closed = False
@@ -213,95 +213,67 @@ class Recorder:
                              f"within {timeout_s} s")
         return found
 
-    def _now_ns(self) -> int:
-        return self._clock.now().nanoseconds if self._sim_time else time.time_ns()
-
     def spin_once(self, timeout_ns: int = WAIT_TIMEOUT_NS) -> int:
         """Take what has arrived and write it; return the messages written.
 
-        With ``take_period_s`` > 0 (:meth:`_sweep`, with sim time :meth:`_sweep_sim`): sleep until the
-        next sweep (at most ``timeout_ns``), take every queue; when nothing had arrived, block on the
-        wait set (up to ``timeout_ns``) and take again. Otherwise (:meth:`_wake`): wait up to
-        ``timeout_ns`` for data, then take everything ready.
+        With ``take_period_s`` > 0: sleep until the next sweep (at most ``timeout_ns``), take every queue;
+        when nothing had arrived, block on the wait set (up to ``timeout_ns``) and take every queue again.
+        Otherwise: wait up to ``timeout_ns`` for data, then take what is ready. The services and rclpy's
+        /clock are served in the same passes.
         """
+        timeout_s = timeout_ns * 1e-9
         if self._sweeping:
             delay = self._next_sweep - time.monotonic()
             if delay > 0 and timeout_ns > 0:
-                time.sleep(min(delay, timeout_ns * 1e-9))
+                time.sleep(min(delay, timeout_s))
             self._next_sweep = max(self._next_sweep + self.take_period_s, time.monotonic())
-            sweep = self._sweep_sim if self._sim_time else self._sweep
-            written = sweep()
+            self.loop.spin_once(0, take_all=True)
+            written = self._write_pending()
             if not written and timeout_ns > 0:
-                self._wait(timeout_ns)
-                written = sweep()
+                self.loop.spin_once(timeout_s, take_all=True)
+                written = self._write_pending()
         else:
-            written = self._wake(timeout_ns)
+            self.loop.spin_once(timeout_s)
+            written = self._write_pending()
         if time.monotonic() - self._last_flush >= self.flush_period_s:
             self.writer.flush()
             self._last_flush = time.monotonic()
         return written
 
-    def _wait(self, timeout_ns: int) -> list:
-        ws = self._wait_set
-        ws.clear_entities()
-        for s in self._others:
-            ws.add_subscription(s.handle)
-        for c in self.channels:
-            ws.add_subscription(c.sub.handle)
-        ws.wait(timeout_ns)
-        return ws.get_ready_entities("subscription")
-
-    def _service_others(self, pointers=None) -> None:
-        """Take and dispatch the non-recorded subscriptions (e.g. the /clock time source)."""
-        for other in (self._others if pointers is None else
-                      [self._other_by_handle[p] for p in pointers if p in self._other_by_handle]):
-            taken = other.handle.take_message(other.msg_type, other.raw)
-            while taken is not None:
-                other.callback(taken[0])
-                taken = other.handle.take_message(other.msg_type, other.raw)
-
-    def _take_clock_history(self) -> None:
-        """Every /clock message since the last call -> (reception time, sim time) history.
+    def _clock_history(self, batch: list) -> None:
+        """The /clock messages of one sweep -> (reception time, sim time) history.
 
         Its own subscription, 1000 deep: the time source's keeps only the newest message, and a
         sweep every 5 ms would see one /clock in five."""
         recv, sims = self._clock_recv, self._clock_sim
-        take, msg_type = self._clock_sub.handle.take_message, self._clock_sub.msg_type
-        taken = take(msg_type, True)
-        while taken is not None:
-            data, info = taken
+        for data, info in batch:
             if info["received_timestamp"] and len(data) >= 12:
                 sec, nsec = _STAMP.unpack_from(data, 4)
                 recv.append(info["received_timestamp"])
                 sims.append(sec * 1_000_000_000 + nsec)
-            taken = take(msg_type, True)
         if len(recv) > 2 * CLOCK_HISTORY:
             del recv[:-CLOCK_HISTORY], sims[:-CLOCK_HISTORY]
 
-    def _sweep(self) -> int:
-        """Wall clock: drain every recorded queue; log time = the middleware's reception time."""
-        if self._others:
-            self._service_others()
+    def _write_pending(self) -> int:
+        """Write what the last pass took. Log time: on the wall clock the middleware's reception time; with sim
+        time the sim time of the newest /clock received before the message (what the node clock read at its
+        reception; sweeps), or the node clock after the pass (wake-ups: rclpy's /clock is taken first)."""
+        pending, self._pending = self._pending, []
+        if not pending:
+            return 0
         written = 0
-        for c in self.channels:
-            batch = _drain(c)
-            if batch:
+        if not self._sim_time:
+            for c, batch in pending:
                 written += self._write_batch(c, batch, [info["received_timestamp"] or time.time_ns()
                                                         for _, info in batch])
-        return written
-
-    def _sweep_sim(self) -> int:
-        """Sim time: drain every recorded queue, then /clock; log time = the sim time of the newest
-        /clock received before the message (what the node clock read at its reception)."""
-        batches = [(c, batch) for c in self.channels if (batch := _drain(c))]
-        self._take_clock_history()  # after the data: every /clock received before a taken message is known
-        self._service_others()
-        if not batches:
-            return 0
-        recv, sims = self._clock_recv, self._clock_sim
+            return written
         fallback = self._clock.now().nanoseconds
-        written = 0
-        for c, batch in batches:
+        if not self._sweeping:
+            for c, batch in pending:
+                written += self._write_batch(c, batch, [fallback] * len(batch))
+            return written
+        recv, sims = self._clock_recv, self._clock_sim
+        for c, batch in pending:
             log_times = []
             for _, info in batch:
                 r = info["received_timestamp"]
@@ -331,40 +303,6 @@ class Recorder:
         c.last_seq, c.gaps, c.count = last_seq, c.gaps + gaps, c.count + len(batch)
         return len(batch)
 
-    def _wake(self, timeout_ns: int) -> int:
-        """``take_period_s`` = 0: wait for data, the time source first, then take everything ready;
-        log time = the node clock after /clock has been serviced (sim time), else the time of the take."""
-        ready = self._wait(timeout_ns)
-        self._service_others(ready)  # the time source first, so log times see the newest /clock
-        written = 0
-        write = self.writer.write
-        sim_time = self._sim_time
-        now = self._now_ns() if sim_time else 0
-        for pointer in ready:
-            c = self._by_handle.get(pointer)
-            if c is None:
-                continue
-            handle, msg_type = c.sub.handle, c.sub.msg_type
-            taken = handle.take_message(msg_type, True)
-            while taken is not None:
-                data, info = taken
-                log_ns = now if sim_time else time.time_ns()
-                if c.stamped and len(data) >= 12:
-                    sec, nsec = _STAMP.unpack_from(data, 4)
-                    pub_ns = sec * 1_000_000_000 + nsec if sec >= 0 else log_ns  # negative: no MCAP time
-                else:
-                    pub_ns = log_ns
-                write(c.channel_id, log_ns, data, pub_ns)
-                seq = info.get("publication_sequence_number")
-                if seq is not None:
-                    if c.last_seq is not None and seq > c.last_seq + 1:
-                        c.gaps += seq - c.last_seq - 1
-                    c.last_seq = seq
-                c.count += 1
-                written += 1
-                taken = handle.take_message(msg_type, True)
-        return written
-
     def counts(self) -> dict[str, int]:
         """Messages received (= written) per recorded topic."""
         return {c.topic: c.count for c in self.channels}
@@ -373,18 +311,6 @@ class Recorder:
         """Publisher sequence-number gaps per topic: messages lost before reaching us (exact with one
         publisher per topic; several publishers on one topic interleave sequences and can inflate it)."""
         return {c.topic: c.gaps for c in self.channels}
-
-    def serve(self) -> int:
-        """Answer the node's pending service requests (the parameter services); returns how many.
-
-        Not in the wait set: polled once per loop pass (at least every WAIT_TIMEOUT_NS), which costs a
-        few µs and keeps the take loop as it is."""
-        served = 0
-        for srv in self.node.services:
-            while (got := srv.handle.service_take_request(srv.srv_type.Request)) is not None and got[1] is not None:
-                srv.send_response(srv.callback(got[0], srv.srv_type.Response()), got[1])
-                served += 1
-        return served
 
     def close(self) -> None:
         """Take what is still queued, then close the bag (idempotent)."""
@@ -400,6 +326,7 @@ class Recorder:
                                                                 counts=self.counts(), gaps=self.gaps()))
             finally:
                 self.writer.close()
+                self.loop.close()
 
 
 class _Stop:
@@ -414,19 +341,15 @@ class _Stop:
         self.signal = signum
 
 
-def _diagnostics(node: Node, recorder: Recorder):
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-
-    msg = DiagnosticArray()
-    msg.header.stamp = node.get_clock().now().to_msg()
+def recording_status(name: str, recorder: Recorder, final: dict | None = None):
+    """The ``<name>: recording`` status (counts per topic, sequence gaps if any); ``final`` (the recorder's
+    closing summary) makes it the ``topics.TIMING_FINAL`` status, with that summary as JSON under ``summary``."""
     counts, gaps = recorder.counts(), recorder.gaps()
-    status = DiagnosticStatus(level=DiagnosticStatus.OK if not any(gaps.values()) else DiagnosticStatus.WARN,
-                              name=f"{node.get_name()}: recording", hardware_id="kiro",
-                              message=f"{sum(counts.values())} messages recorded")
-    status.values = [KeyValue(key=t, value=str(n)) for t, n in counts.items()]
-    status.values += [KeyValue(key=f"gaps {t}", value=str(n)) for t, n in gaps.items() if n]
-    msg.status = [status]
-    return msg
+    values = [(t, str(n)) for t, n in counts.items()] + [(f"gaps {t}", str(n)) for t, n in gaps.items() if n]
+    if final is not None:
+        values.append(("summary", json.dumps(final)))
+    message = T.TIMING_FINAL if final is not None else f"{sum(counts.values())} messages recorded"
+    return (1 if any(gaps.values()) else 0, f"{name}: recording", message, "kiro", values)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -451,16 +374,21 @@ def main(args: list[str] | None = None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
         return 2
-    diag_pub = node.create_publisher(_diag_type(), T.DIAGNOSTICS, 10) if p["diagnostics_period_s"] > 0 else None
+    diag_pub = node.create_publisher(msgdefs.message_class(msgdefs.DIAGNOSTIC_ARRAY), T.DIAGNOSTICS,
+                                     publisher_qos(T.DIAGNOSTICS))
+
+    def report(final: dict | None = None) -> None:
+        diag_pub.publish(T.ENCODE[T.DIAGNOSTICS](node.get_clock().now().nanoseconds,
+                                                 [recording_status(node.get_name(), recorder, final)]))
+
     log.info(f"recording {len(recorder.channels)} topics to {p['bag_path']}")
     granted = _realtime(node)
     next_diag = time.monotonic() + p["diagnostics_period_s"]
     try:
         while not stop.requested and rclpy.ok():
             recorder.spin_once()
-            recorder.serve()
-            if diag_pub is not None and time.monotonic() >= next_diag:
-                diag_pub.publish(_diagnostics(node, recorder))
+            if p["diagnostics_period_s"] > 0 and time.monotonic() >= next_diag:
+                report()
                 next_diag += p["diagnostics_period_s"]
     finally:
         rt.release()
@@ -468,7 +396,10 @@ def main(args: list[str] | None = None) -> int:
         counts = recorder.counts()
         log.info(f"closed {p['bag_path']}: {sum(counts.values())} messages; "
                  + ", ".join(f"{t}={n}" for t, n in counts.items()))
-        closing = {"counts": counts, "gaps": recorder.gaps(), "rt": granted.summary()}
+        closing = {"node": node.get_name(), "counts": counts, "gaps": recorder.gaps(), "rt": granted.summary()}
+        with contextlib.suppress(Exception):  # the context may already be gone
+            report(closing)
+            diag_pub.wait_for_all_acked(Duration(seconds=FINAL_ACK_S))
         print("kiro_recorder counts " + json.dumps(closing), flush=True)
         node.destroy_node()
         rclpy.try_shutdown()
@@ -493,11 +424,6 @@ def _realtime(node: Node) -> rt.Granted:
     level, _name, message, *_ = rt.status(node.get_name(), granted)
     (node.get_logger().warning if level else node.get_logger().info)(f"realtime: {message}")
     return granted
-
-
-def _diag_type():
-    from diagnostic_msgs.msg import DiagnosticArray
-    return DiagnosticArray
 
 
 if __name__ == "__main__":

@@ -6,6 +6,10 @@ subscriptions and services (the parameter services included, so ``ros2 param get
 Subscriptions of the data topics are raw (bytes in, bytes out with the ``bag.cdr`` encoders); only
 rclpy's own ``/clock`` subscription (use_sim_time) and the services are deserialised. The nodes of one
 process (kiro_container) share one wait set (:class:`LoopGroup`).
+
+The recorder runs the same loop: its subscriptions are *batch* subscriptions (the handler gets every
+message queued on the subscription in one list, once per pass), and it sweeps (``take_all``: every
+queue is taken, not only those the wait set reported ready), so its cost per message is one take.
 """
 
 from __future__ import annotations
@@ -42,17 +46,23 @@ class WaitLoop:
     def __init__(self, node: Node, owner: PassOwner | None = None, group: LoopGroup | None = None):
         self.node = node
         self.owner = owner
-        self.raw_handlers: dict = {}
+        self.raw_handlers: dict = {}  # subscription handle -> handler(bytes, info)
+        self.batch_handlers: dict = {}  # subscription handle -> handler([(bytes, info), ...])
         self.group = group if group is not None else LoopGroup()
         self.group.loops.append(self)
         self.gid_subs: set = set()  # subscriptions whose handler gets info["publisher_gid"] (nodes/rcl_take.py)
         self._gid_taker = None
         self.errors = 0  # messages rclpy could not take or deserialise (non-raw subscriptions: /clock)
 
-    def subscribe(self, topic: str, schema: str, handler, qos: QoSProfile = RELIABLE, with_gid: bool = False):
-        """A raw subscription; ``with_gid``: the handler's info also has the sender's ``publisher_gid``."""
+    def subscribe(self, topic: str, schema: str, handler, qos: QoSProfile = RELIABLE, with_gid: bool = False,
+                  batch: bool = False):
+        """A raw subscription; ``with_gid``: the handler's info also has the sender's ``publisher_gid``;
+        ``batch``: the handler gets every message taken in one pass as one list ``[(bytes, info), ...]``
+        (called only when there is one)."""
+        if batch and with_gid:
+            raise ValueError("a batch subscription takes without the sender's GID")
         sub = self.node.create_subscription(message_class(schema), topic, lambda _m: None, qos, raw=True)
-        self.raw_handlers[sub.handle] = handler
+        (self.batch_handlers if batch else self.raw_handlers)[sub.handle] = handler
         if with_gid:
             from kiro_hydraulic.nodes.rcl_take import GidTaker
 
@@ -61,9 +71,10 @@ class WaitLoop:
         self.group.invalidate()
         return sub
 
-    def spin_once(self, timeout_s: float) -> None:
-        """Wait up to ``timeout_s`` and run everything that is ready (all queued messages)."""
-        self.group.spin_once(timeout_s, self)
+    def spin_once(self, timeout_s: float, take_all: bool = False) -> None:
+        """Wait up to ``timeout_s`` and run everything that is ready (all queued messages); ``take_all``:
+        then take every subscription's queue, ready or not (a sweep: what arrived after the wait too)."""
+        self.group.spin_once(timeout_s, self, take_all)
 
     def _take_all(self, sub):
         """Every message queued on ``sub``: ``(message, info)``; with the sender's GID for ``gid_subs``."""
@@ -84,6 +95,16 @@ class WaitLoop:
                 return
             yield got
 
+    def take(self, sub, batch) -> None:
+        """Take everything queued on ``sub`` and run its handler(s); ``batch``: its batch handler, or None."""
+        if batch is not None:
+            got = _drained(sub)
+            if got:
+                batch(got)
+            return
+        for got in self._take_all(sub):
+            self.handle(sub, got)
+
     def handle(self, sub, got) -> None:
         """Run ``sub``'s handler on one taken message (a raw handler, or rclpy's callback for /clock)."""
         handler = self.raw_handlers.get(sub.handle)
@@ -100,16 +121,14 @@ class WaitLoop:
         usual); returns how many were dropped."""
         dropped, kept = 0, {self.node.resolve_topic_name(t) for t in keep}
         for sub in self.raw_subscriptions():
-            handler = self.raw_handlers[sub.handle] if sub.topic_name in kept else None
-            for got in self._take_all(sub):
-                if handler is None:
-                    dropped += 1
-                else:
-                    handler(got[0], got[1])
+            if sub.topic_name in kept:
+                self.take(sub, self.batch_handlers.get(sub.handle))
+            else:
+                dropped += sum(1 for _ in self._take_all(sub))
         return dropped
 
     def raw_subscriptions(self) -> list:
-        return [s for s in self.node.subscriptions if s.handle in self.raw_handlers]
+        return [s for s in self.node.subscriptions if s.handle in self.raw_handlers or s.handle in self.batch_handlers]
 
     def close(self) -> None:
         self.group.close()
@@ -137,8 +156,13 @@ class LoopGroup:
         for loop in self.loops:
             for s in loop.node.subscriptions:
                 self.subs.append(s)
-                self._handler[s.handle.pointer] = (s, loop)
+                raw = s.handle in loop.raw_handlers or s.handle in loop.batch_handlers
+                self._handler[s.handle.pointer] = (s, loop, loop.batch_handlers.get(s.handle), raw)
             self.srvs.extend(loop.node.services)
+        # the order of a pass: rclpy's own subscriptions (the /clock of the time source) first -- the inputs'
+        # stamps are checked against the node's clock (nodes/inputs.py), which must be the newest received,
+        # not the one of before a stall --, then the raw ones in the order they were created
+        self._order = sorted((self._handler[s.handle.pointer] for s in self.subs), key=lambda h: h[3])
         for e in self.subs + self.srvs:
             self._stack.enter_context(e.handle)
         ctx = self.loops[0].node.context
@@ -147,9 +171,9 @@ class LoopGroup:
         self._srv_by_ptr = {s.handle.pointer: s for s in self.srvs}
         self._count = self._entities()
 
-    def spin_once(self, timeout_s: float, caller: WaitLoop | None = None) -> None:
-        """One pass for ``caller`` (None: for every node): wait, take and handle everything ready, then the
-        other nodes' after-pass work."""
+    def spin_once(self, timeout_s: float, caller: WaitLoop | None = None, take_all: bool = False) -> None:
+        """One pass for ``caller`` (None: for every node): wait, take and handle everything ready (``take_all``:
+        every subscription's queue), then the other nodes' after-pass work."""
         others = [loop.owner for loop in self.loops if loop is not caller and loop.owner is not None]
         for node in others:
             timeout_s = min(timeout_s, node.timeout())
@@ -162,14 +186,13 @@ class LoopGroup:
         for s in self.srvs:
             ws.add_service(s.handle)
         ws.wait(max(0, int(timeout_s * 1e9)))
-        # rclpy's own subscriptions (the /clock of the time source) first: the inputs' stamps are checked against
-        # the node's clock (nodes/inputs.py), which must be the newest received, not the one of before a stall
-        ready = sorted(ws.get_ready_entities("subscription"),
-                       key=lambda p: self._handler[p][0].handle in self._handler[p][1].raw_handlers)
-        for ptr in ready:
-            sub, loop = self._handler[ptr]
-            for got in loop._take_all(sub):
-                loop.handle(sub, got)
+        if take_all:
+            ready = self._order
+        else:
+            handler = self._handler
+            ready = sorted((handler[p] for p in ws.get_ready_entities("subscription")), key=lambda h: h[3])
+        for sub, loop, batch, _raw in ready:
+            loop.take(sub, batch)
         for ptr in ws.get_ready_entities("service"):
             srv = self._srv_by_ptr[ptr]
             got = srv.handle.service_take_request(srv.srv_type.Request)
@@ -186,4 +209,12 @@ def _taken(sub):
     """Every message queued on ``sub``, taken one by one: ``(message, info)``."""
     while (got := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
         yield got
+
+
+def _drained(sub) -> list:
+    """Every message queued on the raw ``sub``, as one list of ``(bytes, info)``."""
+    take, msg_type, batch = sub.handle.take_message, sub.msg_type, []
+    while (got := take(msg_type, True)) is not None:
+        batch.append(got)
+    return batch
 
