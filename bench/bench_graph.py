@@ -98,10 +98,10 @@ def graph(mode: str, duration: float, tmp: Path, tag: str, layout: str, rt_enabl
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     res["cpu_per_sim_s"] = cpu / duration
-    res["summary"] = summary_from_bag(bag) if recorder and bag.is_file() else {}
-    counts = res.get("recorder_counts") or {}
-    # /diagnostics has a writer per node (interleaved sequences), /clock is best effort by design
-    res["lost"] = sum(n for t, n in counts.get("gaps", {}).items() if t not in ("/diagnostics", "/clock"))
+    res["summary"] = summary_from_bag(bag, cfg) if recorder and bag.is_file() else {}
+    # samples sent but not recorded: the publishers' sequence gaps the recorder saw per 1 kHz topic (in realtime a
+    # period a node skipped is no loss of the recorder's)
+    res["lost"] = sum(v["publisher_gaps"] for v in res["summary"].get("recorded_samples", {}).values())
     return res
 
 

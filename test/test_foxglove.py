@@ -25,9 +25,10 @@ from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.config import load_config, package_config_dir
 from kiro_hydraulic.launcher.domain import claim_domain
+from kiro_hydraulic.launcher.observer import GraphObserver
 from kiro_hydraulic.launcher.run import graph_overrides, run_graph
 from kiro_hydraulic.nodes.foxglove_layout import FORCE_SCRIPT_TOPIC, layout_json
-from kiro_hydraulic.nodes.foxglove_node import READY_LINE
+from kiro_hydraulic.nodes.foxglove_node import BRIDGE_STATUS
 
 ROOT = Path(__file__).resolve().parents[1]
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
@@ -100,13 +101,16 @@ def test_websocket_client_subscribes_and_decodes_live_messages(tmp_path):
     with claim_domain() as domain:
         runner = threading.Thread(target=lambda: out.setdefault("r", run_graph(
             cfg, None, tmp_path, domain=domain, foxglove=["-p", "port:=0", "-p", "rate_hz:=100.0"])), daemon=True)
-        runner.start()
-        log = tmp_path / "kiro_foxglove.log"
-        deadline = time.monotonic() + 120
-        while not (log.is_file() and READY_LINE in log.read_text()):
-            assert time.monotonic() < deadline and runner.is_alive(), "kiro_foxglove did not start"
-            time.sleep(0.1)
-        port = int(re.search(READY_LINE + r"[\d.]+:(\d+)", log.read_text()).group(1))
+        watcher = GraphObserver(domain, "kiro_foxglove_test")  # the bridge says its port on /diagnostics
+        try:
+            runner.start()
+            watcher.wait(lambda: BRIDGE_STATUS in watcher.statuses or not runner.is_alive(), 120)
+            assert BRIDGE_STATUS in watcher.statuses, "kiro_foxglove did not say it serves"
+            message, values = watcher.statuses[BRIDGE_STATUS]
+        finally:
+            watcher.close()
+        port = int(values["port"])
+        assert message == f"serving ws://127.0.0.1:{port}" and port > 0
         got = asyncio.run(_client(port, N_EACH, 120))
         print({t: len(v) for t, v in got.items()})
         runner.join(timeout=240)
@@ -124,7 +128,7 @@ def test_websocket_client_subscribes_and_decodes_live_messages(tmp_path):
     assert len(got[T.JOINT_STATES][-1][1].position) == 6
     fox = out["r"]["timing"]["kiro_foxglove"]
     print(f"kiro_foxglove: {fox['sweeps']} sweeps, {fox['busy_s']} s busy, forwarded {fox['forwarded']}")
-    assert fox["forwarded"]["/wrench"] >= len(got[T.WRENCH])
+    assert fox["forwarded"]["/wrench"] >= len(got[T.WRENCH]) and fox["port"] == port
 
 
 @pytest.mark.graph

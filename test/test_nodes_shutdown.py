@@ -5,14 +5,16 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 from ros_procs import wait_until
+
+from kiro_hydraulic.launcher.observer import GraphObserver
 
 pytestmark = pytest.mark.graph  # starts ROS node processes
 
@@ -43,19 +45,25 @@ def test_signal_stops_every_node_and_closes_the_bag(tmp_path, sig, code):
                              "--bag", str(tmp_path / "run.mcap"), "--log-dir", str(logs)], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    deadline = time.monotonic() + 60
-    kids: set[int] = set()
-    while time.monotonic() < deadline and len(kids) < 4:
-        kids = _children(proc.pid)
-        time.sleep(0.2)
-    assert len(kids) >= 4, "the nodes did not start"
-    # signal a graph that is stepping (the plant logs "graph ready" once every node is)
-    assert wait_until(lambda: "graph ready" in _text(logs / "kiro_plant.log"), 90), _text(logs / "kiro_plant.log")
+    first = ""  # kiro run's start line names the domain before any node starts
+    while not (domain := re.search(r"ROS_DOMAIN_ID=(\d+)", first)) and (line := proc.stderr.readline()):
+        first += line
+    assert domain, first + proc.stderr.read()
+    # signal a graph that is stepping: the plant says so on /diagnostics once every node is ready
+    watcher = GraphObserver(int(domain.group(1)), "kiro_shutdown_test")
+    try:
+        stepping = watcher.wait(lambda: watcher.stepping_at is not None or proc.poll() is not None, 120)
+    finally:
+        watcher.close()
+    assert stepping and proc.poll() is None, f"the graph did not step: {first}{_text(logs / 'kiro_plant.log')}"
+    kids = _children(proc.pid)
+    assert len(kids) >= 5, f"not every node process is running: {kids}"  # the recorder and four nodes
     proc.send_signal(sig)
     # kiro run's escalation may take 2 x (8 + 2 + 2) s (nodes, then the recorder) on a loaded host: 60 s is
     # above that, below a hang (runs here take 7-10 s)
     try:
         _, err = proc.communicate(timeout=60)
+        err = first + err
     except subprocess.TimeoutExpired:  # say what hangs, then clean up
         alive = sorted(k for k in kids if os.path.exists(f"/proc/{k}"))
         stacks = subprocess.run(["ps", "-o", "pid,stat,etime,args", "-p", ",".join(map(str, [proc.pid, *kids]))],
@@ -64,6 +72,7 @@ def test_signal_stops_every_node_and_closes_the_bag(tmp_path, sig, code):
             with contextlib.suppress(ProcessLookupError):
                 os.kill(k, signal.SIGKILL)
         _, err = proc.communicate(timeout=10)
+        err = first + err
         tails = {f.name: f.read_text(errors="replace").splitlines()[-5:] for f in sorted(logs.glob("*.log"))}
         pytest.fail(f"kiro run still running 60 s after the signal; children alive {alive}\n{stacks}\n"
                     f"kiro run stderr: {err[-2000:]}\nnode logs: {tails}")

@@ -49,7 +49,9 @@ from kiro_hydraulic.launcher.run import graph_faults, graph_overrides, parse_inj
 
 
 def summary_from_bag(bag: Path, cfg=None) -> dict:
-    """The bag's summary (complete or not), with the recorder's lost samples per 1 kHz topic given ``cfg``."""
+    """The bag's summary (complete or not); given ``cfg``, what the recorder lost: ``recorded_samples`` (per
+    1 kHz topic: recorded, expected, lost, publisher_gaps, from the recorder's ``kiro_run_end`` record) and
+    their sum ``lost_samples`` -- the run's one report of lost samples."""
     from kiro_hydraulic.sim.bag_summary import recorder_losses, summarize_bag
 
     summary, warnings = summarize_bag(bag)
@@ -130,7 +132,8 @@ def cmd_run(args) -> int:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
         try:
             if foxglove is not None:
-                where = f"ws://127.0.0.1:{args.foxglove}" if args.foxglove else "a free port (kiro_foxglove's log)"
+                where = (f"ws://127.0.0.1:{args.foxglove}" if args.foxglove else
+                         "a free port (its /diagnostics status 'kiro_foxglove: bridge' says which)")
                 print(f"kiro run: live view on {where} (Foxglove: open connection; layout "
                       "share/kiro_hydraulic/config/foxglove/kiro_layout.json)", file=sys.stderr, flush=True)
             result = run_graph(cfg, str(bag) if bag else None, log_dir, domain=domain, inject=inject, foxglove=foxglove,

@@ -3,9 +3,11 @@
 It reads /diagnostics for the plant's ``topics.GRAPH_STEPPING`` (every node is ready, period 0 is out:
 fault injections count their times from it), each node's ``topics.GRAPH_JOINED`` (it takes its inputs),
 each node's ``topics.GRAPH_DONE`` (its outputs of the last
-period are out: the run can be stopped) and each node's ``topics.TIMING_FINAL`` timing status (the
-summary a node sends when it stops), and publishes kiro run's own statuses (``kiro run: inject``). It is
-one more reliable reader of /diagnostics, so a stopping node's last status is acknowledged before it goes.
+period are out: the run can be stopped) and every ``topics.TIMING_FINAL`` status (the summary a process
+sends when it stops: each node's ``<node>: timing``, the recorder's ``kiro_recorder: recording``, the
+Foxglove bridge's ``kiro_foxglove: timing``), keeps the newest message and key-values of every status
+(e.g. the bridge's port), and publishes kiro run's own statuses (``kiro run: inject``). It is one more
+reliable reader of /diagnostics, so a stopping node's last status is acknowledged before it goes.
 """
 
 from __future__ import annotations
@@ -21,9 +23,9 @@ DIAG_DEPTH = 1000
 
 
 class GraphObserver:
-    """A ``kiro_run`` node in a context of its own on ROS domain ``domain``."""
+    """A ``kiro_run`` node (or ``name``: a test's watcher) in a context of its own on ROS domain ``domain``."""
 
-    def __init__(self, domain: int):
+    def __init__(self, domain: int, name: str = "kiro_run"):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
@@ -32,7 +34,7 @@ class GraphObserver:
         self.rclpy = rclpy
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=domain)
-        self.node = Node("kiro_run", context=self.ctx, start_parameter_services=False)
+        self.node = Node(name, context=self.ctx, start_parameter_services=False)
         qos = QoSProfile(depth=DIAG_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
         diag = msgdefs.message_class(msgdefs.DIAGNOSTIC_ARRAY)
         self.pub = self.node.create_publisher(diag, T.DIAGNOSTICS, qos)
@@ -43,6 +45,8 @@ class GraphObserver:
         self.joined: set[str] = set()  # the nodes that have joined: they take every input from now on
         self.done: set[str] = set()  # the nodes that have published their outputs of the last period
         self.timing: dict[str, dict] = {}  # node name -> its final timing summary
+        self.final: dict[str, dict] = {}  # status name ("kiro_recorder: recording") -> its final summary
+        self.statuses: dict[str, tuple[str, dict[str, str]]] = {}  # status name -> newest (message, key-values)
         self.waiting: dict[str, str] = {}  # node name -> its latest "waiting for ..." (before it is ready)
         self.received = 0  # /diagnostics messages taken
 
@@ -61,10 +65,16 @@ class GraphObserver:
                 self.done.add(node)
             if what == "graph" and st.message.startswith("waiting for "):
                 self.waiting[node] = st.message
-            if what == "timing" and st.message == T.TIMING_FINAL:
-                summary = next((v.value for v in st.values if v.key == "summary"), None)
-                if summary is not None:
-                    self.timing[node] = json.loads(summary)
+            values = {v.key: v.value for v in st.values}
+            self.statuses[st.name] = (st.message, values)
+            if st.message == T.TIMING_FINAL and "summary" in values:
+                try:
+                    summary = json.loads(values["summary"])
+                except ValueError:  # not one of ours
+                    continue
+                self.final[st.name] = summary
+                if what == "timing":
+                    self.timing[node] = summary
 
     def spin(self, timeout_s: float) -> None:
         """Take everything that has arrived, waiting at most ``timeout_s`` for the first message."""

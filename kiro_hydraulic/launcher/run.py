@@ -1,14 +1,15 @@
 """One run of the node graph: start its processes on a domain of their own, inject faults, stop, collect.
 
 :func:`run_graph` is what ``kiro run`` (cli/run.py), lockstep sweep points (sim/sweep.py), the graph
-tests and the benchmarks start. What the nodes report comes over ROS (:class:`GraphObserver`): the
-plant's start of stepping, from which fault injections are timed, and each node's final timing.
+tests and the benchmarks start. What the processes report comes over ROS (:class:`GraphObserver`): the
+plant's start of stepping, from which fault injections are timed, each node's final timing, the
+recorder's closing summary (its real-time settings) and the Foxglove bridge's figures. The messages the
+recorder wrote are counted in the bag itself (its ``kiro_run_end`` record: cli/run.py's summary).
 """
 
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import signal
 import subprocess
@@ -33,25 +34,12 @@ from kiro_hydraulic.launcher.processes import (
     tail,
 )
 
-FOXGLOVE_LINE = "KIRO_FOXGLOVE "
 DONE_TIMEOUT_S = 2.0
 """[s] The longest a run waits after the plant's exit for the other nodes to say they published their last
 period (a realtime controller that never got the last measurement never says so)."""
-RECORDER_LINE = "kiro_recorder counts "
-
-
-def recorder_counts(log: Path) -> dict | None:
-    """The recorder's closing line: messages recorded and sequence gaps (samples lost) per topic."""
-    return last_line(log, RECORDER_LINE)
-
-
-def last_line(log: Path, prefix: str) -> dict | None:
-    """The JSON of the newest line starting with ``prefix`` in a log (None if none)."""
-    with contextlib.suppress(OSError):
-        for line in reversed(log.read_text(errors="replace").splitlines()):
-            if line.startswith(prefix):
-                return json.loads(line[len(prefix):])
-    return None
+FOXGLOVE = "kiro_foxglove"
+RECORDER_FINAL = f"{graph.RECORDER.name}: recording"
+"""The recorder's status whose ``topics.TIMING_FINAL`` form carries its closing summary (nodes/recorder_node.py)."""
 
 
 INJECT_KINDS = ("kill", "start")
@@ -113,13 +101,16 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
     ``timing``: each node's final timing summary, as it sent it on /diagnostics (None for a node that
     did not stop cleanly, e.g. a killed one).
     ``foxglove``: start the kiro_foxglove bridge with these ROS arguments (``["-p", "port:=8765"]``); it
-    must be one of ``graph.extra_subscribers`` so the run waits for it.
+    must be one of ``graph.extra_subscribers`` so the run waits for it; its final figures are
+    ``timing["kiro_foxglove"]``. ``recorder_final``: the recorder's closing summary (counts, gaps, ``rt``),
+    as it sent it on /diagnostics (None without a recorder, or if it did not stop cleanly).
     """
     pending = list(inject or [])
     done: list[dict] = []
     killed: set[str] = set()
     observer = None
     found: dict[str, dict] = {}
+    finals: dict[str, dict] = {}
     params = log_dir / "params.yaml"
     params.write_text(yaml.safe_dump(cfg.as_params_tree(), sort_keys=False))
     recorder = bag is not None and recorder_available()
@@ -142,7 +133,7 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
                 procs[spec.name] = start(spec.module, [a for f in files for a in ("--params-file", str(f))], env,
                                          log_dir / f"{spec.name}.log")
             if foxglove is not None:
-                procs["kiro_foxglove"] = start(FOXGLOVE_MODULE, foxglove, env, log_dir / "kiro_foxglove.log")
+                procs[FOXGLOVE] = start(FOXGLOVE_MODULE, foxglove, env, log_dir / f"{FOXGLOVE}.log")
             for name in processes:
                 procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.log")
             plant = procs[plant_proc]
@@ -190,32 +181,28 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
             stop(procs, idle=idle)
             if observer is not None:
                 observer.spin(0)
-                found = observer.timing
+                found, finals = observer.timing, observer.final
                 observer.close()
     timing = {n: found.get(n) for n in NODES}
     if foxglove is not None:
-        timing["kiro_foxglove"] = last_line(log_dir / "kiro_foxglove.log", FOXGLOVE_LINE)
-    counts = recorder_counts(log_dir / "kiro_recorder.log") if recorder else None
+        timing[FOXGLOVE] = found.get(FOXGLOVE)
     return {"timing": timing, "returncodes": {n: p.returncode for n, p in procs.items()},
-            "recorder": recorder, "recorder_counts": counts,
+            "recorder": recorder, "recorder_final": finals.get(RECORDER_FINAL) if recorder else None,
             "injections": done, "layout": layout, "processes": {p: list(n) for p, n in processes.items()},
             "plant_process": plant_proc, "wall_time_total_s": round(time.perf_counter() - t0, 3)}
 
 
 def run_report(result: dict) -> dict:
-    """The layout, the real-time settings each process was granted, and the recorder's lost samples."""
+    """The layout and the real-time settings each process was granted (the recorder's too). What the recorder
+    lost is the summary's ``recorded_samples`` / ``lost_samples``, from the bag (cli/run.py)."""
     out: dict = {"layout": result["layout"], "processes": result["processes"]}
     granted = {}
     for proc, nodes in result["processes"].items():
         t = next((result["timing"].get(n) for n in nodes if result["timing"].get(n)), None)
         granted[proc] = t.get("rt") if t else None
-    counts = result.get("recorder_counts")
-    if counts is not None:
-        granted["kiro_recorder"] = counts.get("rt")
+    if result.get("recorder"):
+        granted[graph.RECORDER.name] = (result.get("recorder_final") or {}).get("rt")
     out["rt"] = granted
-    if counts is not None:
-        out["recorder"] = {"messages": counts.get("counts", {}),
-                           "lost_samples": {t: n for t, n in counts.get("gaps", {}).items()}}
     return out
 
 

@@ -20,6 +20,12 @@ reliably and forwarded in full; a client subscribing to a latched one (robot_des
 valves_enabled) gets its newest message again. ``kiro run --foxglove`` counts the bridge as one of
 ``graph.extra_subscribers``, so the run starts only once it has matched (it sees period 0).
 
+Reports on /diagnostics: once a second ``kiro_foxglove: bridge`` with the message ``serving ws://HOST:PORT``
+and the key-values ``host``, ``port`` (the port taken, also with ``port`` 0), ``rate_hz``, ``sweeps``; when
+it stops, ``kiro_foxglove: timing`` with the message ``topics.TIMING_FINAL`` and its figures (sweeps,
+busy and CPU seconds, messages forwarded per topic) as JSON under ``summary``, what ``kiro run``
+reports as ``timing.kiro_foxglove``. The log has the same, for a reader.
+
 Parameters: ``port`` (int, 8765; 0 = any free port, printed), ``host`` ("127.0.0.1"), ``rate_hz``
 (double, 50.0: sweeps per second, ≤ 1000), ``topics`` (string array; empty = every documented topic).
 It serves no ROS parameter services (parameters come from the command line).
@@ -33,13 +39,14 @@ import sys
 import time
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import msgdefs
-from kiro_hydraulic.nodes.qos import LATCHED, LATCHED_TOPICS
+from kiro_hydraulic.nodes.qos import LATCHED, LATCHED_TOPICS, publisher_qos
 
 NAME = "kiro_foxglove"
 DEFAULT_PORT = 8765
@@ -52,6 +59,11 @@ LOW_RATE = (T.DIAGNOSTICS, T.PARAMETER_EVENTS)
 STAMPED = (msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED, msgdefs.DIAGNOSTIC_ARRAY,
            msgdefs.CLOCK)
 READY_LINE = "kiro_foxglove: serving ws://"
+BRIDGE_STATUS = f"{NAME}: bridge"
+"""The bridge's 1 Hz status; its key ``port`` is the port the server took."""
+REPORT_PERIOD_S = 1.0
+FINAL_ACK_S = 2.0
+"""[s] The longest the bridge waits at exit for its readers to acknowledge its final status."""
 
 
 def _stamp_ns(buf: bytes) -> int:
@@ -96,6 +108,8 @@ class FoxgloveBridge:
                 name=schema, encoding="ros2msg", data=msgdefs.definition(schema).encode()))
             self.subs.append((sub, channel, schema in STAMPED, topic == T.CLOCK, topic in LATCHED_TOPICS))
         self.forwarded = dict.fromkeys((s.topic_name for s, *_ in self.subs), 0)
+        self.diag_pub = self.node.create_publisher(msgdefs.message_class(msgdefs.DIAGNOSTIC_ARRAY), T.DIAGNOSTICS,
+                                                   publisher_qos(T.DIAGNOSTICS))
         self.sim_ns = 0
         self.sweeps = 0
         self.busy_s = 0.0
@@ -126,11 +140,23 @@ class FoxgloveBridge:
         a transient-local reader would get them (the URDF is published once, at start-up)."""
         self.resend.add(channel.topic)
 
+    def publish_diag(self, status) -> None:
+        self.diag_pub.publish(T.ENCODE[T.DIAGNOSTICS](self.sim_ns, [status]))
+
+    def bridge_status(self):
+        """The 1 Hz ``kiro_foxglove: bridge`` status: where it serves, and how many sweeps so far."""
+        values = [("host", self.host), ("port", str(self.port)), ("rate_hz", f"{1 / self.period:g}"),
+                  ("sweeps", str(self.sweeps))]
+        return (0, BRIDGE_STATUS, f"serving ws://{self.host}:{self.port}", "kiro", values)
+
     def spin(self) -> int:
         print(f"{READY_LINE}{self.host}:{self.port} ({1 / self.period:g} sweeps/s)", flush=True)
-        next_t = time.monotonic()
+        next_t = next_report = time.monotonic()
         while self.running:
             now = time.monotonic()
+            if now >= next_report:
+                next_report = now + REPORT_PERIOD_S
+                self.publish_diag(self.bridge_status())
             if now < next_t:
                 time.sleep(min(next_t - now, 0.1))
                 continue
@@ -142,12 +168,19 @@ class FoxgloveBridge:
         return 0
 
     def finish(self) -> None:
+        """The final figures on /diagnostics (what ``kiro run`` collects) and in the log; stop the server."""
         wall = time.monotonic() - self.t0
-        print("KIRO_FOXGLOVE " + json.dumps({
-            "node": NAME, "sweeps": self.sweeps, "busy_s": round(self.busy_s, 3), "wall_s": round(wall, 3),
-            "cpu_s": round(time.process_time(), 3),  # every thread of the process: DDS, the server, the sweeps
-            "forwarded": self.forwarded}), flush=True)
+        summary = {"node": NAME, "host": self.host, "port": self.port, "sweeps": self.sweeps,
+                   "busy_s": round(self.busy_s, 3), "wall_s": round(wall, 3),
+                   "cpu_s": round(time.process_time(), 3),  # every thread of the process: DDS, the server, the sweeps
+                   "forwarded": self.forwarded}
+        print("KIRO_FOXGLOVE " + json.dumps(summary), flush=True)
         self.server.stop()
+        try:
+            self.publish_diag((0, f"{NAME}: timing", T.TIMING_FINAL, "kiro", [("summary", json.dumps(summary))]))
+            self.diag_pub.wait_for_all_acked(Duration(seconds=FINAL_ACK_S))
+        except Exception:  # noqa: BLE001 - the context may already be gone
+            pass
 
 
 def main(argv: list[str] | None = None) -> int:
