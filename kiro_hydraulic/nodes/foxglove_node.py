@@ -26,7 +26,7 @@ it stops, ``kiro_foxglove: timing`` with the message ``topics.TIMING_FINAL`` and
 busy and CPU seconds, messages forwarded per topic) as JSON under ``summary``, what ``kiro run``
 reports as ``timing.kiro_foxglove``. The log has the same, for a reader.
 
-Parameters: ``port`` (int, 8765; 0 = any free port, printed), ``host`` ("127.0.0.1"), ``rate_hz``
+Parameters: ``port`` (int, 8765; 0 = any free port, printed and in the status), ``host`` ("127.0.0.1"), ``rate_hz``
 (double, 50.0: sweeps per second, ≤ 1000), ``topics`` (string array; empty = every documented topic).
 It serves no ROS parameter services (parameters come from the command line).
 """
