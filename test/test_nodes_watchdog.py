@@ -62,6 +62,8 @@ NEW_SEALS = {"hydraulics.leakage_m3_per_s_pa": [1.0e-14] * 6}
 KILL_AT_S = 3.0
 AFTER_S = 1.0
 BOUND_MM = 5.0
+WATCHDOG = "kiro_plant: valve watchdog"  # the plant's status; ERROR "no command newer than ..." on a trip
+ESTIMATE = "kiro_controller: estimate"  # the controller's status; WARN "... backward-difference velocity" without
 
 
 def _config():
@@ -188,13 +190,6 @@ def test_controller_killed_mid_contact_valves_centred_tool_moves_at_most_5_mm(tm
     assert moved_mm <= BOUND_MM, moved_mm
 
 
-def _wait_for_log(path, text: str, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not (path.exists() and text in path.read_text()):
-        assert time.monotonic() < deadline, f"{text!r} not in {path.name} after {timeout_s} s"
-        time.sleep(0.05)
-
-
 OUTPUT = {"kiro_estimator": (T.ESTIMATED, "sensor_msgs/msg/JointState"),
           "kiro_controller": (T.VALVE_COMMAND, "sensor_msgs/msg/JointState"),
           "kiro_impedance": (T.EE_POSE_DESIRED, "geometry_msgs/msg/PoseStamped")}
@@ -233,7 +228,8 @@ def test_node_restarted_after_a_trip_valves_enabled_again_and_contact_recovers(t
         _wait_for_sim_time(domain, KILL_AT_S, 150, _all_alive(procs))
         procs[node].kill()
         procs[node].wait()
-        _wait_for_log(tmp_path / "kiro_plant.log", "valve watchdog: no command", 30)
+        tripped = observer.wait(lambda: observer.statuses.get(WATCHDOG, ("",))[0].startswith("no command"), 30)
+        assert tripped, f"the plant's valve watchdog did not trip: {observer.statuses.get(WATCHDOG)}"
         procs[node] = start(MODULES[node], ["--params-file", str(params)], env, tmp_path / f"{node}.restarted.log")
         plant = procs["kiro_plant"]
         plant.wait(timeout=200)
@@ -316,7 +312,8 @@ def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_track
         _wait_for_sim_time(domain, KILL_AT_S, 150, _all_alive(procs))
         procs["kiro_estimator"].kill()
         procs["kiro_estimator"].wait()
-        _wait_for_log(tmp_path / "kiro_controller.log", "backward-difference velocity", 30)  # it noticed
+        noticed = observer.wait(lambda: "backward-difference" in observer.statuses.get(ESTIMATE, ("",))[0], 30)
+        assert noticed, f"the controller did not say it bridges: {observer.statuses.get(ESTIMATE)}"
         procs["kiro_estimator"] = start(MODULES["kiro_estimator"], ["--params-file", str(params)], env,
                                         tmp_path / "kiro_estimator.restarted.log")
         plant = procs["kiro_plant"]

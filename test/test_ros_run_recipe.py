@@ -23,6 +23,7 @@ from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import read_metadata, topic_counts
 from kiro_hydraulic.cli.main import simulate
 from kiro_hydraulic.launcher.domain import claim_domain
+from kiro_hydraulic.launcher.observer import GraphObserver
 
 ROOT = Path(__file__).resolve().parents[1]
 VENV = ROOT / ".venv"
@@ -62,9 +63,13 @@ def test_nodes_started_one_by_one_give_a_complete_bag_and_the_engine_summary(tmp
         try:
             for name in ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance"):
                 procs[name] = _start(name, [], env, logs[name])
-            # the plant waits for the recorder and says so (WARN, every 5 s)
-            _wait_for(lambda: "graph.extra_subscribers" in logs["kiro_plant"].read_text(), 180,
-                      "the plant's WARN naming the missing recorder")
+            # the plant waits for the recorder and says so (WARN on /diagnostics and in its log, every 5 s)
+            watcher = GraphObserver(domain, "kiro_recipe_test")
+            try:
+                watcher.wait(lambda: "graph.extra_subscribers" in watcher.waiting.get("kiro_plant", ""), 180)
+            finally:
+                watcher.close()
+            assert "graph.extra_subscribers" in watcher.waiting.get("kiro_plant", ""), logs["kiro_plant"].read_text()
             assert procs["kiro_plant"].poll() is None
             procs["kiro_recorder"] = _start("kiro_recorder", ["-p", f"bag_path:={bag}"], env, logs["kiro_recorder"])
             _wait_for(lambda: procs["kiro_plant"].poll() is not None, 300, "the plant to finish the run")
