@@ -18,7 +18,7 @@ from pathlib import Path
 
 import yaml
 
-from kiro_hydraulic import graph
+from kiro_hydraulic import graph, rt
 from kiro_hydraulic.config import FAULT_KINDS, ConfigError, parse_faults
 from kiro_hydraulic.launcher.domain import claim_domain, graph_env
 from kiro_hydraulic.launcher.observer import GraphObserver
@@ -26,10 +26,12 @@ from kiro_hydraulic.launcher.processes import (
     FOXGLOVE_MODULE,
     LAYOUTS,
     NODES,
+    launcher_priority,
     recorder_available,
     recorder_rt,
     start,
     start_process,
+    startup_priority,
     stop,
     tail,
 )
@@ -125,17 +127,20 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
         env = graph_env(domain_id)
         try:
             observer = GraphObserver(domain_id)  # first: its reader is matched when the plant starts stepping
+            # kiro run's statuses (injections) must reach a recorder beside a FIFO graph: this process runs the
+            # run at the recorder's priority (it blocks in observer.spin between passes), and normally after it
+            rt.apply(launcher_priority(cfg))
             if recorder:
                 spec = graph.RECORDER
                 own = {**graph.node_parameters(spec, str(Path(bag).resolve())), **recorder_rt(cfg)}
                 files = [params, log_dir / f"{spec.name}.yaml"]  # a params file, not -p: a value is never
                 files[-1].write_text(yaml.safe_dump({spec.name: {"ros__parameters": own}}))  # re-typed (1.mcap)
                 procs[spec.name] = start(spec.module, [a for f in files for a in ("--params-file", str(f))], env,
-                                         log_dir / f"{spec.name}.log")
+                                         log_dir / f"{spec.name}.log", rt_start=startup_priority(cfg, [spec.name]))
             if foxglove is not None:
                 procs[FOXGLOVE] = start(FOXGLOVE_MODULE, foxglove, env, log_dir / f"{FOXGLOVE}.log")
             for name in processes:
-                procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.log")
+                procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.log", cfg)
             plant = procs[plant_proc]
             while plant.poll() is None:
                 t_step = observer.stepping_at
@@ -151,7 +156,8 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
                         killed.discard(name)
                         if procs[name].poll() is None:
                             continue
-                        procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.{len(done)}.log")
+                        procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.{len(done)}.log",
+                                                    cfg)
                     t = round(time.perf_counter() - t_step, 3)
                     observer.publish(t, f"{kind} {node}")
                     done.append({"kind": kind, "node": node, "at_s": at, "done_s": t})
@@ -179,6 +185,7 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
             idle = (lambda: observer.spin(0.02)) if observer is not None else (lambda: time.sleep(0.02))
             stop({n: p for n, p in procs.items() if n != "kiro_recorder"}, idle=idle)
             stop(procs, idle=idle)
+            rt.release()
             if observer is not None:
                 observer.spin(0)
                 found, finals = observer.timing, observer.final
