@@ -34,7 +34,9 @@ def summarize_bag(path: str | Path) -> tuple[dict, list[str]]:
 
 
 def summary_from_bag(bag: Path, cfg=None) -> dict:
-    """The bag's summary (complete or not), with the recorder's lost samples per 1 kHz topic given ``cfg``."""
+    """The bag's summary (complete or not); given ``cfg``, what the recorder lost: ``recorded_samples`` (per
+    1 kHz topic: recorded, expected, lost, publisher_gaps, from the recorder's ``kiro_run_end`` record) and
+    their sum ``lost_samples`` -- the run's one report of lost samples."""
     summary, warnings = summarize_bag(bag)
     if warnings:
         summary["warnings"] = warnings
