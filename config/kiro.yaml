@@ -121,6 +121,9 @@
       # stiff inner loop valve headroom for feedback: at ~80 % the valves saturate 3.4 % of case 1 (1.6 % here) and
       # the conventional re-contact comes at 8.46 s (8.41 s here, the tool tracks instead of saturating; docs/control.md)
       joint_speed_limit_rad_s: [1.05, 1.05, 1.4, 1.6, 2.1, 5.3]
+      # assumed: after a hold (valves disabled, sensor fault) the tool turns back to the held orientation at
+      # <= 0.2 rad/s (0.15 rad of realtime tracking error: 0.75 s) instead of at the joint speed limits (decision 0014)
+      resume_rate_rad_s: 0.2
       workspace_min_mm: [1500.0, -300.0, -200.0]   # assumed: box x_ref is kept in (free-space wind-up guard)
       workspace_max_mm: [2560.0, 300.0, 700.0]     # assumed: x max just inside the reach with the held orientation
 

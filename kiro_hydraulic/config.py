@@ -177,6 +177,8 @@ SCHEMA: tuple[Param, ...] = (
          "reaches F_d [mm/s]"),
     _pos("impedance.ik_gain", "closed-loop inverse kinematics gain [1/s]"),
     _pos("impedance.joint_speed_limit_rad_s", "joint reference speed limits of the IK [rad/s]", 6),
+    _p("impedance.resume_rate_rad_s", F, "after a hold the IK starts from the measured tool orientation and turns "
+       "back to the held one at no more than this angular rate [rad/s]", None, 0.0, 5.0, open_lo=True),
     _p("impedance.workspace_min_mm", F, "lower corner of the box x_ref is kept in [mm]", 3, -5000, 5000),
     _p("impedance.workspace_max_mm", F, "upper corner of the box x_ref is kept in [mm]", 3, -5000, 5000),
     _pos("tank.T_u_j", "tank upper bound T_u [J] (detection)"),

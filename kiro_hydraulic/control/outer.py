@@ -16,6 +16,12 @@ One period, at time t_k, from the measured wrench and joint angles:
    no longer moves the reference — docs/control.md);
 6. closed-loop IK turns x_ref (orientation held) into (q_d, q̇_d, q̈_d) for the inner loop.
 
+After a hold (:meth:`OuterLoop.hold`: valves disabled, a sensor fault, a mid-run start) the resume is
+bumpless: the position reference starts at the measured tool position, and the IK's orientation starts
+at the measured tool orientation and turns back to the held one along the geodesic at no more than
+``impedance.resume_rate_rad_s`` (restarting the IK at the held orientation would turn the tool back at
+the joints' speed limits: the CLIK gain times a realtime tracking error of 0.15 rad is 30 rad/s).
+
 The impedance works in mm and N (docs/equations.md §8); everything crossing this class's boundary is SI.
 """
 
@@ -71,6 +77,7 @@ class OuterLoop:
         self.ws_min = np.asarray(cfg["impedance.workspace_min_mm"], dtype=float)
         self.ws_max = np.asarray(cfg["impedance.workspace_max_mm"], dtype=float)
         self.ik = ClosedLoopIK(arm, float(cfg["impedance.ik_gain"]), self.dt, cfg["impedance.joint_speed_limit_rad_s"])
+        self.resume_step = float(cfg["impedance.resume_rate_rad_s"]) * self.dt  # [rad per period]
         self._kin = arm.kinematic_arrays  # compiled forward kinematics of the same model (rigid_body.tool_pose)
         self._phi_open = np.ones(3)  # φ of an open port (never written: the tank kernel copies it)
         self.reset(q0)
@@ -126,6 +133,8 @@ class OuterLoop:
         self.tank = self._disarmed_tank()
         self.fade.reset()
         self.ik.reset(q0, R0)
+        self._R_held = np.array(R0, dtype=float)
+        self._resuming = False  # after a hold: the IK's orientation is on its way back to the held one
         self._held = pin.Quaternion(R0).coeffs().copy()  # IK holds R0 from here on (hold() keeps it)
         self._held.flags.writeable = False
         self.q0 = np.asarray(q0, dtype=float).copy()
@@ -205,6 +214,8 @@ class OuterLoop:
         # the fade is updated every period: its delay line needs every measured position
         x_ref, v_ref, _ = self.fade.update(t, 0 if detected else 1, x_hold, v_hold, _ZERO3, x_meas)
         self.x_ref = x_ref
+        if self._resuming:
+            self._turn_back()
         q_d, qd_d, qdd_d = self.ik.step(x_ref * 1e-3, v_ref * 1e-3)
         self.state = OuterState(
             x_desired=x_d * 1e-3, x_commanded=x_ref * 1e-3, x_measured=x_meas * 1e-3,
@@ -222,10 +233,12 @@ class OuterLoop:
         up. The next :meth:`step` goes on from the tool's measured position x at task time t [s]:
         x_ref = x (Δx = x_d(t) − x, Δẋ = ẋ_d so ẋ_ref = 0, force integral 0); before a detection the
         tank is disarmed again (it re-arms on steady contact, as at the start); after one, the fade
-        starts over from x to the same x_fade. IK restarts at q_meas with the held orientation.
+        starts over from x to the same x_fade. IK restarts at q_meas with the measured orientation, which
+        the following steps turn back to the held one at ``impedance.resume_rate_rad_s`` (bumpless resume).
         """
         q_meas = np.asarray(q_meas, dtype=float)
-        x_meas = rb.tool_pose(q_meas, *self._kin)[0] * 1e3
+        p_meas, R_meas = rb.tool_pose(q_meas, *self._kin)
+        x_meas = p_meas * 1e3
         x_d, v_d = self.desired(t)
         self.imp.reset(x_d - x_meas, v_d, 0.0)
         detected = bool(self.tank is not None and self.tank.detected)
@@ -236,13 +249,25 @@ class OuterLoop:
             self.tank = self._disarmed_tank()
             self.fade.reset()
             self.touched = self.reached = False
-        self.ik.reset(q_meas, self.ik.R_ref)
+        self.ik.reset(q_meas, R_meas)
+        self._resuming = True
         self.x_ref = x_meas.copy()
         s = self.state
         self.state = OuterState(x_d * 1e-3, x_meas * 1e-3, x_meas * 1e-3,
                                 self.tank.energy if self.tank else float("nan"), s.alpha, s.beta, s.gamma, s.phi,
                                 detected, self.armed, self._held)
         return q_meas.copy(), np.zeros(6), np.zeros(6)
+
+    def _turn_back(self) -> None:
+        """Turn the IK's orientation R_ref towards the held one by at most one period's ``resume_rate_rad_s``
+        (rotation about the fixed axis of R_held R_refᵀ, base frame); exactly the held one once within reach."""
+        err = pin.log3(self._R_held @ self.ik.R_ref.T)
+        angle = float(np.linalg.norm(err))
+        if angle <= self.resume_step:
+            self.ik.R_ref = self._R_held.copy()
+            self._resuming = False
+        else:
+            self.ik.R_ref = pin.exp3(err * (self.resume_step / angle)) @ self.ik.R_ref
 
     def _force_reached(self, F_ext) -> bool:
         """True if on every axis with F_d,i ≠ 0 the contact force F_ext,i·sign(F_d,i) ≥ |F_d,i|."""
