@@ -70,7 +70,7 @@
       ft_force_range_n: 2000.0              # assumed: rated range of a wrist F/T sensor for a 100 N contact task (ATI Omega160 class: 2.5 kN)
       ft_torque_range_nm: 200.0             # assumed: rated torque range of that sensor class
       joint_limit_margin_deg: 5.0           # assumed: the end stops are stiff springs (< 0.1 deg at full load); 5 deg beyond a limit is no real angle
-      pressure_min_pa: -3.0e+5              # assumed: physically -1 bar (vacuum), but the model has no cavitation and dips to -2.19 bar gauge for 1-2 ms in case 1 (0.52-0.98 s): -3 bar until it clamps
+      pressure_min_pa: -1.0e+5              # assumed: vacuum (-1 bar gauge); the model cavitates at -0.95 bar (model/hydraulics.py)
       joint_rate_limit_rad_s: 20.0          # assumed: 2x the fastest actuator at full valve opening, no load (rotary joint 6: ~10 rad/s; cylinders ~0.5 m/s, ~3-5 rad/s): docs/decisions/0011
 
     plant:

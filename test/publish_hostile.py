@@ -3,10 +3,11 @@
     python test/publish_hostile.py PLAN_JSON
 
 PLAN_JSON: {"stamps_at": T, "rogue_at": T, "rogue_s": D, "fuzz_at": T or null, "fuzz_until": T,
-"fuzz_per_topic": N, "seed": S}; times are sim time [s] read from /clock. Waits (≤ 60 s) until every
+"fuzz_per_topic": N, "seed": S, "rt_priority": P}; times are sim time [s] read from /clock. Waits (≤ 60 s) until every
 topic it writes has its graph readers matched (on its side; at the end it waits for the readers'
 acknowledgements, so every sample reaches a reader that matched it later, by repair), then, each phase
-once sim time reaches it:
+once sim time reaches it (P > 0: the process was started at SCHED_FIFO priority P, below a realtime
+graph's; here every thread gets it, with the graph's runaway guard, nodes/rt.py, at 1 s):
 
 * stamps: on joint_states and wrench, a copy of a valid message stamped +10 000 s ahead of sim time,
   one stamped −10 000 s from it (a negative stamp) and one 0.5 s behind it (3 per topic);
@@ -44,6 +45,7 @@ from rosgraph_msgs.msg import Clock
 from kiro_hydraulic.bag import cdr
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.model.arm import JOINT_NAMES
+from kiro_hydraulic.nodes import rt
 
 NS = 1_000_000_000
 TYPES = {"joint_states": "sensor_msgs/msg/JointState", "wrench": "geometry_msgs/msg/WrenchStamped",
@@ -122,6 +124,9 @@ def main():
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)  # what the valves_enabled readers ask for
     pubs = {t: node.create_publisher(message_class(s), t, latched if t == "valves_enabled" else 1000)
             for t, s in TYPES.items()}
+    if plan.get("rt_priority"):
+        got = rt.apply({"policy": "fifo", "priority": int(plan["rt_priority"]), "guard_ms": 1000.0})
+        assert not got.refused, got.refused
     extra = int(plan.get("extra_readers", 1))
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and any(p.get_subscription_count() < READERS[t] + extra

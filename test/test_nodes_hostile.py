@@ -29,6 +29,7 @@ hold ends is printed, not judged: on a loaded machine it is the realtime graph's
 from __future__ import annotations
 
 import json
+import os
 import threading
 
 import numpy as np
@@ -66,19 +67,24 @@ pytestmark = pytest.mark.graph  # starts the node graph (kiro run / run_graph)
 
 
 def run_hostile(tmp_path, mode: str, duration: float, plan: dict):
-    # rt.enabled false: the hostile publisher is a normal-priority process, which a FIFO graph on a saturated
-    # machine starves so long that the plant may never see its writer (decision 0010, "Restarts"); the checks
-    # here are the nodes' input checks, which do not depend on the scheduling
     cfg = load_config("step_wall", overrides={"scenario.duration_s": duration, "graph.extra_subscribers": 1,
                                               "graph.fault_report_period_s": 0.2, "graph.inject": INJECT,
-                                              "graph.mode": mode, "rt.enabled": False})
+                                              "graph.mode": mode})
+    # realtime: the graph runs at its real-time priority (rt.enabled, the default); the hostile publisher runs
+    # just below it, from its first instruction on: at normal priority a FIFO graph on a saturated machine
+    # starves it so long that the plant may never see its writer (decision 0010, "Restarts"). Below, so that it
+    # competes for the CPU as a foreign process would, without preempting the graph.
+    prio = 0 if mode != "realtime" else min(int(cfg[f"rt.priority_{r}"]) for r in ("io", "inner", "outer",
+                                                                                      "recorder")) - 1
+    plan = {**plan, "rt_priority": prio}
     bag = tmp_path / f"{mode}.mcap"
     result: dict = {}
     with claim_domain() as domain:
         th = threading.Thread(target=lambda: result.update(run_graph(cfg, str(bag), tmp_path, domain=domain)),
                               daemon=True)
         th.start()
-        pub = start([str(ROOT / "test" / "publish_hostile.py"), json.dumps(plan)], ros_env(domain))
+        fifo = (lambda: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))) if prio else None
+        pub = start([str(ROOT / "test" / "publish_hostile.py"), json.dumps(plan)], ros_env(domain), preexec_fn=fifo)
         out, err = finish(pub, 300)
         th.join(timeout=300)
     assert pub.returncode == 0 and '"sent"' in out, (out, err[-3000:])

@@ -647,3 +647,38 @@ def test_plant_stays_finite_under_bang_bang_saturated_valves_and_the_rotary_stop
             assert np.isfinite(plant.y).all(), f"seed {seed}: non-finite state at step {k}"
             worst = max(worst, lo - plant.y[5], plant.y[5] - hi)
         assert worst <= static + np.radians(1.0), f"seed {seed}: joint 6 {np.degrees(worst):.2f} deg beyond its limit"
+
+
+def _slam_input(k: int) -> np.ndarray:
+    """±10 V on every valve, reversed every 50 ms for 0.1 s, then bursts of 7 ms between centred valves: the
+    valves close on a moving arm, whose expanding chambers then get no oil."""
+    if k < 100:
+        return np.full(6, 10.0 if (k // 50) % 2 == 0 else -10.0)
+    if (k // 7) % 3 == 0:
+        return np.full(6, -10.0 if (k // 21) % 2 else 10.0)
+    return np.zeros(6)
+
+
+def test_no_chamber_pressure_falls_below_vapour_pressure_when_valves_close_on_a_moving_arm():
+    """Cavitation: the floor the right-hand side puts at ``P_VAPOUR`` holds for the stepped state too. Plain RK4
+    on the same right-hand side (``Plant.rhs``), sub-step for sub-step, overshoots the floor by bars: the
+    test exercises the case the plant's clamp is there for."""
+    plant = Plant(load_config("step_wall"))
+    plant.reset()
+    y, h, t = plant.initial_state(), plant.dt / plant.substeps, 0.0
+    stepped, plain = [], []
+    for k in range(600):
+        u = _slam_input(k)
+        m = plant.step(u)
+        stepped.append(min(m.p1.min(), m.p2.min()))
+        for _ in range(plant.substeps):
+            k1 = plant.rhs(t, y, u)
+            k2 = plant.rhs(t + h / 2, y + h / 2 * k1, u)
+            k3 = plant.rhs(t + h / 2, y + h / 2 * k2, u)
+            k4 = plant.rhs(t + h, y + h * k3, u)
+            y, t = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h
+        plain.append(y[12:24].min())
+    print(f"lowest chamber pressure: plant {min(stepped) / 1e5:.3f} bar, plain RK4 {min(plain) / 1e5:.2f} bar")
+    assert min(plain) < hyd.P_VAPOUR - 1e5
+    assert min(stepped) >= hyd.P_VAPOUR
+    assert sum(p == hyd.P_VAPOUR for p in stepped) > 10  # at the floor, not merely above it

@@ -88,9 +88,10 @@ def test_resume_after_disable_is_gentle_and_force_tracking_recovers(runs):
     print(f"protected resume: x_ref {jump:.2f} mm from the tool at the resume, tracking error after it "
           f"<= {lag:.1f} mm, peak F_x {peak:.1f} N, F_x over the last 0.5 s {f_late:.1f} N")
     assert jump < 1.0, "the reference starts where the tool is"
-    # the centred valves let leakage bleed the load pressure: rebuilding it, the pressure loop lifts the tool
-    # ~11 mm above the reference within 60 ms (the unprotected run: 47 mm, next test)
-    assert lag < 15.0
+    # the centred valves let leakage bleed the load pressure and the arm sags: the IK resumes from the measured
+    # orientation and turns back to the held one slowly (decision 0014), the tool stays within 1.7 mm of the
+    # reference (restarted at the held orientation it rose ~10 mm above it; the unprotected run: 49 mm, next test)
+    assert lag < 5.0
     assert peak < 1.5 * F_d
     assert abs(f_late - F_d) < 5.0, "contact force back at F_d"
     assert r["armed"][-1], "the tank re-arms on the steady contact"

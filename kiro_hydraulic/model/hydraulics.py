@@ -11,8 +11,9 @@ the rod side; ``Q1`` flows into chamber 1 and ``Q2`` out of chamber 2 (docs/equa
     Ṗ1 = β / V1 · ( Q1 − A1 ẋ_a − C_leak (P1 − P2))
     Ṗ2 = β / V2 · (−Q2 + A2 ẋ_a + C_leak (P1 − P2))
 
-Cavitation: an absolute-vacuum floor (gauge ``P_VAPOUR``) stops a chamber pressure falling further;
-it is never reached in the paper's scenarios but keeps a badly tuned run physical.
+Cavitation: an absolute-vacuum floor (gauge ``P_VAPOUR``) stops a chamber pressure falling further
+(here in the derivative; the plant's integrator also clamps its state there, model/plant.py). The
+paper's scenarios never reach it; valves closing on a moving arm (a realtime watchdog trip) do.
 
 The functions here are numba-compiled (they are called in the plant's inner loop) but take and
 return plain numpy arrays, so tests and the controller call them from Python too.
