@@ -246,6 +246,46 @@ def test_every_fuzzed_payload_is_dropped_and_counted_by_the_controller(ros_conte
     node.node.destroy_node()
 
 
+def test_realtime_controller_reports_a_faulty_wrench_as_a_sensor_fault_not_as_stale_input(ros_context):
+    """A wrench stream that goes on arriving, implausible (1e9 N), for longer than the 50 ms staleness timeout:
+    ERROR ``sensor fault`` once, the law runs on the last good wrench, no stale-input WARN. A wrench that stops
+    arriving for as long is stale (WARN, valves centred)."""
+    from kiro_hydraulic.nodes.controller_node import ControllerNode
+
+    node = ControllerNode(["--ros-args", "-p", "graph.mode:=realtime"])
+    node.clock_ns = lambda: 10**12  # no /clock here: a clock far ahead of every stamp (time sanity not tested)
+    diags = []
+    node.publish_diag = lambda statuses: diags.extend(statuses)
+    p = np.concatenate(Plant(CFG).initial_state().reshape(4, 6)[[2, 3]])
+    timeout = int(round(float(CFG["graph.input_timeout_s"]) * 1e9 / DT))
+
+    def period(k, force=None):
+        src = {"source_timestamp": k * DT}
+        if force is not None:
+            node.inputs.on_wrench(_wrench(k * DT, [force, 0, 0]), {})
+        node.inputs.on_joint_states(_js(k * DT, Q0), src)
+        node.inputs.on_estimate(cdr.encode_joint_state(k * DT, "", JOINT_NAMES, Q0, np.zeros(6), np.zeros(6)), {})
+        node.inputs.on_reference(cdr.encode_joint_state(k * DT, "", JOINT_NAMES, Q0, np.zeros(6), np.zeros(6)), {})
+        node.inputs.on_pressures(cdr.encode_float64_multi_array(p), src)  # last: their age is wall time
+        node.t_ns = k * DT
+        return node.inputs.check_fresh()
+
+    assert all(period(k, 100.0) for k in range(100))
+    faulty = [period(k, 1e9) for k in range(100, 100 + 3 * timeout)]
+    assert all(faulty)
+    events = [(lv, name) for lv, name, *_ in diags if "stale" in name or "sensor fault" in name]
+    assert events == [(2, "kiro_controller: sensor fault")], events
+    assert node.guard.counts["wrench: force beyond rated range"] == 3 * timeout
+    assert period(100 + 3 * timeout, 100.0)  # plausible again: OK, still fresh
+    assert diags[-1][:2] == (0, "kiro_controller: sensor fault")
+    k0 = 101 + 3 * timeout
+    silent = [period(k) for k in range(k0, k0 + 2 * timeout)]  # no wrench at all: stale after the timeout
+    assert silent.index(False) == timeout, silent.index(False)
+    assert diags[-1][:2] == (1, "kiro_controller: stale input") and node.guard.counts["wrench: stale"] == 1
+    node.loop.close()
+    node.node.destroy_node()
+
+
 def test_the_plant_applies_only_the_controllers_commands_and_a_command_beyond_the_limit_is_a_counted_warn(
         ros_context):
     """Command integrity (plant_node.on_command), in-process: the writer is told by its DDS GID. A command of

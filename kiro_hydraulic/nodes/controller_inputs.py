@@ -297,12 +297,15 @@ class RealtimeInputs(ControllerInputs):
         self.node.node.get_logger().warning(msg)
 
     def check_fresh(self) -> bool:
-        """All inputs recent? On a change: /diagnostics WARN (stale) / OK, and the law restarts."""
+        """All inputs recent? On a change: /diagnostics WARN (stale) / OK, and the law restarts.
+
+        A topic in a sensor fault (its samples arrive, implausible: ERROR ``sensor fault``) is alive, not
+        stale: the law runs on its last good value (the outer loop holds meanwhile)."""
         q_ns, lim = self.node.t_ns, int(self.input_timeout * 1e9)
         stale = None
         for topic, store in ((T.ESTIMATED, self.z), (T.WRENCH, self.w), (T.JOINT_REFERENCE, self.r)):
             age = q_ns - next(iter(store))
-            if age > lim:
+            if age > lim and topic not in self.guard.faults:
                 stale = f"{topic} {age * 1e-6:.1f} ms behind joint_states"
                 break
         if stale is None and time.monotonic() - self.p_wall > self.input_timeout:

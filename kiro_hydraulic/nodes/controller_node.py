@@ -19,7 +19,8 @@ joint_states it was computed from.
   and integrators cannot wind up while the valves do not act), and goes on from there on enable;
 * sensor fault (nodes/inputs.py, ERROR ``kiro_controller: sensor fault``): the faulty sample's period
   uses the last good value (an implausible chamber_pressures too); while the encoders are faulty the
-  command is zero (valves centred) and the law restarts, until plausible joint_states return;
+  command is zero (valves centred) and the law restarts, until plausible joint_states return; a topic in
+  a sensor fault is alive, not stale (realtime: no stale-input WARN, the law runs on its last good value);
 * realtime: its own 1 kHz timer on the steady clock runs the law on the newest data; a tick later
   than one period is a missed deadline (the schedule skips ahead). Sensor-to-command latency = publish
   time − DDS source time of the joint_states used.
