@@ -27,7 +27,8 @@ Every payload is bad by construction: undecodable (truncated, extended, random b
 with a stamp behind the graph's newest once the run is past 1.07 s (stamped 1 ns; bit flips after the
 seconds field give at most 1 ns + 2^30 ns, or an invalid nanosecond field), or absurd values, or absurd
 where there is no stamp (pressures 1e12 Pa, a Bool byte of 2..255). Prints one JSON line: what was sent
-per topic and phase, the rogue's measured rate, and whether all was acknowledged.
+per topic and phase, the rogue's measured rate, whether all was acknowledged, and the sim time it was
+ready at.
 """
 
 import json
@@ -132,6 +133,7 @@ def main():
     while time.monotonic() < deadline and any(p.get_subscription_count() < READERS[t] + extra
                                               for t, p in pubs.items()):
         time.sleep(0.05)
+    ready_s = now["ns"] / NS  # sim time when every reader had matched (the phases need it before stamps_at)
     sent: dict[str, dict[str, int]] = {}
 
     def send(topic, kind, buf):
@@ -152,6 +154,7 @@ def main():
         send(topic, "negative", bytes(neg))
         send(topic, "behind", valid(topic, t - NS // 2, rng))
     wait_until(plan["rogue_at"])
+    rogue_from_s = now["ns"] / NS
     end = (plan["rogue_at"] + plan["rogue_s"]) * NS
     n_rogue, w0, volt = 0, time.perf_counter(), 100.0
     while now["ns"] < end:
@@ -181,7 +184,8 @@ def main():
     # every reader has every sample (one that matched us only on our side gets them repaired at its match);
     # waited for only now: the phases are timed in sim time, and a slow acknowledgement must not eat one
     acked = acknowledged(list(pubs.values()))
-    print(json.dumps({"sent": sent, "rogue_hz": round(rogue_hz), "acked": acked}), flush=True)
+    print(json.dumps({"sent": sent, "rogue_hz": round(rogue_hz), "acked": acked, "ready_s": ready_s,
+                      "rogue_from_s": rogue_from_s}), flush=True)
     os._exit(0)  # the spin thread is still in rclpy: a normal interpreter exit aborts in its destructor
 
 

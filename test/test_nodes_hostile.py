@@ -52,6 +52,7 @@ PLAN = {"stamps_at": 1.6, "rogue_at": 1.7, "rogue_s": 0.3, "fuzz_at": None, "fuz
         "fuzz_per_topic": 450, "seed": 14}
 FAULTS = {"wrench 1e9 N": (3.0, 0.1), "joint_states +30 deg": (3.6, 0.1)}
 LIMIT_M = 0.005
+DROP = int(__import__("os").environ.get("HG_DROP", "1"))
 SUBSCRIBED = {  # node -> the topics publish_hostile.py writes that it reads (valve_command: see the plant)
     "kiro_estimator": ("joint_states",),
     "kiro_controller": ("joint_states", "wrench", "joint_states_estimated", "joint_reference", "chamber_pressures",
@@ -75,7 +76,7 @@ def run_hostile(tmp_path, mode: str, duration: float, plan: dict):
     # starves it so long that the plant may never see its writer (decision 0010, "Restarts"). Below, so that it
     # competes for the CPU as a foreign process would, without preempting the graph.
     prio = 0 if mode != "realtime" else min(int(cfg[f"rt.priority_{r}"]) for r in ("io", "inner", "outer",
-                                                                                      "recorder")) - 1
+                                                                                      "recorder")) - DROP
     plan = {**plan, "rt_priority": prio}
     bag = tmp_path / f"{mode}.mcap"
     result: dict = {}
@@ -89,6 +90,9 @@ def run_hostile(tmp_path, mode: str, duration: float, plan: dict):
         th.join(timeout=300)
     assert pub.returncode == 0 and '"sent"' in out, (out, err[-3000:])
     report = json.loads(out.strip().splitlines()[-1])
+    print(f"{mode}: the hostile publisher was ready at sim time {report['ready_s']:.3f} s, its rogue began at "
+          f"{report['rogue_from_s']:.3f} s")
+    assert report["ready_s"] < plan["stamps_at"], f"the hostile publisher was late: ready at {report['ready_s']} s"
     assert not th.is_alive() and result, "the graph did not finish"
     # no node died: run_graph raises when one exits before the plant has finished; at the stop a node busy on a
     # loaded machine may miss the SIGINT grace and get kiro run's SIGTERM (-15), which is not the input's doing

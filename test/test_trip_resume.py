@@ -35,6 +35,7 @@ def run_with_trip(protect: bool) -> dict[str, np.ndarray]:
     n = int(round(T_END / dt)) + 1
     out = {name: np.zeros((n, 3)) for name in ("x", "x_commanded", "x_desired", "force")}
     out["t"], out["u_max"], out["armed"] = np.arange(n) * dt, np.zeros(n), np.zeros(n, bool)
+    out["walls"] = []  # (arming time [s], measured wall stiffness [N/mm], trip advance [mm]) at each arming
     for k in range(n):
         t = k * dt
         disabled = T_TRIP <= t < T_RESUME
@@ -51,6 +52,9 @@ def run_with_trip(protect: bool) -> dict[str, np.ndarray]:
         out["x_commanded"][k], out["x_desired"][k] = outer.state.x_commanded, outer.state.x_desired
         out["u_max"][k] = np.abs(u).max()
         out["armed"][k] = outer.tank.armed
+        if outer.tank.armed and (k == 0 or not out["armed"][k - 1]):
+            a = outer.detector.arming
+            out["walls"].append((t, a.stiffness, a.trip_advance_mm))
         ref = new_ref
         if k + 1 < n:
             m = plant.step(np.zeros(6) if disabled else u)
@@ -114,3 +118,17 @@ def test_without_the_hold_the_wound_up_reference_jumps_at_the_resume(runs):
           f"(protected {lag_good:.1f} mm)")
     assert jump > 20.0
     assert lag_bad > 3.0 * lag_good
+
+
+def test_the_detector_re_armed_after_the_hold_measures_the_same_wall(runs):
+    """The contact went on through the hold: the re-armed detector measures the wall from the touch point of
+    the first contact, so its stiffness is the configured wall's and its trip advance the first arming's (a
+    touch point taken in the wall after the hold measured 83 N/mm and a 0.12 mm trip advance: a hair trigger)."""
+    walls = runs[True]["walls"]
+    cfg = load_config(scenario="step_wall")
+    K_e = cfg["environment.wall_stiffness_n_per_m"] * 1e-3  # [N/mm]
+    print("armings (t [s], measured wall [N/mm], trip advance [mm]):", [tuple(round(v, 4) for v in w) for w in walls])
+    assert len(walls) == 2 and walls[0][0] < T_TRIP and walls[1][0] > T_RESUME
+    for _t, stiffness, _adv in walls:
+        assert stiffness == pytest.approx(K_e, rel=0.05)
+    assert walls[1][2] == pytest.approx(walls[0][2], rel=0.1)

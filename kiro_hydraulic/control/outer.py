@@ -155,12 +155,13 @@ class OuterLoop:
         """The contact-loss detector is armed (False for the conventional variant)."""
         return bool(self.tank is not None and self.tank.armed)
 
-    def _disarmed_tank(self) -> EnergyTank | None:
+    def _disarmed_tank(self, keep_touch: bool = False) -> EnergyTank | None:
         """The detector's tank, disarmed (transparent) until steady contact: the free approach would look
-        like a loss. None for the conventional variant."""
+        like a loss. None for the conventional variant. ``keep_touch``: after a hold, a contact that went on
+        through it keeps the touch point measured before (:meth:`ContactArming.reset`)."""
         if self.variant != "tank":
             return None
-        self.detector.reset()
+        self.detector.reset(keep_touch)
         return self.detector.tank
 
     def desired(self, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -232,7 +233,8 @@ class OuterLoop:
         for a mid-run start: nothing the arm does then is the impedance's doing, so nothing may wind
         up. The next :meth:`step` goes on from the tool's measured position x at task time t [s]:
         x_ref = x (Δx = x_d(t) − x, Δẋ = ẋ_d so ẋ_ref = 0, force integral 0); before a detection the
-        tank is disarmed again (it re-arms on steady contact, as at the start); after one, the fade
+        tank is disarmed again (it re-arms on steady contact, as at the start, measuring the wall from the
+        touch point it measured before the hold when the contact went on through it); after one, the fade
         starts over from x to the same x_fade. IK restarts at q_meas with the measured orientation, which
         the following steps turn back to the held one at ``impedance.resume_rate_rad_s`` (bumpless resume).
         """
@@ -246,7 +248,7 @@ class OuterLoop:
             self._x_ref_at_detection = x_meas.copy()
             self.fade.t_detect = float(t)
         else:
-            self.tank = self._disarmed_tank()
+            self.tank = self._disarmed_tank(keep_touch=True)
             self.fade.reset()
             self.touched = self.reached = False
         self.ik.reset(q_meas, R_meas)

@@ -331,11 +331,19 @@ class ContactArming:
         self.fraction = float(contact_fraction)
         self.reset()
 
-    def reset(self) -> None:
+    def reset(self, keep_touch: bool = False) -> None:
+        """Disarm. ``keep_touch`` (after a hold, :meth:`OuterLoop.hold`): if the first sample is already in
+        contact, the contact went on through the hold and began where it was measured before: that x_touch is
+        kept (a new one, taken in the wall, would make the measured wall tens of times too stiff: 83 N/mm
+        instead of 2 N/mm after a 1 s hold in case 1, a trip advance of 0.12 mm instead of 5.2 mm)."""
+        touch = getattr(self, "x_touch", None)
+        if touch is None:  # a hold of several periods resets again before any sample
+            touch = getattr(self, "_kept_touch", None)
+        self._kept_touch = touch if keep_touch else None
         self.armed = False
         self.arm_time: float | None = None
         self._since: float | None = None
-        self._touching = False
+        self._touching: bool | None = None if keep_touch else False  # None: no sample since the reset yet
         self.x_touch: np.ndarray | None = None
         self.F_arm: np.ndarray | None = None
         self.stiffness: float | None = None  # K̂_e [N/mm] (smallest over the force axes)
@@ -357,7 +365,9 @@ class ContactArming:
         if not axes.any():
             return False
         touching = self.confirmed(F_ext)
-        if touching and not self._touching and x_meas is not None:
+        if touching and self._touching is None and self._kept_touch is not None:
+            self.x_touch = self._kept_touch  # in contact through a hold: it began where it was measured
+        elif touching and not self._touching and x_meas is not None:
             self.x_touch = np.asarray(x_meas, float).copy()
         self._touching = touching
         ratio = np.asarray(F_ext, float)[axes] * np.sign(self.F_d[axes]) / np.abs(self.F_d[axes])
@@ -402,11 +412,12 @@ class ContactLossDetector:
         self.arming = ContactArming(self.F_d, dwell_s, band, contact_fraction)
         self.reset()
 
-    def reset(self) -> None:
-        """Disarm: a transparent tank (its level is immaterial until it is anchored) and a fresh arming."""
+    def reset(self, keep_touch: bool = False) -> None:
+        """Disarm: a transparent tank (its level is immaterial until it is anchored) and a fresh arming
+        (``keep_touch``: see :meth:`ContactArming.reset`)."""
         self.tank = EnergyTank(self.T_u, self.T_l, 0.5 * (self.T_u + self.T_l), self.latch, kinetic=False,
                                armed=False)
-        self.arming.reset()
+        self.arming.reset(keep_touch)
         self.anchor: Anchor | None = None
         self.confirmed = False  # the last prepare()'s force confirmation
 
