@@ -35,6 +35,7 @@
       discharge_coefficient: 0.62           # paper, Table 1
       oil_density_kg_m3: 861.0              # paper, Table 1
       supply_pressure_pa: 200.0e5           # paper, Table 1
+      relief_pressure_pa: 250.0e5           # assumed: port relief (shock) valves 25 % above supply; case 1 peaks at 101 bar, valves closing on a moving arm reached 305 bar without them (decision 0014)
       tank_pressure_pa: 3.0e5               # paper, Table 1
       orifice_area_gradient_m: 0.0024       # paper, Table 1 (omega)
       valve_gain_m_per_v: [0.333e-3, 0.333e-3, 0.333e-3, 0.333e-3, 0.333e-3, 0.333e-3]  # paper, Table 1 (K_v)

@@ -113,6 +113,8 @@ SCHEMA: tuple[Param, ...] = (
     _p("hydraulics.discharge_coefficient", F, "orifice discharge coefficient C_d", None, 0, 1, open_lo=True),
     _pos("hydraulics.oil_density_kg_m3", "oil density rho [kg/m^3]"),
     _pos("hydraulics.supply_pressure_pa", "supply pressure P_s [Pa]"),
+    _pos("hydraulics.relief_pressure_pa", "port relief valves: no chamber pressure rises above this [Pa], "
+         "> supply, < 1.5 x supply (the plausibility bound of the pressure transducers)"),
     _nonneg("hydraulics.tank_pressure_pa", "tank (return) pressure P_t [Pa], < P_s"),
     _pos("hydraulics.orifice_area_gradient_m", "valve orifice area gradient omega [m]"),
     _pos("hydraulics.valve_gain_m_per_v", "spool displacement per volt K_v [m/V]", 6),
@@ -386,6 +388,10 @@ def _cross_checks(v: Mapping[str, Any]) -> None:
     def fail(name, msg):
         raise ConfigError(f"parameter '{name}' = {_show(v[name])} {msg}")
 
+    ps = v["hydraulics.supply_pressure_pa"]
+    if not ps < v["hydraulics.relief_pressure_pa"] < 1.5 * ps:
+        fail("hydraulics.relief_pressure_pa", f"must be > hydraulics.supply_pressure_pa = {ps:g} and < 1.5 times it "
+             "(above that a pressure is a sensor fault)")
     if v["hydraulics.tank_pressure_pa"] >= v["hydraulics.supply_pressure_pa"]:
         fail("hydraulics.tank_pressure_pa", f"must be < hydraulics.supply_pressure_pa = "
              f"{v['hydraulics.supply_pressure_pa']:g}")

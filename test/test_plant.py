@@ -659,26 +659,32 @@ def _slam_input(k: int) -> np.ndarray:
     return np.zeros(6)
 
 
-def test_no_chamber_pressure_falls_below_vapour_pressure_when_valves_close_on_a_moving_arm():
-    """Cavitation: the floor the right-hand side puts at ``P_VAPOUR`` holds for the stepped state too. Plain RK4
-    on the same right-hand side (``Plant.rhs``), sub-step for sub-step, overshoots the floor by bars: the
-    test exercises the case the plant's clamp is there for."""
-    plant = Plant(load_config("step_wall"))
+def test_chamber_pressures_stay_between_vapour_and_relief_pressure_when_valves_close_on_a_moving_arm():
+    """Cavitation and the port relief valves: the floor (``P_VAPOUR``) and the ceiling
+    (``hydraulics.relief_pressure_pa``) the right-hand side puts on a chamber pressure hold for the stepped
+    state too. Plain RK4 on the same right-hand side (``Plant.rhs``), sub-step for sub-step, overshoots both
+    by bars: the test exercises the case the plant's clamp is there for."""
+    cfg = load_config("step_wall")
+    relief = cfg["hydraulics.relief_pressure_pa"]
+    plant = Plant(cfg)
     plant.reset()
     y, h, t = plant.initial_state(), plant.dt / plant.substeps, 0.0
     stepped, plain = [], []
     for k in range(600):
         u = _slam_input(k)
         m = plant.step(u)
-        stepped.append(min(m.p1.min(), m.p2.min()))
+        stepped.append(np.concatenate([m.p1, m.p2]))
         for _ in range(plant.substeps):
             k1 = plant.rhs(t, y, u)
             k2 = plant.rhs(t + h / 2, y + h / 2 * k1, u)
             k3 = plant.rhs(t + h / 2, y + h / 2 * k2, u)
             k4 = plant.rhs(t + h, y + h * k3, u)
             y, t = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h
-        plain.append(y[12:24].min())
-    print(f"lowest chamber pressure: plant {min(stepped) / 1e5:.3f} bar, plain RK4 {min(plain) / 1e5:.2f} bar")
-    assert min(plain) < hyd.P_VAPOUR - 1e5
-    assert min(stepped) >= hyd.P_VAPOUR
-    assert sum(p == hyd.P_VAPOUR for p in stepped) > 10  # at the floor, not merely above it
+        plain.append(y[12:24].copy())
+    stepped, plain = np.array(stepped), np.array(plain)
+    print(f"chamber pressures: plant {stepped.min() / 1e5:.3f} .. {stepped.max() / 1e5:.2f} bar, plain RK4 "
+          f"{plain.min() / 1e5:.2f} .. {plain.max() / 1e5:.2f} bar")
+    assert plain.min() < hyd.P_VAPOUR - 1e5 and plain.max() > relief + 1e5
+    assert stepped.min() >= hyd.P_VAPOUR and stepped.max() <= relief
+    assert (stepped == hyd.P_VAPOUR).any(axis=1).sum() > 10  # at the floor, not merely above it
+    assert (stepped == relief).any(axis=1).sum() > 10

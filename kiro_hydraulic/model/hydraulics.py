@@ -11,9 +11,11 @@ the rod side; ``Q1`` flows into chamber 1 and ``Q2`` out of chamber 2 (docs/equa
     Ṗ1 = β / V1 · ( Q1 − A1 ẋ_a − C_leak (P1 − P2))
     Ṗ2 = β / V2 · (−Q2 + A2 ẋ_a + C_leak (P1 − P2))
 
-Cavitation: an absolute-vacuum floor (gauge ``P_VAPOUR``) stops a chamber pressure falling further
-(here in the derivative; the plant's integrator also clamps its state there, model/plant.py). The
-paper's scenarios never reach it; valves closing on a moving arm (a realtime watchdog trip) do.
+Cavitation: an absolute-vacuum floor (gauge ``P_VAPOUR``) stops a chamber pressure falling further;
+port relief valves (``hydraulics.relief_pressure_pa``) stop it rising further (here in the derivative;
+the plant's integrator also clamps its state at both, model/plant.py). The paper's scenarios reach
+neither; valves closing on a moving arm (a realtime watchdog trip) reach both (without them: −15.6
+and +305 bar).
 
 The functions here are numba-compiled (they are called in the plant's inner loop) but take and
 return plain numpy arrays, so tests and the controller call them from Python too.
@@ -53,6 +55,7 @@ class HydraulicParams:
     k_orifice: float  # C_d ω sqrt(2/ρ) [m²/sqrt(Pa·kg/m³)·...]: Q = k x_v sqrt(ΔP)
     P_s: float
     P_t: float
+    P_relief: float  # port relief valves: the highest chamber pressure [Pa]
     stop_k: float  # cylinder end stops [N/m]
     stop_c: float  # [N·s/m]
     rot_stop_k: float  # rotary actuator end stops [N·m/rad]
@@ -93,6 +96,7 @@ class HydraulicParams:
             * np.sqrt(2.0 / rho),
             P_s=float(cfg["hydraulics.supply_pressure_pa"]),
             P_t=float(cfg["hydraulics.tank_pressure_pa"]),
+            P_relief=float(cfg["hydraulics.relief_pressure_pa"]),
             stop_k=float(cfg["hydraulics.end_stop_stiffness"]),
             stop_c=float(cfg["hydraulics.end_stop_damping"]),
             rot_stop_k=float(cfg["hydraulics.rotary_end_stop_stiffness"]),
@@ -112,9 +116,10 @@ class HydraulicParams:
         )
 
     def scalars(self) -> np.ndarray:
-        """[u_max, β, k_orifice, P_s, P_t, stop_k, stop_c, rot_stop_k, rot_stop_c] for the compiled kernels."""
+        """[u_max, β, k_orifice, P_s, P_t, stop_k, stop_c, rot_stop_k, rot_stop_c, P_relief] for the compiled
+        kernels."""
         return np.array([self.u_max, self.beta, self.k_orifice, self.P_s, self.P_t, self.stop_k, self.stop_c,
-                         self.rot_stop_k, self.rot_stop_c])
+                         self.rot_stop_k, self.rot_stop_c, self.P_relief])
 
 
 def _triangle(a, b, theta):
@@ -171,8 +176,8 @@ def chamber_volumes(xa, geom, chamber):
 
 @njit(cache=True)
 def pressure_rates(u, p1, p2, xa, xa_dot, geom, chamber, scal):
-    """Chamber pressure derivatives (eq. 5–6) [Pa/s], with the cavitation floor."""
-    beta = scal[1]
+    """Chamber pressure derivatives (eq. 5–6) [Pa/s], with the cavitation floor and the relief ceiling."""
+    beta, p_relief = scal[1], scal[9]
     q1, q2 = valve_flows(u, p1, p2, chamber, scal)
     v1, v2 = chamber_volumes(xa, geom, chamber)
     dp1 = np.empty(N_ACT)
@@ -184,6 +189,10 @@ def pressure_rates(u, p1, p2, xa, xa_dot, geom, chamber, scal):
         if p1[i] <= P_VAPOUR and dp1[i] < 0.0:
             dp1[i] = 0.0
         if p2[i] <= P_VAPOUR and dp2[i] < 0.0:
+            dp2[i] = 0.0
+        if p1[i] >= p_relief and dp1[i] > 0.0:
+            dp1[i] = 0.0
+        if p2[i] >= p_relief and dp2[i] > 0.0:
             dp2[i] = 0.0
     return dp1, dp2
 

@@ -74,9 +74,9 @@ def plant_advance(t0, dt, substeps, y, u, Rp, pp, tool, mass, com, inertia, arma
                   chamber, scal, env):
     """Advance the state by ``dt`` with ``substeps`` RK4 steps, valve input held (compiled).
 
-    After each step a chamber pressure below the cavitation floor (``hydraulics.P_VAPOUR``) is set to it:
-    the right-hand side stops a pressure falling at the floor, but a step taken with the derivative from
-    above it (β/V·Q reaches 1e10 Pa/s: bars per sub-step) lands below it."""
+    After each step a chamber pressure below the cavitation floor (``hydraulics.P_VAPOUR``) or above the
+    relief pressure is set to it: the right-hand side stops a pressure at either, but a step taken with the
+    derivative from inside (β/V·Q reaches 1e10 Pa/s: bars per sub-step) lands beyond."""
     h = dt / substeps
     y = y.copy()
     for k in range(substeps):
@@ -89,8 +89,8 @@ def plant_advance(t0, dt, substeps, y, u, Rp, pp, tool, mass, com, inertia, arma
         k4, _ = plant_rhs(t + h, y + h * k3, u, Rp, pp, tool, mass, com, inertia, armature, gravity, geom,
                           chamber, scal, env)
         y += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        for i in range(2 * N, 4 * N):  # cavitation: no chamber below vapour pressure (an RK4 step overshoots it)
-            y[i] = max(y[i], hyd.P_VAPOUR)
+        for i in range(2 * N, 4 * N):  # cavitation and relief valves (an RK4 step overshoots either)
+            y[i] = min(max(y[i], hyd.P_VAPOUR), scal[9])
     return y
 
 
