@@ -6,8 +6,8 @@ PLAN_JSON: {"stamps_at": T, "rogue_at": T, "rogue_s": D, "fuzz_at": T or null, "
 "fuzz_per_topic": N, "seed": S, "rt_priority": P}; times are sim time [s] read from /clock. Waits (≤ 60 s) until every
 topic it writes has its graph readers matched (on its side; at the end it waits for the readers'
 acknowledgements, so every sample reaches a reader that matched it later, by repair), then, each phase
-once sim time reaches it (P > 0: the process was started at SCHED_FIFO priority P, below a realtime
-graph's; here every thread gets it, with the graph's runaway guard, nodes/rt.py, at 1 s):
+once sim time reaches it (P > 0: the process was started at SCHED_FIFO priority P, a realtime graph's;
+here every thread gets it, with the graph's runaway guard, nodes/rt.py, at 1 s):
 
 * stamps: on joint_states and wrench, a copy of a valid message stamped +10 000 s ahead of sim time,
   one stamped −10 000 s from it (a negative stamp) and one 0.5 s behind it (3 per topic);

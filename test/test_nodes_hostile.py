@@ -17,7 +17,8 @@ with its task time paused, so afterwards the run lags the clean one by design; t
 over the fault and 0.3 s after, less the desired trajectory's, must stay within 5 mm. In both modes
 every joint reference sent for a faulty period is a hold (zero velocity and acceleration).
 
-Realtime has no reproducible clean run (it depends on the machine's load): the tool's displacement
+Realtime runs at the real-time settings (rt.enabled, the default), the hostile publisher at the graph's
+priority. It has no reproducible clean run (it depends on the machine's load): the tool's displacement
 from its pose at the start of each sensor lie, over the lie, must stay within 5 mm of the largest
 such displacement over the fault-free windows of the same length in the same run; the rogue's samples
 are all refused; the tool stays inside the workspace box. This holds whether or not a loaded
@@ -52,7 +53,6 @@ PLAN = {"stamps_at": 1.6, "rogue_at": 1.7, "rogue_s": 0.3, "fuzz_at": None, "fuz
         "fuzz_per_topic": 450, "seed": 14}
 FAULTS = {"wrench 1e9 N": (3.0, 0.1), "joint_states +30 deg": (3.6, 0.1)}
 LIMIT_M = 0.005
-DROP = int(__import__("os").environ.get("HG_DROP", "1"))
 SUBSCRIBED = {  # node -> the topics publish_hostile.py writes that it reads (valve_command: see the plant)
     "kiro_estimator": ("joint_states",),
     "kiro_controller": ("joint_states", "wrench", "joint_states_estimated", "joint_reference", "chamber_pressures",
@@ -71,12 +71,13 @@ def run_hostile(tmp_path, mode: str, duration: float, plan: dict):
     cfg = load_config("step_wall", overrides={"scenario.duration_s": duration, "graph.extra_subscribers": 1,
                                               "graph.fault_report_period_s": 0.2, "graph.inject": INJECT,
                                               "graph.mode": mode})
-    # realtime: the graph runs at its real-time priority (rt.enabled, the default); the hostile publisher runs
-    # just below it, from its first instruction on: at normal priority a FIFO graph on a saturated machine
-    # starves it so long that the plant may never see its writer (decision 0010, "Restarts"). Below, so that it
-    # competes for the CPU as a foreign process would, without preempting the graph.
+    # realtime: the graph runs at its real-time priority (rt.enabled, the default) and so does the hostile
+    # publisher, from its first instruction on. At normal priority a FIFO graph on a saturated machine starved it
+    # so long that the plant never saw its writer (decision 0010, "Restarts"); one priority below the graph's it
+    # was starved too (its rogue began at 1.89-3.73 s of sim time instead of 1.70 s; at the graph's: 1.70-1.73 s,
+    # decision 0014). A foreign process at the graph's priority is also the harder case for the graph.
     prio = 0 if mode != "realtime" else min(int(cfg[f"rt.priority_{r}"]) for r in ("io", "inner", "outer",
-                                                                                      "recorder")) - DROP
+                                                                                      "recorder"))
     plan = {**plan, "rt_priority": prio}
     bag = tmp_path / f"{mode}.mcap"
     result: dict = {}
@@ -93,6 +94,7 @@ def run_hostile(tmp_path, mode: str, duration: float, plan: dict):
     print(f"{mode}: the hostile publisher was ready at sim time {report['ready_s']:.3f} s, its rogue began at "
           f"{report['rogue_from_s']:.3f} s")
     assert report["ready_s"] < plan["stamps_at"], f"the hostile publisher was late: ready at {report['ready_s']} s"
+    assert report["rogue_from_s"] < plan["rogue_at"] + 0.1 * plan["rogue_s"], f"the rogue was late: {report}"
     assert not th.is_alive() and result, "the graph did not finish"
     # no node died: run_graph raises when one exits before the plant has finished; at the stop a node busy on a
     # loaded machine may miss the SIGINT grace and get kiro run's SIGTERM (-15), which is not the input's doing
