@@ -7,7 +7,7 @@ PLAN_JSON: {"stamps_at": T, "rogue_at": T, "rogue_s": D, "fuzz_at": T or null, "
 topic it writes has its graph readers matched (on its side; at the end it waits for the readers'
 acknowledgements, so every sample reaches a reader that matched it later, by repair), then, each phase
 once sim time reaches it (P > 0: the process was started at SCHED_FIFO priority P, a realtime graph's;
-here every thread gets it, with the graph's runaway guard, nodes/rt.py, at 1 s):
+here every thread gets it, with the graph's runaway guard, kiro_hydraulic/rt.py, at 1 s):
 
 * stamps: on joint_states and wrench, a copy of a valid message stamped +10 000 s ahead of sim time,
   one stamped −10 000 s from it (a negative stamp) and one 0.5 s behind it (3 per topic);
@@ -43,10 +43,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from ros_procs import acknowledged
 from rosgraph_msgs.msg import Clock
 
+from kiro_hydraulic import rt
 from kiro_hydraulic.bag import cdr
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.model.arm import JOINT_NAMES
-from kiro_hydraulic.nodes import rt
 
 NS = 1_000_000_000
 TYPES = {"joint_states": "sensor_msgs/msg/JointState", "wrench": "geometry_msgs/msg/WrenchStamped",

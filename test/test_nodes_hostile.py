@@ -30,7 +30,6 @@ hold ends is printed, not judged: on a loaded machine it is the realtime graph's
 from __future__ import annotations
 
 import json
-import os
 import threading
 
 import numpy as np
@@ -39,6 +38,7 @@ from rclpy.serialization import deserialize_message
 from ros_procs import ROOT, finish, ros_env, start
 from test_nodes_lockstep import bag_messages
 
+from kiro_hydraulic import rt
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.cli.main import simulate
@@ -85,7 +85,8 @@ def run_hostile(tmp_path, mode: str, duration: float, plan: dict):
         th = threading.Thread(target=lambda: result.update(run_graph(cfg, str(bag), tmp_path, domain=domain)),
                               daemon=True)
         th.start()
-        fifo = (lambda: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))) if prio else None
+        fifo = rt.enter_before_exec({"policy": cfg["rt.policy"], "priority": prio} if prio else {},
+                                    float(cfg["rt.startup_guard_s"]))  # as kiro run starts its nodes
         pub = start([str(ROOT / "test" / "publish_hostile.py"), json.dumps(plan)], ros_env(domain), preexec_fn=fifo)
         out, err = finish(pub, 300)
         th.join(timeout=300)
