@@ -35,6 +35,7 @@
       discharge_coefficient: 0.62           # paper, Table 1
       oil_density_kg_m3: 861.0              # paper, Table 1
       supply_pressure_pa: 200.0e5           # paper, Table 1
+      relief_pressure_pa: 250.0e5           # assumed: port relief (shock) valves 25 % above supply; case 1 peaks at 101 bar, valves closing on a moving arm reached 305 bar without them (decision 0014)
       tank_pressure_pa: 3.0e5               # paper, Table 1
       orifice_area_gradient_m: 0.0024       # paper, Table 1 (omega)
       valve_gain_m_per_v: [0.333e-3, 0.333e-3, 0.333e-3, 0.333e-3, 0.333e-3, 0.333e-3]  # paper, Table 1 (K_v)
@@ -70,7 +71,7 @@
       ft_force_range_n: 2000.0              # assumed: rated range of a wrist F/T sensor for a 100 N contact task (ATI Omega160 class: 2.5 kN)
       ft_torque_range_nm: 200.0             # assumed: rated torque range of that sensor class
       joint_limit_margin_deg: 5.0           # assumed: the end stops are stiff springs (< 0.1 deg at full load); 5 deg beyond a limit is no real angle
-      pressure_min_pa: -3.0e+5              # assumed: physically -1 bar (vacuum), but the model has no cavitation and dips to -2.19 bar gauge for 1-2 ms in case 1 (0.52-0.98 s): -3 bar until it clamps
+      pressure_min_pa: -1.0e+5              # assumed: vacuum (-1 bar gauge); the model cavitates at -0.95 bar (model/hydraulics.py)
       joint_rate_limit_rad_s: 20.0          # assumed: 2x the fastest actuator at full valve opening, no load (rotary joint 6: ~10 rad/s; cylinders ~0.5 m/s, ~3-5 rad/s): docs/decisions/0011
 
     plant:
@@ -121,6 +122,9 @@
       # stiff inner loop valve headroom for feedback: at ~80 % the valves saturate 3.4 % of case 1 (1.6 % here) and
       # the conventional re-contact comes at 8.46 s (8.41 s here, the tool tracks instead of saturating; docs/control.md)
       joint_speed_limit_rad_s: [1.05, 1.05, 1.4, 1.6, 2.1, 5.3]
+      # assumed: after a hold (valves disabled, sensor fault) the tool turns back to the held orientation at
+      # <= 0.2 rad/s (0.15 rad of realtime tracking error: 0.75 s) instead of at the joint speed limits (decision 0014)
+      resume_rate_rad_s: 0.2
       workspace_min_mm: [1500.0, -300.0, -200.0]   # assumed: box x_ref is kept in (free-space wind-up guard)
       workspace_max_mm: [2560.0, 300.0, 700.0]     # assumed: x max just inside the reach with the held orientation
 

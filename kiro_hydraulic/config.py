@@ -113,6 +113,8 @@ SCHEMA: tuple[Param, ...] = (
     _p("hydraulics.discharge_coefficient", F, "orifice discharge coefficient C_d", None, 0, 1, open_lo=True),
     _pos("hydraulics.oil_density_kg_m3", "oil density rho [kg/m^3]"),
     _pos("hydraulics.supply_pressure_pa", "supply pressure P_s [Pa]"),
+    _pos("hydraulics.relief_pressure_pa", "port relief valves: no chamber pressure rises above this [Pa], "
+         "> supply, < 1.5 x supply (the plausibility bound of the pressure transducers)"),
     _nonneg("hydraulics.tank_pressure_pa", "tank (return) pressure P_t [Pa], < P_s"),
     _pos("hydraulics.orifice_area_gradient_m", "valve orifice area gradient omega [m]"),
     _pos("hydraulics.valve_gain_m_per_v", "spool displacement per volt K_v [m/V]", 6),
@@ -177,6 +179,8 @@ SCHEMA: tuple[Param, ...] = (
          "reaches F_d [mm/s]"),
     _pos("impedance.ik_gain", "closed-loop inverse kinematics gain [1/s]"),
     _pos("impedance.joint_speed_limit_rad_s", "joint reference speed limits of the IK [rad/s]", 6),
+    _p("impedance.resume_rate_rad_s", F, "after a hold the IK starts from the measured tool orientation and turns "
+       "back to the held one at no more than this angular rate [rad/s]", None, 0.0, 5.0, open_lo=True),
     _p("impedance.workspace_min_mm", F, "lower corner of the box x_ref is kept in [mm]", 3, -5000, 5000),
     _p("impedance.workspace_max_mm", F, "upper corner of the box x_ref is kept in [mm]", 3, -5000, 5000),
     _pos("tank.T_u_j", "tank upper bound T_u [J] (detection)"),
@@ -387,6 +391,10 @@ def _cross_checks(v: Mapping[str, Any]) -> None:
     def fail(name, msg):
         raise ConfigError(f"parameter '{name}' = {_show(v[name])} {msg}")
 
+    ps = v["hydraulics.supply_pressure_pa"]
+    if not ps < v["hydraulics.relief_pressure_pa"] < 1.5 * ps:
+        fail("hydraulics.relief_pressure_pa", f"must be > hydraulics.supply_pressure_pa = {ps:g} and < 1.5 times it "
+             "(above that a pressure is a sensor fault)")
     if v["hydraulics.tank_pressure_pa"] >= v["hydraulics.supply_pressure_pa"]:
         fail("hydraulics.tank_pressure_pa", f"must be < hydraulics.supply_pressure_pa = "
              f"{v['hydraulics.supply_pressure_pa']:g}")

@@ -3,10 +3,11 @@
     python test/publish_hostile.py PLAN_JSON
 
 PLAN_JSON: {"stamps_at": T, "rogue_at": T, "rogue_s": D, "fuzz_at": T or null, "fuzz_until": T,
-"fuzz_per_topic": N, "seed": S}; times are sim time [s] read from /clock. Waits (≤ 60 s) until every
+"fuzz_per_topic": N, "seed": S, "rt_priority": P}; times are sim time [s] read from /clock. Waits (≤ 60 s) until every
 topic it writes has its graph readers matched (on its side; at the end it waits for the readers'
 acknowledgements, so every sample reaches a reader that matched it later, by repair), then, each phase
-once sim time reaches it:
+once sim time reaches it (P > 0: the process was started at SCHED_FIFO priority P, a realtime graph's;
+here every thread gets it, with the graph's runaway guard, kiro_hydraulic/rt.py, at 1 s):
 
 * stamps: on joint_states and wrench, a copy of a valid message stamped +10 000 s ahead of sim time,
   one stamped −10 000 s from it (a negative stamp) and one 0.5 s behind it (3 per topic);
@@ -26,7 +27,8 @@ Every payload is bad by construction: undecodable (truncated, extended, random b
 with a stamp behind the graph's newest once the run is past 1.07 s (stamped 1 ns; bit flips after the
 seconds field give at most 1 ns + 2^30 ns, or an invalid nanosecond field), or absurd values, or absurd
 where there is no stamp (pressures 1e12 Pa, a Bool byte of 2..255). Prints one JSON line: what was sent
-per topic and phase, the rogue's measured rate, and whether all was acknowledged.
+per topic and phase, the rogue's measured rate, whether all was acknowledged, and the sim time it was
+ready at.
 """
 
 import json
@@ -41,6 +43,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from ros_procs import acknowledged
 from rosgraph_msgs.msg import Clock
 
+from kiro_hydraulic import rt
 from kiro_hydraulic.bag import cdr
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.model.arm import JOINT_NAMES
@@ -122,11 +125,15 @@ def main():
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)  # what the valves_enabled readers ask for
     pubs = {t: node.create_publisher(message_class(s), t, latched if t == "valves_enabled" else 1000)
             for t, s in TYPES.items()}
+    if plan.get("rt_priority"):
+        got = rt.apply({"policy": "fifo", "priority": int(plan["rt_priority"]), "guard_ms": 1000.0})
+        assert not got.refused, got.refused
     extra = int(plan.get("extra_readers", 1))
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and any(p.get_subscription_count() < READERS[t] + extra
                                               for t, p in pubs.items()):
         time.sleep(0.05)
+    ready_s = now["ns"] / NS  # sim time when every reader had matched (the phases need it before stamps_at)
     sent: dict[str, dict[str, int]] = {}
 
     def send(topic, kind, buf):
@@ -147,6 +154,7 @@ def main():
         send(topic, "negative", bytes(neg))
         send(topic, "behind", valid(topic, t - NS // 2, rng))
     wait_until(plan["rogue_at"])
+    rogue_from_s = now["ns"] / NS
     end = (plan["rogue_at"] + plan["rogue_s"]) * NS
     n_rogue, w0, volt = 0, time.perf_counter(), 100.0
     while now["ns"] < end:
@@ -176,7 +184,8 @@ def main():
     # every reader has every sample (one that matched us only on our side gets them repaired at its match);
     # waited for only now: the phases are timed in sim time, and a slow acknowledgement must not eat one
     acked = acknowledged(list(pubs.values()))
-    print(json.dumps({"sent": sent, "rogue_hz": round(rogue_hz), "acked": acked}), flush=True)
+    print(json.dumps({"sent": sent, "rogue_hz": round(rogue_hz), "acked": acked, "ready_s": ready_s,
+                      "rogue_from_s": rogue_from_s}), flush=True)
     os._exit(0)  # the spin thread is still in rclpy: a normal interpreter exit aborts in its destructor
 
 

@@ -647,3 +647,44 @@ def test_plant_stays_finite_under_bang_bang_saturated_valves_and_the_rotary_stop
             assert np.isfinite(plant.y).all(), f"seed {seed}: non-finite state at step {k}"
             worst = max(worst, lo - plant.y[5], plant.y[5] - hi)
         assert worst <= static + np.radians(1.0), f"seed {seed}: joint 6 {np.degrees(worst):.2f} deg beyond its limit"
+
+
+def _slam_input(k: int) -> np.ndarray:
+    """±10 V on every valve, reversed every 50 ms for 0.1 s, then bursts of 7 ms between centred valves: the
+    valves close on a moving arm, whose expanding chambers then get no oil."""
+    if k < 100:
+        return np.full(6, 10.0 if (k // 50) % 2 == 0 else -10.0)
+    if (k // 7) % 3 == 0:
+        return np.full(6, -10.0 if (k // 21) % 2 else 10.0)
+    return np.zeros(6)
+
+
+def test_chamber_pressures_stay_between_vapour_and_relief_pressure_when_valves_close_on_a_moving_arm():
+    """Cavitation and the port relief valves: the floor (``P_VAPOUR``) and the ceiling
+    (``hydraulics.relief_pressure_pa``) the right-hand side puts on a chamber pressure hold for the stepped
+    state too. Plain RK4 on the same right-hand side (``Plant.rhs``), sub-step for sub-step, overshoots both
+    by bars: the test exercises the case the plant's clamp is there for."""
+    cfg = load_config("step_wall")
+    relief = cfg["hydraulics.relief_pressure_pa"]
+    plant = Plant(cfg)
+    plant.reset()
+    y, h, t = plant.initial_state(), plant.dt / plant.substeps, 0.0
+    stepped, plain = [], []
+    for k in range(600):
+        u = _slam_input(k)
+        m = plant.step(u)
+        stepped.append(np.concatenate([m.p1, m.p2]))
+        for _ in range(plant.substeps):
+            k1 = plant.rhs(t, y, u)
+            k2 = plant.rhs(t + h / 2, y + h / 2 * k1, u)
+            k3 = plant.rhs(t + h / 2, y + h / 2 * k2, u)
+            k4 = plant.rhs(t + h, y + h * k3, u)
+            y, t = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h
+        plain.append(y[12:24].copy())
+    stepped, plain = np.array(stepped), np.array(plain)
+    print(f"chamber pressures: plant {stepped.min() / 1e5:.3f} .. {stepped.max() / 1e5:.2f} bar, plain RK4 "
+          f"{plain.min() / 1e5:.2f} .. {plain.max() / 1e5:.2f} bar")
+    assert plain.min() < hyd.P_VAPOUR - 1e5 and plain.max() > relief + 1e5
+    assert stepped.min() >= hyd.P_VAPOUR and stepped.max() <= relief
+    assert (stepped == hyd.P_VAPOUR).any(axis=1).sum() > 10  # at the floor, not merely above it
+    assert (stepped == relief).any(axis=1).sum() > 10

@@ -35,6 +35,7 @@ def run_with_trip(protect: bool) -> dict[str, np.ndarray]:
     n = int(round(T_END / dt)) + 1
     out = {name: np.zeros((n, 3)) for name in ("x", "x_commanded", "x_desired", "force")}
     out["t"], out["u_max"], out["armed"] = np.arange(n) * dt, np.zeros(n), np.zeros(n, bool)
+    out["walls"] = []  # (arming time [s], measured wall stiffness [N/mm], trip advance [mm]) at each arming
     for k in range(n):
         t = k * dt
         disabled = T_TRIP <= t < T_RESUME
@@ -51,6 +52,9 @@ def run_with_trip(protect: bool) -> dict[str, np.ndarray]:
         out["x_commanded"][k], out["x_desired"][k] = outer.state.x_commanded, outer.state.x_desired
         out["u_max"][k] = np.abs(u).max()
         out["armed"][k] = outer.tank.armed
+        if outer.tank.armed and (k == 0 or not out["armed"][k - 1]):
+            a = outer.detector.arming
+            out["walls"].append((t, a.stiffness, a.trip_advance_mm))
         ref = new_ref
         if k + 1 < n:
             m = plant.step(np.zeros(6) if disabled else u)
@@ -88,9 +92,10 @@ def test_resume_after_disable_is_gentle_and_force_tracking_recovers(runs):
     print(f"protected resume: x_ref {jump:.2f} mm from the tool at the resume, tracking error after it "
           f"<= {lag:.1f} mm, peak F_x {peak:.1f} N, F_x over the last 0.5 s {f_late:.1f} N")
     assert jump < 1.0, "the reference starts where the tool is"
-    # the centred valves let leakage bleed the load pressure: rebuilding it, the pressure loop lifts the tool
-    # ~11 mm above the reference within 60 ms (the unprotected run: 47 mm, next test)
-    assert lag < 15.0
+    # the centred valves let leakage bleed the load pressure and the arm sags: the IK resumes from the measured
+    # orientation and turns back to the held one slowly (decision 0014), the tool stays within 1.7 mm of the
+    # reference (restarted at the held orientation it rose ~10 mm above it; the unprotected run: 49 mm, next test)
+    assert lag < 5.0
     assert peak < 1.5 * F_d
     assert abs(f_late - F_d) < 5.0, "contact force back at F_d"
     assert r["armed"][-1], "the tank re-arms on the steady contact"
@@ -113,3 +118,17 @@ def test_without_the_hold_the_wound_up_reference_jumps_at_the_resume(runs):
           f"(protected {lag_good:.1f} mm)")
     assert jump > 20.0
     assert lag_bad > 3.0 * lag_good
+
+
+def test_the_detector_re_armed_after_the_hold_measures_the_same_wall(runs):
+    """The contact went on through the hold: the re-armed detector measures the wall from the touch point of
+    the first contact, so its stiffness is the configured wall's and its trip advance the first arming's (a
+    touch point taken in the wall after the hold measured 83 N/mm and a 0.12 mm trip advance: a hair trigger)."""
+    walls = runs[True]["walls"]
+    cfg = load_config(scenario="step_wall")
+    K_e = cfg["environment.wall_stiffness_n_per_m"] * 1e-3  # [N/mm]
+    print("armings (t [s], measured wall [N/mm], trip advance [mm]):", [tuple(round(v, 4) for v in w) for w in walls])
+    assert len(walls) == 2 and walls[0][0] < T_TRIP and walls[1][0] > T_RESUME
+    for _t, stiffness, _adv in walls:
+        assert stiffness == pytest.approx(K_e, rel=0.05)
+    assert walls[1][2] == pytest.approx(walls[0][2], rel=0.1)
