@@ -197,17 +197,19 @@ def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_w
     t_ref, x_ref = poses(bag_messages(tmp_path / "clean.mcap")[T.EE_POSE])
     t, x = poses(msgs[T.EE_POSE])
     assert np.array_equal(t, t_ref), (len(t), len(t_ref))
-    # A lockstep watchdog trip (no command for 2 s of wall time) centres the valves and makes the run leave the
-    # clean one by design. It needs a node starved of CPU for 2 s: once in six runs, at load 16 with the graph at
-    # nice 19 during the 6 kHz flood (valves centred 63 ms of sim time, then 3.2 mm off the clean run at most for
-    # 1 s). Then the clean run is the reference only up to the trip, and for the hold and 0.5 s after it.
+    # A lockstep watchdog trip (no command for the lockstep timeout of wall time) centres the valves, pauses the
+    # task and makes the run leave the clean one by design. It needs a node starved of CPU that long: at load
+    # 12-20 with the graph at nice 19 during the 6 kHz flood, about one run in three. Then the clean run is the
+    # reference only up to the trip; from it on the tool is judged as over a sensor fault: its motion beyond the
+    # (paused) desired trajectory over the trip and 0.5 s after (11.9 mm off the clean run in 0.5 s, once,
+    # while the clean run went on along x_d).
     trip = first_trip_ns(msgs)
     print("lockstep: plant watchdog", "never tripped" if trip is None else f"tripped at {trip * 1e-9:.3f} s")
     clean = t < min(2.1 * NS, trip or 2.1 * NS)  # up to the fuzzing: the stamp lies and the rogue changed nothing
     assert np.array_equal(x[clean], x_ref[clean])
     dev = np.linalg.norm(x - x_ref, axis=1)
-    fuzzed = t < min(3.0 * NS, (trip or 3.0 * NS) + NS // 2)
-    moved = fault_motion(msgs, t, x)
+    fuzzed = t < min(3.0 * NS, trip or 3.0 * NS)
+    moved = fault_motion(msgs, t, x, {**FAULTS, **({"watchdog trip": (trip / NS, 0.2)} if trip else {})})
     print("lockstep: max deviation from the clean run up to the sensor faults",
           round(float(dev[fuzzed].max()) * 1e3, 4),
           "mm; tool motion beyond the desired over each sensor fault [mm]:",
