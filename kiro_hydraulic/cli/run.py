@@ -52,7 +52,13 @@ class Terminated(Exception):
     """SIGTERM on ``kiro run``: unwind like Ctrl-C (every node stopped, the bag closed), exit 143."""
 
 
+_TERMINATED: list[bool] = []
+
+
 def _on_sigterm(_signum, _frame):
+    # raised inside an rclpy callback (the observer's, called from C++), pybind11 turns the exception into a
+    # RuntimeError ("Unable to convert call argument ..."): the flag says it was the signal all the same
+    _TERMINATED.append(True)
     raise Terminated
 
 
@@ -110,6 +116,7 @@ def cmd_run(args) -> int:
         print(start_line(domain, source, nodes, layout, bag), file=sys.stderr, flush=True)
         log_dir = Path(args.log_dir) if args.log_dir else Path(tmp)
         log_dir.mkdir(parents=True, exist_ok=True)
+        _TERMINATED.clear()
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
         try:
             if foxglove is not None:
@@ -120,6 +127,9 @@ def cmd_run(args) -> int:
             result = run_graph(cfg, str(bag) if bag else None, log_dir, domain=domain, inject=inject, foxglove=foxglove,
                                layout=layout)
         except RuntimeError as err:
+            if _TERMINATED:
+                print("kiro run: terminated", file=sys.stderr)
+                return 143
             print(f"kiro run: {err}", file=sys.stderr)
             return 1
         except Terminated:
