@@ -173,4 +173,3 @@
       cpu_outer: -1                         # assumed: no pinning
       lock_memory: true                     # assumed: no page faults in the loops (root or CAP_IPC_LOCK needed)
       guard_ms: 100                         # assumed: 100 periods without blocking = a runaway loop: demote it
-      startup_guard_s: 10                   # assumed: a node's start-up takes 1.4 s of CPU (imports 0.8, build 0.65)

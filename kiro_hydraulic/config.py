@@ -266,9 +266,6 @@ SCHEMA: tuple[Param, ...] = (
     _p("rt.lock_memory", bool, "mlockall (current and future pages) in the processes that get a real-time priority"),
     _p("rt.guard_ms", F, "a real-time thread that runs this long without blocking is demoted to normal scheduling "
        "(SIGXCPU of RLIMIT_RTTIME), and killed 1 s later if it could not be [ms]", None, 5, 10000),
-    _p("rt.startup_guard_s", F, "kiro run starts each node process at its real-time priority; until the node "
-       "applies rt.guard_ms, its start-up (imports, model build) may run this long without blocking, and is "
-       "killed beyond it (a start-up takes about 1.5 s of CPU) [s]", None, 5, 120),
 )
 BY_NAME: dict[str, Param] = {p.name: p for p in SCHEMA}
 

@@ -20,12 +20,11 @@ the soft limit; the handler demotes every thread of the process to SCHED_OTHER a
 (ERROR on /diagnostics). If the handler cannot run (stuck in C code), the hard limit, 1 s later, kills
 the process; the kernel's RT throttling (95 % per second) is the last resort behind that.
 
-Start-up: a process that ``kiro run`` starts (at the start of a run or restarted mid-run) enters its
-real-time priority before it executes (:func:`enter_before_exec`, a ``preexec_fn``), so its imports,
-model build and discovery are not starved by a running FIFO graph that needs most of both cores.
-Start-up runs seconds without blocking, which the loop guard would take for a runaway: until the node
-applies its settings (:func:`apply`, which tightens the limit to ``rt.guard_ms``) the limit is
-``rt.startup_guard_s``, and since no Python handler exists yet, SIGXCPU at that limit ends the process.
+Start-up: a node applies its settings once it is built (imports and the build run ~1.5 s of CPU
+without blocking, which the loop guard would take for a runaway), so it starts at normal priority.
+:func:`enter_before_exec` starts a helper process (the hostile-input test's publisher) at real-time
+priority from its first instruction, under ``STARTUP_GUARD_S`` (decision 0010, "Restarts and start-up",
+says why kiro run does not start its nodes this way).
 """
 
 from __future__ import annotations
@@ -45,6 +44,8 @@ ROLES = {s.name: s.rt_role for s in GRAPH if s.rt_role is not None}
 none."""
 POLICIES = {"fifo": os.SCHED_FIFO, "rr": os.SCHED_RR}
 MCL_CURRENT, MCL_FUTURE = 1, 2
+STARTUP_GUARD_S = 10.0
+"""CPU time [s] a process started by :func:`enter_before_exec` may run without blocking (then killed)."""
 
 
 @dataclass
@@ -146,6 +147,8 @@ def apply(want: dict) -> Granted:
     if not want:
         return g
     prio, policy = want["priority"], POLICIES[want["policy"]]
+    if want.get("reset_on_fork"):  # children start at normal priority (they apply their own settings)
+        policy |= os.SCHED_RESET_ON_FORK
     if want.get("cpus"):
         try:
             for tid in _threads():

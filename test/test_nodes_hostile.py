@@ -86,7 +86,7 @@ def run_hostile(tmp_path, mode: str, duration: float, plan: dict):
                               daemon=True)
         th.start()
         fifo = rt.enter_before_exec({"policy": cfg["rt.policy"], "priority": prio} if prio else {},
-                                    float(cfg["rt.startup_guard_s"]))  # as kiro run starts its nodes
+                                    rt.STARTUP_GUARD_S)
         pub = start([str(ROOT / "test" / "publish_hostile.py"), json.dumps(plan)], ros_env(domain), preexec_fn=fifo)
         out, err = finish(pub, 300)
         th.join(timeout=300)

@@ -364,9 +364,11 @@ def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_track
 def test_realtime_controller_restarted_valves_disabled_then_enabled_by_its_fresh_commands(tmp_path):
     """Realtime: the trip at the kill outlasts ``graph.disable_after_s`` (valves_enabled false); the restarted
     controller's first fresh commands enable the valves again; every command stays finite and saturated."""
-    kill_s, duration = 2.0, 14.0  # a restarted node takes seconds (wall) to send commands on a loaded host
-    # realtime default: rt on; the restarted controller starts up at its real-time priority (decision 0010)
-    over = {**NEW_SEALS, "scenario.duration_s": duration, "scenario.loss_time_s": 100.0}
+    kill_s, duration = 2.0, 14.0  # a restarted node takes ~5 s (wall) to send commands on this loaded host
+    # at the OS's scheduling: with real-time priority the restarted controller starts up at normal priority
+    # beside the FIFO graph, so on a saturated machine its first commands come late (decision 0010,
+    # "Restarts and start-up"); this test is about the watchdog's disable and re-enable, not the scheduling
+    over = {**NEW_SEALS, "scenario.duration_s": duration, "scenario.loss_time_s": 100.0, "rt.enabled": False}
     cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "realtime", recorded=True))
     bag = tmp_path / "rt.mcap"
     result = run_graph(cfg, str(bag), tmp_path, inject=[("kill", "kiro_controller", kill_s),

@@ -17,7 +17,7 @@ import pytest
 from kiro_hydraulic import rt
 from kiro_hydraulic.bag.reader import read_messages
 from kiro_hydraulic.config import load_config
-from kiro_hydraulic.launcher.processes import start, startup_priority
+from kiro_hydraulic.launcher.processes import launcher_priority, start
 from kiro_hydraulic.launcher.run import graph_overrides, run_graph, run_report
 
 CHILD = r'''
@@ -125,16 +125,16 @@ print(json.dumps({"first": first, "granted": g.summary(), "rttime_soft_us": soft
 
 
 @pytest.mark.graph  # started the way kiro run starts a node (with --ros-args), though the probe is no node
-def test_a_started_process_runs_its_start_up_at_its_priority_under_the_start_up_guard_then_the_loop_guard(tmp_path):
-    """kiro run's children enter their real-time priority before exec, so a restarted node's start-up is
-    not starved by a running FIFO graph; the start-up may run longer than rt.guard_ms without blocking (it
-    is under rt.startup_guard_s), and apply() then arms the loop guard without demoting the process."""
-    c = cfg(guard_ms=100.0, startup_guard_s=7.0)
+def test_a_process_started_at_its_priority_runs_its_start_up_under_the_start_up_guard_then_the_loop_guard(tmp_path):
+    """A process started at real-time priority before exec (rt.enter_before_exec: the hostile-input test's
+    publisher) may run longer than rt.guard_ms without blocking during its start-up (it is under the start-up
+    guard), and apply() then arms the loop guard without demoting the process."""
+    c = cfg(guard_ms=100.0)
     (tmp_path / "startup_probe.py").write_text(STARTUP_CHILD)
     env = {**os.environ, "PYTHONPATH": str(tmp_path)}
     want = rt.wanted(c, ["kiro_controller"])
     proc = start("startup_probe", [], env, tmp_path / "probe.log", args=(json.dumps(want),),
-                 rt_start=startup_priority(c, ["kiro_controller"]))
+                 rt_start=rt.enter_before_exec(want, 7.0))
     assert proc.wait(60) == 0, (tmp_path / "probe.log").read_text()
     out = json.loads((tmp_path / "probe.log").read_text().splitlines()[-1])
     assert out["first"] == {"policy": os.SCHED_FIFO, "rttime_soft_us": 7_000_000}
@@ -142,12 +142,10 @@ def test_a_started_process_runs_its_start_up_at_its_priority_under_the_start_up_
     assert out["rttime_soft_us"] == 100_000 and out["policy"] == os.SCHED_FIFO
 
 
-def test_start_up_priority_only_for_realtime_runs_with_rt_enabled_and_the_recorder_at_its_own():
-    assert startup_priority(cfg(mode="lockstep"), ["kiro_plant"]) is None
-    assert startup_priority(cfg(enabled=False), ["kiro_plant"]) is None
-    assert startup_priority(cfg(priority_recorder=0), ["kiro_recorder"]) is None
-    assert startup_priority(cfg(), ["kiro_recorder"]) is not None
-    assert startup_priority(cfg(), ["kiro_plant"]) is not None
+def test_kiro_run_itself_asks_for_the_recorders_priority_only_in_realtime_with_children_reset_to_normal():
+    assert launcher_priority(cfg(mode="lockstep")) == {} and launcher_priority(cfg(enabled=False)) == {}
+    want = launcher_priority(cfg(priority_recorder=35))
+    assert want["priority"] == 35 and want["reset_on_fork"] and not want["lock_memory"]
 
 
 @pytest.mark.graph

@@ -35,7 +35,8 @@ def _die_with_parent() -> None:
 def start(module: str, ros_args: list[str], env: dict, log: Path, args: tuple[str, ...] = (),
           rt_start=None) -> subprocess.Popen:
     """``python -m module [args] --ros-args ...`` (the entry point of the executable of the same name).
-    ``rt_start``: :func:`startup_priority` of the process, which then starts at its real-time priority."""
+    ``rt_start``: a ``preexec_fn`` such as :func:`rt.enter_before_exec` (None: the node starts at normal
+    priority and applies its real-time settings once it is built)."""
     out = open(log, "w")  # noqa: SIM115 - closed by the child's exit / stop()
 
     def before_exec() -> None:
@@ -50,25 +51,13 @@ def start(module: str, ros_args: list[str], env: dict, log: Path, args: tuple[st
 def launcher_priority(cfg) -> dict:
     """What kiro run's own process asks for during a run (:func:`rt.apply`): the recorder's priority in a
     realtime run with rt.enabled, no locked memory (the caller may be a test runner), {} otherwise. Its
-    hard limit (``kill_ms``) is the children's start-up one: they inherit it and cannot raise it."""
+    children start at normal priority (reset on fork); its hard limit (``kill_ms``) lets a child started
+    with :func:`rt.enter_before_exec` take rt.STARTUP_GUARD_S, as a child cannot raise it."""
     if cfg["graph.mode"] != "realtime" or not cfg["rt.enabled"] or int(cfg["rt.priority_recorder"]) <= 0:
         return {}
     return {"policy": cfg["rt.policy"], "priority": int(cfg["rt.priority_recorder"]), "cpus": None,
             "lock_memory": False, "guard_ms": float(cfg["rt.guard_ms"]),
-            "kill_ms": float(cfg["rt.startup_guard_s"]) * 1e3 + 1000.0}
-
-
-def startup_priority(cfg, nodes) -> object | None:
-    """The ``rt_start`` of a process hosting ``nodes`` (names; the recorder: its rt.priority_recorder): None
-    in lockstep, with rt.enabled false or without a priority (kiro_hydraulic/rt.py, "Start-up")."""
-    if cfg["graph.mode"] != "realtime" or not cfg["rt.enabled"]:
-        return None
-    if list(nodes) == [graph.RECORDER.name]:
-        want = {"policy": cfg["rt.policy"], "priority": int(cfg["rt.priority_recorder"])}
-        want = want if want["priority"] > 0 else {}
-    else:
-        want = rt.wanted(cfg, nodes)
-    return rt.enter_before_exec(want, float(cfg["rt.startup_guard_s"]))
+            "reset_on_fork": True, "kill_ms": rt.STARTUP_GUARD_S * 1e3 + 1000.0}
 
 
 def stop(procs: dict[str, subprocess.Popen], grace_s: float = 8.0, idle=lambda: time.sleep(0.02)) -> None:
@@ -97,14 +86,12 @@ def recorder_rt(cfg) -> dict:
             "rt_lock_memory": bool(cfg["rt.lock_memory"]), "rt_guard_ms": float(cfg["rt.guard_ms"])}
 
 
-def start_process(name: str, layout: str, ros_args: list[str], env: dict, log: Path, cfg=None) -> subprocess.Popen:
-    """Process ``name`` of ``layout``: a node's own module, or a kiro_container hosting several; with ``cfg``
-    it starts at its real-time priority (:func:`startup_priority`)."""
+def start_process(name: str, layout: str, ros_args: list[str], env: dict, log: Path) -> subprocess.Popen:
+    """Process ``name`` of ``layout``: a node's own module, or a kiro_container hosting several."""
     nodes = LAYOUTS[layout][name]
-    rt_start = startup_priority(cfg, nodes) if cfg is not None else None
     if len(nodes) == 1:
-        return start(MODULES[nodes[0]], ros_args, env, log, rt_start=rt_start)
-    return start(CONTAINER_MODULE, ros_args, env, log, nodes, rt_start=rt_start)
+        return start(MODULES[nodes[0]], ros_args, env, log)
+    return start(CONTAINER_MODULE, ros_args, env, log, nodes)
 
 
 def tail(log: Path, n: int = 15) -> str:

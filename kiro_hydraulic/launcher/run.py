@@ -31,7 +31,6 @@ from kiro_hydraulic.launcher.processes import (
     recorder_rt,
     start,
     start_process,
-    startup_priority,
     stop,
     tail,
 )
@@ -136,11 +135,11 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
                 files = [params, log_dir / f"{spec.name}.yaml"]  # a params file, not -p: a value is never
                 files[-1].write_text(yaml.safe_dump({spec.name: {"ros__parameters": own}}))  # re-typed (1.mcap)
                 procs[spec.name] = start(spec.module, [a for f in files for a in ("--params-file", str(f))], env,
-                                         log_dir / f"{spec.name}.log", rt_start=startup_priority(cfg, [spec.name]))
+                                         log_dir / f"{spec.name}.log")
             if foxglove is not None:
                 procs[FOXGLOVE] = start(FOXGLOVE_MODULE, foxglove, env, log_dir / f"{FOXGLOVE}.log")
             for name in processes:
-                procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.log", cfg)
+                procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.log")
             plant = procs[plant_proc]
             while plant.poll() is None:
                 t_step = observer.stepping_at
@@ -156,8 +155,7 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
                         killed.discard(name)
                         if procs[name].poll() is None:
                             continue
-                        procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.{len(done)}.log",
-                                                    cfg)
+                        procs[name] = start_process(name, layout, ros_args, env, log_dir / f"{name}.{len(done)}.log")
                     t = round(time.perf_counter() - t_step, 3)
                     observer.publish(t, f"{kind} {node}")
                     done.append({"kind": kind, "node": node, "at_s": at, "done_s": t})
