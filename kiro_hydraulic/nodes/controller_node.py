@@ -43,7 +43,7 @@ from kiro_hydraulic.model.plant import initial_configuration, resting_pressures
 from kiro_hydraulic.nodes.controller_inputs import MODES
 from kiro_hydraulic.nodes.graph_node import GraphNode
 from kiro_hydraulic.nodes.lifecycle import run_main
-from kiro_hydraulic.nodes.qos import LATCHED, LATEST, RELIABLE
+from kiro_hydraulic.nodes.qos import ENCODER_CHAIN, LATCHED, LATEST, RELIABLE
 
 
 class ControllerNode(GraphNode):
@@ -64,7 +64,7 @@ class ControllerNode(GraphNode):
         self.inputs = MODES[self.mode](self)
         qos = LATEST if self.mode == "realtime" else RELIABLE
         i = self.inputs
-        self.listen(T.JOINT_STATES, i.on_joint_states, qos)
+        self.listen(T.JOINT_STATES, i.on_joint_states, ENCODER_CHAIN if self.mode == "realtime" else RELIABLE)
         self.listen(T.CHAMBER_PRESSURES, i.on_pressures, qos)
         self.listen(T.WRENCH, i.on_wrench, qos)
         self.listen(T.ESTIMATED, i.on_estimate, qos)

@@ -22,6 +22,15 @@ samples up to seconds old meanwhile; Fast DDS grows its change and payload pools
 never shrinks them (bench/bench_soak.py watches the nodes' memory).
 A best-effort reader keeps only the newest sample and drops what it missed, which is what these
 readers want (the staleness checks and the valve watchdog handle losses). It matches the reliable writers."""
+ENCODER_CHAIN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
+                           durability=DurabilityPolicy.VOLATILE)
+"""The realtime controller's joint_states: like :data:`LATEST` it acts on the newest sample, but it sees every one.
+
+The encoder rate check (nodes/inputs.py) compares each sample with the last accepted one and allows the
+motion the stamps between them could hold (``sensors.joint_rate_limit_rad_s`` x their gap). A 1-deep reader
+that stalls for 30 ms sees a sample 30 ms after its last one, and then a +30 deg lie is within the allowance:
+it was taken for motion and drove the valves to their limit. With 0.1 s of samples queued, a pass takes them
+all in order, each 1 ms after the one before, and a stall shorter than that leaves no hole in the check."""
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
