@@ -9,7 +9,8 @@ node's :class:`~kiro_hydraulic.nodes.inputs.InputGuard` and call ``node.compute(
   stamped with the awaited period stands in with the last good value; a period that can no longer complete
   is skipped; a missing estimator is bridged by backward differences (controller_node's docstring);
 * :class:`RealtimeInputs`: the newest sample of each input; the node's own 1 kHz schedule on the steady
-  clock runs the law on them (missed ticks are counted and skipped), after a staleness check.
+  clock takes the inputs queued since the last tick (they are polled, not in the wait set) and runs the
+  law on them (missed ticks are counted and skipped), after a staleness check.
 """
 
 from __future__ import annotations
@@ -254,13 +255,16 @@ class RealtimeInputs(ControllerInputs):
 
     def timeout(self) -> float:
         if self.next_tick is None:
-            return 0.1
+            return self.dt  # waiting for the first inputs, which are polled
         return max(0.0, self.next_tick - time.perf_counter())
 
     def after_pass(self) -> None:
-        """The 1 kHz tick, when due (the law on the newest data)."""
+        """The 1 kHz tick, when due: take what arrived since the last one (the inputs are polled, not waited
+        for: one wake-up per period), then the law on the newest data."""
         node = self.node
         now = time.perf_counter()
+        if self.next_tick is None or now >= self.next_tick:
+            node.loop.poll()
         if self.next_tick is None:
             if not (self.q and self.w and self.z and self.r and self.p):
                 self.report_missing(now)

@@ -71,6 +71,9 @@ class ControllerNode(GraphNode):
         self.listen(T.JOINT_REFERENCE, i.on_reference, qos)
         self.valves_enabled = True
         self.listen(T.VALVES_ENABLED, self.on_valves_enabled, LATCHED)
+        if self.mode == "realtime":  # the law runs on its own ticks: the inputs are taken then (RealtimeInputs)
+            self.loop.set_polled([T.CLOCK, T.JOINT_STATES, T.CHAMBER_PRESSURES, T.WRENCH, T.ESTIMATED,
+                                  T.JOINT_REFERENCE])
 
     def on_valves_enabled(self, buf: bytes, _info) -> None:
         got = self.guard.check(T.VALVES_ENABLED, buf)

@@ -52,6 +52,7 @@ class WaitLoop:
         self.group.loops.append(self)
         self.gid_subs: set = set()  # subscriptions whose handler gets info["publisher_gid"] (nodes/rcl_take.py)
         self._gid_taker = None
+        self.polled: list = []  # subscriptions left out of the wait set, taken by poll() (set_polled)
         self.errors = 0  # messages rclpy could not take or deserialise (non-raw subscriptions: /clock)
 
     def subscribe(self, topic: str, schema: str, handler, qos: QoSProfile = RELIABLE, with_gid: bool = False,
@@ -70,6 +71,22 @@ class WaitLoop:
             self.gid_subs.add(sub.handle)
         self.group.invalidate()
         return sub
+
+    def set_polled(self, topics) -> None:
+        """Leave this node's subscriptions of ``topics`` (the time source's /clock too, if named) out of the wait
+        set: their queues are taken only by :meth:`poll`, when the owner is ready for them. A node on its own
+        schedule that acts on the newest samples then wakes once per period, not once per arrival (the realtime
+        controller: five 1 kHz inputs and /clock were six wake-ups per period, each a pass of rcl_wait)."""
+        names = {self.node.resolve_topic_name(t) for t in topics}
+        subs = [s for s in self.node.subscriptions if s.topic_name in names]
+        # /clock (rclpy's own, deserialised) first, as in a pass: the inputs' stamps are checked against it
+        self.polled = sorted(subs, key=lambda s: s.handle in self.raw_handlers or s.handle in self.batch_handlers)
+        self.group.invalidate()
+
+    def poll(self) -> None:
+        """Take and handle everything queued on the polled subscriptions (:meth:`set_polled`)."""
+        for sub in self.polled:
+            self.take(sub, self.batch_handlers.get(sub.handle))
 
     def spin_once(self, timeout_s: float, take_all: bool = False) -> None:
         """Wait up to ``timeout_s`` and run everything that is ready (all queued messages); ``take_all``:
@@ -154,7 +171,10 @@ class LoopGroup:
         self._stack = ExitStack()
         self.subs, self.srvs, self._handler = [], [], {}
         for loop in self.loops:
+            polled = {s.handle for s in loop.polled}
             for s in loop.node.subscriptions:
+                if s.handle in polled:
+                    continue
                 self.subs.append(s)
                 raw = s.handle in loop.raw_handlers or s.handle in loop.batch_handlers
                 self._handler[s.handle.pointer] = (s, loop, loop.batch_handlers.get(s.handle), raw)
