@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import gc
 import os
 import resource
 import signal
@@ -69,6 +70,15 @@ class Granted:
         if self.demoted:
             out["demoted"] = True
         return out
+
+
+def freeze_heap() -> None:
+    """Before a loop starts: collect once, then move every object alive (modules, models, rclpy) out of
+    the cyclic collector's reach (``gc.freeze``). A full collection over a node's start-up heap takes
+    ~26 ms here, and Python runs one every few seconds of allocation: a 1 kHz loop stalled that long in
+    every node (period max 43-57 ms). Afterwards a collection scans only what the loop allocated."""
+    gc.collect()
+    gc.freeze()
 
 
 def wanted(cfg, names) -> dict:

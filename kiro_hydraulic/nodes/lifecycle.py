@@ -83,6 +83,7 @@ def run_nodes(classes, argv: list[str] | None, prog: str, doc: str | None) -> in
         granted = rt.apply(rt.wanted(nodes[0].cfg, [n.name for n in nodes]))
         for node in nodes:
             node.rt = granted
+        rt.freeze_heap()
         try:
             rc = spin_nodes(nodes)
         finally:

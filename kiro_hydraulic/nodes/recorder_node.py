@@ -383,6 +383,7 @@ def main(args: list[str] | None = None) -> int:
 
     log.info(f"recording {len(recorder.channels)} topics to {p['bag_path']}")
     granted = _realtime(node)
+    rt.freeze_heap()
     next_diag = time.monotonic() + p["diagnostics_period_s"]
     try:
         while not stop.requested and rclpy.ok():
