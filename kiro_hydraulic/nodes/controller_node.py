@@ -18,8 +18,9 @@ joint_states it was computed from.
 * valves disabled (``valves_enabled`` false): the law restarts every period (its adaptive estimates
   and integrators cannot wind up while the valves do not act), and goes on from there on enable;
 * sensor fault (nodes/inputs.py, ERROR ``kiro_controller: sensor fault``): the faulty sample's period
-  uses the last good value (an implausible chamber_pressures too); while the encoders are faulty the
-  command is zero (valves centred) and the law restarts, until plausible joint_states return; a topic in
+  uses the last good value (an implausible chamber_pressures too); while a sensor the law reads is faulty
+  (encoders, F/T sensor, chamber pressures: :data:`SENSORS`) the command is zero (valves centred: the
+  cylinders lock where they are) and the law restarts, until that sensor is plausible again; a topic in
   a sensor fault is alive, not stale (realtime: no stale-input WARN, the law runs on its last good value);
 * realtime: its own 1 kHz timer on the steady clock runs the law on the newest data; a tick later
   than one period is a missed deadline (the schedule skips ahead). Sensor-to-command latency = publish
@@ -44,6 +45,11 @@ from kiro_hydraulic.nodes.controller_inputs import MODES
 from kiro_hydraulic.nodes.graph_node import GraphNode
 from kiro_hydraulic.nodes.lifecycle import run_main
 from kiro_hydraulic.nodes.qos import ENCODER_CHAIN, LATCHED, LATEST, RELIABLE
+
+SENSORS = (T.JOINT_STATES, T.WRENCH, T.CHAMBER_PRESSURES)
+"""The sensor streams the law reads: a fault on any of them centres the valves (the safe hold's inner half).
+Holding the law on a last good value instead let the arm wander with the law's tracking error, which in
+realtime on this machine is tens of mm per 0.1 s; centred servo valves hold the cylinders within ~3 mm."""
 
 
 class ControllerNode(GraphNode):
@@ -87,7 +93,7 @@ class ControllerNode(GraphNode):
             self.inner.reset()
             if not self.started:
                 self.mark_started()
-        if T.JOINT_STATES in self.guard.faults:  # encoders faulty (nodes/inputs.py): valves centred, law restarted
+        if any(t in self.guard.faults for t in SENSORS):  # a sensor fault (nodes/inputs.py): centred, law restarted
             self.inner.reset()
             self.publish_u(np.zeros(6), src_ns)
             return

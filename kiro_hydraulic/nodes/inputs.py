@@ -26,7 +26,7 @@ Two more checks run on every message that decodes (:meth:`InputGuard.check`):
   :class:`Implausible`: a **sensor fault**. It is dropped and counted like a malformed message, and
   the node's guard goes into the fault state for that topic: ERROR ``<node>: sensor fault`` on
   /diagnostics at once, the nodes hold (the outer loop holds the measured pose, the controller
-  centres the valves while the encoders are faulty), and the fault ends at the first plausible
+  centres the valves while a sensor its law reads is faulty), and the fault ends at the first plausible
   sample (OK). While a topic is faulty the allowed joint jump stops growing with time, so a
   sustained offset is not taken for motion; a faulty stream that has been self-consistent for
   :data:`REACCEPT_S` is accepted as the new truth (a driver cannot tell a constant offset from a
