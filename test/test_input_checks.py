@@ -247,6 +247,45 @@ def test_every_fuzzed_payload_is_dropped_and_counted_by_the_controller(ros_conte
     node.node.destroy_node()
 
 
+def test_a_fault_on_any_sensor_the_law_reads_centres_the_valves_until_that_sensor_is_plausible(ros_context):
+    """Lockstep controller, a joint reference 0.05 rad off so the law commands something: a period whose wrench
+    (1e9 N), chamber pressures (10x supply) or encoder angles (+30 deg) are implausible gets u = 0 exactly (the
+    valves centred) although the period is computed with the last good values; the next plausible period gets
+    the law's command again."""
+    from kiro_hydraulic.nodes.controller_node import SENSORS, ControllerNode
+
+    assert set(SENSORS) == {T.JOINT_STATES, T.WRENCH, T.CHAMBER_PRESSURES}
+    node = ControllerNode(None)
+    node.clock_ns = lambda: 10**12
+    us: list[np.ndarray] = []
+    node.publish_u = lambda u, src: us.append(np.array(u))
+    p_good = np.concatenate(Plant(CFG).initial_state().reshape(4, 6)[[2, 3]])
+    q_ref = Q0 + 0.05
+
+    def period(k, q=Q0, force=100.0, p=p_good):
+        src = {"source_timestamp": k * DT}
+        node.inputs.on_joint_states(_js(k * DT, q), src)
+        node.inputs.on_pressures(cdr.encode_float64_multi_array(p), src)
+        node.inputs.on_estimate(cdr.encode_joint_state(k * DT, "", JOINT_NAMES, Q0, np.zeros(6), np.zeros(6)), {})
+        node.inputs.on_reference(cdr.encode_joint_state(k * DT, "", JOINT_NAMES, q_ref, np.zeros(6), np.zeros(6)),
+                                 {})
+        node.inputs.on_wrench(_wrench(k * DT, [force, 0, 0]), {})
+        assert node.inputs.k == k + 1, "the period was not computed"
+        return us[-1]
+
+    k = 0
+    for lie in ({"force": 1e9}, {"p": 10 * p_good}, {"q": Q0 + np.radians(30)}):
+        for _ in range(3):
+            assert np.abs(period(k)).max() > 1e-3, "the law commands nothing: the test would show nothing"
+            k += 1
+        assert not np.any(period(k, **lie)), (lie, us[-1])
+        k += 1
+        assert np.abs(period(k)).max() > 1e-3, lie
+        k += 1
+    node.loop.close()
+    node.node.destroy_node()
+
+
 def test_realtime_controller_reports_a_faulty_wrench_as_a_sensor_fault_not_as_stale_input(ros_context):
     """A wrench stream that goes on arriving, implausible (1e9 N), for longer than the 50 ms staleness timeout:
     ERROR ``sensor fault`` once, the law runs on the last good wrench, no stale-input WARN. A wrench that stops
