@@ -75,8 +75,9 @@ class Granted:
 def freeze_heap() -> None:
     """Before a loop starts: collect once, then move every object alive (modules, models, rclpy) out of
     the cyclic collector's reach (``gc.freeze``). A full collection over a node's start-up heap takes
-    ~26 ms here, and Python runs one every few seconds of allocation: a 1 kHz loop stalled that long in
-    every node (period max 43-57 ms). Afterwards a collection scans only what the loop allocated."""
+    ~26 ms here (0.002 ms after the freeze), and Python runs one every few seconds of allocation, each a
+    stall of a 1 kHz loop. Afterwards a collection scans only what the loop allocated. (The graph's
+    40-80 ms period maxima are not the collector's alone: they stayed, decision 0016.)"""
     gc.collect()
     gc.freeze()
 

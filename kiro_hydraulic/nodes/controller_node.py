@@ -49,7 +49,7 @@ from kiro_hydraulic.nodes.qos import ENCODER_CHAIN, LATCHED, LATEST, RELIABLE
 SENSORS = (T.JOINT_STATES, T.WRENCH, T.CHAMBER_PRESSURES)
 """The sensor streams the law reads: a fault on any of them centres the valves (the safe hold's inner half).
 Holding the law on a last good value instead let the arm wander with the law's tracking error, which in
-realtime on this machine is tens of mm per 0.1 s; centred servo valves hold the cylinders within ~3 mm."""
+realtime on this machine is tens of mm per 0.1 s; with the valves centred the tool moved 2-7 mm over a 0.1 s lie."""
 
 
 class ControllerNode(GraphNode):

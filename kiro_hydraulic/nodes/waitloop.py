@@ -80,7 +80,7 @@ class WaitLoop:
         names = {self.node.resolve_topic_name(t) for t in topics}
         subs = [s for s in self.node.subscriptions if s.topic_name in names]
         # /clock (rclpy's own, deserialised) first, as in a pass: the inputs' stamps are checked against it
-        self.polled = sorted(subs, key=lambda s: s.handle in self.raw_handlers or s.handle in self.batch_handlers)
+        self.polled = sorted(subs, key=self.is_raw)
         self.group.invalidate()
 
     def poll(self) -> None:
@@ -144,8 +144,12 @@ class WaitLoop:
                 dropped += sum(1 for _ in self._take_all(sub))
         return dropped
 
+    def is_raw(self, sub) -> bool:
+        """``sub`` is one of this loop's raw or batch subscriptions (not rclpy's own, e.g. /clock)."""
+        return sub.handle in self.raw_handlers or sub.handle in self.batch_handlers
+
     def raw_subscriptions(self) -> list:
-        return [s for s in self.node.subscriptions if s.handle in self.raw_handlers or s.handle in self.batch_handlers]
+        return [s for s in self.node.subscriptions if self.is_raw(s)]
 
     def close(self) -> None:
         self.group.close()
@@ -176,7 +180,7 @@ class LoopGroup:
                 if s.handle in polled:
                     continue
                 self.subs.append(s)
-                raw = s.handle in loop.raw_handlers or s.handle in loop.batch_handlers
+                raw = loop.is_raw(s)
                 self._handler[s.handle.pointer] = (s, loop, loop.batch_handlers.get(s.handle), raw)
             self.srvs.extend(loop.node.services)
         # the order of a pass: rclpy's own subscriptions (the /clock of the time source) first -- the inputs'
