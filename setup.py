@@ -65,7 +65,7 @@ def write_launchers(directory: str = "build/launchers") -> list[str]:
 data_files = [
     ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
     (f"share/{PACKAGE}", ["package.xml"]),
-    (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+    (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
     (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
     (f"share/{PACKAGE}/config/matrix", glob("config/matrix/*.yaml")),
     (f"share/{PACKAGE}/config/foxglove", glob("config/foxglove/*.json")),

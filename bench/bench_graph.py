@@ -1,6 +1,7 @@
 """Node-graph benchmarks (real processes, as `kiro run` starts them).
 
     python bench/bench_graph.py [--duration 12] [--runs 3] [--layouts per-node,split,single] [--busy 2] [--skip-ring]
+                                [--transport shm|udp]
 
 1. executor choice: a 4-process ring passing one Float64MultiArray around (trivial work), cycles/s with
    rclpy's SingleThreadedExecutor vs the nodes' WaitLoop (hand-rolled wait-set/take loop);
@@ -29,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from kiro_hydraulic.config import load_config  # noqa: E402
-from kiro_hydraulic.launcher.domain import claim_domain, graph_env  # noqa: E402
+from kiro_hydraulic.launcher.domain import TRANSPORTS, claim_domain, graph_env  # noqa: E402
 from kiro_hydraulic.launcher.processes import LAYOUTS, recorder_available  # noqa: E402
 from kiro_hydraulic.launcher.run import graph_overrides, run_graph  # noqa: E402
 from kiro_hydraulic.sim.bag_summary import summary_from_bag  # noqa: E402
@@ -83,7 +84,7 @@ def ring(kind: str, n: int = 4, cycles: int = 3000) -> float:
 
 
 def graph(mode: str, duration: float, tmp: Path, tag: str, layout: str, rt_enabled: bool = True,
-          extra: dict | None = None) -> dict:
+          extra: dict | None = None, transport: str = "shm") -> dict:
     """One run as `kiro run` does it (recording on); adds the CPU of all its processes [core-s per sim s]."""
     recorder = recorder_available()
     overrides = graph_overrides({"scenario.duration_s": duration}, "tank", mode, recorder)
@@ -94,7 +95,7 @@ def graph(mode: str, duration: float, tmp: Path, tag: str, layout: str, rt_enabl
     logs = tmp / tag
     logs.mkdir()
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    res = run_graph(cfg, str(bag) if recorder else None, logs, layout=layout)
+    res = run_graph(cfg, str(bag) if recorder else None, logs, layout=layout, transport=transport)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     res["cpu_per_sim_s"] = cpu / duration
@@ -131,7 +132,7 @@ def startup(a, tmp: Path, layout: str) -> float:
     compilation, discovery, the handshake), to take out of the per-simulated-second figures."""
     cpu = []
     for i in range(a.runs):
-        r = graph("lockstep", 0.001, tmp, f"startup_{layout}_{i}", layout)
+        r = graph("lockstep", 0.001, tmp, f"startup_{layout}_{i}", layout, transport=a.transport)
         cpu.append(r["cpu_per_sim_s"] * 0.001)
     print(f"start-up + shutdown {layout}: CPU median {med(cpu):.2f} core-s ({', '.join(f'{c:.2f}' for c in cpu)}), "
           f"load {os.getloadavg()[0]:.2f}", flush=True)
@@ -141,7 +142,7 @@ def startup(a, tmp: Path, layout: str) -> float:
 def lockstep(a, tmp: Path, layout: str) -> None:
     rtf, cpu, lost = [], [], []
     for i in range(a.runs):
-        r = graph("lockstep", a.duration, tmp, f"lockstep_{layout}_{i}", layout)
+        r = graph("lockstep", a.duration, tmp, f"lockstep_{layout}_{i}", layout, transport=a.transport)
         p = r["timing"]["kiro_plant"]
         rtf.append(p["realtime_factor"])
         cpu.append(r["cpu_per_sim_s"])
@@ -156,7 +157,7 @@ def lockstep(a, tmp: Path, layout: str) -> None:
 def realtime(a, tmp: Path, layout: str, tag: str, rt_enabled: bool = True, extra: dict | None = None) -> None:
     hz, p99, old, trips, cpu, lost, ok = [], [], [], [], [], [], []
     for i in range(a.runs):
-        r = graph("realtime", a.duration, tmp, f"realtime_{tag}_{i}", layout, rt_enabled, extra)
+        r = graph("realtime", a.duration, tmp, f"realtime_{tag}_{i}", layout, rt_enabled, extra, a.transport)
         c, p = r["timing"]["kiro_controller"], r["timing"]["kiro_plant"]
         hz.append(c["cycles"] / a.duration)
         p99.append(c["period_p99_ms"])
@@ -185,10 +186,13 @@ def main() -> int:
     ap.add_argument("--no-rt", action="store_true", help="also run realtime without the real-time settings")
     ap.add_argument("--clock-readers", action="store_true", help="also run realtime with a /clock reader per node")
     ap.add_argument("--skip-ring", action="store_true")
+    ap.add_argument("--transport", choices=TRANSPORTS, default="shm", help="the graph's DDS transport (kiro run "
+                    "--transport); A/B: alternate invocations")
     a = ap.parse_args()
     layouts = [x for x in a.layouts.split(",") if x]
     modes = a.modes.split(",")
-    print(f"load average at start: {os.getloadavg()}  (2 cores shared with other jobs)", flush=True)
+    print(f"load average at start: {os.getloadavg()}  (2 cores shared with other jobs); transport {a.transport}",
+          flush=True)
     if not a.skip_ring:
         for kind in ("executor", "waitloop"):
             print(f"4-process ring, {kind:9s}: {ring(kind):6.0f} cycles/s")

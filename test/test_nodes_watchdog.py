@@ -31,6 +31,8 @@ Leakage: the watchdog tests use new-seal internal leakage (1e-14 m³/(s·Pa), ~6
 package's worn-seal default (2e-13) the single-rod cylinders creep with centred valves until their
 chamber pressures equalise, ≈ 13 mm in the first second (README, "Faults and safety"); that is the
 plant's physics, not the watchdog's.
+
+Transport: the tests that start a killed node again run on ``--transport udp`` (RESTART_TRANSPORT).
 """
 
 from __future__ import annotations
@@ -60,6 +62,10 @@ pytestmark = pytest.mark.graph  # starts ROS node processes
 
 NEW_SEALS = {"hydraulics.leakage_m3_per_s_pa": [1.0e-14] * 6}
 KILL_AT_S = 3.0
+RESTART_TRANSPORT = "udp"
+"""A restart after a SIGKILL runs on UDP alone, as a deployment that restarts nodes must (decision 0017):
+on Fast DDS's shared memory the replacement can leave a live node deaf. A kill without a restart runs on
+the default transport."""
 AFTER_S = 1.0
 BOUND_MM = 5.0
 WATCHDOG = "kiro_plant: valve watchdog"  # the plant's status; ERROR "no command newer than ..." on a trip
@@ -104,10 +110,10 @@ def _wait_for_sim_time(domain: int, t_s: float, timeout_s: float, alive) -> floa
 
 
 @contextlib.contextmanager
-def _graph(tmp_path, cfg, bag):
+def _graph(tmp_path, cfg, bag, transport: str = "shm"):
     """The four nodes and the recorder (writing ``bag``) on a domain of their own, as `kiro run` starts
-    them, and kiro run's observer of /diagnostics; yields (domain, env, params file, processes, observer);
-    every process is stopped on exit, recorder last."""
+    them (on ``transport``), and kiro run's observer of /diagnostics; yields (domain, env, params file,
+    processes, observer); every process is stopped on exit, recorder last."""
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump(cfg.as_params_tree(), sort_keys=False))
     rec_params = tmp_path / "recorder.yaml"
@@ -115,7 +121,7 @@ def _graph(tmp_path, cfg, bag):
         "bag_path": str(bag), "use_sim_time": True}}}))
     procs = {}
     with claim_domain() as domain:
-        env = graph_env(domain)
+        env = graph_env(domain, transport)
         observer = GraphObserver(domain)
         try:
             procs["kiro_recorder"] = start(RECORDER_MODULE, ["--params-file", str(params), "--params-file",
@@ -224,7 +230,7 @@ def test_node_restarted_after_a_trip_valves_enabled_again_and_contact_recovers(t
             "graph.lockstep_cmd_timeout_s": 1.0, "graph.estimate_fallback_s": 0.5}  # the defaults' 2:1
     cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "lockstep", recorded=True))
     bag = tmp_path / "resume.mcap"
-    with _graph(tmp_path, cfg, bag) as (domain, env, params, procs, observer):
+    with _graph(tmp_path, cfg, bag, RESTART_TRANSPORT) as (domain, env, params, procs, observer):
         _wait_for_sim_time(domain, KILL_AT_S, 150, _all_alive(procs))
         procs[node].kill()
         procs[node].wait()
@@ -308,7 +314,7 @@ def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_track
     over = {"scenario.duration_s": duration, "scenario.loss_time_s": 100.0, "graph.estimate_fallback_s": 0.5}
     cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "lockstep", recorded=True))
     bag = tmp_path / "restart.mcap"
-    with _graph(tmp_path, cfg, bag) as (domain, env, params, procs, observer):
+    with _graph(tmp_path, cfg, bag, RESTART_TRANSPORT) as (domain, env, params, procs, observer):
         _wait_for_sim_time(domain, KILL_AT_S, 150, _all_alive(procs))
         procs["kiro_estimator"].kill()
         procs["kiro_estimator"].wait()
@@ -372,7 +378,8 @@ def test_realtime_controller_restarted_valves_disabled_then_enabled_by_its_fresh
     cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "realtime", recorded=True))
     bag = tmp_path / "rt.mcap"
     result = run_graph(cfg, str(bag), tmp_path, inject=[("kill", "kiro_controller", kill_s),
-                                                        ("start", "kiro_controller", kill_s + 0.2)])
+                                                        ("start", "kiro_controller", kill_s + 0.2)],
+                       transport=RESTART_TRANSPORT)
     assert result["returncodes"]["kiro_plant"] == 0, (tmp_path / "kiro_plant.log").read_text()[-3000:]
     msgs = bag_messages(bag)
     diags = [(_stamp_ns(m), st) for m in (_decode("diagnostic_msgs/msg/DiagnosticArray", b)

@@ -7,8 +7,9 @@
    process starts) and written as one params-file every node reads (``--ros-args --params-file``);
 2. the ROS_DOMAIN_ID is ``--domain-id``, else the environment's ``ROS_DOMAIN_ID``, else a free one of
    1..29; a lock file per id keeps two ``kiro run`` on this machine off one domain (a chosen id another
-   run holds is refused, exit 2); discovery is kept on localhost. One line on stderr names the domain,
-   the nodes, the layout and the bag, and the summary repeats them;
+   run holds is refused, exit 2); the DDS traffic stays on loopback (``--transport``: shm, Fast DDS's
+   shared memory and UDP, or udp alone, which a restart after a SIGKILL needs: decision 0017). One
+   line on stderr names the domain, the nodes, the layout and the bag, and the summary repeats them;
 3. the recorder (``kiro_hydraulic.nodes.recorder_node``, when installed) and the four nodes start,
    each its own process group, each killed with the parent if ``kiro run`` dies (PR_SET_PDEATHSIG);
 4. the run ends when the plant exits (after ``scenario.duration_s`` of sim time); the rest get
@@ -20,7 +21,8 @@ The graph's start, stop and fault injections are :func:`kiro_hydraulic.launcher.
 module is the command line around it.
 
 Fault injection (``--inject``, repeatable or comma-separated): ``kill:NODE@T`` SIGKILLs the node,
-``start:NODE@T`` starts it again (a restart is ``kill:estimator@3,start:estimator@3.5``); NODE is
+``start:NODE@T`` starts it again (a restart is ``kill:estimator@3,start:estimator@3.5``, with
+``--transport udp`` so the replacement cannot leave a survivor deaf); NODE is
 plant/estimator/controller/impedance with or without ``kiro_``; T [s] is wall time after the plant
 said on /diagnostics that it steps (= sim time in realtime while the plant keeps up). Each injection is published as a
 WARN ``kiro run: inject`` on /diagnostics (so the recorder's bag shows it) and listed in the summary.
@@ -42,7 +44,7 @@ from pathlib import Path
 
 from kiro_hydraulic import graph
 from kiro_hydraulic.config import ConfigError, load_layers, parse_override
-from kiro_hydraulic.launcher.domain import claim_domain, requested_domain
+from kiro_hydraulic.launcher.domain import TRANSPORTS, claim_domain, requested_domain, transport_env
 from kiro_hydraulic.launcher.processes import LAYOUTS, recorder_available
 from kiro_hydraulic.launcher.run import graph_faults, graph_overrides, parse_injections, run_graph, run_report
 from kiro_hydraulic.sim.bag_summary import summary_from_bag
@@ -104,6 +106,7 @@ def cmd_run(args) -> int:
     _check_reachable(cfg)
     check_output_file(args.summary_json, "--summary-json")
     requested, source = requested_domain(args.domain_id)
+    transport_env(args.transport)  # a transport that would not take effect is refused before anything starts
     recorded = bag is not None and recorder_available()
     layout = args.layout
     nodes = (["kiro_foxglove"] if foxglove is not None else []) + [s.name for s in graph.graph_nodes(recorded)]
@@ -125,7 +128,7 @@ def cmd_run(args) -> int:
                 print(f"kiro run: live view on {where} (Foxglove: open connection; layout "
                       "share/kiro_hydraulic/config/foxglove/kiro_layout.json)", file=sys.stderr, flush=True)
             result = run_graph(cfg, str(bag) if bag else None, log_dir, domain=domain, inject=inject, foxglove=foxglove,
-                               layout=layout)
+                               layout=layout, transport=args.transport)
         except RuntimeError as err:
             if _TERMINATED:
                 print("kiro run: terminated", file=sys.stderr)
@@ -197,6 +200,9 @@ def add_parser(sub) -> None:
     p.add_argument("--layout", choices=tuple(LAYOUTS), default=graph.LAYOUT,
                    help="processes carrying the nodes: per-node (one each), split (plant | estimator + controller + "
                    "impedance), single (all in one); the recorder always runs apart")
+    p.add_argument("--transport", choices=TRANSPORTS, default="shm",
+                   help="DDS transport on loopback: shm (Fast DDS shared memory + UDP, the faster) or udp (UDPv4 only: "
+                   "a SIGKILLed node's replacement cannot leave a live node deaf; docs/decisions/0017)")
     p.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
                    help="serve the graph's topics live over the Foxglove WebSocket protocol (kiro_foxglove) on PORT "
                    "(default 8765)")

@@ -1,5 +1,5 @@
 """The ROS domain of one graph run: a free or requested ROS_DOMAIN_ID held by a lock file, and the
-environment its processes get (that domain, discovery on localhost, one BLAS thread)."""
+environment its processes get (that domain, a transport on loopback, one BLAS thread)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import random
 import tempfile
 from pathlib import Path
 
-from kiro_hydraulic.config import ConfigError
+from kiro_hydraulic.config import ConfigError, package_config_dir
 
 DOMAIN_RANGE = range(1, 30)
 """1..29: other tools here pick ids in 30..229 at random without a lock (test/ros_procs.py, bench_recorder)."""
@@ -64,10 +64,46 @@ def claim_domain(requested: int | None = None):
     raise ConfigError("no free ROS_DOMAIN_ID in 1..29 (every kiro domain lock is held)")
 
 
-def graph_env(domain: int) -> dict[str, str]:
+TRANSPORTS = ("shm", "udp")
+"""The graph's DDS transports (docs/decisions/0017): ``shm``, rmw_fastrtps's LOCALHOST range (UDP on
+127.0.0.1 plus shared memory), the default and the faster; ``udp``, UDPv4 on 127.0.0.1 only, for a
+deployment that restarts SIGKILLed (crashed) nodes: Fast DDS's shared-memory ports can leave a live
+node deaf after a peer is SIGKILLed."""
+FASTDDS_PROFILE = "fastdds_udp_loopback.xml"
+"""The ``udp`` transport's Fast DDS profile in the package's config/."""
+FASTDDS_RMW = "rmw_fastrtps_cpp"
+
+
+def transport_env(transport: str = "shm", environ=os.environ) -> dict[str, str]:
+    """The discovery and transport variables of :data:`TRANSPORTS` ``transport``; both keep the graph's
+    DDS traffic on this machine.
+
+    ``udp`` is the package's Fast DDS profile with ``ROS_AUTOMATIC_DISCOVERY_RANGE`` SUBNET: the
+    LOCALHOST range makes rmw_fastrtps build its own transports, shared memory among them, and ignore
+    any profile; the profile's interface whitelist is what keeps discovery on 127.0.0.1. It needs Fast
+    DDS and no profile file of the user's (:class:`ConfigError` otherwise: it would not take effect).
+    """
+    if transport not in TRANSPORTS:
+        raise ConfigError(f"transport '{transport}': allowed one of {', '.join(TRANSPORTS)}")
+    if transport == "shm":
+        return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    rmw = environ.get("RMW_IMPLEMENTATION", FASTDDS_RMW)
+    if rmw != FASTDDS_RMW:
+        raise ConfigError(f"transport 'udp' is a Fast DDS profile: RMW_IMPLEMENTATION is {rmw}, not {FASTDDS_RMW}")
+    if environ.get("FASTRTPS_DEFAULT_PROFILES_FILE"):
+        raise ConfigError(f"transport 'udp' sets FASTRTPS_DEFAULT_PROFILES_FILE, which is already "
+                          f"{environ['FASTRTPS_DEFAULT_PROFILES_FILE']}: unset it, or put the transport in your "
+                          "profile")
+    return {"FASTRTPS_DEFAULT_PROFILES_FILE": str(package_config_dir() / FASTDDS_PROFILE),
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+
+
+def graph_env(domain: int, transport: str = "shm") -> dict[str, str]:
+    """The environment of a graph's processes: ``domain``, the :func:`transport_env` of ``transport``, one
+    BLAS thread, this kiro_hydraulic first on PYTHONPATH."""
     env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", OPENBLAS_NUM_THREADS="1",
-               OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    env.update(ROS_DOMAIN_ID=str(domain), OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1",
+               **transport_env(transport, os.environ))
     env.pop("ROS_LOCALHOST_ONLY", None)
     root = str(Path(__file__).resolve().parents[2])  # where this kiro_hydraulic was imported from
     env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])

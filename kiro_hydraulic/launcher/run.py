@@ -92,10 +92,11 @@ def graph_faults(specs: list[str] | None, mode: str) -> str:
 
 def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = None, domain: int | None = None,
               inject: list[tuple[str, str, float]] | None = None, foxglove: list[str] | None = None,
-              layout: str = "per-node") -> dict:
+              layout: str = "per-node", transport: str = "shm") -> dict:
     """Start the graph for ``cfg``; return {'timing': ..., 'returncodes': ..., 'wall_time_total_s': ...}.
 
     ``domain``: use this ROS_DOMAIN_ID (already claimed by the caller) instead of claiming one.
+    ``transport``: the DDS transport of :data:`~kiro_hydraulic.launcher.domain.TRANSPORTS`.
     ``inject``: fault injections (:func:`parse_injections`), done at their time after the plant starts; a
     kill or start of a node acts on the process hosting it. ``layout``: a key of :data:`LAYOUTS`.
     ``returncodes`` are by process name; ``plant_process`` names the one hosting kiro_plant.
@@ -123,7 +124,7 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
     ros_args = ["--params-file", str(params)]
     t0 = time.perf_counter()
     with contextlib.nullcontext(domain) if domain is not None else claim_domain() as domain_id:
-        env = graph_env(domain_id)
+        env = graph_env(domain_id, transport)
         try:
             observer = GraphObserver(domain_id)  # first: its reader is matched when the plant starts stepping
             # kiro run's statuses (injections) must reach a recorder beside a FIFO graph: this process runs the
