@@ -153,7 +153,8 @@ def test_a_realtime_run_gets_the_settings_in_every_process_and_reports_any_demot
     """kiro run --mode realtime (rt on by default) in the split layout: each process (the recorder too)
     runs at SCHED_FIFO with its memory locked and every node says so once on /diagnostics (in the bag). A
     process the guard demoted (a pass that ran rt.guard_ms without blocking, e.g. the split container's
-    start-up on a loaded machine) says so: ERROR on /diagnostics, ``demoted`` in the summary."""
+    start-up on a loaded machine) says so: ERROR on /diagnostics, ``demoted`` in the summary; a node's
+    first status may already be the ERROR when the demotion came before it."""
     over = {"scenario.duration_s": 2.0, "rt.enabled": True}
     cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "realtime", True))
     bag = tmp_path / "rt.mcap"
@@ -173,8 +174,9 @@ def test_a_realtime_run_gets_the_settings_in_every_process_and_reports_any_demot
     demoted = {n for p, g in granted.items() if g.get("demoted") for n in result["processes"].get(p, [p])}
     for node in ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance"):
         got = statuses.get(f"{node}: realtime", [])
-        assert got[:1] == [(0, "SCHED_FIFO priority 40, memory locked")], statuses
-        if node in demoted:
-            assert any(level == 2 and "demoted" in message for level, message in got[1:]), statuses
+        granted_status = (0, "SCHED_FIFO priority 40, memory locked")
+        if node in demoted:  # the status says what holds when it is sent: a start-up pass on a loaded machine
+            demotions = [(level, m) for level, m in got if level == 2 and "demoted" in m]  # may come first
+            assert demotions and got in ([granted_status, *demotions], demotions), statuses
         else:
-            assert len(got) == 1, statuses
+            assert got == [granted_status], statuses
