@@ -108,9 +108,12 @@ def test_delay_holds_messages_back_in_order_and_the_receiver_sees_their_age(tmp_
     # the age the receiver sees: the wrench arrived that long after the joint_states of the same stamp
     js = {wire.stamp_ns(b): t for t, b in msgs[T.JOINT_STATES]}
     age = {s: (t - js[s]) * 1e-9 for t, s in w if s in js}
-    before = np.median([a for s, a in age.items() if 300 * MS <= s < 1000 * MS])
+    before = min(a for s, a in age.items() if 300 * MS <= s < 1000 * MS)
     during = np.median([a for s, a in age.items() if 1100 * MS <= s < 1900 * MS])
-    assert abs(before) < 0.002
+    # before T nothing is held: the fastest wrenches arrive with their joint_states. Not the median: on a
+    # loaded machine one reliable stream once stalled for 0.5 s before T (the wrenches stamped 0.45-1.0 s came
+    # in together), which is the middleware's doing, not the injection's
+    assert abs(before) < 0.002, before
     # the delay is wall time (a network's), the bag's clock sim time: a plant behind real time (RTF 0.16 at
     # load 12, 0.39 in this window) steps fewer periods while a wrench is held, so the age it shows is the
     # delay times the window's RTF, never more than the delay. Bounded below by half the run's mean RTF.
