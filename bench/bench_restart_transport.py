@@ -63,7 +63,7 @@ from std_msgs.msg import String
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from kiro_hydraulic.launcher.domain import TRANSPORTS, claim_domain, transport_env  # noqa: E402
+from kiro_hydraulic.launcher.domain import TRANSPORTS, claim_domain, fastdds_shm_files, transport_env  # noqa: E402
 
 TOPICS = {
     "rel": QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
@@ -218,16 +218,6 @@ def read_status(path: Path) -> dict | None:
         return json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-
-
-def shm_mappings(pid: int) -> int:
-    """How many Fast DDS shared-memory files (/dev/shm/fastrtps_*: segments, ports) process ``pid`` maps:
-    none on a transport without shared memory (other /dev/shm files, such as LTTng's, do not count)."""
-    try:
-        with open(f"/proc/{pid}/maps") as f:
-            return len({w for line in f for w in line.split() if w.startswith("/dev/shm/fastrtps_")})
-    except OSError:
-        return 0
 
 
 def quantile(xs: list[float], q: float) -> float:
@@ -402,7 +392,7 @@ class Arm:
                 raise RuntimeError(f"the stables did not receive within {BASELINE_S:g} s: see {self.out}/logs")
             self.observe(0.1)
         self.event(f"domain {self.domain}: graph connected after {time.time() - t:.1f} s; the publisher maps "
-                   f"{shm_mappings(self.procs['pub'].pid)} Fast DDS shared-memory files")
+                   f"{len(fastdds_shm_files(self.procs['pub'].pid))} Fast DDS shared-memory files")
 
     def stop_target(self) -> str | None:
         if self.a.stop == "alt":

@@ -21,14 +21,14 @@ NS = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 TALKER = """
 import os, sys, time, rclpy
 from std_msgs.msg import String
+from kiro_hydraulic.launcher.domain import fastdds_shm_files
 rclpy.init()
 node = rclpy.create_node("transport_talker")
 pub = node.create_publisher(String, "/transport_probe", 10)
 deadline = time.monotonic() + 60
 while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
     time.sleep(0.01)
-maps = open(f"/proc/{os.getpid()}/maps").read()
-shm = sorted({line.split()[-1] for line in maps.splitlines() if "/dev/shm/fastrtps" in line})
+shm = fastdds_shm_files(os.getpid())
 print("SHM", len(shm), " ".join(shm), flush=True)
 for i in range(200):
     pub.publish(String(data=str(i)))
@@ -67,6 +67,7 @@ def test_the_shipped_profile_is_udp_on_loopback_only_and_the_default_participant
 def _talk(env: dict[str, str], domain: int) -> tuple[str, int]:
     """Start the talker with ``env``; (its SHM line, messages an in-process default-transport listener got)."""
     import rclpy
+    import rclpy.executors
     from std_msgs.msg import String
 
     ctx = rclpy.Context()

@@ -98,6 +98,17 @@ def transport_env(transport: str = "shm", environ=os.environ) -> dict[str, str]:
             "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
 
 
+def fastdds_shm_files(pid: int) -> list[str]:
+    """The Fast DDS shared-memory files (``/dev/shm/fastrtps_*``: segments and ports) that process
+    ``pid`` maps, sorted; empty on the ``udp`` transport, or when the process is gone. Other /dev/shm
+    files (LTTng's, for one) are not counted."""
+    try:
+        with open(f"/proc/{pid}/maps") as f:
+            return sorted({w for line in f for w in line.split() if w.startswith("/dev/shm/fastrtps_")})
+    except OSError:
+        return []
+
+
 def graph_env(domain: int, transport: str = "shm") -> dict[str, str]:
     """The environment of a graph's processes: ``domain``, the :func:`transport_env` of ``transport``, one
     BLAS thread, this kiro_hydraulic first on PYTHONPATH."""
