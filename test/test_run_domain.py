@@ -98,7 +98,8 @@ def test_kiro_run_honours_ros_domain_id_and_says_so(tmp_path):
     assert set(nodes) <= names, names  # the graph ran on the user's domain
     line = err.strip().splitlines()[0]
     assert line.startswith(f"kiro run: ROS_DOMAIN_ID={domain} (from the environment); nodes {' '.join(nodes)}; "
-                           f"layout per-node; bag {bag.resolve()}"), line
+                           f"layout per-node; transport shm; bag {bag.resolve()}"), line
     assert f"ROS_DOMAIN_ID={domain} ros2 topic hz /joint_states" in line
     summary = json.loads(out)
-    assert (summary["domain_id"], summary["nodes"], summary["layout"]) == (domain, nodes, "per-node")
+    assert (summary["domain_id"], summary["nodes"], summary["layout"], summary["transport"]) == \
+        (domain, nodes, "per-node", "shm")

@@ -64,11 +64,12 @@ def _on_sigterm(_signum, _frame):
     raise Terminated
 
 
-def start_line(domain: int, source: str, nodes: list[str], layout: str, bag: Path | None) -> str:
+def start_line(domain: int, source: str, nodes: list[str], layout: str, transport: str, bag: Path | None) -> str:
     """The one line ``kiro run`` prints before the nodes start: what a user needs to look at the graph."""
     how = {"free": "a free one", "--domain-id": "--domain-id", "ROS_DOMAIN_ID": "from the environment"}[source]
     return (f"kiro run: ROS_DOMAIN_ID={domain} ({how}); nodes {' '.join(nodes)}; layout {layout}; "
-            f"bag {bag.resolve() if bag else 'none'} -- e.g. ROS_DOMAIN_ID={domain} ros2 topic hz /joint_states")
+            f"transport {transport}; bag {bag.resolve() if bag else 'none'} -- "
+            f"e.g. ROS_DOMAIN_ID={domain} ros2 topic hz /joint_states")
 
 
 def _check_reachable(cfg) -> None:
@@ -116,7 +117,7 @@ def cmd_run(args) -> int:
         bag.parent.mkdir(parents=True, exist_ok=True)
         bag.unlink(missing_ok=True)
     with tempfile.TemporaryDirectory(prefix="kiro_run_") as tmp, claim_domain(requested) as domain:
-        print(start_line(domain, source, nodes, layout, bag), file=sys.stderr, flush=True)
+        print(start_line(domain, source, nodes, layout, args.transport, bag), file=sys.stderr, flush=True)
         log_dir = Path(args.log_dir) if args.log_dir else Path(tmp)
         log_dir.mkdir(parents=True, exist_ok=True)
         _TERMINATED.clear()
@@ -151,7 +152,7 @@ def cmd_run(args) -> int:
         summary["bag"] = None
         summary["summary_error"] = "no bag written (recorder node not installed)"
     plant = result["timing"].get("kiro_plant") or {}
-    summary.update({"domain_id": domain, "nodes": nodes, "layout": layout})
+    summary.update({"domain_id": domain, "nodes": nodes, "layout": layout, "transport": args.transport})
     summary.update({"mode": args.mode, "sim_time_s": plant.get("sim_time_s"), "wall_time_s": plant.get("wall_time_s"),
                     "realtime_factor": plant.get("realtime_factor"), "timing": result["timing"],
                     "wall_time_total_s": result["wall_time_total_s"]})
