@@ -4,7 +4,8 @@ Two tiers (README, "The two commands"): ``make test`` runs every test, ``make te
 marked neither ``graph`` nor ``slow`` (pyproject.toml registers the markers). A test that starts a
 ROS node process or an rclpy context must be marked ``graph``, or the fast tier would silently grow
 DDS discovery waits: :func:`_unmarked_tests_start_no_graph` fails such a test. It sees what the test's
-own process starts (directly, through ``run_graph`` or a forked worker); what a CLI subprocess starts
+own process starts (directly, through ``run_graph``, a forked worker or a wider-scoped fixture it sets
+up); what a CLI subprocess starts
 (``kiro run``, ``kiro replay``, ``kiro sweep --mode lockstep``) is beyond it: those tests are marked
 by hand, and the fast tier's time shows a miss.
 """
@@ -47,24 +48,36 @@ def starts_ros(args) -> bool:
         w.startswith("kiro_hydraulic.nodes") or w.rsplit("/", 1)[-1] in ("ros2", *NODE_EXECUTABLES) for w in words)
 
 
-@pytest.fixture(autouse=True)
-def _unmarked_tests_start_no_graph(request, monkeypatch):
-    if request.node.get_closest_marker("graph"):
-        yield
-        return
-    name = request.node.nodeid
+_UNMARKED: list[str] = []  # the node id of the unmarked test being set up, run or torn down, if any
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    _UNMARKED[:] = [] if item.get_closest_marker("graph") else [item.nodeid]
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _unmarked_tests_start_no_graph():
+    """Fails an unmarked test that starts a ROS node process or an rclpy context, also from a module- or
+    session-scoped fixture it sets up: the guard is installed once, before any such fixture."""
 
     class GuardedPopen(subprocess.Popen):
         def __init__(self, args, *a, **kw):
-            if starts_ros(args):
-                pytest.fail(f"{name} starts a ROS node process ({args!r}) but is not marked graph", pytrace=False)
+            if _UNMARKED and starts_ros(args):
+                pytest.fail(f"{_UNMARKED[0]} starts a ROS node process ({args!r}) but is not marked graph",
+                            pytrace=False)
             super().__init__(args, *a, **kw)
 
-    def no_rclpy_init(*_a, **_kw):
-        pytest.fail(f"{name} creates an rclpy context but is not marked graph", pytrace=False)
+    import rclpy  # what a graph test would use
 
-    monkeypatch.setattr(subprocess, "Popen", GuardedPopen)
-    import rclpy  # what a graph test would use; imported once per session
+    real_init = rclpy.init
 
-    monkeypatch.setattr(rclpy, "init", no_rclpy_init)
-    yield
+    def guarded_init(*a, **kw):
+        if _UNMARKED:
+            pytest.fail(f"{_UNMARKED[0]} creates an rclpy context but is not marked graph", pytrace=False)
+        return real_init(*a, **kw)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(subprocess, "Popen", GuardedPopen)
+        mp.setattr(rclpy, "init", guarded_init)
+        yield

@@ -160,6 +160,7 @@ def test_payloads_that_are_not_plain_cdr_or_carry_trailing_bytes_are_undecodable
         T.DECODE[T.VALVES_ENABLED](cdr.encode_bool(True) + bytes(8))
 
 
+@pytest.mark.graph  # in-process nodes: an rclpy context
 def test_the_estimator_survives_stamps_ten_thousand_seconds_ahead_and_behind(ros_context):
     from kiro_hydraulic.nodes.estimator_node import EstimatorNode
 
@@ -210,6 +211,7 @@ def ros_context():
     rclpy.shutdown()
 
 
+@pytest.mark.graph  # in-process nodes: an rclpy context
 def test_every_fuzzed_payload_is_dropped_and_counted_by_the_controller(ros_context):
     """The graph test's payloads (test/publish_hostile.py), fed straight into the controller's handlers after
     a few good periods: none is used, none raises, every one is counted (test_nodes_hostile.py counts the same
@@ -247,6 +249,7 @@ def test_every_fuzzed_payload_is_dropped_and_counted_by_the_controller(ros_conte
     node.node.destroy_node()
 
 
+@pytest.mark.graph  # in-process nodes: an rclpy context
 def test_a_fault_on_any_sensor_the_law_reads_centres_the_valves_until_that_sensor_is_plausible(ros_context):
     """Lockstep controller, a joint reference 0.05 rad off so the law commands something: a period whose wrench
     (1e9 N), chamber pressures (10x supply) or encoder angles (+30 deg) are implausible gets u = 0 exactly (the
@@ -286,6 +289,7 @@ def test_a_fault_on_any_sensor_the_law_reads_centres_the_valves_until_that_senso
     node.node.destroy_node()
 
 
+@pytest.mark.graph  # in-process nodes: an rclpy context
 def test_realtime_controller_reports_a_faulty_wrench_as_a_sensor_fault_not_as_stale_input(ros_context):
     """A wrench stream that goes on arriving, implausible (1e9 N), for longer than the 50 ms staleness timeout:
     ERROR ``sensor fault`` once, the law runs on the last good wrench, no stale-input WARN. A wrench that stops
@@ -326,6 +330,7 @@ def test_realtime_controller_reports_a_faulty_wrench_as_a_sensor_fault_not_as_st
     node.node.destroy_node()
 
 
+@pytest.mark.graph  # in-process nodes: an rclpy context
 def test_the_plant_applies_only_the_controllers_commands_and_a_command_beyond_the_limit_is_a_counted_warn(
         ros_context):
     """Command integrity (plant_node.on_command), in-process: the writer is told by its DDS GID. A command of
