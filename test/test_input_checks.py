@@ -6,6 +6,8 @@ full valve opening (the physics it stands for), and the clean case-1 run against
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -326,6 +328,53 @@ def test_realtime_controller_reports_a_faulty_wrench_as_a_sensor_fault_not_as_st
     silent = [period(k) for k in range(k0, k0 + 2 * timeout)]  # no wrench at all: stale after the timeout
     assert silent.index(False) == timeout, silent.index(False)
     assert diags[-1][:2] == (1, "kiro_controller: stale input") and node.guard.counts["wrench: stale"] == 1
+    node.loop.close()
+    node.node.destroy_node()
+
+
+@pytest.mark.graph  # in-process nodes: an rclpy context
+def test_realtime_latency_is_counted_once_per_encoder_sample_at_its_first_command(ros_context, monkeypatch):
+    """Ticks that find no new joint_states reuse the last sample and send a command each, but add no
+    sensor-to-command latency (else the ticks after the plant stops would read as 1-100 ms latencies);
+    each new sample adds one, its wall age at that first command."""
+    from kiro_hydraulic.nodes import controller_inputs
+    from kiro_hydraulic.nodes.controller_node import ControllerNode
+
+    monkeypatch.setattr(controller_inputs, "STALE_S", 600.0)  # a stalled test process must not read as run end
+    node = ControllerNode(["--ros-args", "-p", "graph.mode:=realtime"])
+    node.clock_ns = lambda: 10**12
+    node.publish_diag = lambda statuses: None
+    sent = []
+    node.send = lambda topic, ns, u: sent.append(ns)
+    p = np.concatenate(Plant(CFG).initial_state().reshape(4, 6)[[2, 3]])
+
+    def sample(k):
+        src = {"source_timestamp": time.time_ns()}
+        node.inputs.on_wrench(_wrench(k * DT, [100.0, 0, 0]), {})
+        node.inputs.on_joint_states(_js(k * DT, Q0), src)
+        node.inputs.on_estimate(cdr.encode_joint_state(k * DT, "", JOINT_NAMES, Q0, np.zeros(6), np.zeros(6)), {})
+        node.inputs.on_reference(cdr.encode_joint_state(k * DT, "", JOINT_NAMES, Q0, np.zeros(6), np.zeros(6)), {})
+        node.inputs.on_pressures(cdr.encode_float64_multi_array(p), src)
+        return src["source_timestamp"]
+
+    def ticks(n):
+        """Run the node's loop until it has sent ``n`` more commands."""
+        goal, deadline = len(sent) + n, time.monotonic() + 60
+        while len(sent) < goal:
+            assert time.monotonic() < deadline, f"{len(sent)} commands sent, {goal} awaited"
+            node.after_pass()
+            time.sleep(max(0.0, node.timeout()))
+
+    sample(1)
+    ticks(20)
+    assert len(node.stats.latencies) == 1
+    src = sample(2)
+    before = time.time_ns()
+    ticks(1)
+    _, second_s = node.stats.latencies.values()
+    assert (before - src) * 1e-9 <= second_s <= (time.time_ns() - src) * 1e-9
+    ticks(20)
+    assert len(node.stats.latencies) == 2 and len(sent) == 41
     node.loop.close()
     node.node.destroy_node()
 

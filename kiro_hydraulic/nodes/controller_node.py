@@ -24,7 +24,7 @@ joint_states it was computed from.
   a sensor fault is alive, not stale (realtime: no stale-input WARN, the law runs on its last good value);
 * realtime: its own 1 kHz timer on the steady clock runs the law on the newest data; a tick later
   than one period is a missed deadline (the schedule skips ahead). Sensor-to-command latency = publish
-  time − DDS source time of the joint_states used.
+  time − DDS source time of a joint_states sample, at the first command computed from it.
 
 When the law runs and on which samples is :mod:`kiro_hydraulic.nodes.controller_inputs` (one class per
 mode); this module holds the law's side: warm-up, restarts, the output guard and the command.
@@ -76,6 +76,7 @@ class ControllerNode(GraphNode):
         self.listen(T.ESTIMATED, i.on_estimate, qos)
         self.listen(T.JOINT_REFERENCE, i.on_reference, qos)
         self.valves_enabled = True
+        self.latency_src_ns: int | None = None  # the joint_states sample the last latency was measured on
         self.listen(T.VALVES_ENABLED, self.on_valves_enabled, LATCHED)
         if self.mode == "realtime":  # the law runs on its own ticks: the inputs are taken then (RealtimeInputs)
             self.loop.set_polled([T.CLOCK, T.JOINT_STATES, T.CHAMBER_PRESSURES, T.WRENCH, T.ESTIMATED,
@@ -105,8 +106,13 @@ class ControllerNode(GraphNode):
         self.publish_u(u, src_ns)
 
     def publish_u(self, u: np.ndarray, src_ns: int) -> None:
+        """Send ``u`` for period ``t_ns``; the latency of joint_states sample ``src_ns`` (DDS source time
+        [ns]) at its first command: a realtime tick that reuses a sample is counted by the plant's command
+        ages, not here (else the ticks after the plant stops would read as 1-100 ms latencies)."""
         self.send(T.VALVE_COMMAND, self.t_ns, u)
-        self.stats.latencies.append((time.time_ns() - src_ns) * 1e-9)
+        if src_ns != self.latency_src_ns:
+            self.latency_src_ns = src_ns
+            self.stats.latencies.append((time.time_ns() - src_ns) * 1e-9)
 
     def timeout(self) -> float:
         return self.inputs.timeout()
