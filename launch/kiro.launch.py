@@ -1,10 +1,11 @@
 """ros2 launch kiro_hydraulic kiro.launch.py [mode:=lockstep|realtime] [scenario:=step_wall] [controller:=tank]
-[bag:=run.mcap] [params_file:=<share>/config/kiro.yaml]
+[bag:=run.mcap] [params_file:=<share>/config/kiro.yaml] [transport:=shm|udp]
 
 The node graph `kiro run` starts, for a ROS 2 Jazzy install: the same nodes, executables and
 parameters (kiro_hydraulic/graph.py is the one list both use). Each node reads ``params_file`` and
 the run's overrides (scenario, controller variant, clock mode; with ``bag``: the kiro_recorder, which
-every node waits for before the first step). The run ends when the plant has stepped
+every node waits for before the first step; with ``transport``: the DDS transport of ``kiro run
+--transport``, else the shell's). The run ends when the plant has stepped
 ``scenario.duration_s`` of sim time; then, as in kiro run, the other graph nodes get SIGINT and, once
 they have exited, the launch ends (the recorder closes the bag); ``kiro summary <bag>`` gives the figures.
 
@@ -15,6 +16,7 @@ without a ROS install (test/test_launch.py).
 from __future__ import annotations
 
 from kiro_hydraulic import graph
+from kiro_hydraulic.launcher.domain import TRANSPORTS, transport_env
 
 ARGUMENTS = {
     "mode": ("lockstep", "clock of the graph: lockstep (sim time, the plant waits for each command) or realtime"),
@@ -22,15 +24,21 @@ ARGUMENTS = {
     "controller": ("tank", "controller variant: tank or conventional"),
     "bag": ("", "record the run to this MCAP bag with kiro_recorder (empty: no recorder)"),
     "params_file": ("", "params file of every node (empty: the package's config/kiro.yaml)"),
+    "transport": ("", f"DDS transport, one of {', '.join(TRANSPORTS)} as in kiro run --transport: shm (shared "
+                  "memory + UDP on 127.0.0.1), udp (UDPv4 on 127.0.0.1 only, for restarting crashed nodes); "
+                  "empty: the shell's ROS_AUTOMATIC_DISCOVERY_RANGE and Fast DDS settings"),
 }
 
 
-def graph_processes(mode: str, scenario: str, controller: str, bag: str, params_file: str) -> list[dict]:
-    """One dict per node process: ``name``, ``executable``, ``parameters`` (params file, then overrides)."""
+def graph_processes(mode: str, scenario: str, controller: str, bag: str, params_file: str,
+                    transport: str = "") -> list[dict]:
+    """One dict per node process: ``name``, ``executable``, ``parameters`` (params file, then overrides),
+    ``env`` (the variables of ``transport``, none for ""; ConfigError for one that would not take effect)."""
     recorded = bool(bag)
     shared = graph.run_overrides(scenario, controller, mode, recorded)
+    env = transport_env(transport) if transport else {}
     return [{"name": s.name, "executable": s.executable,
-             "parameters": [params_file, {**shared, **graph.node_parameters(s, bag or None)}]}
+             "parameters": [params_file, {**shared, **graph.node_parameters(s, bag or None)}], "env": dict(env)}
             for s in graph.graph_nodes(recorded)]
 
 
@@ -53,9 +61,9 @@ def _nodes(context):
     if value["bag"]:
         value["bag"] = os.path.abspath(value["bag"])
     nodes = {p["name"]: Node(package=graph.PACKAGE, executable=p["executable"], name=p["name"], output="screen",
-                             parameters=p["parameters"], sigterm_timeout="15")
+                             parameters=p["parameters"], additional_env=p["env"], sigterm_timeout="15")
              for p in graph_processes(value["mode"], value["scenario"], value["controller"], value["bag"],
-                                      params_file)}
+                                      params_file, value["transport"])}
     # the run is over when the plant has stepped its duration; then, as kiro run does, SIGINT to the other
     # graph nodes first (they wait for the recorder to acknowledge their last samples), the end of the
     # launch (SIGINT to the recorder, which closes the bag) once they have exited

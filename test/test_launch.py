@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 from kiro_hydraulic import graph
-from kiro_hydraulic.config import load_config
+from kiro_hydraulic.config import ConfigError, load_config
+from kiro_hydraulic.launcher.domain import FASTDDS_PROFILE, transport_env
 from kiro_hydraulic.launcher.processes import NODES
 from kiro_hydraulic.launcher.run import graph_overrides
 
@@ -39,7 +40,7 @@ def launch_file():
 def test_installed_with_the_arguments_of_the_readme(launch_file):
     assert LAUNCH.is_file()
     assert LAUNCH.read_text() == (ROOT / "launch/kiro.launch.py").read_text()
-    assert set(launch_file.ARGUMENTS) == {"mode", "scenario", "controller", "bag", "params_file"}
+    assert set(launch_file.ARGUMENTS) == {"mode", "scenario", "controller", "bag", "params_file", "transport"}
     if importlib.util.find_spec("launch") is None:  # here: generate_launch_description says what is missing
         with pytest.raises(ModuleNotFoundError, match="launch"):
             launch_file.generate_launch_description()
@@ -67,3 +68,20 @@ def test_node_list_and_parameters_are_kiro_runs(launch_file, mode, scenario, con
         (rec,) = [x for x in procs[0]["parameters"] if isinstance(x, dict)]
         assert rec["bag_path"] == bag and rec["use_sim_time"] is True
         assert graph.node_parameters(graph.RECORDER, bag) == {"bag_path": bag, "use_sim_time": True}
+
+
+@pytest.mark.parametrize("transport", ["shm", "udp"])
+def test_a_transport_gives_every_node_kiro_runs_variables_and_none_keeps_the_shells(launch_file, transport,
+                                                                                      monkeypatch):
+    params = str(SHARE_CONFIG / "kiro.yaml")
+    for var in ("RMW_IMPLEMENTATION", "FASTRTPS_DEFAULT_PROFILES_FILE"):
+        monkeypatch.delenv(var, raising=False)
+    procs = launch_file.graph_processes("lockstep", "step_wall", "tank", "/tmp/run.mcap", params, transport)
+    assert [p["env"] for p in procs] == [transport_env(transport, {})] * len(procs)
+    if transport == "udp":  # the profile it names exists, and make venv installs it beside kiro.yaml
+        profile = Path(procs[0]["env"]["FASTRTPS_DEFAULT_PROFILES_FILE"])
+        assert profile.name == FASTDDS_PROFILE and profile.is_file() and (SHARE_CONFIG / FASTDDS_PROFILE).is_file()
+    shell = launch_file.graph_processes("lockstep", "step_wall", "tank", "/tmp/run.mcap", params, "")
+    assert [p["env"] for p in shell] == [{}] * len(shell)
+    with pytest.raises(ConfigError, match="allowed one of shm, udp"):
+        launch_file.graph_processes("lockstep", "step_wall", "tank", "", params, "tcp")
