@@ -54,14 +54,20 @@ class Terminated(Exception):
     """SIGTERM on ``kiro run``: unwind like Ctrl-C (every node stopped, the bag closed), exit 143."""
 
 
-_TERMINATED: list[bool] = []
+_SIGNALLED: list[int] = []  # the signals that stopped this kiro run
 
 
-def _on_sigterm(_signum, _frame):
+def _on_stop_signal(signum, _frame):
     # raised inside an rclpy callback (the observer's, called from C++), pybind11 turns the exception into a
-    # RuntimeError ("Unable to convert call argument ..."): the flag says it was the signal all the same
-    _TERMINATED.append(True)
-    raise Terminated
+    # RuntimeError ("Unable to convert call argument ..."): the record says it was the signal all the same
+    _SIGNALLED.append(signum)
+    raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+
+
+def _stopped_by(signum: int) -> int:
+    """What kiro run says and returns when ``signum`` stopped it (the graph is down, the bag closed)."""
+    print("kiro run: terminated" if signum == signal.SIGTERM else "kiro run: interrupted", file=sys.stderr)
+    return 128 + signum
 
 
 def start_line(domain: int, source: str, nodes: list[str], layout: str, transport: str, bag: Path | None) -> str:
@@ -120,8 +126,9 @@ def cmd_run(args) -> int:
         print(start_line(domain, source, nodes, layout, args.transport, bag), file=sys.stderr, flush=True)
         log_dir = Path(args.log_dir) if args.log_dir else Path(tmp)
         log_dir.mkdir(parents=True, exist_ok=True)
-        _TERMINATED.clear()
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+        _SIGNALLED.clear()
+        previous = {sig: signal.signal(sig, _on_stop_signal) for sig in (signal.SIGTERM, signal.SIGINT)
+                    if sig == signal.SIGTERM or signal.getsignal(sig) is signal.default_int_handler}
         try:
             if foxglove is not None:
                 where = (f"ws://127.0.0.1:{args.foxglove}" if args.foxglove else
@@ -131,16 +138,17 @@ def cmd_run(args) -> int:
             result = run_graph(cfg, str(bag) if bag else None, log_dir, domain=domain, inject=inject, foxglove=foxglove,
                                layout=layout, transport=args.transport)
         except RuntimeError as err:
-            if _TERMINATED:
-                print("kiro run: terminated", file=sys.stderr)
-                return 143
+            if _SIGNALLED:
+                return _stopped_by(_SIGNALLED[0])
             print(f"kiro run: {err}", file=sys.stderr)
             return 1
         except Terminated:
-            print("kiro run: terminated", file=sys.stderr)
-            return 143
+            return _stopped_by(signal.SIGTERM)
+        except KeyboardInterrupt:
+            return _stopped_by(signal.SIGINT)
         finally:
-            signal.signal(signal.SIGTERM, previous)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
     summary: dict = {}
     if bag is not None and bag.is_file():
         try:
