@@ -13,6 +13,8 @@
   not, listening on a segment nobody writes to any more: it stays alive and receives nothing. UDP
   sockets go with the process. The price is latency (docs/decisions/0017).
 
+  Every data writer gets a 50 ms heartbeat, as on the shm transport (fastdds_shm.xml says why).
+
   Tools with the default transports (ros2 topic, Foxglove, rosbag2) still see the graph: they speak
   UDP on loopback too. To start nodes by hand the same way:
     FASTRTPS_DEFAULT_PROFILES_FILE=<share>/kiro_hydraulic/config/fastdds_udp_loopback.xml \
@@ -36,4 +38,12 @@
       <useBuiltinTransports>false</useBuiltinTransports>
     </rtps>
   </participant>
+  <data_writer profile_name="kiro_graph_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod>
+        <sec>0</sec>
+        <nanosec>50000000</nanosec>
+      </heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>

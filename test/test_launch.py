@@ -12,7 +12,7 @@ import pytest
 
 from kiro_hydraulic import graph
 from kiro_hydraulic.config import ConfigError, load_config
-from kiro_hydraulic.launcher.domain import FASTDDS_PROFILE, transport_env
+from kiro_hydraulic.launcher.domain import FASTDDS_PROFILES, transport_env
 from kiro_hydraulic.launcher.processes import NODES
 from kiro_hydraulic.launcher.run import graph_overrides
 
@@ -78,9 +78,10 @@ def test_a_transport_gives_every_node_kiro_runs_variables_and_none_keeps_the_she
         monkeypatch.delenv(var, raising=False)
     procs = launch_file.graph_processes("lockstep", "step_wall", "tank", "/tmp/run.mcap", params, transport)
     assert [p["env"] for p in procs] == [transport_env(transport, {})] * len(procs)
-    if transport == "udp":  # the profile it names exists, and make venv installs it beside kiro.yaml
-        profile = Path(procs[0]["env"]["FASTRTPS_DEFAULT_PROFILES_FILE"])
-        assert profile.name == FASTDDS_PROFILE and profile.is_file() and (SHARE_CONFIG / FASTDDS_PROFILE).is_file()
+    # the profile it names exists, and make venv installs it beside kiro.yaml
+    profile = Path(procs[0]["env"]["FASTRTPS_DEFAULT_PROFILES_FILE"])
+    name = FASTDDS_PROFILES[transport]
+    assert profile.name == name and profile.is_file() and (SHARE_CONFIG / name).is_file()
     shell = launch_file.graph_processes("lockstep", "step_wall", "tank", "/tmp/run.mcap", params, "")
     assert [p["env"] for p in shell] == [{}] * len(shell)
     with pytest.raises(ConfigError, match="allowed one of shm, udp"):

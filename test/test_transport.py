@@ -14,7 +14,7 @@ import xml.etree.ElementTree as ET
 import pytest
 
 from kiro_hydraulic.config import ConfigError, package_config_dir
-from kiro_hydraulic.launcher.domain import FASTDDS_PROFILE, claim_domain, graph_env, transport_env
+from kiro_hydraulic.launcher.domain import FASTDDS_PROFILES, claim_domain, graph_env, transport_env
 
 NS = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 
@@ -37,10 +37,18 @@ for i in range(200):
 
 
 def test_shm_is_the_localhost_range_and_udp_the_package_profile_with_the_subnet_range():
-    assert transport_env("shm", {}) == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    shm = str(package_config_dir() / FASTDDS_PROFILES["shm"])
+    assert transport_env("shm", {}) == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                                        "FASTRTPS_DEFAULT_PROFILES_FILE": shm}
     env = transport_env("udp", {})
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"  # LOCALHOST would make rmw_fastrtps ignore the profile
-    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(package_config_dir() / FASTDDS_PROFILE)
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"  # LOCALHOST would make rmw_fastrtps add shared memory
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(package_config_dir() / FASTDDS_PROFILES["udp"])
+
+
+@pytest.mark.parametrize("environ", [{"FASTRTPS_DEFAULT_PROFILES_FILE": "/home/me/my.xml"},
+                                     {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}], ids=["own-profile", "cyclone"])
+def test_shm_keeps_a_users_own_profile_and_gives_no_fast_dds_file_to_another_rmw(environ):
+    assert transport_env("shm", environ) == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
 
 
 @pytest.mark.parametrize(("transport", "environ", "says"), [
@@ -52,8 +60,8 @@ def test_a_transport_that_would_not_take_effect_is_refused_with_the_reason(trans
         transport_env(transport, environ)
 
 
-def test_the_shipped_profile_is_udp_on_loopback_only_and_the_default_participant():
-    root = ET.parse(package_config_dir() / FASTDDS_PROFILE).getroot()
+def test_the_shipped_udp_profile_is_udp_on_loopback_only_and_the_default_participant():
+    root = ET.parse(package_config_dir() / FASTDDS_PROFILES["udp"]).getroot()
     transports = root.findall("p:transport_descriptors/p:transport_descriptor", NS)
     assert [t.findtext("p:type", namespaces=NS) for t in transports] == ["UDPv4"]
     assert [a.text for a in transports[0].findall("p:interfaceWhiteList/p:address", NS)] == ["127.0.0.1"]
@@ -62,6 +70,18 @@ def test_the_shipped_profile_is_udp_on_loopback_only_and_the_default_participant
     assert participant.findtext("p:rtps/p:useBuiltinTransports", namespaces=NS) == "false"
     assert participant.findtext("p:rtps/p:userTransports/p:transport_id", namespaces=NS) == \
         transports[0].findtext("p:transport_id", namespaces=NS)
+
+
+@pytest.mark.parametrize("transport", ["shm", "udp"])
+def test_both_profiles_give_every_writer_a_50_ms_heartbeat_and_shm_leaves_the_transports_alone(transport):
+    root = ET.parse(package_config_dir() / FASTDDS_PROFILES[transport]).getroot()
+    (writer,) = root.findall("p:data_writer", NS)
+    assert writer.get("is_default_profile") == "true"
+    period = writer.find("p:times/p:heartbeatPeriod", NS)
+    assert (int(period.findtext("p:sec", namespaces=NS)), int(period.findtext("p:nanosec", namespaces=NS))) == \
+        (0, 50_000_000)
+    if transport == "shm":  # rmw_fastrtps's LOCALHOST transports would be appended to a participant's own
+        assert not root.findall("p:participant", NS) and not root.findall("p:transport_descriptors", NS)
 
 
 def _talk(env: dict[str, str], domain: int) -> tuple[str, int]:

@@ -69,8 +69,9 @@ TRANSPORTS = ("shm", "udp")
 127.0.0.1 plus shared memory), the default and the faster; ``udp``, UDPv4 on 127.0.0.1 only, for a
 deployment that restarts SIGKILLed (crashed) nodes: Fast DDS's shared-memory ports can leave a live
 node deaf after a peer is SIGKILLed."""
-FASTDDS_PROFILE = "fastdds_udp_loopback.xml"
-"""The ``udp`` transport's Fast DDS profile in the package's config/."""
+FASTDDS_PROFILES = {"shm": "fastdds_shm.xml", "udp": "fastdds_udp_loopback.xml"}
+"""Each transport's Fast DDS profile in the package's config/. Both give every data writer a 50 ms
+heartbeat (Fast DDS's default is 3 s: decision 0018); ``udp``'s also replaces the transports."""
 FASTDDS_RMW = "rmw_fastrtps_cpp"
 
 
@@ -78,24 +79,29 @@ def transport_env(transport: str = "shm", environ=os.environ) -> dict[str, str]:
     """The discovery and transport variables of :data:`TRANSPORTS` ``transport``; both keep the graph's
     DDS traffic on this machine.
 
-    ``udp`` is the package's Fast DDS profile with ``ROS_AUTOMATIC_DISCOVERY_RANGE`` SUBNET: the
-    LOCALHOST range makes rmw_fastrtps build its own transports, shared memory among them, and ignore
-    any profile; the profile's interface whitelist is what keeps discovery on 127.0.0.1. It needs Fast
-    DDS and no profile file of the user's (:class:`ConfigError` otherwise: it would not take effect).
+    ``shm`` is the LOCALHOST range (rmw_fastrtps builds the transports) and, unless the user has a
+    Fast DDS profile file of their own (theirs is kept), the package's writer profile. ``udp`` is the
+    package's profile with ``ROS_AUTOMATIC_DISCOVERY_RANGE`` SUBNET: the LOCALHOST range would make
+    rmw_fastrtps add its own transports, shared memory among them; the profile's interface whitelist is
+    what keeps discovery on 127.0.0.1. It needs Fast DDS and no profile file of the user's
+    (:class:`ConfigError` otherwise: it would not take effect).
     """
     if transport not in TRANSPORTS:
         raise ConfigError(f"transport '{transport}': allowed one of {', '.join(TRANSPORTS)}")
-    if transport == "shm":
-        return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     rmw = environ.get("RMW_IMPLEMENTATION", FASTDDS_RMW)
+    profile = str(package_config_dir() / FASTDDS_PROFILES[transport])
+    if transport == "shm":
+        env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+        if rmw == FASTDDS_RMW and not environ.get("FASTRTPS_DEFAULT_PROFILES_FILE"):
+            env["FASTRTPS_DEFAULT_PROFILES_FILE"] = profile
+        return env
     if rmw != FASTDDS_RMW:
         raise ConfigError(f"transport 'udp' is a Fast DDS profile: RMW_IMPLEMENTATION is {rmw}, not {FASTDDS_RMW}")
     if environ.get("FASTRTPS_DEFAULT_PROFILES_FILE"):
         raise ConfigError(f"transport 'udp' sets FASTRTPS_DEFAULT_PROFILES_FILE, which is already "
                           f"{environ['FASTRTPS_DEFAULT_PROFILES_FILE']}: unset it, or put the transport in your "
                           "profile")
-    return {"FASTRTPS_DEFAULT_PROFILES_FILE": str(package_config_dir() / FASTDDS_PROFILE),
-            "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+    return {"FASTRTPS_DEFAULT_PROFILES_FILE": profile, "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
 
 
 def fastdds_shm_files(pid: int) -> list[str]:

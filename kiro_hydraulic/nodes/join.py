@@ -27,7 +27,8 @@ PEERS = tuple(n for n in GRAPH_NODES if n != T.PLANT)
 """The graph nodes the plant waits for before it steps."""
 JOIN_TIMEOUT_S = 10.0
 """[s] The longest a node waits for the extra readers to match its writers and acknowledge its first
-status (:meth:`Joining.wait_for_extra_readers`; measured: up to ~3 s); a reader that never matches or
+status (:meth:`Joining.wait_for_extra_readers`; measured: about a heartbeat, 50 ms with kiro run's
+profiles and up to ~3 s with Fast DDS's default); a reader that never matches or
 acknowledges (incompatible QoS, killed but matched until its lease ends) costs this much once, with a
 WARN, and the node goes on."""
 JOINED_AFTER_S = 0.1
@@ -111,16 +112,16 @@ class Joining:
 
         A node restarted mid-run would otherwise publish before e.g. the recorder has matched its
         writers. A reliable writer repairs a reader that matched late only from its history (1 s of
-        periods) and only at its next heartbeat (Fast DDS: every 3 s), so up to a second of the node's
-        first outputs would not be in the bag. Both sides must have matched: this side by the endpoint
-        counts, the readers' side by an acknowledged /diagnostics status ("extra readers matched"; the
-        acknowledgement comes with that heartbeat, so a restart waits up to ~3 s). /diagnostics is this
-        node's last writer, and a participant announces its writers in creation order, so a reader that
-        has matched it has matched the others. The inputs queued meanwhile (up to DEPTH periods old) are
-        dropped: a joining node starts from the newest period, and says ``topics.GRAPH_JOINED`` (a tool
-        feeding a standalone node waits for it). At the start of a run nothing is queued yet (the plant
-        steps once every node has said it is ready). Discovery runs in the middleware's threads, so this
-        polls."""
+        periods) and only at its next heartbeat (50 ms with kiro run's Fast DDS profiles, else every
+        3 s: decision 0018), so the node's first outputs could be missing from the bag. Both sides must
+        have matched: this side by the endpoint counts, the readers' side by an acknowledged
+        /diagnostics status ("extra readers matched"; the acknowledgement comes with that heartbeat).
+        /diagnostics is this node's last writer, and a participant announces its writers in creation
+        order, so a reader that has matched it has matched the others. The inputs queued meanwhile (up
+        to DEPTH periods old) are dropped: a joining node starts from the newest period, and says
+        ``topics.GRAPH_JOINED`` (a tool feeding a standalone node waits for it). At the start of a run
+        nothing is queued yet (the plant steps once every node has said it is ready). Discovery runs in
+        the middleware's threads, so this polls."""
         if not int(self.cfg["graph.extra_subscribers"]):
             return
         t0 = time.monotonic()
