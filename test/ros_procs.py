@@ -11,9 +11,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from kiro_hydraulic.config import package_config_dir
-from kiro_hydraulic.launcher.domain import FASTDDS_PROFILES
-
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -21,15 +18,13 @@ def ros_env(domain: int | None = None) -> dict[str, str]:
     """Environment for child processes: this checkout on PYTHONPATH, a DDS domain of its own.
 
     Other engineers' graphs on the same machine use the same topic names; a random domain id in
-    [30, 200) keeps the test's traffic apart from theirs. The writers get kiro run's 50 ms heartbeat
-    (the shm transport's profile, unless a profile file of one's own is set): a test publisher's
-    wait for acknowledgement then takes a heartbeat, not Fast DDS's default 3 s.
+    [30, 200) keeps the test's traffic apart from theirs. The processes keep Fast DDS's default
+    writer timing (a foreign publisher's, not the graph's 50 ms heartbeat: decision 0018).
     """
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     env["ROS_DOMAIN_ID"] = str(domain if domain is not None else random.randrange(30, 200))
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(package_config_dir() / FASTDDS_PROFILES["shm"]))
     env["PYTHONUNBUFFERED"] = "1"
     return env
 
