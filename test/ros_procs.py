@@ -118,3 +118,38 @@ def acknowledged(publishers, timeout: float = 30.0) -> bool:
 
     deadline = time.monotonic() + timeout
     return all([p.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic()))) for p in publishers])
+
+
+RESEND_AFTER_S = 2.0
+"""[s] How long :func:`call_service` waits for an answer before it sends the request again."""
+
+
+def call_service(node, executor, srv_type, name: str, request, timeout: float = 30.0):
+    """The response of the service ``name`` to ``request``, sent again every :data:`RESEND_AFTER_S`
+    until an answer comes, at most ``timeout`` [s] (AssertionError then); ``executor`` spins ``node``.
+
+    rmw_fastrtps drops a response when the server has not yet matched the client's response reader
+    within the response writer's max_blocking_time (100 ms) of taking the request ("client will not
+    receive response"). ``wait_for_service`` sees only the client's side of the match, and on a loaded
+    machine the server's side can come later than that, so the first request may never be answered.
+    A request sent after both sides matched is. Only idempotent requests belong here (get, list,
+    describe, or set to one value): the server may take a request whose answer was lost.
+    """
+    client = node.create_client(srv_type, name)
+    try:
+        deadline = time.monotonic() + timeout
+        assert client.wait_for_service(timeout_sec=timeout), f"no service {name} in {timeout} s"
+        futures = []
+        while True:
+            futures.append(client.call_async(request))
+            resend = min(deadline, time.monotonic() + RESEND_AFTER_S)
+            while True:
+                done = [f for f in futures if f.done()]
+                if done:
+                    return done[0].result()
+                if time.monotonic() >= resend:
+                    break
+                executor.spin_once(timeout_sec=0.05)
+            assert time.monotonic() < deadline, f"no answer from {name} to {len(futures)} requests in {timeout} s"
+    finally:
+        node.destroy_client(client)

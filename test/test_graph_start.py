@@ -9,7 +9,7 @@ import time
 import pytest
 from rcl_interfaces.srv import GetParameters
 from rclpy.executors import SingleThreadedExecutor
-from ros_procs import node_args, ros_env, start, stop
+from ros_procs import call_service, node_args, ros_env, start, stop
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import read_metadata
@@ -35,17 +35,14 @@ def test_recorder_serves_its_parameters_and_records_the_graph_metadata(tmp_path)
         "controller.variant": "conventional", "scenario.duration_s": "3.5"}), env)
     rclpy, ctx, node = _context(int(env["ROS_DOMAIN_ID"]))
     try:
-        client = node.create_client(GetParameters, "/kiro_recorder/get_parameters")
-        assert client.wait_for_service(timeout_sec=60), "no /kiro_recorder/get_parameters"
-        future = client.call_async(GetParameters.Request(names=["bag_path", "scenario.name"]))
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
-        deadline = time.monotonic() + 30  # the recorder answers from its take loop (< 0.1 s when idle)
-        while not future.done() and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.1)
-        ex.shutdown()
-        assert future.done(), "the recorder did not answer get_parameters within 30 s"
-        values = [v.string_value for v in future.result().values]
+        try:  # the recorder answers from its take loop (< 0.1 s when idle)
+            answer = call_service(node, ex, GetParameters, "/kiro_recorder/get_parameters",
+                                  GetParameters.Request(names=["bag_path", "scenario.name"]), timeout=60)
+        finally:
+            ex.shutdown()
+        values = [v.string_value for v in answer.values]
         assert values == [str(bag), "rippled_wall"]
     finally:
         node.destroy_node()

@@ -21,6 +21,7 @@ import rclpy
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, SetParameters
 from rclpy.node import Node
+from ros_procs import call_service
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import read_messages
@@ -128,12 +129,8 @@ class _Client:
             self.ex.spin_once(timeout_sec=0.05)
 
     def call(self, node: str, srv, request):
-        cli = self.node.create_client(srv, f"/{node}/{'set' if srv is SetParameters else 'describe'}_parameters")
-        assert cli.wait_for_service(timeout_sec=30)
-        fut = cli.call_async(request)
-        self.ex.spin_until_future_complete(fut, timeout_sec=30)
-        assert fut.done(), "no answer from the parameter service"
-        return fut.result()
+        name = f"/{node}/{'set' if srv is SetParameters else 'describe'}_parameters"
+        return call_service(self.node, self.ex, srv, name, request)
 
     def set(self, node: str, *params: Parameter):
         return self.call(node, SetParameters, SetParameters.Request(parameters=list(params))).results[0]

@@ -12,6 +12,7 @@ import rclpy
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from ros_procs import call_service
 
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.launcher.domain import claim_domain, graph_env
@@ -51,19 +52,13 @@ def test_invalid_parameter_refuses_start_up(node, arg, name):
     assert "Traceback" not in proc.stderr
 
 
-def _spin(node: Node, fut) -> None:
+def _call(node: Node, srv, name: str, request):
     ex = SingleThreadedExecutor(context=node.context)
     ex.add_node(node)
-    ex.spin_until_future_complete(fut, timeout_sec=20)
-    ex.remove_node(node)
-
-
-def _get(node: Node, target: str, names: list[str]):
-    cli = node.create_client(GetParameters, f"/{target}/get_parameters")
-    assert cli.wait_for_service(timeout_sec=20)
-    fut = cli.call_async(GetParameters.Request(names=names))
-    _spin(node, fut)
-    return fut.result().values
+    try:
+        return call_service(node, ex, srv, name, request, timeout=20)
+    finally:
+        ex.remove_node(node)
 
 
 def test_overrides_reach_the_node_and_descriptors_come_from_the_schema():
@@ -77,13 +72,11 @@ def test_overrides_reach_the_node_and_descriptors_come_from_the_schema():
         rclpy.init(context=ctx, domain_id=domain)
         try:
             node = Node("param_probe", context=ctx)
-            values = _get(node, "kiro_estimator", ["estimator.lipschitz_rad_s3", "scenario.duration_s",
-                                                   "scenario.ripple_amplitude_mm", "inner.K1", "use_sim_time"])
-            cli = node.create_client(ListParameters, "/kiro_estimator/list_parameters")
-            assert cli.wait_for_service(timeout_sec=10)
-            fut = cli.call_async(ListParameters.Request())
-            _spin(node, fut)
-            listed = set(fut.result().result.names)
+            values = _call(node, GetParameters, "/kiro_estimator/get_parameters", GetParameters.Request(names=[
+                "estimator.lipschitz_rad_s3", "scenario.duration_s", "scenario.ripple_amplitude_mm", "inner.K1",
+                "use_sim_time"])).values
+            listed = set(_call(node, ListParameters, "/kiro_estimator/list_parameters",
+                               ListParameters.Request()).result.names)
             node.destroy_node()
         finally:
             rclpy.shutdown(context=ctx)
