@@ -225,7 +225,8 @@ def _poses(msgs, topic):
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize("node", ["kiro_controller", "kiro_impedance"])
 def test_node_restarted_after_a_trip_valves_enabled_again_and_contact_recovers(tmp_path, node):
-    duration = 13.0  # while the restarted node starts (~2 s) and waits for the recorder (~3 s), the plant steps on
+    duration = 10.0  # the plant steps on while the node restarts; valves enabled again at sim 4.1-6.3 s (measured),
+    # and the checks below need 1.5 s of run after that
     over = {**NEW_SEALS, "scenario.duration_s": duration, "scenario.loss_time_s": 100.0,  # the wall stays
             "graph.lockstep_cmd_timeout_s": 1.0, "graph.estimate_fallback_s": 0.5}  # the defaults' 2:1
     cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "lockstep", recorded=True))
@@ -310,7 +311,8 @@ def test_holding_the_last_command_instead_moves_the_tool_beyond_5_mm():
 
 @pytest.mark.timeout(300)
 def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_tracking_recovers(tmp_path):
-    duration = 8.0  # the restarted estimator waits up to ~3 s for the recorder (GraphNode.wait_for_extra_readers)
+    duration = 8.0  # the plant steps on while the estimator restarts; back at sim 3.5-4.7 s (measured), and the
+    # checks below need 1 s of run after that
     over = {"scenario.duration_s": duration, "scenario.loss_time_s": 100.0, "graph.estimate_fallback_s": 0.5}
     cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "lockstep", recorded=True))
     bag = tmp_path / "restart.mcap"
@@ -370,7 +372,7 @@ def test_estimator_killed_and_restarted_mid_contact_controller_bridges_and_track
 def test_realtime_controller_restarted_valves_disabled_then_enabled_by_its_fresh_commands(tmp_path):
     """Realtime: the trip at the kill outlasts ``graph.disable_after_s`` (valves_enabled false); the restarted
     controller's first fresh commands enable the valves again; every command stays finite and saturated."""
-    kill_s, duration = 2.0, 14.0  # a restarted node takes ~5 s (wall) to send commands on this loaded host
+    kill_s, duration = 2.0, 11.0  # valves enabled again at sim 3.8-6.0 s (measured); a restart takes ~2-5 s wall
     # at the OS's scheduling: with real-time priority the restarted controller starts up at normal priority
     # beside the FIFO graph, so on a saturated machine its first commands come late (decision 0010,
     # "Restarts and start-up"); this test is about the watchdog's disable and re-enable, not the scheduling
