@@ -38,6 +38,9 @@ from kiro_hydraulic.launcher.processes import (
 DONE_TIMEOUT_S = 2.0
 """[s] The longest a run waits after the plant's exit for the other nodes to say they published their last
 period (a realtime controller that never got the last measurement never says so)."""
+FINAL_TIMING_WAIT_S = 2.0
+"""[s] The longest a run waits, once every process is down, to take the final timing statuses of the nodes
+whose process exited 0: acknowledged by kiro run's reader before they exited, but maybe not taken yet."""
 FOXGLOVE = "kiro_foxglove"
 RECORDER_FINAL = f"{graph.RECORDER.name}: recording"
 """The recorder's status whose ``topics.TIMING_FINAL`` form carries its closing summary (nodes/recorder_node.py)."""
@@ -186,7 +189,10 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
             stop(procs, idle=idle)
             rt.release()
             if observer is not None:
-                observer.spin(0)
+                # a process that exited by itself or on SIGINT sent its nodes' final timing: take it all
+                exited = [n for proc, nodes in processes.items()
+                          if (p := procs.get(proc)) is not None and p.returncode == 0 for n in nodes]
+                observer.wait(lambda: set(exited) <= set(observer.timing), FINAL_TIMING_WAIT_S)
                 found, finals = observer.timing, observer.final
                 observer.close()
     timing = {n: found.get(n) for n in NODES}
