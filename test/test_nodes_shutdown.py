@@ -86,3 +86,13 @@ def test_signal_stops_every_node_and_closes_the_bag(tmp_path, sig, code):
     check = subprocess.run(bag_check,
                            env=env, capture_output=True, text=True, timeout=60)
     assert check.returncode == 0, check.stdout + check.stderr
+
+
+def test_a_teardown_past_its_deadline_prints_where_it_hangs_and_exits_1():
+    """A node process whose teardown hangs (rclpy or DDS shutdown) does not hang its caller."""
+    code = ("import time\nimport kiro_hydraulic.nodes.lifecycle as L\nL.EXIT_MARGIN_S = 0.3\n"
+            "L.bound_teardown(0)\ndef shutting_down():\n    time.sleep(60)\nshutting_down()\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30,
+                          cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode == 1, (proc.returncode, proc.stderr)
+    assert "Timeout" in proc.stderr and "shutting_down" in proc.stderr, proc.stderr

@@ -2,11 +2,13 @@
 
 ``run_main`` starts one node (each node module's ``main``); ``run_nodes`` several in one process
 (kiro_container), their loops on one wait set. SIGINT and SIGTERM end the loops (``running`` false);
-each node then finishes (final timing, readers' acknowledgements) before rclpy shuts down.
+each node then finishes (final timing, readers' acknowledgements) before rclpy shuts down. A teardown
+that outlasts :func:`exit_deadline_s` dumps every thread's stack to the log and exits 1.
 """
 
 from __future__ import annotations
 
+import faulthandler
 import signal
 import sys
 
@@ -36,6 +38,24 @@ def _bad_params_file(argv: list[str]) -> str | None:
             where = f" (line {mark.line + 1})" if mark is not None else ""
             return f"params file {path} is not valid YAML{where}"
     return None
+
+
+EXIT_MARGIN_S = 15.0
+"""[s] Teardown time allowed beyond the nodes' waits for their readers (rclpy and DDS shutdown)."""
+
+
+def exit_deadline_s(n_nodes: int) -> float:
+    """[s] From the end of the loops to the process's exit at most: each node's wait for its readers'
+    acknowledgements (:meth:`GraphNode.wait_for_readers`, 5 s at most) plus :data:`EXIT_MARGIN_S`.
+    Everything a run leaves (the final statuses, acknowledged) is out before; past it the process
+    prints where it hangs (faulthandler: every thread's Python stack) and exits 1, rather than hang."""
+    return 5.0 * n_nodes + EXIT_MARGIN_S
+
+
+def bound_teardown(n_nodes: int) -> None:
+    """From now on the process exits within :func:`exit_deadline_s`: past it, every thread's stack goes to
+    stderr (the node's log) and the process exits 1."""
+    faulthandler.dump_traceback_later(exit_deadline_s(n_nodes), exit=True)
 
 
 def run_main(cls, argv: list[str] | None = None) -> int:
@@ -88,6 +108,7 @@ def run_nodes(classes, argv: list[str] | None, prog: str, doc: str | None) -> in
             rc = spin_nodes(nodes)
         finally:
             rt.release()  # the loops are over: shutting down (teardown CPU work) at normal priority
+            bound_teardown(len(nodes))
             for node in nodes:
                 node.finish()
         return rc
