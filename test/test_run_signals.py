@@ -35,11 +35,17 @@ def _graph_stopped_by(sig: int, inside_callback: bool):
                                                     (signal.SIGTERM, 143, "terminated")], ids=["ctrl-c", "sigterm"])
 def test_a_stop_signal_exits_with_its_code_wherever_it_lands(monkeypatch, capsys, sig, code, says, inside_callback):
     monkeypatch.setattr(run, "run_graph", _graph_stopped_by(sig, inside_callback))
-    before = signal.getsignal(sig)
-    assert cli.main(["run", "--duration", "0.2"]) == code
-    err = capsys.readouterr().err
-    assert err.strip().splitlines()[-1] == f"kiro run: {says}" and PYBIND11 not in err, err
-    assert signal.getsignal(sig) == before  # kiro run's handlers are gone with it
+    # Ctrl-C as in a foreground run: pytest may have inherited SIGINT ignored (started as a background job)
+    outer = signal.signal(sig, signal.default_int_handler) if sig == signal.SIGINT else None
+    try:
+        before = signal.getsignal(sig)
+        assert cli.main(["run", "--duration", "0.2"]) == code
+        err = capsys.readouterr().err
+        assert err.strip().splitlines()[-1] == f"kiro run: {says}" and PYBIND11 not in err, err
+        assert signal.getsignal(sig) == before  # kiro run's handlers are gone with it
+    finally:
+        if outer is not None:
+            signal.signal(sig, outer)
 
 
 def test_a_runtime_error_without_a_signal_is_a_failed_run(monkeypatch, capsys):
