@@ -31,6 +31,8 @@ from kiro_hydraulic.nodes.waitloop import LoopGroup, WaitLoop
 
 STAMPED = (msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED)  # header stamp first
 TIMING_LINE = "KIRO_TIMING "
+READERS_WAIT_S = 5.0
+"""[s] The longest a stopping node waits for its readers' acknowledgements (:meth:`GraphNode.wait_for_readers`)."""
 
 
 class GraphNode(Joining):
@@ -162,7 +164,7 @@ class GraphNode(Joining):
             pass
         self.loop.close()
 
-    def wait_for_readers(self, timeout_s: float = 5.0) -> None:
+    def wait_for_readers(self, timeout_s: float = READERS_WAIT_S) -> None:
         """Before the writers go away, let every reliable reader (e.g. a lagging recorder) acknowledge
         what was published: Fast DDS drops a destroyed writer's unacknowledged samples. /diagnostics
         first: it carries the node's final report. A SIGKILLed reader stays matched until its lease

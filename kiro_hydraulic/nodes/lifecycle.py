@@ -17,7 +17,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from kiro_hydraulic import rt
 from kiro_hydraulic.config import ConfigError
-from kiro_hydraulic.nodes.graph_node import GraphNode
+from kiro_hydraulic.nodes.graph_node import READERS_WAIT_S, GraphNode
 from kiro_hydraulic.nodes.waitloop import LoopGroup
 
 
@@ -46,10 +46,10 @@ EXIT_MARGIN_S = 15.0
 
 def exit_deadline_s(n_nodes: int) -> float:
     """[s] From the end of the loops to the process's exit at most: each node's wait for its readers'
-    acknowledgements (:meth:`GraphNode.wait_for_readers`, 5 s at most) plus :data:`EXIT_MARGIN_S`.
+    acknowledgements (:meth:`GraphNode.wait_for_readers`, :data:`READERS_WAIT_S` at most) plus :data:`EXIT_MARGIN_S`.
     Everything a run leaves (the final statuses, acknowledged) is out before; past it the process
     prints where it hangs (faulthandler: every thread's Python stack) and exits 1, rather than hang."""
-    return 5.0 * n_nodes + EXIT_MARGIN_S
+    return READERS_WAIT_S * n_nodes + EXIT_MARGIN_S
 
 
 def bound_teardown(n_nodes: int) -> None:
