@@ -157,6 +157,7 @@
       stamp_tolerance_s: 0.5                # assumed: above a node's stall + /clock lag on a loaded host (20 ms gave 441 false drops in realtime at load 20); a lie within it costs <= 0.5 s of that topic
       fault_report_period_s: 1.0            # assumed: input faults logged / sent to /diagnostics at most 1 Hz
       extra_subscribers: 0                  # assumed: kiro run sets 1 when the recorder runs
+      status_readers: ""                    # assumed: none (kiro run sets kiro_run, its own reader of /diagnostics)
       inject: ""                            # assumed: no fault injection (kiro run --inject drop/delay/freeze sets it)
       realtime_aux_rate_hz: 100.0           # assumed: ground truth / visualisation at 100 Hz in realtime (docs/architecture.md)
       realtime_clock_readers: true          # assumed: the stamp checks (nodes/inputs.py) need sim time; false saves ~3 % CPU

@@ -66,6 +66,8 @@ class Param:
     def range_text(self) -> str:
         if self.name == "graph.inject":
             return "fault specs, see description"
+        if self.name == "graph.status_readers":
+            return "ROS node names, comma-separated"
         if self.choices:
             return "one of " + ", ".join(self.choices)
         if self.kind is bool:
@@ -238,6 +240,9 @@ SCHEMA: tuple[Param, ...] = (
        "of one node [s]", None, 0, 60, open_lo=True),
     _p("graph.extra_subscribers", int, "subscribers besides the graph's own (recorder, tools) every node waits for "
        "before the first step", None, 0, 16),
+    _p("graph.status_readers", str, "comma-separated names of nodes outside the graph (kiro run: its own kiro_run) "
+       "whose /diagnostics reader every node has discovered before the first step, so that the node's final "
+       "timing status is acknowledged to them before it exits; empty: none"),
     _p("graph.inject", str, "fault injection in the publishing node, comma-separated: drop:TOPIC@T[:FRACTION[:DUR]], "
        "delay:TOPIC@T:SECONDS[:DUR] (realtime only), freeze:TOPIC@T[:DUR], "
        "offset:TOPIC@T:VALUE[:DUR] (joint_states / wrench / chamber_pressures: VALUE added to every angle [rad] / "
@@ -464,6 +469,10 @@ def _cross_checks(v: Mapping[str, Any]) -> None:
         fail("graph.estimate_fallback_s", f"must be < graph.lockstep_cmd_timeout_s = "
              f"{v['graph.lockstep_cmd_timeout_s']:g} (the controller must bridge a dead estimator before the "
              "plant's watchdog trips)")
+    bad = [n for n in status_readers(v["graph.status_readers"]) if not NODE_NAME.fullmatch(n)]
+    if bad:
+        fail("graph.status_readers", f"is not allowed: '{bad[0]}' is not a ROS node name (letters, digits and "
+             "underscores, not starting with a digit)")
     try:
         faults = parse_faults(v["graph.inject"])
     except ConfigError as err:
@@ -508,6 +517,15 @@ def fault_topics() -> tuple[str, ...]:
     from kiro_hydraulic import topics as T
 
     return tuple(t.name for t in T.TOPICS if t.name not in (T.CLOCK, T.DIAGNOSTICS, T.PARAMETER_EVENTS))
+
+
+NODE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+"""A ROS node name without namespace."""
+
+
+def status_readers(text: str) -> tuple[str, ...]:
+    """The node names of ``graph.status_readers`` (``"kiro_run, tool"`` -> ("kiro_run", "tool"))."""
+    return tuple(n.strip() for n in text.split(",") if n.strip())
 
 
 def parse_faults(text: str) -> tuple[Fault, ...]:

@@ -161,6 +161,8 @@ BAD = {
     "T_l-equal-T_u": override("tank.T_l_j=32.0", "'tank.T_l_j'", "must be < tank.T_u_j = 32"),
     "estimate-fallback-not-below-watchdog": override("graph.estimate_fallback_s=2.0", "'graph.estimate_fallback_s'",
                                                      "must be < graph.lockstep_cmd_timeout_s = 2"),
+    "status-reader-not-a-node-name": override("graph.status_readers='kiro_run, 2nd-tool'", "'graph.status_readers'",
+                                              "'2nd-tool' is not a ROS node name"),
     "T_l-above-T_u": override("tank.T_l_j=40.0", "'tank.T_l_j'", "must be < tank.T_u_j = 32"),
     "T_l-zero": override("tank.T_l_j=0.0", "'tank.T_l_j'", "out of range", "allowed (0, inf)"),
     "T_l-negative": override("tank.T_l_j=-0.1", "'tank.T_l_j'", "out of range", "allowed (0, inf)"),

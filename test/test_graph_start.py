@@ -1,5 +1,6 @@
 """Starting nodes by hand: the recorder answers `ros2 param get` and takes its run metadata from the
-graph's parameters; a node started without its graph says, every few seconds, what it waits for."""
+graph's parameters; a node started without its graph says, every few seconds, what it waits for; no node
+steps before the status readers are up."""
 
 from __future__ import annotations
 
@@ -13,7 +14,9 @@ from ros_procs import call_service, node_args, ros_env, start, stop
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import read_metadata
-from kiro_hydraulic.nodes.join import WAIT_REPORT_S
+from kiro_hydraulic.launcher.observer import GraphObserver
+from kiro_hydraulic.launcher.processes import MODULES
+from kiro_hydraulic.nodes.join import GRAPH_NODES, PEERS, WAIT_REPORT_S
 
 pytestmark = pytest.mark.graph  # starts node processes
 
@@ -81,3 +84,37 @@ def test_plant_alone_says_what_it_waits_for_on_diagnostics():
     assert "a publisher of /valve_command" in warns[0][2] and "'graph: ready'" in warns[0][2]
     assert warns[1][0] - warns[0][0] >= 0.8 * WAIT_REPORT_S  # repeated, not a flood
     assert "waiting for readers of /joint_states" in err  # and as a WARN in the log
+
+
+def test_no_node_steps_before_the_status_readers_are_up_and_each_final_timing_reaches_them():
+    """``graph.status_readers`` names a reader of /diagnostics that is not up: every node says it waits for it
+    and the plant does not step. Once it is up the run goes, and each node's final timing reaches it (that is
+    how kiro run, a status reader of every run, gets the timing it reports)."""
+    env = ros_env()
+    domain = int(env["ROS_DOMAIN_ID"])
+    late_name = "kiro_late_reader"
+    params = {"graph.status_readers": late_name, "scenario.duration_s": "0.2"}
+    procs = {name: start(node_args(MODULES[name], params), env) for name in GRAPH_NODES}
+    watcher = GraphObserver(domain, "kiro_status_test")
+    late = None
+    try:
+        waits = f"readers of /diagnostics: {late_name} (graph.status_readers)"
+        assert watcher.wait(lambda: all(waits in watcher.waiting.get(n, "") for n in GRAPH_NODES), 180), \
+            watcher.waiting
+        watcher.spin(0.1)
+        assert watcher.stepping_at is None and procs[T.PLANT].poll() is None
+        late = GraphObserver(domain, late_name)
+        assert late.wait(lambda: T.PLANT in late.timing, 120), late.statuses.keys()
+        assert procs[T.PLANT].wait(timeout=60) == 0
+        for name in PEERS:  # the others run until stopped, and then send their final timing
+            procs[name].send_signal(signal.SIGINT)
+        assert late.wait(lambda: set(GRAPH_NODES) <= set(late.timing), 60), sorted(late.timing)
+        assert all(late.timing[n]["cycles"] == 201 for n in GRAPH_NODES), late.timing
+        codes = {name: proc.wait(timeout=60) for name, proc in procs.items()}
+        assert set(codes.values()) == {0}, codes
+    finally:
+        watcher.close()
+        if late is not None:
+            late.close()
+        for proc in procs.values():
+            stop(proc, signal.SIGINT)

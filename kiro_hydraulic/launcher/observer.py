@@ -18,6 +18,8 @@ import time
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import cdr, msgdefs
 
+OBSERVER_NAME = "kiro_run"
+"""kiro run's node: every node waits for its /diagnostics reader before the first step (``graph.status_readers``)."""
 DIAG_DEPTH = 1000
 """/diagnostics history of the reader: low-rate statuses, never lost between two takes."""
 
@@ -25,7 +27,7 @@ DIAG_DEPTH = 1000
 class GraphObserver:
     """A ``kiro_run`` node (or ``name``: a test's watcher) in a context of its own on ROS domain ``domain``."""
 
-    def __init__(self, domain: int, name: str = "kiro_run"):
+    def __init__(self, domain: int, name: str = OBSERVER_NAME):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node

@@ -19,9 +19,9 @@ from pathlib import Path
 import yaml
 
 from kiro_hydraulic import graph, rt
-from kiro_hydraulic.config import FAULT_KINDS, ConfigError, parse_faults
+from kiro_hydraulic.config import FAULT_KINDS, ConfigError, parse_faults, status_readers
 from kiro_hydraulic.launcher.domain import claim_domain, graph_env
-from kiro_hydraulic.launcher.observer import GraphObserver
+from kiro_hydraulic.launcher.observer import OBSERVER_NAME, GraphObserver
 from kiro_hydraulic.launcher.processes import (
     FOXGLOVE_MODULE,
     LAYOUTS,
@@ -116,6 +116,9 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
     observer = None
     found: dict[str, dict] = {}
     finals: dict[str, dict] = {}
+    # every node waits for the observer's /diagnostics reader: it must get their final timing
+    cfg = cfg.with_overrides({"graph.status_readers": ",".join(
+        dict.fromkeys((*status_readers(cfg["graph.status_readers"]), OBSERVER_NAME)))})
     params = log_dir / "params.yaml"
     params.write_text(yaml.safe_dump(cfg.as_params_tree(), sort_keys=False))
     recorder = bag is not None and recorder_available()
@@ -129,7 +132,7 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
     with contextlib.nullcontext(domain) if domain is not None else claim_domain() as domain_id:
         env = graph_env(domain_id, transport)
         try:
-            observer = GraphObserver(domain_id)  # first: its reader is matched when the plant starts stepping
+            observer = GraphObserver(domain_id)  # first: the nodes wait for its reader (graph.status_readers)
             # kiro run's statuses (injections) must reach a recorder beside a FIFO graph: this process runs the
             # run at the recorder's priority (it blocks in observer.spin between passes), and normally after it
             rt.apply(launcher_priority(cfg))

@@ -2,7 +2,8 @@
 
 A node is *ready* when each of its publishers has matched the graph's subscribers of that topic (its
 ``readers`` in the topic table, + ``graph.extra_subscribers``, e.g. the recorder) and each of its
-subscriptions has a publisher. Until its first input arrives a ready node says ``topics.GRAPH_READY`` on
+subscriptions has a publisher, and its /diagnostics writer has discovered the reader of each node named in
+``graph.status_readers`` (kiro run's own). Until its first input arrives a ready node says ``topics.GRAPH_READY`` on
 /diagnostics every 0.1 s; the plant starts stepping only after it has heard that from every one of
 :data:`PEERS`, so no message of period 0 is published before its readers exist (reliable, volatile QoS would
 drop it otherwise), and then says ``topics.GRAPH_STEPPING`` (kiro run starts its fault injections on it). A
@@ -20,6 +21,7 @@ from rclpy.duration import Duration
 
 from kiro_hydraulic import graph
 from kiro_hydraulic import topics as T
+from kiro_hydraulic.config import status_readers
 from kiro_hydraulic.nodes.qos import LATCHED_TOPICS
 
 GRAPH_NODES = tuple(s.name for s in graph.GRAPH)
@@ -57,7 +59,21 @@ class Joining:
             want = sum(1 for r in T.readers(topic) if r != self.name) + extra
             if pub.get_subscription_count() < want:
                 return False
+        if self.status_readers_missing():
+            return False
         return all(s.get_publisher_count() >= 1 for s in self.loop.raw_subscriptions())
+
+    def status_readers_missing(self) -> list[str]:
+        """The nodes of ``graph.status_readers`` whose /diagnostics reader this node has not discovered yet.
+
+        Discovering a reader is what matches this node's writer to it (the middleware does both on one
+        announcement), and a matched reader is one :meth:`wait_for_readers` waits for at exit: so the node's
+        final timing status reaches e.g. kiro run, however late its reader was announced."""
+        wanted = status_readers(self.cfg["graph.status_readers"])
+        if not wanted:
+            return []
+        seen = {i.node_name for i in self.node.get_subscriptions_info_by_topic(self.diag_pub.topic_name)}
+        return [n for n in wanted if n not in seen]
 
     def waiting_for(self) -> list[str]:
         """What :meth:`ready` still lacks, in words: readers of a writer, a publisher of an input."""
@@ -69,6 +85,9 @@ class Joining:
             if have < want:
                 who = graph_readers + ([f"{extra} more (graph.extra_subscribers, e.g. kiro_recorder)"] if extra else [])
                 out.append(f"readers of {pub.topic_name}: {have} of {want} ({', '.join(who)})")
+        missing = self.status_readers_missing()
+        if missing:
+            out.append(f"readers of {self.diag_pub.topic_name}: {', '.join(missing)} (graph.status_readers)")
         out += [f"a publisher of {s.topic_name}" for s in self.loop.raw_subscriptions() if s.get_publisher_count() < 1]
         return out
 
