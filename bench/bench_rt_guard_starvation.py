@@ -7,25 +7,25 @@ without blocking the kernel sends SIGXCPU, and a Python handler demotes the proc
 limit sends SIGKILL. A Python handler runs only in the main thread. In one realtime hostile-input test
 (docs/flake-count.md) a node died with SIGKILL and said nothing of a demotion.
 
-Each run is a child process pinned to CPU 1 at priority 40 (root needed), guarded like a node (100 ms
-soft, 1.1 s hard). A thread in it multiplies matrices for 3 s; numpy releases the GIL, and the thread
-never blocks, like a middleware thread that does not block. The main thread sleeps 1 ms at a time.
+Each run is a child process given a node's settings by ``rt.apply`` (priority 40, CPU 1, the guard at
+100 ms soft and 1.1 s hard; root needed). A thread in it multiplies matrices for 3 s: numpy releases
+the GIL, and the thread never blocks, like a middleware thread that does not block. The main thread
+sleeps 1 ms at a time.
 Variants:
 
-- ``fifo``: SCHED_FIFO and the Python handler (rt.py today);
-- ``rr``: SCHED_RR and the Python handler (``rt.policy`` rr);
+- ``fifo``: SCHED_FIFO and rt.py's Python handler (a node today);
+- ``rr``: SCHED_RR and rt.py's Python handler (``rt.policy`` rr);
 - ``guard``: SCHED_FIFO, with SIGXCPU blocked in every thread but a guard thread at priority 41 that
-  waits for it with ``sigwait`` and demotes the process.
+  waits for it with ``sigwait`` and demotes the process (``rt.release``).
 
-Prints per variant how many runs survived, and when the demotion came (seconds after the busy thread
-was started; the start itself may wait for the busy thread's first slice).
+Prints per variant how many runs survived, and when the main thread saw itself demoted (seconds after
+the busy thread was started; the start itself may wait for the busy thread's first slice).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import resource
 import signal
 import subprocess
 import sys
@@ -33,36 +33,29 @@ import threading
 import time
 
 PRIORITY = 40
-SOFT_US, HARD_US = 100_000, 1_100_000
+GUARD_MS = 100.0  # rt.guard_ms's default; rt.apply sets the hard limit 1 s above it
 BUSY_S = 3.0
-
-
-def _demote(demoted: list) -> None:
-    for tid in os.listdir("/proc/self/task"):
-        try:
-            os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
-        except OSError:
-            pass
-    demoted.append(time.monotonic())
 
 
 def child(variant: str) -> None:
     import numpy as np
 
-    os.sched_setaffinity(0, {1})
-    demoted: list[float] = []
-    signal.signal(signal.SIGXCPU, lambda *_: _demote(demoted))
+    from kiro_hydraulic import rt
+
+    want = {"priority": PRIORITY, "policy": "rr" if variant == "rr" else "fifo", "cpus": [1],
+            "lock_memory": False, "guard_ms": GUARD_MS}
     if variant == "guard":
         signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGXCPU})  # inherited by every thread started later
+    g = rt.apply(want)  # a node's settings and guard, as rt.py gives them
+    assert not g.refused, g.refused
+    if variant == "guard":
 
         def guard():
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(PRIORITY + 1))
             signal.sigwait({signal.SIGXCPU})
-            _demote(demoted)
+            rt.release()
 
         threading.Thread(target=guard, daemon=True).start()
-    resource.setrlimit(resource.RLIMIT_RTTIME, (SOFT_US, HARD_US))
-    os.sched_setscheduler(0, os.SCHED_RR if variant == "rr" else os.SCHED_FIFO, os.sched_param(PRIORITY))
     a = np.random.default_rng(0).random((1500, 1500))
 
     def busy():
@@ -73,9 +66,12 @@ def child(variant: str) -> None:
     t0 = time.monotonic()
     t = threading.Thread(target=busy)
     t.start()
+    demoted = None
     while t.is_alive():
+        if demoted is None and os.sched_getscheduler(0) == os.SCHED_OTHER:
+            demoted = time.monotonic() - t0
         time.sleep(0.001)
-    print(f"{demoted[0] - t0:.3f}" if demoted else "never", flush=True)
+    print(f"{demoted:.3f}" if demoted is not None else "never", flush=True)
 
 
 def main() -> int:
