@@ -1,11 +1,14 @@
 """Does the real-time guard demote a process whose main thread is starved, or does the hard limit kill it?
 
-    python bench/bench_rt_guard_starvation.py [--runs 3] [--variants fifo,rr,guard]
+    python bench/bench_rt_guard_starvation.py [--runs 3] [--variants handler,rr,guard]
 
 Why: kiro_hydraulic/rt.py guards a real-time node with ``RLIMIT_RTTIME``. At ``rt.guard_ms`` of CPU
-without blocking the kernel sends SIGXCPU, and a Python handler demotes the process; 1 s later the hard
-limit sends SIGKILL. A Python handler runs only in the main thread. In one realtime hostile-input test
-(docs/flake-count.md) a node died with SIGKILL and said nothing of a demotion.
+without blocking the kernel sends SIGXCPU, and the guard demotes the process; 1 s later the hard limit
+sends SIGKILL. A Python signal handler runs only in the main thread, so rt.py takes SIGXCPU in a guard
+thread (``sigwait``, one priority above the loops) when every thread has it blocked
+(``rt.block_guard_signal`` before any thread starts), and falls back to the handler otherwise. In one
+realtime hostile-input test (docs/flake-count.md) a node with the handler died by SIGKILL and said
+nothing of a demotion.
 
 Each run is a child process given a node's settings by ``rt.apply`` (priority 40, CPU 1, the guard at
 100 ms soft and 1.1 s hard; root needed). A thread in it multiplies matrices for 3 s: numpy releases
@@ -13,10 +16,9 @@ the GIL, and the thread never blocks, like a middleware thread that does not blo
 sleeps 1 ms at a time.
 Variants:
 
-- ``fifo``: SCHED_FIFO and rt.py's Python handler (a node today);
-- ``rr``: SCHED_RR and rt.py's Python handler (``rt.policy`` rr);
-- ``guard``: SCHED_FIFO, with SIGXCPU blocked in every thread but a guard thread at priority 41 that
-  waits for it with ``sigwait`` and demotes the process (``rt.release``).
+- ``handler``: SCHED_FIFO, SIGXCPU not blocked: rt.apply falls back to the main thread's handler;
+- ``rr``: the same with SCHED_RR (``rt.policy`` rr);
+- ``guard``: SCHED_FIFO after ``rt.block_guard_signal``: rt.apply's guard thread (a node today).
 
 Prints per variant how many runs survived, and when the main thread saw itself demoted (seconds after
 the busy thread was started; the start itself may wait for the busy thread's first slice).
@@ -26,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -45,17 +46,10 @@ def child(variant: str) -> None:
     want = {"priority": PRIORITY, "policy": "rr" if variant == "rr" else "fifo", "cpus": [1],
             "lock_memory": False, "guard_ms": GUARD_MS}
     if variant == "guard":
-        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGXCPU})  # inherited by every thread started later
+        rt.block_guard_signal()  # as a node does before rclpy.init: every thread started later inherits it
     g = rt.apply(want)  # a node's settings and guard, as rt.py gives them
     assert not g.refused, g.refused
-    if variant == "guard":
-
-        def guard():
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(PRIORITY + 1))
-            signal.sigwait({signal.SIGXCPU})
-            rt.release()
-
-        threading.Thread(target=guard, daemon=True).start()
+    assert g.guard_by == ("thread" if variant == "guard" else "handler"), g.guard_by
     a = np.random.default_rng(0).random((1500, 1500))
 
     def busy():
@@ -77,7 +71,7 @@ def child(variant: str) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
-    ap.add_argument("--variants", default="fifo,rr,guard")
+    ap.add_argument("--variants", default="handler,rr,guard")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:

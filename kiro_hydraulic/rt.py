@@ -14,11 +14,21 @@ When the OS refuses (no root, no ``RLIMIT_RTPRIO``, no ``CAP_IPC_LOCK``), the no
 ``<node>: realtime`` on /diagnostics, :func:`status`) and runs on with what it got.
 
 Guard: the loops block in the wait set between periods, so a real-time thread that runs for
-``rt.guard_ms`` without blocking is a runaway (a bug, a busy-wait). ``RLIMIT_RTTIME`` makes the kernel
-count exactly that (CPU time at real-time priority since the thread last blocked) and send SIGXCPU at
-the soft limit; the handler demotes every thread of the process to SCHED_OTHER and the node reports it
-(ERROR on /diagnostics). If the handler cannot run (stuck in C code), the hard limit, 1 s later, kills
-the process; the kernel's RT throttling (95 % per second) is the last resort behind that.
+``rt.guard_ms`` without blocking is a runaway (a bug, a busy-wait, a middleware thread under a flood).
+``RLIMIT_RTTIME`` makes the kernel count exactly that (CPU time at real-time priority since the thread
+last blocked) and send SIGXCPU at the soft limit; the guard then demotes every thread of the process to
+SCHED_OTHER and the node reports it (ERROR on /diagnostics). The hard limit, 1 s later, kills the
+process; the kernel's RT throttling (95 % per second) is the last resort behind that.
+
+Who takes SIGXCPU: a guard thread one priority above the loops, blocked in ``sigwait``. A Python signal
+handler would run only in the main thread, and a main thread queued behind a same-priority SCHED_FIFO
+runaway on its CPU does not run before the hard limit (``bench/bench_rt_guard_starvation.py``: killed
+3 of 3 times; decision 0020). ``sigwait`` takes the signal only if no thread has it unblocked, so a
+process calls :func:`block_guard_signal` before it starts any thread (before ``rclpy.init``: the
+middleware's threads inherit the mask). When some thread does not block it (a caller that did not),
+:func:`apply` falls back to the handler and says so (``guard_by`` in the summary). The guard thread
+needs the GIL to demote, which a runaway that does not release it keeps for at most Python's switch
+interval (5 ms).
 
 Start-up: a node applies its settings once it is built (imports and the build run ~1.5 s of CPU
 without blocking, which the loop guard would take for a runaway), so it starts at normal priority.
@@ -35,6 +45,7 @@ import gc
 import os
 import resource
 import signal
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -59,12 +70,14 @@ class Granted:
     cpus: list[int] | None = None
     memory_locked: bool = False
     guard_ms: float | None = None
+    guard_by: str | None = None
+    """Who demotes on SIGXCPU: ``"thread"`` (the guard thread) or ``"handler"`` (the main thread's handler)."""
     refused: list[str] = field(default_factory=list)
     demoted: bool = False
 
     def summary(self) -> dict:
         out = {"policy": self.policy, "priority": self.priority, "cpus": self.cpus,
-               "memory_locked": self.memory_locked, "guard_ms": self.guard_ms}
+               "memory_locked": self.memory_locked, "guard_ms": self.guard_ms, "guard_by": self.guard_by}
         if self.refused:
             out["refused"] = list(self.refused)
         if self.demoted:
@@ -137,6 +150,53 @@ def _demote(_signum=None, _frame=None) -> None:
         g.demoted = True
 
 
+def block_guard_signal() -> None:
+    """Block SIGXCPU in the calling thread and so in every thread it starts from now on (the mask is
+    inherited): call it first in a process that will :func:`apply` real-time settings, before any thread
+    exists, so that the guard thread alone takes the guard's signal. Harmless in a process that never
+    applies any (a blocked SIGXCPU of ``RLIMIT_CPU`` is followed by the kernel's SIGKILL at the hard limit,
+    as an unhandled one is)."""
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGXCPU})
+
+
+def _every_thread_blocks(signum: int) -> bool:
+    """Whether every thread of this process has ``signum`` blocked (``SigBlk`` of /proc/self/task/*/status)."""
+    bit = 1 << (signum - 1)
+    try:
+        for tid in os.listdir("/proc/self/task"):
+            with open(f"/proc/self/task/{tid}/status") as f:
+                masks = [line.split()[1] for line in f if line.startswith("SigBlk:")]
+            if not masks or not int(masks[0], 16) & bit:
+                return False
+    except (OSError, ValueError):
+        return False
+    return True
+
+
+def _guard_thread() -> None:
+    """The guard: waits for SIGXCPU and demotes the process."""
+    while True:
+        signal.sigwait({signal.SIGXCPU})
+        _demote()
+
+
+def _raise_guard_thread(policy: int, priority: int) -> bool:
+    """Start the guard thread once per process and put it one priority above the loops (so that it preempts
+    a runaway on its CPU; it keeps the loops' priority if a higher one is refused). False, and no thread, if
+    SIGXCPU is not blocked in every thread (the signal would not reach ``sigwait``)."""
+    t = _STATE.get("guard_thread")
+    if t is None:
+        if not _every_thread_blocks(signal.SIGXCPU):
+            return False
+        t = threading.Thread(target=_guard_thread, name="rt-guard", daemon=True)
+        t.start()  # inherits the caller's policy, priority and CPUs
+        _STATE["guard_thread"] = t
+    with contextlib.suppress(OSError):
+        os.sched_setscheduler(t.native_id, policy, os.sched_param(min(priority + 1,
+                                                                        os.sched_get_priority_max(policy))))
+    return True
+
+
 def release() -> None:
     """Back to normal scheduling, guard off (the end of the run: Python's teardown runs long without
     blocking, and it restores the default SIGXCPU action, which would kill the process)."""
@@ -178,7 +238,7 @@ def apply(want: dict) -> Granted:
         time.sleep(0.001)  # started at real-time priority (enter_before_exec): block once, so the kernel's
         # count of CPU time without blocking starts again before the limit drops to the loop guard
     try:  # before the policy: a thread must never run at real-time priority unguarded
-        signal.signal(signal.SIGXCPU, _demote)
+        signal.signal(signal.SIGXCPU, _demote)  # the fallback, for a thread that has SIGXCPU unblocked
         kill_us = int(want.get("kill_ms", want["guard_ms"] + 1000.0) * 1e3)
         resource.setrlimit(resource.RLIMIT_RTTIME, (soft_us, kill_us))
         g.guard_ms = want["guard_ms"]
@@ -189,6 +249,7 @@ def apply(want: dict) -> Granted:
         for tid in _threads():
             os.sched_setscheduler(tid, policy, os.sched_param(prio))
         g.policy, g.priority = want["policy"], prio
+        g.guard_by = "thread" if _raise_guard_thread(POLICIES[want["policy"]], prio) else "handler"
     except OSError as err:
         _demote()
         g.refused.append(f"SCHED_{want['policy'].upper()} priority {prio}: {err.strerror}")

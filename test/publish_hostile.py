@@ -114,6 +114,7 @@ def mutations(topic: str, rng, n: int):
 def main():
     plan = json.loads(sys.argv[1])
     rng = np.random.default_rng(plan.get("seed", 0))
+    rt.block_guard_signal()  # before rclpy's threads: rt.apply's guard thread takes SIGXCPU
     rclpy.init(args=[])
     node = rclpy.create_node("publish_hostile")
     now = {"ns": 0}

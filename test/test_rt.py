@@ -24,8 +24,14 @@ CHILD = r'''
 import json, os, sys, time
 from kiro_hydraulic import rt
 want = json.loads(sys.argv[1])
+if sys.argv[4] == "blocked":  # as a node process does before rclpy.init
+    rt.block_guard_signal()
 if sys.argv[2] == "nobody":
     os.setgid(65534); os.setuid(65534)
+if sys.argv[3] == "starved":  # before the guard: an import at real-time priority would be its runaway
+    import threading
+    import numpy as np
+    a = np.random.default_rng(0).random((1000, 1000))
 g = rt.apply(want)
 out = {"granted": g.summary(), "status": list(rt.status("n", g)[:3]),
        "policies": sorted({os.sched_getscheduler(int(t)) for t in os.listdir("/proc/self/task")})}
@@ -37,13 +43,26 @@ if sys.argv[3] == "runaway":  # never blocks: the guard must demote it, and the 
     out["demoted_after_ms"] = (time.perf_counter() - t0) * 1e3
     out["after"] = list(rt.status("n", g)[:3])
     out["policies_after"] = sorted({os.sched_getscheduler(int(t)) for t in os.listdir("/proc/self/task")})
+if sys.argv[3] == "starved":  # a GIL-free thread that never blocks, on the main thread's CPU at its priority
+    time.sleep(0.01)  # blocks: the guard counts from here
+    t0 = time.perf_counter()
+    def spin():
+        while os.sched_getscheduler(0) != os.SCHED_OTHER and time.perf_counter() - t0 < 3.0:
+            a @ a
+    busy = threading.Thread(target=spin)
+    busy.start()
+    while os.sched_getscheduler(0) != os.SCHED_OTHER and time.perf_counter() - t0 < 3.0:
+        time.sleep(0.001)  # the main thread blocks each millisecond, a loop between its periods
+    out["demoted_after_ms"] = (time.perf_counter() - t0) * 1e3
+    busy.join()
+    out["after"] = list(rt.status("n", g)[:3])
 print(json.dumps(out))
 '''
 
 
-def child(want: dict, user: str = "root", load: str = "none") -> dict:
-    proc = subprocess.run([sys.executable, "-c", CHILD, json.dumps(want), user, load], capture_output=True,
-                          text=True, timeout=60)
+def child(want: dict, user: str = "root", load: str = "none", sigxcpu: str = "blocked") -> dict:
+    proc = subprocess.run([sys.executable, "-c", CHILD, json.dumps(want), user, load, sigxcpu], capture_output=True,
+                          text=True, timeout=60, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)
 
@@ -84,6 +103,7 @@ def test_every_thread_gets_the_policy_memory_locked_and_the_guard_armed():
     out = child(rt.wanted(cfg(cpu_io=0), ["kiro_plant"]))
     g = out["granted"]
     assert (g["policy"], g["priority"], g["cpus"], g["memory_locked"], g["guard_ms"]) == ("fifo", 40, [0], True, 100)
+    assert g["guard_by"] == "thread"
     assert out["policies"] == [os.SCHED_FIFO]
     assert out["status"][0] == 0 and "SCHED_FIFO priority 40" in out["status"][2]
 
@@ -105,6 +125,25 @@ def test_a_loop_that_stops_blocking_is_demoted_before_the_hard_limit_and_goes_on
     assert out["policies_after"] == [os.SCHED_OTHER]  # every thread, not only the runaway one
     assert 20.0 <= out["demoted_after_ms"] < 1000.0  # not before the guard; before the hard limit kills it
     assert out["after"][0] == 2 and "demoted" in out["after"][2]
+
+
+def test_a_starved_main_thread_does_not_stop_the_guard_from_demoting_the_process_before_the_hard_limit():
+    """A thread that never blocks and holds no GIL (a middleware thread under a flood) at the loops'
+    priority and CPU keeps a SCHED_FIFO main thread off the CPU: a signal handler, which runs only in the
+    main thread, would not run before the hard limit kills the process. The guard thread, one priority
+    above, takes SIGXCPU and demotes every thread."""
+    want = {**rt.wanted(cfg(cpu_inner=1), ["kiro_controller"]), "lock_memory": False}
+    out = child(want, load="starved")
+    print(f"starved main thread: the process demoted after {out['demoted_after_ms']:.0f} ms (guard 100 ms)")
+    assert out["granted"]["guard_by"] == "thread"
+    assert 100.0 <= out["demoted_after_ms"] < 1100.0  # not before the guard; before the hard limit
+    assert out["after"][0] == 2 and "demoted" in out["after"][2]
+
+
+def test_a_process_that_did_not_block_sigxcpu_first_is_guarded_by_the_handler_and_says_so():
+    out = child(rt.wanted(cfg(guard_ms=20.0), ["kiro_controller"]), load="runaway", sigxcpu="unblocked")
+    assert out["granted"]["guard_by"] == "handler"
+    assert out["policies_after"] == [os.SCHED_OTHER] and 20.0 <= out["demoted_after_ms"] < 1000.0
 
 
 STARTUP_CHILD = r'''

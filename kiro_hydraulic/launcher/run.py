@@ -132,6 +132,7 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
     with contextlib.nullcontext(domain) if domain is not None else claim_domain() as domain_id:
         env = graph_env(domain_id, transport)
         try:
+            rt.block_guard_signal()  # the observer's middleware threads inherit it (rt.apply's guard thread)
             observer = GraphObserver(domain_id)  # first: the nodes wait for its reader (graph.status_readers)
             # kiro run's statuses (injections) must reach a recorder beside a FIFO graph: this process runs the
             # run at the recorder's priority (it blocks in observer.spin between passes), and normally after it

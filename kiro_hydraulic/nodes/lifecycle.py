@@ -81,6 +81,7 @@ def run_nodes(classes, argv: list[str] | None, prog: str, doc: str | None) -> in
         print(f"usage: {prog} [--ros-args --params-file FILE -p name:=value ...]\n\n{doc}\n"
               "Parameters: the schema of kiro_hydraulic/config.py (see config/kiro.yaml).")
         return 0
+    rt.block_guard_signal()  # before rclpy starts the middleware's threads: they inherit the mask
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[GraphNode] = []
 

@@ -353,6 +353,7 @@ def recording_status(name: str, recorder: Recorder, final: dict | None = None):
 
 
 def main(args: list[str] | None = None) -> int:
+    rt.block_guard_signal()  # before rclpy starts the middleware's threads: they inherit the mask
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = _Stop()
     signal.signal(signal.SIGINT, stop)
