@@ -150,13 +150,14 @@ def _demote(_signum=None, _frame=None) -> None:
         g.demoted = True
 
 
-def block_guard_signal() -> None:
+def block_guard_signal() -> set:
     """Block SIGXCPU in the calling thread and so in every thread it starts from now on (the mask is
-    inherited): call it first in a process that will :func:`apply` real-time settings, before any thread
-    exists, so that the guard thread alone takes the guard's signal. Harmless in a process that never
-    applies any (a blocked SIGXCPU of ``RLIMIT_CPU`` is followed by the kernel's SIGKILL at the hard limit,
-    as an unhandled one is)."""
-    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGXCPU})
+    inherited, across exec too): call it first in a process that will :func:`apply` real-time settings,
+    before any thread exists, so that the guard thread alone takes the guard's signal. Harmless in a
+    process that never applies any (a blocked SIGXCPU of ``RLIMIT_CPU`` is followed by the kernel's
+    SIGKILL at the hard limit, as an unhandled one is). Returns the previous mask, for a caller that
+    restores it (``signal.pthread_sigmask(signal.SIG_SETMASK, previous)``) after :func:`release`."""
+    return signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGXCPU})
 
 
 def _every_thread_blocks(signum: int) -> bool:

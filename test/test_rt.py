@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 
@@ -21,11 +22,13 @@ from kiro_hydraulic.launcher.processes import launcher_priority, start
 from kiro_hydraulic.launcher.run import graph_overrides, run_graph, run_report
 
 CHILD = r'''
-import json, os, sys, time
+import json, os, signal, sys, time
 from kiro_hydraulic import rt
 want = json.loads(sys.argv[1])
 if sys.argv[4] == "blocked":  # as a node process does before rclpy.init
     rt.block_guard_signal()
+else:  # whatever the test runner's mask, which a child inherits
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGXCPU})
 if sys.argv[2] == "nobody":
     os.setgid(65534); os.setuid(65534)
 if sys.argv[3] == "starved":  # before the guard: an import at real-time priority would be its runaway
@@ -197,12 +200,15 @@ def test_a_realtime_run_gets_the_settings_in_every_process_and_reports_any_demot
     over = {"scenario.duration_s": 2.0, "rt.enabled": True}
     cfg = load_config("step_wall", overrides=graph_overrides(over, "tank", "realtime", True))
     bag = tmp_path / "rt.mcap"
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, [])
     result = run_graph(cfg, str(bag), tmp_path, layout="split")
+    assert signal.pthread_sigmask(signal.SIG_BLOCK, []) == mask  # the caller's signal mask as it was
     assert result["returncodes"][result["plant_process"]] == 0
     granted = run_report(result)["rt"]
     assert set(granted) == {"kiro_plant", "kiro_control", "kiro_recorder"}
     for proc, g in granted.items():
         assert (g["policy"], g["priority"], g["memory_locked"], g["guard_ms"]) == ("fifo", 40, True, 100.0), proc
+        assert g["guard_by"] == "thread", proc  # each process blocked SIGXCPU before its first thread
         assert not g.get("refused"), proc
     statuses = {}
     for _topic, _schema, _log_ns, _pub_ns, msg in read_messages(bag, topics=["/diagnostics"]):

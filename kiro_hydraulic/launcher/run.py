@@ -131,8 +131,8 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
     t0 = time.perf_counter()
     with contextlib.nullcontext(domain) if domain is not None else claim_domain() as domain_id:
         env = graph_env(domain_id, transport)
+        mask = rt.block_guard_signal()  # the observer's middleware threads inherit it (rt.apply's guard thread)
         try:
-            rt.block_guard_signal()  # the observer's middleware threads inherit it (rt.apply's guard thread)
             observer = GraphObserver(domain_id)  # first: the nodes wait for its reader (graph.status_readers)
             # kiro run's statuses (injections) must reach a recorder beside a FIFO graph: this process runs the
             # run at the recorder's priority (it blocks in observer.spin between passes), and normally after it
@@ -192,6 +192,7 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
             stop({n: p for n, p in procs.items() if n != "kiro_recorder"}, idle=idle)
             stop(procs, idle=idle)
             rt.release()
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)  # the caller's mask back (a test runner, a script)
             if observer is not None:
                 # a process that exited by itself or on SIGINT sent its nodes' final timing: take it all
                 exited = [n for proc, nodes in processes.items()
