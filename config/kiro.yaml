@@ -72,6 +72,7 @@
       ft_torque_range_nm: 200.0             # assumed: rated torque range of that sensor class
       joint_limit_margin_deg: 5.0           # assumed: the end stops are stiff springs (< 0.1 deg at full load); 5 deg beyond a limit is no real angle
       pressure_min_pa: -1.0e+5              # assumed: vacuum (-1 bar gauge); the model cavitates at -0.95 bar (model/hydraulics.py)
+      fault_clear_s: 0.02                   # assumed: 20 plausible samples end a sensor fault (a stream alternating lie and truth keeps the hold)
       joint_rate_limit_rad_s: 20.0          # assumed: 2x the fastest actuator at full valve opening, no load (rotary joint 6: ~10 rad/s; cylinders ~0.5 m/s, ~3-5 rad/s): docs/decisions/0011
 
     plant:
@@ -158,6 +159,7 @@
       fault_report_period_s: 1.0            # assumed: input faults logged / sent to /diagnostics at most 1 Hz
       extra_subscribers: 0                  # assumed: kiro run sets 1 when the recorder runs
       status_readers: ""                    # assumed: none (kiro run sets kiro_run, its own reader of /diagnostics)
+      trusted_writers: ""                   # assumed: closed: every input only from the topic table's publisher (docs/decisions/0021)
       inject: ""                            # assumed: no fault injection (kiro run --inject drop/delay/freeze sets it)
       realtime_aux_rate_hz: 100.0           # assumed: ground truth / visualisation at 100 Hz in realtime (docs/architecture.md)
       realtime_clock_readers: true          # assumed: the stamp checks (nodes/inputs.py) need sim time; false saves ~3 % CPU

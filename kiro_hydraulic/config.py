@@ -68,6 +68,8 @@ class Param:
             return "fault specs, see description"
         if self.name == "graph.status_readers":
             return "ROS node names, comma-separated"
+        if self.name == "graph.trusted_writers":
+            return "NODE or TOPIC:NODE entries, comma-separated"
         if self.choices:
             return "one of " + ", ".join(self.choices)
         if self.kind is bool:
@@ -149,6 +151,8 @@ SCHEMA: tuple[Param, ...] = (
             "[deg]"),
     _p("sensors.pressure_min_pa", F, "lowest plausible chamber pressure, gauge (the highest: 1.5 x supply "
        "pressure) [Pa]", None, -1e6, 0),
+    _nonneg("sensors.fault_clear_s", "a sensor fault ends after plausible samples spanning this long (stamps; "
+            "unstamped chamber_pressures: as many samples as plant.dt_s periods), not at the first one [s]"),
     _pos("sensors.joint_rate_limit_rad_s", "fastest joint motion an actuator can make: a larger jump between two "
          "encoder samples (per second of stamp difference) is a sensor fault [rad/s]"),
     # plant and estimator
@@ -243,6 +247,9 @@ SCHEMA: tuple[Param, ...] = (
     _p("graph.status_readers", str, "comma-separated names of nodes outside the graph (kiro run: its own kiro_run) "
        "whose /diagnostics reader every node has discovered before the first step, so that the node's final "
        "timing status is acknowledged to them before it exits; empty: none"),
+    _p("graph.trusted_writers", str, "writers a node takes inputs from besides the node the topic table names as "
+       "the topic's publisher, comma-separated: NODE (every input topic) or TOPIC:NODE; NODE relative to the graph's "
+       "namespace or /fully/qualified; empty: only the table's publishers (the default, closed)"),
     _p("graph.inject", str, "fault injection in the publishing node, comma-separated: drop:TOPIC@T[:FRACTION[:DUR]], "
        "delay:TOPIC@T:SECONDS[:DUR] (realtime only), freeze:TOPIC@T[:DUR], "
        "offset:TOPIC@T:VALUE[:DUR] (joint_states / wrench / chamber_pressures: VALUE added to every angle [rad] / "
@@ -474,6 +481,10 @@ def _cross_checks(v: Mapping[str, Any]) -> None:
         fail("graph.status_readers", f"is not allowed: '{bad[0]}' is not a ROS node name (letters, digits and "
              "underscores, not starting with a digit)")
     try:
+        trusted_writers(v["graph.trusted_writers"])
+    except ConfigError as err:
+        fail("graph.trusted_writers", f"is not allowed: {err}")
+    try:
         faults = parse_faults(v["graph.inject"])
     except ConfigError as err:
         fail("graph.inject", f"is not allowed: {err}")
@@ -526,6 +537,38 @@ NODE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 def status_readers(text: str) -> tuple[str, ...]:
     """The node names of ``graph.status_readers`` (``"kiro_run, tool"`` -> ("kiro_run", "tool"))."""
     return tuple(n.strip() for n in text.split(",") if n.strip())
+
+
+WRITER_NAME = re.compile(r"/?([A-Za-z_][A-Za-z0-9_]*/)*[A-Za-z_][A-Za-z0-9_]*")
+"""A ROS node name, relative or fully qualified (``my_ft_driver``, ``/sensors/my_ft_driver``)."""
+
+
+def input_topics() -> tuple[str, ...]:
+    """The topics a graph node reads from a writer of the topic table (writer trust: nodes/writers.py)."""
+    from kiro_hydraulic import topics as T
+
+    return tuple(t.name for t in T.TOPICS if t.readers and t.publisher.startswith("kiro_"))
+
+
+def trusted_writers(text: str) -> dict[str, tuple[str, ...]]:
+    """``graph.trusted_writers`` -> {topic: node names} (``"my_ft:wrench, replay"`` -> wrench: (my_ft, replay), every
+    other input topic: (replay,)); :class:`ConfigError` ('item': why)."""
+    topics = input_topics()
+    out: dict[str, tuple[str, ...]] = {t: () for t in topics}
+    for item in (text or "").split(","):
+        item = item.strip()
+        if not item:
+            continue
+        topic, _, name = item.rpartition(":")
+        topic = topic.strip().lstrip("/")
+        name = name.strip()
+        if not WRITER_NAME.fullmatch(name):
+            raise ConfigError(f"'{item}': '{name}' is not a ROS node name")
+        if topic and topic not in topics:
+            raise ConfigError(f"'{item}': '{topic}' is not an input topic of the graph (one of {', '.join(topics)})")
+        for t in ([topic] if topic else topics):
+            out[t] = tuple(dict.fromkeys(out[t] + (name,)))
+    return out
 
 
 def parse_faults(text: str) -> tuple[Fault, ...]:

@@ -221,7 +221,8 @@ TOPICS: tuple[Topic, ...] = (
     Topic(DIAGNOSTICS, msgdefs.DIAGNOSTIC_ARRAY, "every node", "on change + 1 Hz",
           "contact-loss fault (impedance: ERROR once β switches, armed state); valve watchdog (plant: ERROR); "
           "dropped inputs (WARN `<node>: inputs`); sensor faults (ERROR `<node>: sensor fault`); foreign "
-          "valve_command writers (plant: ERROR `kiro_plant: command integrity`); loop timing (`<node>: timing`)",
+          "writers of an input (ERROR `<node>: input integrity`; valve_command: `kiro_plant: command integrity`); "
+          "loop timing (`<node>: timing`)",
           readers=(PLANT,), encode=cdr.encode_diagnostic_array),
     Topic(CLOCK, msgdefs.CLOCK, PLANT, "1 kHz (lockstep)", "sim time", "best_effort, volatile, keep_last 1",
           encode=_clock),

@@ -2,17 +2,22 @@
 
     python test/publish_hostile.py PLAN_JSON
 
-PLAN_JSON: {"stamps_at": T, "rogue_at": T, "rogue_s": D, "fuzz_at": T or null, "fuzz_until": T,
-"fuzz_per_topic": N, "seed": S, "rt_priority": P}; times are sim time [s] read from /clock. Waits (≤ 60 s) until every
-topic it writes has its graph readers matched (on its side; at the end it waits for the readers'
-acknowledgements, so every sample reaches a reader that matched it later, by repair), then, each phase
-once sim time reaches it (P > 0: the process was started at SCHED_FIFO priority P, a realtime graph's;
-here every thread gets it, with the graph's runaway guard, kiro_hydraulic/rt.py, at 1 s):
+PLAN_JSON: {"stamps_at": T, "rogue_at": T, "rogue_s": D, "forge_at": T, "forge_s": D, "forge_node": NAME,
+"fuzz_at": T or null, "fuzz_until": T, "fuzz_per_topic": N, "seed": S, "rt_priority": P}; times are sim time [s] read
+from /clock; a phase whose time is missing or null is left out. Two nodes: ``publish_hostile`` writes the stamp lies
+and the fuzz (a test trusts it with graph.trusted_writers, so that they reach the decoders), and a second node
+(``forge_node``, default ``rogue_writer``; ``kiro_plant`` makes it a second plant) writes the rogue and the forged
+sensor, which no graph node may take (nodes/writers.py). Waits (≤ 60 s) until every topic it writes has its graph
+readers matched (on its side; at the end it waits for the readers' acknowledgements, so every sample reaches a
+reader that matched it later, by repair), then, each phase once sim time reaches it (P > 0: the process was started
+at SCHED_FIFO priority P, a realtime graph's; here every thread gets it, with the graph's runaway guard,
+kiro_hydraulic/rt.py, at 1 s):
 
 * stamps: on joint_states and wrench, a copy of a valid message stamped +10 000 s ahead of sim time,
   one stamped −10 000 s from it (a negative stamp) and one 0.5 s behind it (3 per topic);
 * rogue: valve_command at ±100 V (alternating), ≈ 6 kHz (bursts of 6 per ms of wall time), stamped
   with the newest sim time, for D s of sim time;
+* forge: a wrench of +1e9 N in x, stamped with the newest sim time, ≈ 6 kHz, for D s of sim time;
 * fuzz: N mutated payloads per topic (valves_enabled: no extended ones, Fast DDS will not send more
   than the 8 bytes of that bounded type) on every topic the nodes subscribe to except /clock (see
   ``mutations``), 10 per topic every 20 ms (500/s: a reader's 1000-deep queue holds 2 s of them, so
@@ -126,13 +131,17 @@ def main():
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)  # what the valves_enabled readers ask for
     pubs = {t: node.create_publisher(message_class(s), t, latched if t == "valves_enabled" else 1000)
             for t, s in TYPES.items()}
+    other = rclpy.create_node(plan.get("forge_node") or "rogue_writer", context=node.context)
+    rogue = other.create_publisher(message_class(TYPES["valve_command"]), "valve_command", 1000)
+    forged = other.create_publisher(message_class(TYPES["wrench"]), "wrench", 1000)
     if plan.get("rt_priority"):
         got = rt.apply({"policy": "fifo", "priority": int(plan["rt_priority"]), "guard_ms": 1000.0})
         assert not got.refused, got.refused
     extra = int(plan.get("extra_readers", 1))
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and any(p.get_subscription_count() < READERS[t] + extra
-                                              for t, p in pubs.items()):
+                                              for t, p in [*pubs.items(), ("valve_command", rogue),
+                                                           ("wrench", forged)]):
         time.sleep(0.05)
     ready_s = now["ns"] / NS  # sim time when every reader had matched (the phases need it before stamps_at)
     sent: dict[str, dict[str, int]] = {}
@@ -146,27 +155,35 @@ def main():
         while now["ns"] < t_s * NS:
             time.sleep(0.001)
 
-    wait_until(plan["stamps_at"])
-    t = now["ns"]
-    for topic in ("joint_states", "wrench"):
-        send(topic, "ahead", valid(topic, t + 10_000 * NS, rng))
-        neg = bytearray(valid(topic, 0, rng))
-        neg[4:8] = int(t // NS - 10_000).to_bytes(4, "little", signed=True)
-        send(topic, "negative", bytes(neg))
-        send(topic, "behind", valid(topic, t - NS // 2, rng))
-    wait_until(plan["rogue_at"])
-    rogue_from_s = now["ns"] / NS
-    end = (plan["rogue_at"] + plan["rogue_s"]) * NS
-    n_rogue, w0, volt = 0, time.perf_counter(), 100.0
-    while now["ns"] < end:
-        while n_rogue < 6000 * (time.perf_counter() - w0):  # 6 kHz on average (bursts after a late wake-up)
-            volt = -volt
-            pubs["valve_command"].publish(cdr.encode_joint_state(now["ns"], "", JOINT_NAMES, (), (),
-                                                                 np.full(6, volt)))
-            n_rogue += 1
-        time.sleep(0.0005)
-    rogue_hz = n_rogue / max(time.perf_counter() - w0, 1e-9)
-    sent["valve_command"] = {"rogue": n_rogue}
+    if plan.get("stamps_at") is not None:
+        wait_until(plan["stamps_at"])
+        t = now["ns"]
+        for topic in ("joint_states", "wrench"):
+            send(topic, "ahead", valid(topic, t + 10_000 * NS, rng))
+            neg = bytearray(valid(topic, 0, rng))
+            neg[4:8] = int(t // NS - 10_000).to_bytes(4, "little", signed=True)
+            send(topic, "negative", bytes(neg))
+            send(topic, "behind", valid(topic, t - NS // 2, rng))
+    report = {}
+    for phase, pub in (("rogue", rogue), ("forge", forged)):
+        if plan.get(f"{phase}_at") is None:
+            continue
+        wait_until(plan[f"{phase}_at"])
+        report[f"{phase}_from_s"] = now["ns"] / NS
+        end = (plan[f"{phase}_at"] + plan[f"{phase}_s"]) * NS
+        n, w0, volt = 0, time.perf_counter(), 100.0
+        while now["ns"] < end:
+            while n < 6000 * (time.perf_counter() - w0):  # 6 kHz on average (bursts after a late wake-up)
+                volt = -volt
+                if phase == "rogue":
+                    pub.publish(cdr.encode_joint_state(now["ns"], "", JOINT_NAMES, (), (), np.full(6, volt)))
+                else:
+                    pub.publish(cdr.encode_wrench_stamped(now["ns"], "base_link", [1e9, 0.0, 0.0], np.zeros(3)))
+                n += 1
+            time.sleep(0.0005)
+        report[f"{phase}_hz"] = round(n / max(time.perf_counter() - w0, 1e-9))
+        sent["valve_command" if phase == "rogue" else "wrench"] = {
+            **sent.get("valve_command" if phase == "rogue" else "wrench", {}), phase: n}
     if plan.get("fuzz_at") is not None:
         wait_until(plan["fuzz_at"])
         streams = {tp: mutations(tp, rng, plan["fuzz_per_topic"]) for tp in TYPES}
@@ -184,9 +201,8 @@ def main():
             time.sleep(max(0.0, 0.02 - (time.perf_counter() - tick)))
     # every reader has every sample (one that matched us only on our side gets them repaired at its match);
     # waited for only now: the phases are timed in sim time, and a slow acknowledgement must not eat one
-    acked = acknowledged(list(pubs.values()))
-    print(json.dumps({"sent": sent, "rogue_hz": round(rogue_hz), "acked": acked, "ready_s": ready_s,
-                      "rogue_from_s": rogue_from_s}), flush=True)
+    acked = acknowledged(list(pubs.values()) + [rogue, forged])
+    print(json.dumps({"sent": sent, "acked": acked, "ready_s": ready_s, **report}), flush=True)
     os._exit(0)  # the spin thread is still in rclpy: a normal interpreter exit aborts in its destructor
 
 

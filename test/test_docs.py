@@ -76,7 +76,7 @@ def test_architecture_qos_table_is_the_code():
     for name, qos in named:
         assert _qos_text(getattr(node_qos, name)) == qos, name
     realtime = [r for r in rows if "realtime" in r[0]]
-    assert realtime and all(r[1].strip() in ("`LATEST`", "`ENCODER_CHAIN`") for r in realtime)
+    assert realtime and all(r[1].strip() in ("`NEWEST`", "`ENCODER_CHAIN`") for r in realtime)
     encoders = [r for r in realtime if "joint_states" in r[0] and "chamber_pressures" not in r[0]]
     assert [r[1].strip() for r in encoders] == ["`ENCODER_CHAIN`"], "the controller's joint_states row"
 

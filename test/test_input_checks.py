@@ -22,6 +22,8 @@ from kiro_hydraulic.nodes.faults import offset_message
 
 CFG = load_config("step_wall")
 DT = 1_000_000
+CLEAR = round(CFG["sensors.fault_clear_s"] * 1e9 / DT)
+"""Plausible periods after a sensor lie that still belong to the fault (nodes/inputs.py, the hysteresis)."""
 Q0 = Plant(CFG).initial_state()[:6]
 
 
@@ -79,12 +81,56 @@ def test_wrench_beyond_the_rated_range_is_a_sensor_fault_reported_once_and_clear
         assert guard.check("wrench", _wrench(k * DT, [1e9, 0, 0])) is None
         assert isinstance(guard.bad, inputs.Implausible) and guard.bad.stamp_ns == k * DT
     assert guard.faults == {"wrench": "force beyond rated range"}
-    assert guard.check("wrench", _wrench(5 * DT, [1999.0, 0, 0])) is not None
+    clear = round(CFG["sensors.fault_clear_s"] * 1e9 / DT)  # the fault ends after this long of plausible stamps
+    assert clear == 20
+    for k in range(5, 5 + clear):  # plausible (at the rated range): used, but the fault holds until the run is long
+        assert guard.check("wrench", _wrench(k * DT, [1999.0, 0, 0])) is not None
+        assert guard.faults == {"wrench": "force beyond rated range"}, k
+    assert guard.check("wrench", _wrench((5 + clear) * DT, [1999.0, 0, 0])) is not None
     assert guard.faults == {} and guard.counts["wrench: force beyond rated range"] == 3 and guard.dropped == 3
     faults = [st for st in g.diag if st[1] == "test_node: sensor fault"]
     assert [st[0] for st in faults] == [2, 0], faults  # one ERROR when it starts, one OK when it ends
-    assert guard.check("wrench", cdr.encode_wrench_stamped(6 * DT, "base_link", np.zeros(3), [0, 201.0, 0])) is None
+    assert guard.check("wrench", cdr.encode_wrench_stamped(99 * DT, "base_link", np.zeros(3), [0, 201.0, 0])) is None
     assert guard.bad.reason == "torque beyond rated range"
+
+
+def test_a_stream_that_alternates_lie_and_truth_stays_in_one_sensor_fault_until_20_ms_of_truth():
+    """Hysteresis: every plausible sample of a faulty stream is used, but only a run of them spanning
+    sensors.fault_clear_s ends the fault; a lie in between starts the run again. One ERROR, one OK."""
+    g = FakeNode()
+    guard = inputs.InputGuard(g, 1.0, CFG)
+    g.now_ns = 10**12
+    assert guard.check("wrench", _wrench(0, [100.0, 0, 0])) is not None
+    for k in range(1, 1000):  # 1 s of lie, truth, lie, truth ... (the last lie at 999 ms)
+        lie = k % 2 == 1
+        got = guard.check("wrench", _wrench(k * DT, [1e9 if lie else 100.0, 0, 0]))
+        assert (got is None) == lie
+        assert guard.faults, k
+    for k in range(1000, 1020):
+        guard.check("wrench", _wrench(k * DT, [100.0, 0, 0]))
+        assert guard.faults, k
+    guard.check("wrench", _wrench(1020 * DT, [100.0, 0, 0]))
+    assert not guard.faults
+    assert [st[0] for st in g.diag if st[1] == "test_node: sensor fault"] == [2, 0]
+    assert guard.counts["wrench: force beyond rated range"] == 500
+
+
+def test_an_unstamped_faulty_stream_ends_its_fault_after_as_many_plausible_samples_as_periods():
+    g = FakeNode()
+    guard = inputs.InputGuard(g, 1.0, CFG)
+    ok = np.full(12, 0.5 * CFG["hydraulics.supply_pressure_pa"])
+    assert guard.check("chamber_pressures", cdr.encode_float64_multi_array(np.full(12, 1e12))) is None
+    for n in range(1, 22):
+        assert guard.check("chamber_pressures", cdr.encode_float64_multi_array(ok)) is not None
+        assert bool(guard.faults) == (n < 21), n
+
+
+def test_with_fault_clear_s_zero_the_first_plausible_sample_ends_the_fault():
+    g = FakeNode()
+    guard = inputs.InputGuard(g, 1.0, load_config("step_wall", overrides={"sensors.fault_clear_s": 0.0}))
+    g.now_ns = 10 * DT
+    assert guard.check("wrench", _wrench(1 * DT, [1e9, 0, 0])) is None and guard.faults
+    assert guard.check("wrench", _wrench(2 * DT, [100.0, 0, 0])) is not None and not guard.faults
 
 
 def test_pressures_below_the_floor_or_above_one_and_a_half_supply_are_sensor_faults():
@@ -111,11 +157,13 @@ def test_joint_states_30_degrees_off_are_rejected_until_the_real_angles_return()
         assert guard.check("joint_states", _js(k * DT, off)) is None, k
         assert guard.bad.reason == "angle jump beyond joint rate limit"
     back = q + 1e-4  # the held arm barely moved meanwhile
-    assert guard.check("joint_states", _js(201 * DT, back)) is not None
-    assert guard.faults == {} and guard.counts == {"joint_states: angle jump beyond joint rate limit": 200}
+    for k in range(201, 222):  # 20 ms of plausible samples end the fault
+        assert guard.check("joint_states", _js(k * DT, back)) is not None
+        assert bool(guard.faults) == (k < 221), k
+    assert guard.counts == {"joint_states: angle jump beyond joint rate limit": 200}
     beyond = back.copy()
     beyond[4] = np.radians(CFG["robot.joint_upper_deg"][4] + CFG["sensors.joint_limit_margin_deg"] + 0.1)
-    assert guard.check("joint_states", _js(202 * DT, beyond)) is None
+    assert guard.check("joint_states", _js(222 * DT, beyond)) is None
     assert guard.bad.reason == "angle beyond joint limit"
 
 
@@ -255,8 +303,8 @@ def test_every_fuzzed_payload_is_dropped_and_counted_by_the_controller(ros_conte
 def test_a_fault_on_any_sensor_the_law_reads_centres_the_valves_until_that_sensor_is_plausible(ros_context):
     """Lockstep controller, a joint reference 0.05 rad off so the law commands something: a period whose wrench
     (1e9 N), chamber pressures (10x supply) or encoder angles (+30 deg) are implausible gets u = 0 exactly (the
-    valves centred) although the period is computed with the last good values; the next plausible period gets
-    the law's command again."""
+    valves centred) although the period is computed with the last good values, and so do the plausible periods
+    until the fault ends (sensors.fault_clear_s: 20 of them); the next one gets the law's command again."""
     from kiro_hydraulic.nodes.controller_node import SENSORS, ControllerNode
 
     assert set(SENSORS) == {T.JOINT_STATES, T.WRENCH, T.CHAMBER_PRESSURES}
@@ -285,6 +333,9 @@ def test_a_fault_on_any_sensor_the_law_reads_centres_the_valves_until_that_senso
             k += 1
         assert not np.any(period(k, **lie)), (lie, us[-1])
         k += 1
+        for _ in range(CLEAR):  # the fault lasts until sensors.fault_clear_s of plausible samples: still centred
+            assert not np.any(period(k)), (lie, k, us[-1])
+            k += 1
         assert np.abs(period(k)).max() > 1e-3, lie
         k += 1
     node.loop.close()
@@ -322,9 +373,9 @@ def test_realtime_controller_reports_a_faulty_wrench_as_a_sensor_fault_not_as_st
     events = [(lv, name) for lv, name, *_ in diags if "stale" in name or "sensor fault" in name]
     assert events == [(2, "kiro_controller: sensor fault")], events
     assert node.guard.counts["wrench: force beyond rated range"] == 3 * timeout
-    assert period(100 + 3 * timeout, 100.0)  # plausible again: OK, still fresh
-    assert diags[-1][:2] == (0, "kiro_controller: sensor fault")
-    k0 = 101 + 3 * timeout
+    assert all(period(k, 100.0) for k in range(100 + 3 * timeout, 101 + 3 * timeout + CLEAR))  # fresh throughout
+    assert diags[-1][:2] == (0, "kiro_controller: sensor fault")  # plausible for fault_clear_s: OK
+    k0 = 101 + 3 * timeout + CLEAR
     silent = [period(k) for k in range(k0, k0 + 2 * timeout)]  # no wrench at all: stale after the timeout
     assert silent.index(False) == timeout, silent.index(False)
     assert diags[-1][:2] == (1, "kiro_controller: stale input") and node.guard.counts["wrench: stale"] == 1
@@ -380,37 +431,27 @@ def test_realtime_latency_is_counted_once_per_encoder_sample_at_its_first_comman
 
 
 @pytest.mark.graph  # in-process nodes: an rclpy context
-def test_the_plant_applies_only_the_controllers_commands_and_a_command_beyond_the_limit_is_a_counted_warn(
-        ros_context):
-    """Command integrity (plant_node.on_command), in-process: the writer is told by its DDS GID. A command of
-    kiro_controller's writer beyond ±hydraulics.valve_voltage_limit_v is not applied (not just saturated):
-    counted, WARN on /diagnostics; any other writer's samples are never applied, whatever their values."""
+def test_the_plant_refuses_a_command_beyond_the_valve_limit_as_a_counted_warn(ros_context):
+    """plant_node.on_command, in-process: a command of kiro_controller's writer beyond ±hydraulics.valve_voltage_limit_v
+    is not applied (not just saturated): counted, WARN on /diagnostics. (Who may write it: test_writer_trust.py.)"""
     from kiro_hydraulic.nodes.plant_node import PlantNode
 
     node = PlantNode(None)
     diags = []
     node.publish_diag = diags.extend
-    ours, rogue, unknown = b"\x01" * 16, b"\x02" * 16, b"\x03" * 16
-    node.trusted = {ours}
-    node.foreign = {rogue: "/publish_hostile"}
-    node._next_refresh = float("inf")  # no discovery look-up in-process: an unknown writer stays unverified
     node.k = 5
     limit = CFG["hydraulics.valve_voltage_limit_v"]
 
-    def command(gid, u, k=5):
+    def command(u, k=5):
         node.on_command(cdr.encode_joint_state(k * DT, "", JOINT_NAMES, (), (), np.full(6, u)),
-                        {"publisher_gid": gid, "source_timestamp": 1})
+                        {"publisher_gid": b"\x01" * 16, "source_timestamp": 1})
 
-    command(ours, 2 * limit)
-    command(ours, -limit * 1.001)
-    command(rogue, 3.0)  # plausible values: refused for who sent them
-    command(rogue, 100.0)
-    command(unknown, -3.0)
+    command(2 * limit)
+    command(-limit * 1.001)
     assert node.cmd is None and not node.heard_cmd
-    assert node.guard.counts == {"valve_command: beyond valve limit": 2, "valve_command: foreign publisher": 2,
-                                 "valve_command: unverified publisher": 1}
+    assert node.guard.counts == {"valve_command: beyond valve limit": 2}
     assert diags and diags[0][0] == 1 and diags[0][1] == "kiro_plant: inputs"  # WARN at the first one
-    command(ours, limit)  # at the limit: applied
+    command(limit)  # at the limit: applied
     assert node.heard_cmd and np.array_equal(node.cmd[0], np.full(6, limit))
     node.loop.close()
     node.node.destroy_node()

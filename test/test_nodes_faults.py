@@ -39,8 +39,11 @@ EXPECTED = {  # node -> malformed messages it subscribes to per round (publish_b
     "kiro_estimator": 3,  # joint_states x3
     "kiro_controller": 3 + 1 + 1 + 1 + 1,  # joint_states x3, wrench, estimate, reference, pressures
     "kiro_impedance": 3 + 1,  # joint_states x3, wrench
-    "kiro_plant": 1,  # reference (its valve_command x2 come from a writer that is not the controller: never decoded)
+    "kiro_plant": 1 + 2,  # reference, valve_command x2
 }
+TRUSTED = "publish_bad"
+"""graph.trusted_writers of the run: the nodes take the bad messages' writer as one of their own (nodes/writers.py), so
+that its messages reach the decoders; an untrusted writer's are refused before decoding (test_nodes_hostile.py)."""
 
 
 def _diag_values(bufs) -> dict[str, list[dict]]:
@@ -60,7 +63,7 @@ def test_malformed_messages_from_another_process_are_dropped_counted_and_reporte
     # publisher late gets its messages by repair, at the writer's next heartbeat: up to 3 s later)
     duration = 6.0
     cfg = load_config("step_wall", overrides={"scenario.duration_s": duration, "graph.extra_subscribers": 1,
-                                              "graph.fault_report_period_s": 0.2})
+                                              "graph.fault_report_period_s": 0.2, "graph.trusted_writers": TRUSTED})
     result: dict = {}
     with claim_domain() as domain, Probe(domain) as probe:
         th = threading.Thread(target=lambda: result.update(run_graph(cfg, None, tmp_path, domain=domain)),
@@ -87,10 +90,9 @@ def test_malformed_messages_from_another_process_are_dropped_counted_and_reporte
         dropped = max(int(r["dropped"]) for r in reports[node])
         assert dropped == per_round * ROUNDS, f"{node}: {dropped} dropped, sent {per_round * ROUNDS}"
         assert all(r["level"] == 1 for r in reports[node] if int(r["dropped"]))
-    plant = max(reports["kiro_plant"], key=lambda r: int(r.get("valve_command: foreign publisher", 0))
-                + int(r.get("valve_command: unverified publisher", 0)))
-    assert int(plant.get("valve_command: foreign publisher", 0)) + int(
-        plant.get("valve_command: unverified publisher", 0)) == 2 * ROUNDS, plant
+    plant = max(reports["kiro_plant"], key=lambda r: int(r["dropped"]))
+    assert int(plant.get("valve_command: non-finite", 0)) + int(plant.get("valve_command: wrong length", 0)) == \
+        2 * ROUNDS, plant
     ctl = max(reports["kiro_controller"], key=lambda r: int(r["dropped"]))
     assert int(ctl["joint_states: wrong joint names"]) == ROUNDS and int(ctl["joint_states: wrong length"]) == ROUNDS
     assert int(ctl["chamber_pressures: wrong length"]) == ROUNDS and int(ctl["wrench: non-finite"]) == ROUNDS
@@ -286,11 +288,16 @@ def test_realtime_impedance_holds_every_faulty_period_even_when_the_fault_ended_
     joints(190)
     wrench(189)
     wrench(190)
+    clear = round(float(node.cfg["sensors.fault_clear_s"]) * 1e9 / dt)  # plausible periods the fault still holds
+    for k in range(191, 191 + clear + 5):
+        joints(k)
+        wrench(k)
     by_stamp = {r.header.stamp.sec * 10**9 + r.header.stamp.nanosec: r for r in refs}
-    for k in range(100, 190):  # the reference for period k is stamped k + 1
+    for k in range(100, 190 + clear):  # the reference for period k is stamped k + 1
         r = by_stamp[(k + 1) * dt]
         assert not np.any(r.velocity) and not np.any(r.effort), (k, r.velocity)
-    assert np.any(by_stamp[191 * dt].velocity) or np.any(by_stamp[191 * dt].effort)  # running again after
+    again = by_stamp[(191 + clear) * dt]  # the fault ended at 190 + clear: running again
+    assert np.any(again.velocity) or np.any(again.effort)
     assert not [d for d in diags if "stale" in d[1]], [d[:3] for d in diags if "stale" in d[1]]
     counts = node.guard.counts
     assert counts.get("joint_states: angle beyond joint limit", 0) + counts.get(

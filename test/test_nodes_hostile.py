@@ -46,6 +46,9 @@ from kiro_hydraulic.cli.main import simulate
 from kiro_hydraulic.config import load_config
 from kiro_hydraulic.launcher.domain import claim_domain
 from kiro_hydraulic.launcher.run import run_graph
+from kiro_hydraulic.sim.bag_summary import summary_from_bag
+
+TIMING_KEYS = ("sim_time_s", "wall_time_s", "realtime_factor", "wall_time_total_s", "bag")
 
 NS = 1_000_000_000
 INJECT = "offset:wrench@3.0:1e9:0.1,offset:joint_states@3.6:0.5236:0.1"
@@ -53,24 +56,35 @@ PLAN = {"stamps_at": 1.6, "rogue_at": 1.7, "rogue_s": 0.3, "fuzz_at": None, "fuz
         "fuzz_per_topic": 450, "seed": 14}
 FAULTS = {"wrench 1e9 N": (3.0, 0.1), "joint_states +30 deg": (3.6, 0.1)}
 LIMIT_M = 0.005
+CREEP_M_S = 0.013
+"""[m/s] How fast the tool creeps in case 1 contact with the valves centred (internal leakage; README)."""
 SUBSCRIBED = {  # node -> the topics publish_hostile.py writes that it reads (valve_command: see the plant)
     "kiro_estimator": ("joint_states",),
     "kiro_controller": ("joint_states", "wrench", "joint_states_estimated", "joint_reference", "chamber_pressures",
                         "valves_enabled"),
     "kiro_impedance": ("joint_states", "wrench", "valves_enabled"),
-    "kiro_plant": ("joint_reference",),
+    "kiro_plant": ("joint_reference", "valve_command"),
 }
 TOPICS_READ = ("joint_states", "wrench", "joint_states_estimated", "joint_reference", "chamber_pressures",
-               "valves_enabled")
+               "valves_enabled", "valve_command")
+FORGED = np.array([1e9, 0.0, 0.0, 0.0, 0.0, 0.0])
+"""The forged wrench publish_hostile.py's second node writes [N, N·m]."""
+FOREIGN = ("rogue", "forge")
+"""The phases of publish_hostile.py's second node, which no graph node takes (nodes/writers.py)."""
 INJECTED = {"joint_states": 100, "wrench": 100}  # samples of each offset fault (0.1 s at 1 kHz, lockstep)
 
 pytestmark = pytest.mark.graph  # starts the node graph (kiro run / run_graph)
 
 
-def run_hostile(tmp_path, mode: str, duration: float, plan: dict):
+TRUSTED = "publish_hostile"
+"""graph.trusted_writers of the hostile runs: the stamp lies and the fuzz come from a writer the nodes are told to
+trust, so that they reach the decoders; the rogue and the forged wrench come from one they are not."""
+
+
+def run_hostile(tmp_path, mode: str, duration: float, plan: dict, inject: str = INJECT, trusted: str = TRUSTED):
     cfg = load_config("step_wall", overrides={"scenario.duration_s": duration, "graph.extra_subscribers": 1,
-                                              "graph.fault_report_period_s": 0.2, "graph.inject": INJECT,
-                                              "graph.mode": mode})
+                                              "graph.fault_report_period_s": 0.2, "graph.inject": inject,
+                                              "graph.mode": mode, "graph.trusted_writers": trusted})
     # realtime: the graph runs at its real-time priority (rt.enabled, the default) and so does the hostile
     # publisher, from its first instruction on. At normal priority a FIFO graph on a saturated machine starved it
     # so long that the plant never saw its writer (decision 0010, "Restarts"); one priority below the graph's it
@@ -92,10 +106,12 @@ def run_hostile(tmp_path, mode: str, duration: float, plan: dict):
         th.join(timeout=300)
     assert pub.returncode == 0 and '"sent"' in out, (out, err[-3000:])
     report = json.loads(out.strip().splitlines()[-1])
-    print(f"{mode}: the hostile publisher was ready at sim time {report['ready_s']:.3f} s, its rogue began at "
-          f"{report['rogue_from_s']:.3f} s")
-    assert report["ready_s"] < plan["stamps_at"], f"the hostile publisher was late: ready at {report['ready_s']} s"
-    assert report["rogue_from_s"] < plan["rogue_at"] + 0.5 * plan["rogue_s"], f"the rogue was late: {report}"
+    print(f"{mode}: the hostile publisher was ready at sim time {report['ready_s']:.3f} s; {report}")
+    first = min(plan[k] for k in ("stamps_at", "rogue_at", "forge_at") if plan.get(k) is not None)
+    assert report["ready_s"] < first, f"the hostile publisher was late: ready at {report['ready_s']} s"
+    for phase in ("rogue", "forge"):
+        if plan.get(f"{phase}_at") is not None:
+            assert report[f"{phase}_from_s"] < plan[f"{phase}_at"] + 0.5 * plan[f"{phase}_s"], f"{phase} late: {report}"
     assert not th.is_alive() and result, "the graph did not finish"
     # no node died: run_graph raises when one exits before the plant has finished; at the stop a node busy on a
     # loaded machine may miss the SIGINT grace and get kiro run's SIGTERM (-15), which is not the input's doing
@@ -114,6 +130,52 @@ def statuses(msgs) -> list[tuple[int, str, str, dict]]:
             level = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level)
             out.append((level, st.name, st.message, {kv.key: kv.value for kv in st.values}))
     return out
+
+
+def stamped_statuses(msgs) -> list[tuple[int, int, str, str, dict]]:
+    """(stamp [ns], level, name, message, values) of every status on /diagnostics in the bag."""
+    cls = message_class("diagnostic_msgs/msg/DiagnosticArray")
+    out = []
+    for buf in msgs[T.DIAGNOSTICS]:
+        arr = deserialize_message(buf, cls)
+        ns = arr.header.stamp.sec * NS + arr.header.stamp.nanosec
+        for st in arr.status:
+            level = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level)
+            out.append((ns, level, st.name, st.message, {kv.key: kv.value for kv in st.values}))
+    return out
+
+
+def hold_time_s(sts, node: str, topic: str, lo_ns: int, hi_ns: int) -> float:
+    """[s of sim time] How long ``node`` was in a sensor fault of ``topic`` within [lo, hi): the spans from each
+    ERROR ``<node>: sensor fault`` to its OK, by their stamps."""
+    total, since = 0, None
+    for ns, level, name, _m, values in sts:
+        if name != f"{node}: sensor fault" or values.get("topic") != topic:
+            continue
+        if level == 2 and since is None:
+            since = ns
+        elif level == 0 and since is not None:
+            total += max(0, min(ns, hi_ns) - max(since, lo_ns))
+            since = None
+    return total * 1e-9
+
+
+def check_forged_wrench_refused(msgs, sts, writer: str) -> dict[str, int]:
+    """The forged wrench reached no law: no sensor fault on the wrench in the run, one ERROR input integrity per
+    reader of the wrench naming ``writer``, its samples counted by each and kept in the bag's /wrench/foreign.
+    Returns the foreign samples counted per reader."""
+    counted = {}
+    for node in T.readers(T.WRENCH):
+        refused = [m for lv, name, m, v in sts if lv == 2 and name == f"{node}: input integrity"
+                   and v.get("topic") == T.WRENCH]
+        assert len(refused) == 1 and writer in refused[0], (node, refused)
+        counted[node] = int(final_counts(sts, node).get("wrench: foreign publisher", 0))
+        assert counted[node] > 0, node
+    assert len(msgs.get("wrench/foreign", ())) >= max(counted.values()), "the bag keeps the foreign samples apart"
+    assert all(np.array_equal(wire.read_stamped_doubles(b, 6)[1], FORGED) for b in msgs["wrench/foreign"])
+    assert not any(np.array_equal(wire.read_stamped_doubles(b, 6)[1], FORGED) for b in msgs[T.WRENCH]), \
+        "a forged sample in /wrench"
+    return counted
 
 
 def final_counts(sts, node: str) -> dict:
@@ -177,10 +239,33 @@ def check_faults_in_bag(sts, nodes=("kiro_controller", "kiro_impedance", "kiro_e
             levels = [lv for lv, name, _m, v in sts if name == f"{node}: sensor fault" and v.get("topic") == topic]
             assert levels[:1] == [2] and 0 in levels, (node, topic, levels)  # ERROR, then OK when it ended
     foreign = [m for lv, name, m, _v in sts if lv == 2 and name == "kiro_plant: command integrity"]
-    assert foreign and all("foreign valve_command publisher /publish_hostile" in m for m in foreign), foreign
+    assert foreign and all("foreign valve_command publisher /rogue_writer" in m for m in foreign), foreign
     plant = final_counts(sts, "kiro_plant")
     seen = sum(int(plant.get(f"valve_command: {k} publisher", 0)) for k in ("foreign", "unverified"))
     return seen
+
+
+def test_a_second_plant_forging_the_wrench_at_6_khz_for_a_second_changes_nothing_in_lockstep(tmp_path):
+    """Writer trust (nodes/writers.py): a second process whose node is also named kiro_plant writes a 1e9 N wrench
+    at about 6 kHz from 5.0 s to 6.0 s in steady contact. No node takes a sample of it: the run equals the engine's
+    clean run exactly, on every pose and on the summary kiro run prints (read from the recorder's bag)."""
+    duration = 6.3
+    plan = {"forge_at": 5.0, "forge_s": 1.0, "forge_node": "kiro_plant", "seed": 3}
+    cfg, msgs, report, steps = run_hostile(tmp_path, "lockstep", duration, plan, inject="", trusted="")
+    assert report["forge_hz"] > 3000 and report["sent"]["wrench"]["forge"] > 3000, report
+    clean = simulate("step_wall", "tank", {"scenario.duration_s": duration}, out=str(tmp_path / "clean.mcap"))
+    t_ref, x_ref = poses(bag_messages(tmp_path / "clean.mcap")[T.EE_POSE])
+    t, x = poses(msgs[T.EE_POSE])
+    assert np.array_equal(t, t_ref) and np.array_equal(x, x_ref)
+    got = summary_from_bag(tmp_path / "lockstep.mcap", cfg)
+    want = {k: v for k, v in clean.items() if k not in TIMING_KEYS}
+    assert {k: got.get(k) for k in want} == want
+    assert got["lost_samples"] == 0
+    sts = statuses(msgs)
+    assert not [st for st in sts if st[1].endswith(": sensor fault")]
+    counted = check_forged_wrench_refused(msgs, sts, "a second /kiro_plant")
+    print("lockstep: forged wrench", report["forge_hz"], "Hz; foreign samples counted", counted, "; in the bag",
+          len(msgs["wrench/foreign"]), "; summary", {k: got[k] for k in ("force_rmse_contact_N", "max_force_N")})
 
 
 def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_writer_and_fuzzing(tmp_path):
@@ -215,7 +300,18 @@ def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_w
           "mm; tool motion beyond the desired over each sensor fault [mm]:",
           {k: round(v * 1e3, 3) for k, v in moved.items()}, "; deviation at the end (task time paused by the holds)",
           round(float(dev[-1]) * 1e3, 3), "mm; rogue", report["rogue_hz"], "Hz; fuzz", fuzz, "acked", report["acked"])
-    assert dev[fuzzed].max() <= LIMIT_M
+    # The fuzz's absurd chamber_pressures (1e12 Pa, from the trusted test writer: they reach the plausibility check)
+    # are sensor faults of the controller: each centres the valves until 20 ms of plausible pressures
+    # (sensors.fault_clear_s), so through the fuzz the valves are centred for the spans the controller reported, while
+    # the task's set point moves on. The tool then lags the clean run by at most the set point's travel over those
+    # spans, plus the creep of loaded cylinders with centred valves (internal leakage: ≈ 13 mm in the first second
+    # after a trip in case 1, README "Faults and safety"), + 5 mm.
+    held = hold_time_s(stamped_statuses(msgs), "kiro_controller", T.CHAMBER_PRESSURES, 2.1 * NS, 3.0 * NS)
+    speed = float(np.linalg.norm(cfg["task.x_desired_velocity_mm_s"])) * 1e-3 + CREEP_M_S
+    print(f"lockstep: the controller held the valves {held:.3f} s on faulty pressures in the fuzz; allowed "
+          f"deviation {(LIMIT_M + speed * held) * 1e3:.2f} mm")
+    assert 0 < held < 0.8
+    assert dev[fuzzed].max() <= LIMIT_M + speed * held
     assert max(moved.values()) <= LIMIT_M, moved
     assert check_holds(msgs) == sum(round(d / cfg["plant.dt_s"]) for _a, d in FAULTS.values())
     sts = statuses(msgs)
@@ -229,14 +325,16 @@ def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_w
     # witness of what was delivered (its bag holds, beyond the graph's own message per period, what the test
     # publisher got out). Not valves_enabled: its readers are latched and 1 deep (a late joiner wants the newest
     # value only), so of each burst of 10 a node's reader keeps the newest not yet taken: there, at most sent.
-    own = {"valves_enabled": 1}  # the graph's own messages per topic in the bag (the plant's start-up value)
+    # the graph's own messages per topic in the bag (one per period; valves_enabled: the plant's start-up value); the
+    # rogue's valve_command went to the bag's /valve_command/foreign (nodes/recorder_node.py)
+    own = {"valves_enabled": 1}
     delivered = {tp: len(msgs[tp]) - own.get(tp, steps) for tp in TOPICS_READ}
     rows = []
     for node, topics in SUBSCRIBED.items():
         counts = final_counts(sts, node)
         for tp in topics:
             rows.append((node, tp, drops(counts, tp), delivered[tp] + INJECTED.get(tp, 0),
-                         sum(sent.get(tp, {}).values()) + INJECTED.get(tp, 0)))
+                         sum(n for k, n in sent.get(tp, {}).items() if k not in FOREIGN) + INJECTED.get(tp, 0)))
         assert int(counts["dropped"]) == sum(r[2] for r in rows if r[0] == node), (node, counts)
     print("dropped / delivered / sent (+ injected) per node and topic:",
           [f"{n} {tp} {got}/{dlv}/{want}" for n, tp, got, dlv, want in rows])
@@ -298,10 +396,12 @@ def check_holds(msgs, windows=FAULTS) -> int:
 
 def test_realtime_graph_holds_against_lying_sensors_bad_stamps_and_a_rogue_writer(tmp_path):
     duration = 4.1
-    cfg, msgs, report, steps = run_hostile(tmp_path, "realtime", duration, PLAN)
+    plan = {**PLAN, "forge_at": 2.05, "forge_s": 0.5}  # a second writer of a 1e9 N wrench, 6 kHz (nodes/writers.py)
+    cfg, msgs, report, steps = run_hostile(tmp_path, "realtime", duration, plan)
     sent = report["sent"]
     t, x = poses(msgs[T.EE_POSE])
-    rogue = {"rogue valve_command": (PLAN["rogue_at"], PLAN["rogue_s"])}
+    rogue = {"rogue valve_command": (PLAN["rogue_at"], PLAN["rogue_s"]),
+             "forged wrench": (plan["forge_at"], plan["forge_s"])}
     faults = {**FAULTS, **rogue}
     # What realtime guarantees whatever the machine's load: no lie reaches a control law. While a sensor lies the
     # graph holds the tool where it was (every joint reference for a faulty period is a hold; the controller
@@ -358,5 +458,16 @@ def test_realtime_graph_holds_against_lying_sensors_bad_stamps_and_a_rogue_write
             int(est.get("joint_states: stamp behind", 0))) == (1, 1, 1), est
     print("realtime:", n_held, "joint references sent for faulty periods, all holds;", seen,
           "rogue samples refused of", sent["valve_command"]["rogue"])
+    # the forged wrench reached no law: refused by writer before any check, so no sensor fault until the plant's own
+    # lie at 3.0 s; its samples counted, reported and kept apart in the bag
+    # (a node stamps a status with the newest period it has seen: the plant's own lie at 3.0 s can read 2.999 s)
+    lo, hi = report["forge_from_s"] * NS, (FAULTS["wrench 1e9 N"][0] - 0.01) * NS
+    st_ns = stamped_statuses(msgs)
+    assert not [(ns, name) for ns, lv, name, _m, _v in st_ns if name.endswith(": sensor fault") and lo <= ns < hi]
+    counted = check_forged_wrench_refused(msgs, sts, "/rogue_writer")
+    trips = [ns for ns, lv, name, _m, _v in st_ns if lv == 2 and name == "kiro_plant: valve watchdog"]
+    in_forge = sum(1 for ns in trips if lo <= ns < lo + plan["forge_s"] * NS)
+    print(f"realtime: forged wrench {report['forge_hz']} Hz from {report['forge_from_s']:.3f} s, {counted} refused; "
+          f"valve watchdog ERRORs {len(trips)} in the run, {in_forge} within the forge's {plan['forge_s']} s")
     # no node stopped: the estimator published up to the end
     assert wire.stamp_ns(msgs[T.ESTIMATED][-1]) >= (duration - 0.1) * NS

@@ -44,7 +44,7 @@ from kiro_hydraulic.model.plant import initial_configuration, resting_pressures
 from kiro_hydraulic.nodes.controller_inputs import MODES
 from kiro_hydraulic.nodes.graph_node import GraphNode
 from kiro_hydraulic.nodes.lifecycle import run_main
-from kiro_hydraulic.nodes.qos import ENCODER_CHAIN, LATCHED, LATEST, RELIABLE
+from kiro_hydraulic.nodes.qos import ENCODER_CHAIN, NEWEST
 
 SENSORS = (T.JOINT_STATES, T.WRENCH, T.CHAMBER_PRESSURES)
 """The sensor streams the law reads: a fault on any of them centres the valves (the safe hold's inner half).
@@ -68,16 +68,15 @@ class ControllerNode(GraphNode):
         self.inner.step(q0, np.zeros(6), p1, p2, np.zeros(6), q0, np.zeros(6), np.zeros(6))  # warm-up
         self.inner.reset()
         self.inputs = MODES[self.mode](self)
-        qos = LATEST if self.mode == "realtime" else RELIABLE
-        i = self.inputs
-        self.listen(T.JOINT_STATES, i.on_joint_states, ENCODER_CHAIN if self.mode == "realtime" else RELIABLE)
-        self.listen(T.CHAMBER_PRESSURES, i.on_pressures, qos)
-        self.listen(T.WRENCH, i.on_wrench, qos)
-        self.listen(T.ESTIMATED, i.on_estimate, qos)
-        self.listen(T.JOINT_REFERENCE, i.on_reference, qos)
+        i = self.inputs  # realtime QoS (lockstep: every sample, GraphNode.listen)
+        self.listen(T.JOINT_STATES, i.on_joint_states, ENCODER_CHAIN)
+        self.listen(T.CHAMBER_PRESSURES, i.on_pressures, NEWEST)
+        self.listen(T.WRENCH, i.on_wrench, NEWEST)
+        self.listen(T.ESTIMATED, i.on_estimate, NEWEST)
+        self.listen(T.JOINT_REFERENCE, i.on_reference, NEWEST)
         self.valves_enabled = True
         self.latency_src_ns: int | None = None  # the joint_states sample the last latency was measured on
-        self.listen(T.VALVES_ENABLED, self.on_valves_enabled, LATCHED)
+        self.listen(T.VALVES_ENABLED, self.on_valves_enabled)
         if self.mode == "realtime":  # the law runs on its own ticks: the inputs are taken then (RealtimeInputs)
             self.loop.set_polled([T.CLOCK, T.JOINT_STATES, T.CHAMBER_PRESSURES, T.WRENCH, T.ESTIMATED,
                                   T.JOINT_REFERENCE])

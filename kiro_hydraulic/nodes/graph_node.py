@@ -20,14 +20,15 @@ from rclpy.node import Node
 from kiro_hydraulic import rt
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import msgdefs
-from kiro_hydraulic.config import parse_faults
+from kiro_hydraulic.config import parse_faults, trusted_writers
 from kiro_hydraulic.nodes.faults import wrap_publishers
 from kiro_hydraulic.nodes.inputs import InputGuard
 from kiro_hydraulic.nodes.join import WAIT_REPORT_S, Joining
 from kiro_hydraulic.nodes.params import declare_config
-from kiro_hydraulic.nodes.qos import RELIABLE, publisher_qos
+from kiro_hydraulic.nodes.qos import EVERY, LATCHED_INPUT, LATCHED_TOPICS, RELIABLE, publisher_qos
 from kiro_hydraulic.nodes.stats import TimingStats
 from kiro_hydraulic.nodes.waitloop import LoopGroup, WaitLoop
+from kiro_hydraulic.nodes.writers import WriterTrust
 
 STAMPED = (msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED)  # header stamp first
 TIMING_LINE = "KIRO_TIMING "
@@ -66,6 +67,9 @@ class GraphNode(Joining):
                                                    publisher_qos(T.DIAGNOSTICS))
         self.stats = TimingStats(self.dt)
         self.guard = InputGuard(self, float(self.cfg["graph.fault_report_period_s"]), self.cfg)
+        self.loop.writers = WriterTrust(self.name, self.node.get_namespace(), self.writers_of,
+                                        trusted_writers(self.cfg["graph.trusted_writers"]), self.guard.note,
+                                        self.report_status)
         self.t_ns = 0  # newest sim time this node has seen [ns]
         # graph.inject: the faults on this node's topics (nodes/faults.py); the publishers are wrapped
         self.faulty = wrap_publishers(self, parse_faults(self.cfg["graph.inject"]), schemas, STAMPED,
@@ -76,15 +80,34 @@ class GraphNode(Joining):
         self._next_diag = time.monotonic() + 1.0
         self._next_wait_report = time.monotonic() + WAIT_REPORT_S
 
-    def listen(self, topic: str, handler, qos=RELIABLE, with_gid: bool = False):
+    def listen(self, topic: str, handler, qos=RELIABLE):
         """A raw subscription of ``topic`` (its message type from the topic table) for ``handler(bytes, info)``,
+        with ``qos`` in realtime; in lockstep :data:`~kiro_hydraulic.nodes.qos.EVERY`, and a latched topic always
+        :data:`~kiro_hydraulic.nodes.qos.LATCHED_INPUT` (both: a foreign flood cannot push a trusted sample out).
         which reads the bytes with ``self.guard.check(topic, buf)`` (the row's decoder). The table must list this
-        node among the topic's ``readers`` (the handshake counts on it) and give the topic a decoder."""
+        node among the topic's ``readers`` (the handshake counts on it) and give the topic a decoder. The handler
+        gets only the samples of the writers nodes/writers.py trusts (the row's publisher); ``info`` has the
+        writer's ``publisher_gid``."""
         if self.name not in T.readers(topic):
             raise ValueError(f"{self.name} reads {topic}, but topics.py does not list it among its readers")
         if topic not in T.DECODE:
             raise ValueError(f"{self.name} reads {topic}, but its row in topics.py has no decoder")
-        return self.loop.subscribe(topic, T.BY_NAME[topic].schema, handler, qos, with_gid=with_gid)
+        if topic in LATCHED_TOPICS:
+            qos = LATCHED_INPUT
+        elif self.mode == "lockstep":
+            qos = EVERY
+        return self.loop.subscribe(topic, T.BY_NAME[topic].schema, handler, qos, trust=topic)
+
+    def writers_of(self, topic: str) -> list[tuple[bytes, str]]:
+        """Discovery: every writer of ``topic`` as (GID, fully qualified node name) (nodes/writers.py)."""
+        infos = self.node.get_publishers_info_by_topic(self.node.resolve_topic_name(topic))
+        return [(bytes(i.endpoint_gid), f"{i.node_namespace.rstrip('/')}/{i.node_name}") for i in infos]
+
+    def report_status(self, level: int, name: str, message: str, values: list) -> None:
+        """One status on /diagnostics, and the same line in the log (ERROR, WARN or INFO by ``level``)."""
+        log = self.node.get_logger()
+        (log.error if level >= 2 else log.warning if level == 1 else log.info)(message)
+        self.publish_diag([(level, name, message, "kiro", values)])
 
     def send(self, topic: str, stamp_ns: int, *values) -> None:
         """Publish ``values`` on ``topic`` with its encoder (``topics.ENCODE``, which the engine's bags use too);

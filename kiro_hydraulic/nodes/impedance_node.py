@@ -51,7 +51,6 @@ from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.graph_node import GraphNode
 from kiro_hydraulic.nodes.lifecycle import run_main
 from kiro_hydraulic.nodes.live import LiveParams
-from kiro_hydraulic.nodes.qos import LATCHED
 
 
 class ImpedanceNode(GraphNode):
@@ -83,7 +82,7 @@ class ImpedanceNode(GraphNode):
         self.live = LiveParams(self, lambda cfg: self.outer.retune(cfg, self.task_t, dry_run=True))
         self.listen(T.JOINT_STATES, self.on_joint_states)
         self.listen(T.WRENCH, self.on_wrench)
-        self.listen(T.VALVES_ENABLED, self.on_valves_enabled, LATCHED)
+        self.listen(T.VALVES_ENABLED, self.on_valves_enabled)
 
     def on_valves_enabled(self, buf: bytes, _info) -> None:
         got = self.guard.check(T.VALVES_ENABLED, buf)

@@ -26,11 +26,15 @@ Two more checks run on every message that decodes (:meth:`InputGuard.check`):
   :class:`Implausible`: a **sensor fault**. It is dropped and counted like a malformed message, and
   the node's guard goes into the fault state for that topic: ERROR ``<node>: sensor fault`` on
   /diagnostics at once, the nodes hold (the outer loop holds the measured pose, the controller
-  centres the valves while a sensor its law reads is faulty), and the fault ends at the first plausible
-  sample (OK). While a topic is faulty the allowed joint jump stops growing with time, so a
-  sustained offset is not taken for motion; a faulty stream that has been self-consistent for
-  :data:`REACCEPT_S` is accepted as the new truth (a driver cannot tell a constant offset from a
-  real pose without a second sensor: docs/decisions/0011).
+  centres the valves while a sensor its law reads is faulty), and the fault ends once the stream has
+  been plausible for ``sensors.fault_clear_s`` (20 ms: stamps spanning that long; the unstamped
+  chamber_pressures: as many samples as periods) (OK). The samples of that run are used (they are
+  plausible), but the hold lasts to its end, and an implausible one starts the run again: a stream that
+  alternates lie and truth keeps the safe hold, and the law restarts once, when the fault ends.
+  While a topic is faulty the allowed joint jump stops growing with time, so a sustained offset is
+  not taken for motion; a faulty stream that has been self-consistent for :data:`REACCEPT_S` is
+  accepted as the new truth (a driver cannot tell a constant offset from a real pose without a second
+  sensor: docs/decisions/0011), and its fault ends ``sensors.fault_clear_s`` later, by the same run rule.
 
 What a node does *instead* of the dropped message (docs/architecture.md, "Faults"):
 
@@ -156,6 +160,10 @@ class InputGuard:
         self.rates: dict[str, JointRate] = {}
         self.faults: dict[str, str] = {}  # topics in a sensor fault -> what
         self.fault_samples: dict[str, int] = {}
+        clear_s = float(cfg["sensors.fault_clear_s"]) if cfg is not None else 0.0
+        self.clear_ns = int(round(clear_s * 1e9))  # a fault ends after plausible stamps spanning this long [ns]
+        self.clear_n = int(round(clear_s / float(cfg["plant.dt_s"]))) + 1 if cfg is not None else 1  # unstamped
+        self.clearing: dict[str, tuple[int | None, int]] = {}  # faulty topic -> (first plausible stamp, samples)
 
     def check(self, topic: str, buf: bytes):
         """``topic``'s decoder (``topics.DECODE``: ``(stamp_ns or None, *values)``) + time sanity + plausibility,
@@ -182,7 +190,7 @@ class InputGuard:
         if topic in self.rates:
             self.rates[topic].accept(ns, got[1])
         if topic in self.faults:
-            self._fault_over(topic)
+            self._clear(topic, ns)
         return got
 
     def _check_time(self, topic: str, ns: int) -> None:
@@ -203,8 +211,18 @@ class InputGuard:
             b.angles(got[0], got[1])
             self.rates.setdefault(topic, JointRate(b)).check(got[0], got[1])
 
+    def _clear(self, topic: str, ns: int | None) -> None:
+        """A plausible sample of a faulty topic: the fault ends when the run of them is long enough."""
+        first, n = self.clearing.get(topic, (ns, 0))
+        n += 1
+        if (ns - first >= self.clear_ns) if ns is not None and first is not None else n >= self.clear_n:
+            self._fault_over(topic)
+        else:
+            self.clearing[topic] = (first, n)
+
     def _fault(self, topic: str, err: Implausible) -> None:
         self.fault_samples[topic] = self.fault_samples.get(topic, 0) + 1
+        self.clearing.pop(topic, None)  # the run of plausible samples starts again
         if topic in self.faults:
             return
         self.faults[topic] = err.reason
@@ -216,6 +234,7 @@ class InputGuard:
 
     def _fault_over(self, topic: str) -> None:
         reason = self.faults.pop(topic)
+        self.clearing.pop(topic, None)
         n = self.fault_samples.pop(topic, 0)
         msg = f"{topic}: plausible again after {n} faulty samples ({reason}): hold released"
         self.g.node.get_logger().info(msg)

@@ -46,7 +46,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.model.arm import urdf_from_dh
@@ -54,21 +53,9 @@ from kiro_hydraulic.model.plant import Measurement, Plant
 from kiro_hydraulic.nodes.graph_node import GraphNode
 from kiro_hydraulic.nodes.join import PEERS
 from kiro_hydraulic.nodes.lifecycle import run_main
+from kiro_hydraulic.nodes.qos import NEWEST
 from kiro_hydraulic.nodes.stats import Samples
 
-VALVE_INPUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=32, reliability=ReliabilityPolicy.BEST_EFFORT,
-                         durability=DurabilityPolicy.VOLATILE)
-"""Realtime valve input: best effort like ``LATEST`` (no repair backlog), but 32 deep, so that a foreign writer
-flooding the topic (6 kHz measured in the test) cannot push the controller's newest command out of the queue
-before the plant takes it: every period takes all queued samples and keeps the newest of the controller's."""
-VALVE_INPUT_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
-                                  durability=DurabilityPolicy.VOLATILE)
-"""Lockstep valve input: reliable and keep-all. With a bounded history, a foreign writer flooding the topic
-(6 kHz in test_nodes_hostile.py) while the plant is descheduled overflows it and pushes out the controller's
-command of the awaited period, and the watchdog trips. Keep-all never drops; the flooding writer is throttled
-by flow control instead."""
-REFRESH_S = 0.05
-"""[s, wall] Shortest interval between two discovery look-ups for an unknown valve_command writer."""
 TRIPPED_WAIT_S = 0.05
 """Lockstep, valves tripped: the longest wait for the impedance node's answer to a period [s]."""
 
@@ -99,11 +86,7 @@ class PlantNode(GraphNode):
         self.valves_enabled = True
         self.send(T.VALVES_ENABLED, 0, True)
         self.u_limit = float(self.cfg["hydraulics.valve_voltage_limit_v"])
-        self.trusted: set[bytes] = set()  # valve_command writers of kiro_controller (GIDs)
-        self.foreign: dict[bytes, str] = {}  # other writers seen -> node name
-        self._next_refresh = 0.0
-        self.listen(T.VALVE_COMMAND, self.on_command, VALVE_INPUT if self.mode == "realtime" else VALVE_INPUT_LOCKSTEP,
-                    with_gid=True)
+        self.listen(T.VALVE_COMMAND, self.on_command, NEWEST)
         # lockstep: the barrier on the outer loop; realtime: only read (keeps the handshake mode-independent)
         self.listen(T.JOINT_REFERENCE, self.on_reference)
         from diagnostic_msgs.msg import DiagnosticArray
@@ -116,9 +99,7 @@ class PlantNode(GraphNode):
 
     def on_command(self, buf: bytes, info: dict) -> None:
         """Realtime: the newest command. Lockstep: only the command stamped with the awaited period t_k.
-        Only the controller's commands, within the valve limit (module docstring)."""
-        if not self.from_controller(info["publisher_gid"]):
-            return
+        Only the controller's commands (nodes/writers.py), within the valve limit (module docstring)."""
         got = self.guard.check(T.VALVE_COMMAND, buf)
         if got is None:
             return
@@ -128,29 +109,6 @@ class PlantNode(GraphNode):
         self.heard_cmd = True
         if self.mode == "realtime" or got[0] == self.k * self.dt_ns:
             self.cmd = (got[1], info["source_timestamp"])
-
-    def from_controller(self, gid: bytes) -> bool:
-        """Is ``gid`` a valve_command writer of kiro_controller? Others are counted and reported once."""
-        if gid in self.trusted:
-            return True
-        if gid not in self.foreign and time.monotonic() >= self._next_refresh:
-            self._next_refresh = time.monotonic() + REFRESH_S
-            infos = self.node.get_publishers_info_by_topic(self.node.resolve_topic_name(T.VALVE_COMMAND))
-            ns = self.node.get_namespace()
-            self.trusted |= {bytes(i.endpoint_gid) for i in infos
-                             if i.node_name == "kiro_controller" and i.node_namespace == ns}
-            if gid in self.trusted:
-                return True
-            name = next((f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos
-                         if bytes(i.endpoint_gid) == gid and not i.node_name.startswith("_NODE_NAME_UNKNOWN")), None)
-            if name is not None:
-                self.foreign[gid] = name
-                msg = f"foreign valve_command publisher {name} (gid {gid.hex()}): its commands are never applied"
-                self.node.get_logger().error(msg)
-                self.publish_diag([(2, "kiro_plant: command integrity", msg, "kiro",
-                                    [("node", name), ("gid", gid.hex())])])
-        self.guard.note(T.VALVE_COMMAND, "foreign publisher" if gid in self.foreign else "unverified publisher")
-        return False
 
     def on_reference(self, buf: bytes, _info) -> None:
         got = self.guard.check(T.JOINT_REFERENCE, buf)

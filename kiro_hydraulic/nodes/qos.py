@@ -12,9 +12,14 @@ DEPTH = 1000  # 1 s of 1 kHz samples: a reader (recorder, probe) may stall that 
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+NEWEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=32, reliability=ReliabilityPolicy.BEST_EFFORT,
                     durability=DurabilityPolicy.VOLATILE)
 """Realtime readers that act on the newest sample only (controller, the plant's valve input): no backlog.
+
+32 deep, not 1: the queue is shared by every writer of the topic, and a foreign writer flooding it (6 kHz in
+test_nodes_hostile.py) would push the trusted writer's newest sample out before the reader takes it. Each
+period takes every queued sample; the writer check (nodes/writers.py) refuses the foreign ones and the newest
+trusted one is kept.
 
 Best effort, not reliable: a reliable reader delivers in order, so after a stall it holds every sample
 behind a gap (up to the writer's depth, 1000 per topic) until the writer's repairs fill it, and acts on
@@ -24,7 +29,7 @@ A best-effort reader keeps only the newest sample and drops what it missed, whic
 readers want (the staleness checks and the valve watchdog handle losses). It matches the reliable writers."""
 ENCODER_CHAIN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
                            durability=DurabilityPolicy.VOLATILE)
-"""The realtime controller's joint_states: like :data:`LATEST` it acts on the newest sample, but it sees every one.
+"""The realtime controller's joint_states: like :data:`NEWEST` it acts on the newest sample, but it sees every one.
 
 The encoder rate check (nodes/inputs.py) compares each sample with the last accepted one and allows the
 motion the stamps between them could hold (``sensors.joint_rate_limit_rad_s`` x their gap). A 1-deep reader
@@ -33,6 +38,16 @@ it was taken for motion and drove the valves to their limit. With 0.1 s of sampl
 all in order, each 1 ms after the one before, and a stall shorter than that leaves no hole in the check."""
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_INPUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""A graph node's reader of a latched topic (valves_enabled): a late joiner gets the writer's newest value, and
+100 deep so that a foreign flood on the topic cannot push out a change of the trusted writer before it is taken."""
+EVERY = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.VOLATILE)
+"""Every lockstep input: reliable and keep-all. A bounded history is shared by every writer of the topic: a
+foreign writer flooding it (6 kHz in test_nodes_hostile.py) while the node is descheduled overflows it and pushes
+out the trusted sample of the awaited period, and the period never completes (the plant's watchdog trips).
+Keep-all never drops; a flooding writer is throttled by flow control instead."""
 
 LATCHED_TOPICS = tuple(t.name for t in T.PUBLISHED if t.qos == T.LATCHED_QOS)
 """Transient local: the newest value reaches late joiners."""

@@ -63,9 +63,11 @@ from rclpy.signals import SignalHandlerOptions
 from kiro_hydraulic import rt
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import BagWriter, msgdefs, qos_policies, qos_yaml
-from kiro_hydraulic.config import ConfigError
+from kiro_hydraulic.config import ConfigError, trusted_writers
+from kiro_hydraulic.nodes.params import declare_config
 from kiro_hydraulic.nodes.qos import publisher_qos
 from kiro_hydraulic.nodes.waitloop import WaitLoop
+from kiro_hydraulic.nodes.writers import WriterTrust
 
 METADATA_NAME = T.RUN_METADATA
 END_NAME = T.RUN_END_METADATA
@@ -130,8 +132,12 @@ def metadata_record(text: str) -> dict[str, str] | None:
     return {str(k): v if isinstance(v, str) else json.dumps(v) for k, v in data.items()}
 
 
+FOREIGN_SUFFIX = "/foreign"
+"""Samples of a writer the graph's nodes refuse (nodes/writers.py) go to the topic ``<topic>/foreign`` of the bag."""
+
+
 class _Channel:
-    __slots__ = ("topic", "schema", "sub", "channel_id", "count", "stamped", "last_seq", "gaps")
+    __slots__ = ("topic", "schema", "sub", "channel_id", "count", "stamped", "last_seq", "gaps", "offered", "foreign")
 
     def __init__(self, schema: str):
         self.topic, self.schema, self.sub, self.channel_id = "", schema, None, -1
@@ -139,6 +145,8 @@ class _Channel:
         self.stamped = schema in _STAMPED
         self.last_seq = None
         self.gaps = 0
+        self.offered = ""
+        self.foreign: _Channel | None = None  # where its foreign writers' samples go (made at the first one)
 
 
 class Recorder:
@@ -153,20 +161,29 @@ class Recorder:
         flush_period_s: a chunk is closed at least this often [s].
         writer_backend: :class:`~kiro_hydraulic.bag.BagWriter` backend (``chunk`` or ``mcap``).
         take_period_s: the queues are drained this often [s]; 0 = wake on every arrival.
+        trusted: ``config.trusted_writers`` of the graph being recorded, or None: then every sample of a topic is
+            written to it. Given, a graph topic's samples are written to it only from the writers the graph's
+            nodes trust (nodes/writers.py), the others to ``<topic>/foreign``: a bag's summary is that of the
+            samples the graph used, and a foreign writer's are kept for forensics.
     """
 
     def __init__(self, node: Node, bag_path: str, topics: list[str], metadata: dict[str, str] | None = None,
                  discovery_timeout_s: float = 5.0, flush_period_s: float = 0.5, writer_backend: str = "chunk",
-                 take_period_s: float = TAKE_PERIOD_S):
+                 take_period_s: float = TAKE_PERIOD_S, trusted: dict[str, tuple[str, ...]] | None = None):
         self.node = node
         table = table_entries()
         wanted = list(topics) or [t.name for t in T.TOPICS]
+        trusted_topics = set(trusted or ())
         unknown = [t for t in wanted if t not in table and t.lstrip("/") not in table]
         discovered = self._discover(unknown, discovery_timeout_s) if unknown else {}
         self.writer = BagWriter(bag_path, backend=writer_backend)
         if metadata:
             self.writer.add_metadata(METADATA_NAME, metadata)
         self.loop = WaitLoop(node)  # the parameter services and rclpy's /clock (use_sim_time) are in it too
+        self.foreign_counts: dict[str, int] = {}
+        if trusted is not None:
+            self.loop.writers = WriterTrust(node.get_name(), node.get_namespace(), self._writers_of, trusted,
+                                            self._note, self._log_status)
         self._pending: list[tuple[_Channel, list]] = []  # (channel, [(bytes, info)]) taken in this pass
         self.channels: list[_Channel] = []
         for name in wanted:
@@ -176,9 +193,15 @@ class Recorder:
             if profile.history == HistoryPolicy.KEEP_LAST and profile.reliability == ReliabilityPolicy.BEST_EFFORT:
                 profile.depth = RECORD_DEPTH
             c = _Channel(schema)
-            c.sub = self.loop.subscribe(name, schema, lambda batch, c=c: self._pending.append((c, batch)), profile,
-                                        batch=True)
+            table_topic = name.lstrip("/") if name.lstrip("/") in trusted_topics else None
+            if trusted is not None and table_topic is not None:
+                c.sub = self.loop.subscribe(name, schema, lambda batch, c=c, t=table_topic: self._split(c, t, batch),
+                                            profile, batch=True, with_gid=True)
+            else:
+                c.sub = self.loop.subscribe(name, schema, lambda batch, c=c: self._pending.append((c, batch)), profile,
+                                            batch=True)
             c.topic, c.channel_id = c.sub.topic_name, self.writer.add_topic(c.sub.topic_name, schema, offered)
+            c.offered = offered
             self.channels.append(c)
         self._sim_time = node.get_parameter("use_sim_time").value
         self._clock = node.get_clock()
@@ -193,6 +216,38 @@ class Recorder:
         self._next_sweep = time.monotonic()
         self._last_flush = time.monotonic()
         self.closed = False
+
+    def _split(self, c: _Channel, topic: str, batch: list) -> None:
+        """A batch of a graph topic: the trusted writers' samples to ``c``, the others to its foreign channel; the
+        samples of a writer not named yet wait (nodes/writers.py) and are written when it is."""
+        admit = self.loop.writers.admit
+        ours, theirs = [], []
+        for got in batch:
+            gid = got[1]["publisher_gid"]
+            if admit(topic, got, lambda g, c=c: self._pending.append((c, [g]))):
+                ours.append(got)
+            elif self.loop.writers.known.get(gid, False) is None:
+                theirs.append(got)
+        if ours:
+            self._pending.append((c, ours))
+        if theirs:
+            if c.foreign is None:
+                c.foreign = _Channel(c.schema)
+                c.foreign.topic = c.topic + FOREIGN_SUFFIX
+                c.foreign.channel_id = self.writer.add_topic(c.foreign.topic, c.schema, c.offered)
+                self.channels.append(c.foreign)
+            self._pending.append((c.foreign, theirs))
+
+    def _writers_of(self, topic: str) -> list[tuple[bytes, str]]:
+        infos = self.node.get_publishers_info_by_topic(self.node.resolve_topic_name(topic))
+        return [(bytes(i.endpoint_gid), f"{i.node_namespace.rstrip('/')}/{i.node_name}") for i in infos]
+
+    def _note(self, topic: str, what: str) -> None:
+        if what != "foreign publisher":  # those are counted as the foreign channel's messages
+            self.foreign_counts[f"{topic}: {what}"] = self.foreign_counts.get(f"{topic}: {what}", 0) + 1
+
+    def _log_status(self, level: int, _name: str, message: str, _values) -> None:
+        (self.node.get_logger().warning if level else self.node.get_logger().info)(message)
 
     def _discover(self, names: list[str], timeout_s: float) -> dict[str, tuple[str, str]]:
         """Types of topics not in the table, from the ROS graph (waits up to ``timeout_s``)."""
@@ -366,10 +421,15 @@ def main(args: list[str] | None = None) -> int:
     try:
         if not p["bag_path"]:
             raise ValueError("parameter 'bag_path' is required (-p bag_path:=run.mcap)")
-        metadata = metadata_record(p["run_metadata_json"]) or graph_metadata(node)
+        metadata = metadata_record(p["run_metadata_json"])
+        trusted = None
+        if metadata is None:  # a graph's run: its parameters say what it is and whom its nodes trust
+            cfg = declare_config(node, own=tuple(OWN_PARAMETERS))
+            metadata = T.run_metadata(cfg, cfg["controller.variant"])
+            trusted = trusted_writers(cfg["graph.trusted_writers"])
         topics = [t for t in p["topics"] if t]
-        recorder = Recorder(node, p["bag_path"], topics, metadata,
-                            p["discovery_timeout_s"], p["flush_period_s"], p["writer_backend"], p["take_period_s"])
+        recorder = Recorder(node, p["bag_path"], topics, metadata, p["discovery_timeout_s"], p["flush_period_s"],
+                            p["writer_backend"], p["take_period_s"], trusted)
     except (ValueError, OSError, ConfigError) as err:
         print(f"kiro_recorder: {err}", file=sys.stderr)
         node.destroy_node()
@@ -406,14 +466,6 @@ def main(args: list[str] | None = None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
-
-
-def graph_metadata(node: Node) -> dict[str, str]:
-    """The ``kiro_run`` record from the schema parameters (declared on ``node``, as every graph node does)."""
-    from kiro_hydraulic.nodes.params import declare_config
-
-    cfg = declare_config(node, own=tuple(OWN_PARAMETERS))
-    return T.run_metadata(cfg, cfg["controller.variant"])
 
 
 def _realtime(node: Node) -> rt.Granted:

@@ -54,15 +54,23 @@ class WaitLoop:
         self._gid_taker = None
         self.polled: list = []  # subscriptions left out of the wait set, taken by poll() (set_polled)
         self.errors = 0  # messages rclpy could not take or deserialise (non-raw subscriptions: /clock)
+        self.writers = None  # WriterTrust (nodes/writers.py): who may write the subscriptions of ``trusted``
+        self.trusted: dict = {}  # subscription handle -> the topic-table topic whose writers are checked
+        self._deliver: dict = {}
 
     def subscribe(self, topic: str, schema: str, handler, qos: QoSProfile = RELIABLE, with_gid: bool = False,
-                  batch: bool = False):
+                  batch: bool = False, trust: str | None = None):
         """A raw subscription; ``with_gid``: the handler's info also has the sender's ``publisher_gid``;
         ``batch``: the handler gets every message taken in one pass as one list ``[(bytes, info), ...]``
-        (called only when there is one)."""
-        if batch and with_gid:
-            raise ValueError("a batch subscription takes without the sender's GID")
+        (called only when there is one); ``trust`` (a topic-table topic; implies ``with_gid``): the handler gets
+        only the samples :attr:`writers` admits (nodes/writers.py), parked ones later."""
+        if trust is not None:
+            if batch or self.writers is None:
+                raise ValueError("a trusted subscription needs the loop's writers and is not a batch one")
+            with_gid = True
         sub = self.node.create_subscription(message_class(schema), topic, lambda _m: None, qos, raw=True)
+        if trust is not None:
+            self.trusted[sub.handle] = trust
         (self.batch_handlers if batch else self.raw_handlers)[sub.handle] = handler
         if with_gid:
             from kiro_hydraulic.nodes.rcl_take import GidTaker
@@ -115,12 +123,27 @@ class WaitLoop:
     def take(self, sub, batch) -> None:
         """Take everything queued on ``sub`` and run its handler(s); ``batch``: its batch handler, or None."""
         if batch is not None:
-            got = _drained(sub)
+            got = list(self._take_all(sub)) if sub.handle in self.gid_subs else _drained(sub)
             if got:
                 batch(got)
             return
+        topic = self.trusted.get(sub.handle)
+        if topic is not None:
+            admit = self.writers.admit
+            deliver = self._deliverer(sub)
+            for got in self._take_all(sub):
+                if admit(topic, got, deliver):
+                    self.handle(sub, got)
+            return
         for got in self._take_all(sub):
             self.handle(sub, got)
+
+    def _deliverer(self, sub):
+        """What runs a parked sample of ``sub`` once its writer is trusted (one callable per subscription)."""
+        d = self._deliver.get(sub.handle)
+        if d is None:
+            d = self._deliver[sub.handle] = lambda got, sub=sub: self.handle(sub, got)
+        return d
 
     def handle(self, sub, got) -> None:
         """Run ``sub``'s handler on one taken message (a raw handler, or rclpy's callback for /clock)."""
@@ -201,6 +224,9 @@ class LoopGroup:
         others = [loop.owner for loop in self.loops if loop is not caller and loop.owner is not None]
         for node in others:
             timeout_s = min(timeout_s, node.timeout())
+        trusts = [loop.writers for loop in self.loops if loop.writers is not None and loop.writers.parked]
+        for w in trusts:  # samples of a writer discovery has not named yet: look again soon
+            timeout_s = min(timeout_s, w.retry_in())
         if self._ws is None or self._entities() != self._count:
             self._build()
         ws = self._ws
@@ -222,6 +248,9 @@ class LoopGroup:
             got = srv.handle.service_take_request(srv.srv_type.Request)
             if got is not None and got[1] is not None:
                 srv.send_response(srv.callback(got[0], srv.srv_type.Response()), got[1])
+        for loop in self.loops:  # samples parked in this pass or before (their writers' names may be known now)
+            if loop.writers is not None and loop.writers.parked:
+                loop.writers.retry()
         for node in others:
             node.after_pass()
 
