@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -14,16 +14,43 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+_CLAIMS: dict[str | None, contextlib.ExitStack] = {}
+"""The domains this process holds (:func:`claim_test_domain`), by the test module that claimed them."""
+
+
+def claim_test_domain() -> int:
+    """A ROS_DOMAIN_ID of ``TEST_DOMAIN_RANGE`` (30..101) that no other holder of kiro's domain locks has (another
+    test run, a kiro run given it), held by this process until a test of another module claims one, or the
+    process ends.
+
+    Held, not only picked: two test runs on one machine used to pick ids at random without a lock, and a test
+    run beside another (or beside a kiro run given an id there) could share a domain, each graph reading the
+    other's topics. Held per module, not per test: a module-scoped fixture's domain lives as long as the
+    module's tests; once a test of the next module runs, the previous module's tests and fixtures are over.
+    """
+    from kiro_hydraulic.launcher.domain import TEST_DOMAIN_RANGE, claim_domain
+
+    current = os.environ.get("PYTEST_CURRENT_TEST")  # "test/test_x.py::test_y (call)"
+    module = current.split("::", 1)[0] if current else None
+    for key in [k for k in _CLAIMS if k is not None and k != module]:
+        _CLAIMS.pop(key).close()
+    stack = _CLAIMS.setdefault(module, contextlib.ExitStack())
+    return stack.enter_context(claim_domain(pool=TEST_DOMAIN_RANGE))
+
+
 def ros_env(domain: int | None = None) -> dict[str, str]:
     """Environment for child processes: this checkout on PYTHONPATH, a DDS domain of its own.
 
-    Other engineers' graphs on the same machine use the same topic names; a random domain id in
-    [30, 200) keeps the test's traffic apart from theirs. The processes keep Fast DDS's default
-    writer timing (a foreign publisher's, not the graph's 50 ms heartbeat: decision 0018).
+    Other engineers' graphs on the same machine use the same topic names; ``domain``, else one of
+    :func:`claim_test_domain` (claimed under kiro's domain locks, apart from kiro run's free ids 1..29),
+    keeps the test's traffic apart from theirs. Do not give that domain to a ``kiro run`` that takes
+    ``ROS_DOMAIN_ID`` as its own: it claims it too, and is refused (test_run_domain.py picks one another way).
+    The processes keep Fast DDS's default writer timing (a foreign publisher's, not the graph's 50 ms
+    heartbeat: decision 0018).
     """
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    env["ROS_DOMAIN_ID"] = str(domain if domain is not None else random.randrange(30, 200))
+    env["ROS_DOMAIN_ID"] = str(domain if domain is not None else claim_test_domain())
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["PYTHONUNBUFFERED"] = "1"
     return env

@@ -15,7 +15,7 @@ from rclpy.node import Node
 from ros_procs import ROOT, ros_env
 
 from kiro_hydraulic.config import ConfigError
-from kiro_hydraulic.launcher.domain import DOMAIN_RANGE, claim_domain, requested_domain
+from kiro_hydraulic.launcher.domain import DOMAIN_RANGE, TEST_DOMAIN_RANGE, claim_domain, requested_domain
 
 
 def test_domain_option_then_environment_then_free():
@@ -45,6 +45,42 @@ def test_a_chosen_domain_held_by_another_run_is_refused():
                 pass
     with claim_domain(held) as again:  # released: free to take
         assert again == held
+
+
+def test_a_free_domain_comes_from_the_pool_asked_for():
+    with claim_domain(pool=TEST_DOMAIN_RANGE) as test_id, claim_domain() as run_id:
+        assert test_id in TEST_DOMAIN_RANGE and run_id in DOMAIN_RANGE
+    assert not set(TEST_DOMAIN_RANGE) & set(DOMAIN_RANGE)
+    # RTPS ports of domain d, participant p: 7400 + 250 d + 10/11 + 2 p. Up to 40 participants on the highest
+    # test id stay below Linux's ephemeral ports (from 32768), where any socket may hold a port
+    assert 7400 + 250 * max(TEST_DOMAIN_RANGE) + 11 + 2 * 40 < 32768
+
+
+def test_each_ros_env_domain_is_held_by_the_test_run_until_another_module_claims_one(monkeypatch):
+    """ros_env()'s domains (test/ros_procs.py) are claimed under kiro's domain locks, so no other test run or
+    kiro run on the machine takes them while a test uses them; a module's are let go when the next module's
+    tests claim theirs."""
+    import ros_procs
+
+    monkeypatch.setattr(ros_procs, "_CLAIMS", {})
+    monkeypatch.setenv("PYTEST_CURRENT_TEST", "test/test_a.py::test_one (call)")
+    first, second = (int(ros_env()["ROS_DOMAIN_ID"]) for _ in range(2))
+    assert first != second and {first, second} <= set(TEST_DOMAIN_RANGE)
+    for held in (first, second):
+        with pytest.raises(ConfigError, match=f"ROS_DOMAIN_ID {held} is in use"):
+            with claim_domain(held):
+                pass
+    monkeypatch.setenv("PYTEST_CURRENT_TEST", "test/test_b.py::test_two (setup)")
+    third = int(ros_env()["ROS_DOMAIN_ID"])
+    for free in {first, second} - {third}:  # test_a's: released
+        with claim_domain(free):
+            pass
+    with pytest.raises(ConfigError, match=f"ROS_DOMAIN_ID {third} is in use"):
+        with claim_domain(third):
+            pass
+    assert ros_env(7)["ROS_DOMAIN_ID"] == "7"  # a given id is the caller's business
+    for stack in ros_procs._CLAIMS.values():
+        stack.close()
 
 
 def test_kiro_run_on_a_held_domain_exits_2_with_one_line():

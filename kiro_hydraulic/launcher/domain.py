@@ -13,7 +13,13 @@ from pathlib import Path
 from kiro_hydraulic.config import ConfigError, package_config_dir
 
 DOMAIN_RANGE = range(1, 30)
-"""1..29: other tools here pick ids in 30..229 at random without a lock (test/ros_procs.py, bench_recorder)."""
+"""1..29: the ids ``kiro run`` (and run_graph without a domain) picks a free one from. The tests claim theirs
+from :data:`TEST_DOMAIN_RANGE` with the same locks (test/ros_procs.py); bench_recorder and bench_replay use
+200..229 without a lock."""
+TEST_DOMAIN_RANGE = range(30, 102)
+"""30..101: the ids the tests claim (test/ros_procs.py ``ros_env``), apart from kiro run's free ones. At most 101:
+the DDS ports of a higher id fall in Linux's ephemeral port range (32768-60999), where any socket may hold
+them (ROS 2 docs, "About Domain ID")."""
 DOMAIN_MAX = 232
 """The largest ROS_DOMAIN_ID whose DDS ports are valid (ROS 2 docs: 0..232 on Linux)."""
 
@@ -40,11 +46,15 @@ def requested_domain(option: int | None, environ=os.environ) -> tuple[int | None
 
 
 @contextlib.contextmanager
-def claim_domain(requested: int | None = None):
-    """``requested``, or a ROS_DOMAIN_ID of DOMAIN_RANGE, that no other holder of this lock uses;
-    released on exit. A ``requested`` id another holder has is refused (:class:`ConfigError`): two
-    graphs on one domain would read each other's topics."""
-    ids = [requested] if requested is not None else random.sample(DOMAIN_RANGE, len(DOMAIN_RANGE))
+def claim_domain(requested: int | None = None, pool: range = DOMAIN_RANGE):
+    """``requested``, or a ROS_DOMAIN_ID of ``pool`` (:data:`DOMAIN_RANGE`), that no other holder of this lock
+    uses; released on exit. A ``requested`` id another holder has is refused (:class:`ConfigError`): two
+    graphs on one domain would read each other's topics.
+
+    The lock is this process's: a child started with the claimed id in ``ROS_DOMAIN_ID`` that claims it
+    again (``kiro run``) is refused. To have a child take an id itself, pick one free at that instant
+    (claim it and let go), and try another if the child is refused (test/test_run_domain.py)."""
+    ids = [requested] if requested is not None else random.sample(pool, len(pool))
     for i in ids:
         f = open(domain_lock_path(i), "w")  # noqa: SIM115
         try:
@@ -61,7 +71,7 @@ def claim_domain(requested: int | None = None):
             fcntl.flock(f, fcntl.LOCK_UN)
             f.close()
         return
-    raise ConfigError("no free ROS_DOMAIN_ID in 1..29 (every kiro domain lock is held)")
+    raise ConfigError(f"no free ROS_DOMAIN_ID in {pool[0]}..{pool[-1]} (every kiro domain lock is held)")
 
 
 TRANSPORTS = ("shm", "udp")
