@@ -4,7 +4,6 @@ another kiro run holds is refused; the start line and the summary say which doma
 from __future__ import annotations
 
 import json
-import random
 import subprocess
 import sys
 import time
@@ -111,31 +110,83 @@ def _node_names(domain: int, proc: subprocess.Popen, want: set[str], timeout_s: 
 
 
 NODES = ("kiro_recorder", "kiro_impedance", "kiro_controller", "kiro_estimator", "kiro_plant")
+REFUSED = "is in use by another kiro run"
+ATTEMPTS = 3
+
+
+def _free_test_domain() -> int:
+    """An id of TEST_DOMAIN_RANGE no holder of kiro's domain locks has at this instant; not held."""
+    with claim_domain(pool=TEST_DOMAIN_RANGE) as domain:
+        return domain
+
+
+def _print_run(returncode, out: str, err: str, logs) -> None:
+    """kiro run's stderr and stdout and every log of its nodes, whole, on stdout: pytest shows a failed test's
+    captured stdout in full, where it cuts a long assertion message."""
+    print(f"=== kiro run exited {returncode}; its stderr:\n{err}\n=== its stdout:\n{out}")
+    for f in sorted(logs.glob("*.log")):
+        print(f"=== {f}:\n{f.read_text(errors='replace')}")
 
 
 @pytest.mark.graph
 def test_kiro_run_honours_ros_domain_id_and_says_so(tmp_path):
-    domain = random.randrange(30, 200)  # as test/ros_procs.py: outside the range kiro run picks from
+    """kiro run takes ROS_DOMAIN_ID from the environment, claims it, runs the graph on it and says so.
+
+    The domain: an id of TEST_DOMAIN_RANGE (30..101, apart from the 1..29 kiro run picks free ones from, so a
+    kiro run that ignored the environment cannot pass by chance) that no holder of kiro's domain locks has at
+    that instant, and that this test does not hold: kiro run claims the id of its environment itself (which
+    is part of what is checked here, while it runs), and refuses one another process holds
+    (test_a_chosen_domain_held_by_another_run_is_refused), so a claim held by the test would refuse its own
+    run. In the instant between the pick and kiro run's claim another holder may take the id: kiro run then
+    exits 2 naming it, and the test picks again. Every other user of 30..101 claims its id the same way
+    (test/ros_procs.py ``ros_env``), so no other graph can share the domain once kiro run holds it.
+
+    Before, the id was random.randrange(30, 200) with no lock, as every ``ros_env()`` domain was: another test
+    run on the machine could use the same id at the same time, and ids above 101 have their DDS ports in
+    Linux's ephemeral port range. A failure prints kiro run's output and the nodes' logs, whole.
+    """
     bag = tmp_path / "run.mcap"
-    logs = tmp_path / "logs"
-    proc = subprocess.Popen([sys.executable, "-m", "kiro_hydraulic.cli.main", "run", "--duration", "2.0", "--bag",
-                             str(bag), "--log-dir", str(logs)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=ros_env(domain), cwd=ROOT)
+    for attempt in range(ATTEMPTS):
+        domain = _free_test_domain()
+        logs = tmp_path / f"logs{attempt}"
+        proc = subprocess.Popen([sys.executable, "-m", "kiro_hydraulic.cli.main", "run", "--duration", "2.0", "--bag",
+                                 str(bag), "--log-dir", str(logs)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, env=ros_env(domain), cwd=ROOT)
+        first = proc.stderr.readline()  # the start line, printed once kiro run holds the domain; or the refusal
+        if REFUSED in first and proc.wait(timeout=60) == 2:
+            continue  # taken by another holder since the pick
+        break
+    else:
+        pytest.fail(f"kiro run was refused {ATTEMPTS} freshly picked domains: {first}")
+    out = rest = ""
     try:
-        names = _node_names(domain, proc, set(NODES))
-        out, err = proc.communicate(timeout=300)
-    finally:
+        held = "not refused"
         if proc.poll() is None:
+            try:
+                with claim_domain(domain):
+                    pass
+            except ConfigError as err:
+                held = str(err)
+        names = _node_names(domain, proc, set(NODES))
+        out, rest = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:  # an exception, or kiro run did not end: what it said so far
             proc.kill()
-            proc.communicate()
-    tails = {f.name: f.read_text(errors="replace").splitlines()[-4:] for f in sorted(logs.glob("*.log"))}
-    assert proc.returncode == 0, (err, tails)
+            out, rest = proc.communicate()
+            _print_run(proc.returncode, out, first + rest, logs)
+    err = first + rest
     nodes = list(NODES)
-    assert set(nodes) <= names, names  # the graph ran on the user's domain
-    line = err.strip().splitlines()[0]
-    assert line.startswith(f"kiro run: ROS_DOMAIN_ID={domain} (from the environment); nodes {' '.join(nodes)}; "
-                           f"layout per-node; transport shm; bag {bag.resolve()}"), line
-    assert f"ROS_DOMAIN_ID={domain} ros2 topic hz /joint_states" in line
-    summary = json.loads(out)
-    assert (summary["domain_id"], summary["nodes"], summary["layout"], summary["transport"]) == \
-        (domain, nodes, "per-node", "shm")
+    try:
+        assert proc.returncode == 0, f"kiro run exited {proc.returncode}: its output and logs in the captured stdout"
+        assert f"ROS_DOMAIN_ID {domain} {REFUSED}" in held, held  # kiro run held the domain of its environment
+        assert set(nodes) <= names, names  # the graph ran on the user's domain
+        line = err.strip().splitlines()[0]
+        assert line.startswith(f"kiro run: ROS_DOMAIN_ID={domain} (from the environment); nodes {' '.join(nodes)}; "
+                               f"layout per-node; transport shm; bag {bag.resolve()}"), line
+        assert f"ROS_DOMAIN_ID={domain} ros2 topic hz /joint_states" in line
+        summary = json.loads(out)
+        assert (summary["domain_id"], summary["nodes"], summary["layout"], summary["transport"]) == \
+            (domain, nodes, "per-node", "shm")
+    except (AssertionError, ValueError):
+        _print_run(proc.returncode, out, err, logs)
+        raise
