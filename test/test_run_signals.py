@@ -1,16 +1,23 @@
 """`kiro run`'s exit code names the signal that stopped it (Ctrl-C 130, SIGTERM 143), also when the signal
 lands inside an rclpy callback: called from C++, pybind11 turns the KeyboardInterrupt or Terminated raised
 there into a RuntimeError ("Unable to convert call argument ..."), which must not read as a failed run
-(exit 1). The graph itself is replaced by a stand-in here; test_nodes_shutdown.py signals a real one."""
+(exit 1). The graph itself is replaced by a stand-in here; test_nodes_shutdown.py signals a real one.
+
+The stop of a graph (launcher/processes.py ``stop``): each process's SIGINT grace, the signal that ended it
+(docs/decisions/0022)."""
 
 from __future__ import annotations
 
 import signal
+import subprocess
+import sys
+import time
 
 import pytest
 
 from kiro_hydraulic.cli import main as cli
 from kiro_hydraulic.cli import run
+from kiro_hydraulic.launcher import processes
 
 PYBIND11 = "Unable to convert call argument '0' to Python object"
 
@@ -76,3 +83,138 @@ def test_an_ignored_ctrl_c_stays_ignored(monkeypatch):
     finally:
         signal.signal(signal.SIGINT, old)
     assert seen.value.args == (signal.SIG_IGN,)
+
+
+# --- the stop of a graph: graces, escalation, what a late SIGTERM means -------------------------------------------
+
+CHILD = {  # plain Python processes (no ROS): each prints "ready" once its handlers are in place, then waits
+    "clean": "import signal, sys\nsignal.signal(signal.SIGINT, lambda *a: sys.exit(0))",
+    "deaf": "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)",
+    "stubborn": "import signal\nfor s in (signal.SIGINT, signal.SIGTERM): signal.signal(s, signal.SIG_IGN)",
+}
+
+
+def _child(code: str) -> subprocess.Popen:
+    """``code``, then "ready" on stdout, then a wait for signals; its own process group (as kiro run's nodes)."""
+    p = subprocess.Popen([sys.executable, "-c", code + "\nprint('ready', flush=True)\nwhile True: signal.pause()"],
+                         stdout=subprocess.PIPE, text=True, start_new_session=True)
+    assert p.stdout.readline().strip() == "ready"
+    return p
+
+
+def test_stop_gives_each_process_its_own_grace_and_says_which_signal_ended_it(monkeypatch):
+    monkeypatch.setattr(processes, "KILL_WAIT_S", 0.3)
+    procs = {name: _child(CHILD[kind]) for name, kind in
+             (("clean", "clean"), ("deaf", "deaf"), ("stubborn", "stubborn"), ("patient", "deaf"))}
+    seen = {}
+
+    def idle():  # once "deaf" took its SIGTERM, "patient" (same code, a long grace) must still be waiting
+        if procs["deaf"].poll() is not None and "patient" not in seen:
+            seen["patient"] = procs["patient"].poll()
+            procs["patient"].kill()  # not kiro run's signal: stop() still saw only its SIGINT
+        time.sleep(0.01)  # the polling period of kiro run's own idle (its observer's spin)
+
+    out = processes.stop(procs, {"clean": 0.3, "deaf": 0.3, "stubborn": 0.3, "patient": 60.0}, idle=idle)
+    assert seen == {"patient": None}
+    assert {n: (o["signal"], p.returncode) for n, (o, p) in ((n, (out[n], procs[n])) for n in procs)} == {
+        "clean": ("SIGINT", 0), "deaf": ("SIGTERM", -signal.SIGTERM), "stubborn": ("SIGKILL", -signal.SIGKILL),
+        "patient": ("SIGINT", -signal.SIGKILL)}
+    assert 0.3 <= out["deaf"]["exit_s"] < out["stubborn"]["exit_s"]  # its grace, then its SIGTERM's wait too
+    for p in procs.values():
+        p.stdout.close()
+
+
+def test_a_node_process_dies_of_sigterm_only_once_python_has_finished_with_it():
+    """Why a node process's -15 means its teardown was over: a node's SIGTERM handler only ends its loops
+    (nodes/lifecycle.py), so a SIGTERM during the run or its Python teardown is taken by it; the interpreter
+    restores the default action as it finalizes, where rclpy's and DDS's objects are destroyed, and a SIGTERM
+    there kills. The stand-in's finalization is a destructor that does not return."""
+    code = ("import os, signal, sys, time\n"
+            "signal.signal(signal.SIGTERM, lambda *a: print('taken', flush=True))\n"
+            "signal.signal(signal.SIGINT, lambda *a: sys.exit(0))\n"
+            "class Handles:\n"
+            "    def __del__(self):\n"
+            "        os.write(1, b'finalizing\\n')\n"
+            "        time.sleep(60)  # stands for a slow DDS teardown\n"
+            "handles = Handles()\n")
+    p = _child(code)
+    try:
+        p.send_signal(signal.SIGTERM)
+        assert p.stdout.readline().strip() == "taken" and p.poll() is None  # during the run: the handler's
+        p.send_signal(signal.SIGINT)
+        assert p.stdout.readline().strip() == "finalizing"
+        p.send_signal(signal.SIGTERM)
+        assert p.wait(timeout=30) == -signal.SIGTERM
+    finally:
+        p.kill()
+        p.wait()
+        p.stdout.close()
+
+
+def test_a_graph_process_grace_outlasts_its_own_teardown_bound():
+    """kiro run's SIGTERM must not come before a node process's own bound (exit 1 with every thread's stack in
+    its log), nor cut the waits for its readers short: one per node it hosts."""
+    from kiro_hydraulic.nodes.graph_node import READERS_WAIT_S
+    from kiro_hydraulic.nodes.lifecycle import exit_deadline_s
+
+    for nodes in {len(n) for layout in processes.LAYOUTS.values() for n in layout.values()}:
+        assert processes.graph_grace_s(nodes) > exit_deadline_s(nodes) >= READERS_WAIT_S * nodes
+    assert processes.graph_grace_s(1) > processes.STOP_GRACE_S  # the 8 s that cut a 5 s readers wait short
+
+
+GONE_READER = """
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+rclpy.init()
+node = rclpy.create_node("kiro_gone_reader")
+node.create_subscription(DiagnosticArray, "/diagnostics", lambda _m: print("got", flush=True),
+                         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+rclpy.spin(node)
+"""
+LONG_LEASE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="kiro_gone_reader" is_default_profile="true">
+    <rtps><builtin><discovery_config><leaseDuration><sec>120</sec></leaseDuration></discovery_config></builtin></rtps>
+  </participant>
+</profiles>
+"""
+
+
+@pytest.mark.graph
+def test_a_container_whose_nodes_each_wait_for_a_gone_reader_is_let_finish(tmp_path):
+    """A reader of /diagnostics SIGKILLed mid-run stays matched until its lease ends (120 s here) and never
+    acknowledges: each of the three nodes of the split layout's container waits READERS_WAIT_S for it at its stop,
+    one after the other. Its grace covers that (8 s did not: SIGTERM, which its handler takes, then SIGKILL at
+    10 s, before the third node's final timing), so it exits 0 on its SIGINT with every final timing."""
+    import threading
+
+    from ros_procs import start, wait_for_line
+
+    from kiro_hydraulic.config import load_config
+    from kiro_hydraulic.launcher.domain import claim_domain, graph_env
+    from kiro_hydraulic.launcher.run import graph_overrides, run_graph
+    from kiro_hydraulic.nodes.graph_node import READERS_WAIT_S
+
+    cfg = load_config("step_wall", overrides=graph_overrides({"scenario.duration_s": 0.5}, "tank", "lockstep", False))
+    profile = tmp_path / "long_lease.xml"
+    profile.write_text(LONG_LEASE)
+    out: dict = {}
+    with claim_domain() as domain:
+        th = threading.Thread(target=lambda: out.update(r=run_graph(cfg, None, tmp_path, domain=domain,
+                                                                    layout="split")), daemon=True)
+        th.start()
+        env = {**graph_env(domain), "FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)}
+        reader = start(["-c", GONE_READER], env)
+        try:
+            assert wait_for_line(reader, "got", 120), "the reader got no /diagnostics"
+        finally:
+            reader.kill()
+            reader.wait()
+        th.join(timeout=300)
+    assert "r" in out, "run_graph raised or did not end (see the log above)"
+    r = out["r"]
+    control = r["teardown"]["kiro_control"]
+    assert (r["returncodes"]["kiro_control"], control["signal"]) == (0, "SIGINT"), (r["returncodes"], r["teardown"])
+    assert control["exit_s"] > 2 * READERS_WAIT_S, control  # the waits this is about did happen
+    assert all(r["timing"][n] is not None for n in r["processes"]["kiro_control"]), r["timing"]

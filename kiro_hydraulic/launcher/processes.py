@@ -60,22 +60,64 @@ def launcher_priority(cfg) -> dict:
             "reset_on_fork": True, "kill_ms": rt.STARTUP_GUARD_S * 1e3 + 1000.0}
 
 
-def stop(procs: dict[str, subprocess.Popen], grace_s: float = 8.0, idle=lambda: time.sleep(0.02)) -> None:
-    """SIGINT every live process, then SIGTERM after ``grace_s``, then SIGKILL; reap all. ``idle()`` runs
-    while they exit (kiro run takes the nodes' final statuses meanwhile).
+STOP_GRACE_S = 8.0
+"""[s] The SIGINT grace of a process that is no graph node (the recorder, the Foxglove bridge): then SIGTERM."""
+STOP_MARGIN_S = 2.0
+"""[s] A graph process's SIGINT grace beyond its own teardown bound (:func:`graph_grace_s`): its loops' last pass."""
+KILL_WAIT_S = 2.0
+"""[s] How long a process has after SIGTERM before SIGKILL, and after SIGKILL before it is given up on."""
 
-    ``grace_s`` exceeds the 5 s a node waits at exit for its readers' acknowledgements
-    (GraphNode.wait_for_readers), which a killed reader makes it spend in full."""
-    for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
-        alive = [p for p in procs.values() if p.poll() is None]
-        if not alive:
-            return
-        for p in alive:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(p.pid, sig)
-        deadline = time.monotonic() + wait
-        while time.monotonic() < deadline and any(p.poll() is None for p in alive):
-            idle()
+
+def graph_grace_s(n_nodes: int) -> float:
+    """[s] The SIGINT grace of a process hosting ``n_nodes`` graph nodes: the teardown each of them may take by
+    its own bound (nodes/lifecycle.py ``exit_deadline_s``: its wait for its readers' acknowledgements, which a
+    reader gone without a goodbye makes it spend in full, plus rclpy's and DDS's shutdown) and
+    :data:`STOP_MARGIN_S`. A hung teardown is thus ended by the process's own bound (every thread's stack in
+    its log, exit 1), not cut short by kiro run's SIGTERM; and a slow one is let finish."""
+    from kiro_hydraulic.nodes.lifecycle import exit_deadline_s
+
+    return exit_deadline_s(n_nodes) + STOP_MARGIN_S
+
+
+def stop(procs: dict[str, subprocess.Popen], grace_s: float | dict[str, float] = STOP_GRACE_S,
+         idle=lambda: time.sleep(0.02)) -> dict[str, dict]:
+    """SIGINT every live process; SIGTERM each one still alive after its grace (``grace_s``, or
+    ``grace_s[name]``, :data:`STOP_GRACE_S` for a name not in it), SIGKILL :data:`KILL_WAIT_S` later; reap all.
+    ``idle()`` runs while they exit (kiro run takes the nodes' final statuses meanwhile).
+
+    Returns, per process that was alive at the SIGINT, ``exit_s`` (from the SIGINT to its exit; None if it
+    outlived its SIGKILL by :data:`KILL_WAIT_S`) and ``signal``, the last one sent to it before it exited:
+    ``"SIGINT"`` for a clean stop, ``"SIGTERM"`` / ``"SIGKILL"`` if it outlived its grace. A node process
+    ends with -15 only when SIGTERM comes after its Python teardown is over (the interpreter restores the
+    default handlers as it finalizes, where rclpy's and DDS's objects go): before, its handler takes it."""
+    t0 = time.monotonic()
+    alive = {n: p for n, p in procs.items() if p.poll() is None}
+    sent: dict[str, signal.Signals] = {}
+    deadline: dict[str, float] = {}
+
+    def send(name: str, sig: signal.Signals, wait: float) -> None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(alive[name].pid, sig)
+        sent[name], deadline[name] = sig, time.monotonic() + wait
+
+    for name in alive:
+        send(name, signal.SIGINT, grace_s.get(name, STOP_GRACE_S) if isinstance(grace_s, dict) else grace_s)
+    out: dict[str, dict] = {}
+    while True:
+        now = time.monotonic()
+        for name, p in alive.items():
+            if name in out:
+                continue
+            if p.poll() is not None:
+                out[name] = {"exit_s": round(now - t0, 3), "signal": sent[name].name}
+            elif now >= deadline[name]:
+                if sent[name] == signal.SIGKILL:
+                    out[name] = {"exit_s": None, "signal": "SIGKILL"}
+                else:
+                    send(name, signal.SIGTERM if sent[name] == signal.SIGINT else signal.SIGKILL, KILL_WAIT_S)
+        if len(out) == len(alive):
+            return out
+        idle()
 
 
 def recorder_rt(cfg) -> dict:

@@ -26,6 +26,7 @@ from kiro_hydraulic.launcher.processes import (
     FOXGLOVE_MODULE,
     LAYOUTS,
     NODES,
+    graph_grace_s,
     launcher_priority,
     recorder_available,
     recorder_rt,
@@ -40,7 +41,8 @@ DONE_TIMEOUT_S = 2.0
 period (a realtime controller that never got the last measurement never says so)."""
 FINAL_TIMING_WAIT_S = 2.0
 """[s] The longest a run waits, once every process is down, to take the final timing statuses of the nodes
-whose process exited 0: acknowledged by kiro run's reader before they exited, but maybe not taken yet."""
+whose process exited 0 (or outlived its SIGINT grace): acknowledged by kiro run's reader before they exited,
+but maybe not taken yet."""
 FOXGLOVE = "kiro_foxglove"
 RECORDER_FINAL = f"{graph.RECORDER.name}: recording"
 """The recorder's status whose ``topics.TIMING_FINAL`` form carries its closing summary (nodes/recorder_node.py)."""
@@ -105,6 +107,8 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
     ``returncodes`` are by process name; ``plant_process`` names the one hosting kiro_plant.
     ``timing``: each node's final timing summary, as it sent it on /diagnostics (None for a node that
     did not stop cleanly, e.g. a killed one).
+    ``teardown``: per process that was running at the stop, the seconds from its SIGINT to its exit and the
+    last signal it took (:func:`~kiro_hydraulic.launcher.processes.stop`; "SIGTERM": it outlived its grace).
     ``foxglove``: start the kiro_foxglove bridge with these ROS arguments (``["-p", "port:=8765"]``); it
     must be one of ``graph.extra_subscribers`` so the run waits for it; its final figures are
     ``timing["kiro_foxglove"]``. ``recorder_final``: the recorder's closing summary (counts, gaps, ``rt``),
@@ -127,6 +131,8 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
     host = {n: p for p, nodes in processes.items() for n in nodes}
     plant_proc = host["kiro_plant"]
     procs: dict[str, subprocess.Popen] = {}
+    grace = {name: graph_grace_s(len(nodes)) for name, nodes in processes.items()}  # the nodes' own teardown bound
+    teardown: dict[str, dict] = {}
     ros_args = ["--params-file", str(params)]
     t0 = time.perf_counter()
     with contextlib.nullcontext(domain) if domain is not None else claim_domain() as domain_id:
@@ -189,14 +195,17 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
         finally:
             # graph nodes first: they wait for the (still running) recorder to acknowledge their last samples
             idle = (lambda: observer.spin(0.02)) if observer is not None else (lambda: time.sleep(0.02))
-            stop({n: p for n, p in procs.items() if n != "kiro_recorder"}, idle=idle)
-            stop(procs, idle=idle)
+            teardown.update(stop({n: p for n, p in procs.items() if n != "kiro_recorder"}, grace, idle=idle))
+            for name, how in stop(procs, idle=idle).items():
+                teardown.setdefault(name, how)
             rt.release()
             signal.pthread_sigmask(signal.SIG_SETMASK, mask)  # the caller's mask back (a test runner, a script)
             if observer is not None:
-                # a process that exited by itself or on SIGINT sent its nodes' final timing: take it all
-                exited = [n for proc, nodes in processes.items()
-                          if (p := procs.get(proc)) is not None and p.returncode == 0 for n in nodes]
+                # a process that exited by itself or on SIGINT sent its nodes' final timing: take it all; so may
+                # have one that outlived its grace (its teardown slow after its final status: cli/run.py)
+                exited = [n for proc, nodes in processes.items() if (p := procs.get(proc)) is not None
+                          and (p.returncode == 0 or teardown.get(proc, {}).get("signal", "SIGINT") != "SIGINT")
+                          for n in nodes]
                 observer.wait(lambda: set(exited) <= set(observer.timing), FINAL_TIMING_WAIT_S)
                 found, finals = observer.timing, observer.final
                 observer.close()
@@ -206,7 +215,7 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
     return {"timing": timing, "returncodes": {n: p.returncode for n, p in procs.items()},
             "recorder": recorder, "recorder_final": finals.get(RECORDER_FINAL) if recorder else None,
             "injections": done, "layout": layout, "processes": {p: list(n) for p, n in processes.items()},
-            "plant_process": plant_proc, "wall_time_total_s": round(time.perf_counter() - t0, 3)}
+            "plant_process": plant_proc, "teardown": teardown, "wall_time_total_s": round(time.perf_counter() - t0, 3)}
 
 
 def run_report(result: dict) -> dict:
