@@ -3,11 +3,13 @@ lands inside an rclpy callback: called from C++, pybind11 turns the KeyboardInte
 there into a RuntimeError ("Unable to convert call argument ..."), which must not read as a failed run
 (exit 1). The graph itself is replaced by a stand-in here; test_nodes_shutdown.py signals a real one.
 
-The stop of a graph (launcher/processes.py ``stop``): each process's SIGINT grace, the signal that ended it
-(docs/decisions/0022)."""
+The stop of a graph (launcher/processes.py ``stop``): each process's SIGINT grace, the signal that ended it,
+and which exits fail a run (cli/run.py ``exit_verdict``): a node process that took kiro run's SIGTERM only
+after its final report fails nothing (docs/decisions/0022); a crash, or a kill before the report, does."""
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
@@ -162,6 +164,69 @@ def test_a_graph_process_grace_outlasts_its_own_teardown_bound():
     assert processes.graph_grace_s(1) > processes.STOP_GRACE_S  # the 8 s that cut a 5 s readers wait short
 
 
+def _result(codes: dict, took: dict | None = None, missing: tuple = (), plant_timing: bool = True) -> dict:
+    """A run_graph result of the per-node layout with the recorder; ``took``: processes' last stop signal."""
+    nodes = ("kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance")
+    timing = {n: ({"cycles": 3001} if n not in missing else None) for n in nodes}
+    if not plant_timing:
+        timing["kiro_plant"] = None
+    returncodes = {"kiro_recorder": 0, **{n: 0 for n in nodes}, **codes}
+    teardown = {n: {"exit_s": 0.4, "signal": "SIGINT"} for n in returncodes if n != "kiro_plant"}
+    teardown.update({n: {"exit_s": 22.0, "signal": s} for n, s in (took or {}).items()})
+    return {"timing": timing, "returncodes": returncodes, "processes": {n: [n] for n in nodes},
+            "plant_process": "kiro_plant", "recorder": True,
+            "recorder_final": None if "kiro_recorder" in missing else {"rt": None},
+            "teardown": teardown, "injections": [], "layout": "per-node", "wall_time_total_s": 30.0}
+
+
+TERM, KILL = -signal.SIGTERM, -signal.SIGKILL
+
+
+@pytest.mark.parametrize(("result", "inject", "complete", "failed", "slow"), [
+    (_result({}), [], True, {}, {}),
+    (_result({"kiro_impedance": TERM}, {"kiro_impedance": "SIGTERM"}), [], True, {}, {"kiro_impedance": "SIGTERM"}),
+    (_result({"kiro_recorder": KILL}, {"kiro_recorder": "SIGKILL"}), [], True, {}, {"kiro_recorder": "SIGKILL"}),
+    (_result({"kiro_impedance": TERM}, {"kiro_impedance": "SIGTERM"}), [], None, {}, {"kiro_impedance": "SIGTERM"}),
+    # a crash, or the process's own teardown bound
+    (_result({"kiro_controller": 1}), [], True, {"kiro_controller": 1}, {}),
+    # SIGTERMed before its final timing: its work may be cut short
+    (_result({"kiro_impedance": TERM}, {"kiro_impedance": "SIGTERM"}, missing=("kiro_impedance",)), [], True,
+     {"kiro_impedance": TERM}, {}),
+    (_result({"kiro_recorder": TERM}, {"kiro_recorder": "SIGTERM"}, missing=("kiro_recorder",)), [], True,
+     {"kiro_recorder": TERM}, {}),
+    # a SIGTERM kiro run did not send (it exited within its grace)
+    (_result({"kiro_impedance": TERM}), [], True, {"kiro_impedance": TERM}, {}),
+    # the bag incomplete, the plant without its final timing
+    (_result({"kiro_impedance": TERM}, {"kiro_impedance": "SIGTERM"}), [], False, {"kiro_impedance": TERM}, {}),
+    (_result({"kiro_impedance": TERM}, {"kiro_impedance": "SIGTERM"}, plant_timing=False), [], True,
+     {"kiro_impedance": TERM}, {}),
+    # killed by an injection that was its last: expected dead; restarted after it: not
+    (_result({"kiro_controller": KILL}, missing=("kiro_controller",)), [("kill", "kiro_controller", 2.0)], True, {},
+     {}),
+    (_result({"kiro_controller": KILL}, missing=("kiro_controller",)),
+     [("kill", "kiro_controller", 2.0), ("start", "kiro_controller", 2.5)], True, {"kiro_controller": KILL}, {}),
+], ids=["clean", "late-sigterm", "late-sigkill-recorder", "late-sigterm-no-bag", "crash", "sigterm-before-report",
+        "recorder-before-report", "foreign-sigterm", "bag-incomplete", "plant-unfinished", "injected-kill",
+        "killed-then-restarted"])
+def test_which_exits_fail_a_run(result, inject, complete, failed, slow):
+    assert run.exit_verdict(result, inject, complete) == (failed, slow)
+
+
+@pytest.mark.parametrize(("codes", "took", "rc", "says"), [
+    ({"kiro_impedance": TERM}, {"kiro_impedance": "SIGTERM"}, 0,
+     "kiro run: warning: kiro_impedance exited on kiro run's SIGTERM (22.0 s after its SIGINT), after its final "
+     "report: its teardown is slow, the run is complete"),
+    ({"kiro_estimator": 1}, {}, 1, "kiro run: unclean exit codes {'kiro_estimator': 1}"),
+], ids=["slow-teardown", "crash"])
+def test_kiro_run_says_which_exit_it_forgave_and_which_failed_it(monkeypatch, capsys, codes, took, rc, says):
+    monkeypatch.setattr(run, "run_graph", lambda *_a, **_kw: _result(codes, took))
+    assert cli.main(["run", "--duration", "0.2"]) == rc
+    captured = capsys.readouterr()
+    assert captured.err.strip().splitlines()[-1] == says, captured.err
+    summary = json.loads(captured.out)
+    assert summary["teardown"]["kiro_impedance"]["signal"] == took.get("kiro_impedance", "SIGINT")
+
+
 GONE_READER = """
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -218,3 +283,4 @@ def test_a_container_whose_nodes_each_wait_for_a_gone_reader_is_let_finish(tmp_p
     assert (r["returncodes"]["kiro_control"], control["signal"]) == (0, "SIGINT"), (r["returncodes"], r["teardown"])
     assert control["exit_s"] > 2 * READERS_WAIT_S, control  # the waits this is about did happen
     assert all(r["timing"][n] is not None for n in r["processes"]["kiro_control"]), r["timing"]
+    assert run.exit_verdict(r, [], None) == ({}, {})

@@ -13,7 +13,8 @@
 3. the recorder (``kiro_hydraulic.nodes.recorder_node``, when installed) and the four nodes start,
    each its own process group, each killed with the parent if ``kiro run`` dies (PR_SET_PDEATHSIG);
 4. the run ends when the plant exits (after ``scenario.duration_s`` of sim time); the rest get
-   SIGINT, then SIGTERM, then SIGKILL (also on Ctrl-C);
+   SIGINT, then SIGTERM, then SIGKILL (also on Ctrl-C): a node process gets SIGTERM once it outlives its own
+   teardown bound (launcher/processes.py ``graph_grace_s``: 22 s for one node), the recorder after 8 s;
 5. the summary is that of ``kiro sim`` computed from the bag (sim/summary.py), plus each node's
    timing figures (the final timing status each node sends on /diagnostics when it stops).
 
@@ -27,6 +28,15 @@ plant/estimator/controller/impedance with or without ``kiro_``; T [s] is wall ti
 said on /diagnostics that it steps (= sim time in realtime while the plant keeps up). Each injection is published as a
 WARN ``kiro run: inject`` on /diagnostics (so the recorder's bag shows it) and listed in the summary.
 A killed node is not an error of the run; SIGTERM or Ctrl-C on ``kiro run`` stops every node first.
+
+Exit status (:func:`exit_verdict`): 0 for a run whose every process exited 0 or on its SIGINT (or was killed by
+an injection that was its last); 1 for a failed run: ``kiro run: <what failed>`` (the graph did not start, a
+node exited early, the plant failed), or ``kiro run: unclean exit codes {...}`` for a process that exited
+with another code (1: a crash, or its own teardown bound) or needed SIGTERM / SIGKILL before it sent its
+final report. A process that needed them only after (every node it hosts sent its final timing, the plant
+ran all its periods and exited 0, the bag is complete) does not fail the run: its teardown was slow, not its
+work, and it is a warning naming the process and the signal, and the summary's ``teardown``
+(docs/decisions/0022); 2 for bad input, 130 / 143 for Ctrl-C / SIGTERM.
 
 Message faults (docs/decisions/0004-fault-injection.md): ``drop:TOPIC@T[:FRACTION[:DUR]]``,
 ``delay:TOPIC@T:SECONDS[:DUR]`` (both realtime only: refused in lockstep, exit 2) and
@@ -76,6 +86,41 @@ def start_line(domain: int, source: str, nodes: list[str], layout: str, transpor
     return (f"kiro run: ROS_DOMAIN_ID={domain} ({how}); nodes {' '.join(nodes)}; layout {layout}; "
             f"transport {transport}; bag {bag.resolve() if bag else 'none'} -- "
             f"e.g. ROS_DOMAIN_ID={domain} ros2 topic hz /joint_states")
+
+
+def _reported(result: dict, name: str) -> bool:
+    """Whether process ``name`` of ``result`` (run_graph's) sent its final report: every node it hosts its final
+    timing; the recorder its closing summary; the Foxglove bridge its figures."""
+    if name == graph.RECORDER.name:
+        return result.get("recorder_final") is not None
+    return all(result["timing"].get(n) is not None for n in result["processes"].get(name, [name]))
+
+
+def exit_verdict(result: dict, inject: list[tuple[str, str, float]], bag_complete: bool | None) -> tuple[dict, dict]:
+    """``(failed, slow)`` of a finished run_graph ``result``: the processes whose exit fails the run (name ->
+    exit code), and those that took kiro run's SIGTERM or SIGKILL only after their work was done (name ->
+    that signal's name). ``bag_complete``: the bag summary's ``complete`` (None without a bag).
+
+    Slow, not failed, needs all of: the process outlived its SIGINT grace (``result["teardown"]``) and died of
+    that escalation (-15 / -9); it sent its final report (:func:`_reported`); the plant's process exited 0
+    with the plant's final timing; the bag, if any, is complete. A process that exited 1 (a crash, or its own
+    teardown bound), on a signal kiro run did not send, or was killed before its final report fails the run;
+    a process killed by an injection that was its last is expected dead."""
+    host = {n: p for p, nodes in result["processes"].items() for n in nodes}
+    last = {host[n]: k for k, n, _ in inject}  # a process whose last injection was a kill is expected dead
+    codes = result["returncodes"]
+    plant_done = codes.get(result["plant_process"]) == 0 and result["timing"].get("kiro_plant") is not None
+    failed, slow = {}, {}
+    for name, rc in codes.items():
+        if rc in (0, -signal.SIGINT) or (last.get(name) == "kill" and rc == -signal.SIGKILL):
+            continue
+        took = (result.get("teardown") or {}).get(name, {}).get("signal")
+        escalated = (took, rc) in (("SIGTERM", -signal.SIGTERM), ("SIGKILL", -signal.SIGKILL))
+        if escalated and plant_done and bag_complete is not False and _reported(result, name):
+            slow[name] = took
+        else:
+            failed[name] = rc
+    return failed, slow
 
 
 def _check_reachable(cfg) -> None:
@@ -165,6 +210,7 @@ def cmd_run(args) -> int:
                     "realtime_factor": plant.get("realtime_factor"), "timing": result["timing"],
                     "wall_time_total_s": result["wall_time_total_s"]})
     summary.update(run_report(result))
+    summary["teardown"] = result.get("teardown", {})
     message_faults = [a for t in result["timing"].values() if t for a in t.pop("injections", [])]
     if inject or message_faults:
         summary["injections"] = result["injections"] + message_faults
@@ -175,10 +221,12 @@ def cmd_run(args) -> int:
     if args.summary_json:
         write_text_atomic(args.summary_json, text + "\n")
     print(text)
-    host = {n: p for p, nodes in result["processes"].items() for n in nodes}
-    last = {host[n]: k for k, n, _ in inject}  # a process whose last injection was a kill is expected dead
-    bad = {n: rc for n, rc in result["returncodes"].items()
-           if rc not in (0, -signal.SIGINT) and not (last.get(n) == "kill" and rc == -signal.SIGKILL)}
+    bad, slow = exit_verdict(result, inject, summary.get("complete") is True if recorded else None)
+    for name, sig in slow.items():
+        took = result["teardown"][name]
+        after = f"{took['exit_s']:.1f} s" if took.get("exit_s") is not None else "long"
+        print(f"kiro run: warning: {name} exited on kiro run's {sig} ({after} after its SIGINT), after its final "
+              "report: its teardown is slow, the run is complete", file=sys.stderr)
     if bad:
         print(f"kiro run: unclean exit codes {bad}", file=sys.stderr)
         return 1
