@@ -55,6 +55,20 @@ LAYOUT = "per-node"
 """The default layout."""
 
 
+READERS_WAIT_S = 5.0
+"""[s] The longest a stopping node waits for its readers' acknowledgements (``GraphNode.wait_for_readers``)."""
+EXIT_MARGIN_S = 15.0
+"""[s] Teardown time allowed beyond the nodes' waits for their readers (rclpy and DDS shutdown)."""
+
+
+def exit_deadline_s(n_nodes: int) -> float:
+    """[s] From the end of the loops to the exit of a process hosting ``n_nodes`` graph nodes at most: each node's
+    wait for its readers' acknowledgements (:data:`READERS_WAIT_S` at most) plus :data:`EXIT_MARGIN_S`. Everything a
+    run leaves (the final statuses, acknowledged) is out before; past it the process prints where it hangs and exits
+    1 (nodes/lifecycle.py), and kiro run's SIGINT grace covers it (launcher/processes.py)."""
+    return READERS_WAIT_S * n_nodes + EXIT_MARGIN_S
+
+
 def graph_nodes(recorded: bool) -> tuple[NodeSpec, ...]:
     """The processes of one run: the recorder first (when recorded), then :data:`GRAPH`."""
     return ((RECORDER,) if recorded else ()) + GRAPH

@@ -156,8 +156,7 @@ def test_a_node_process_dies_of_sigterm_only_once_python_has_finished_with_it():
 def test_a_graph_process_grace_outlasts_its_own_teardown_bound():
     """kiro run's SIGTERM must not come before a node process's own bound (exit 1 with every thread's stack in
     its log), nor cut the waits for its readers short: one per node it hosts."""
-    from kiro_hydraulic.nodes.graph_node import READERS_WAIT_S
-    from kiro_hydraulic.nodes.lifecycle import exit_deadline_s
+    from kiro_hydraulic.graph import READERS_WAIT_S, exit_deadline_s
 
     for nodes in {len(n) for layout in processes.LAYOUTS.values() for n in layout.values()}:
         assert processes.graph_grace_s(nodes) > exit_deadline_s(nodes) >= READERS_WAIT_S * nodes
@@ -257,9 +256,9 @@ def test_a_container_whose_nodes_each_wait_for_a_gone_reader_is_let_finish(tmp_p
     from ros_procs import start, wait_for_line
 
     from kiro_hydraulic.config import load_config
+    from kiro_hydraulic.graph import READERS_WAIT_S
     from kiro_hydraulic.launcher.domain import claim_domain, graph_env
     from kiro_hydraulic.launcher.run import graph_overrides, run_graph
-    from kiro_hydraulic.nodes.graph_node import READERS_WAIT_S
 
     cfg = load_config("step_wall", overrides=graph_overrides({"scenario.duration_s": 0.5}, "tank", "lockstep", False))
     profile = tmp_path / "long_lease.xml"

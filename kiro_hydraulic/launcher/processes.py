@@ -70,11 +70,11 @@ KILL_WAIT_S = 2.0
 
 def graph_grace_s(n_nodes: int) -> float:
     """[s] The SIGINT grace of a process hosting ``n_nodes`` graph nodes: the teardown each of them may take by
-    its own bound (nodes/lifecycle.py ``exit_deadline_s``: its wait for its readers' acknowledgements, which a
+    its own bound (``graph.exit_deadline_s``: its wait for its readers' acknowledgements, which a
     reader gone without a goodbye makes it spend in full, plus rclpy's and DDS's shutdown) and
     :data:`STOP_MARGIN_S`. A hung teardown is thus ended by the process's own bound (every thread's stack in
     its log, exit 1), not cut short by kiro run's SIGTERM; and a slow one is let finish."""
-    from kiro_hydraulic.nodes.lifecycle import exit_deadline_s
+    from kiro_hydraulic.graph import exit_deadline_s
 
     return exit_deadline_s(n_nodes) + STOP_MARGIN_S
 

@@ -21,6 +21,7 @@ from kiro_hydraulic import rt
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import msgdefs
 from kiro_hydraulic.config import parse_faults, trusted_writers
+from kiro_hydraulic.graph import READERS_WAIT_S
 from kiro_hydraulic.nodes.faults import wrap_publishers
 from kiro_hydraulic.nodes.inputs import InputGuard
 from kiro_hydraulic.nodes.join import WAIT_REPORT_S, Joining
@@ -32,8 +33,6 @@ from kiro_hydraulic.nodes.writers import WriterTrust
 
 STAMPED = (msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED)  # header stamp first
 TIMING_LINE = "KIRO_TIMING "
-READERS_WAIT_S = 5.0
-"""[s] The longest a stopping node waits for its readers' acknowledgements (:meth:`GraphNode.wait_for_readers`)."""
 
 
 class GraphNode(Joining):

@@ -3,7 +3,7 @@
 ``run_main`` starts one node (each node module's ``main``); ``run_nodes`` several in one process
 (kiro_container), their loops on one wait set. SIGINT and SIGTERM end the loops (``running`` false);
 each node then finishes (final timing, readers' acknowledgements) before rclpy shuts down. A teardown
-that outlasts :func:`exit_deadline_s` dumps every thread's stack to the log and exits 1.
+that outlasts ``graph.exit_deadline_s`` dumps every thread's stack to the log and exits 1.
 """
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ import sys
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
-from kiro_hydraulic import rt
+from kiro_hydraulic import graph, rt
 from kiro_hydraulic.config import ConfigError
-from kiro_hydraulic.nodes.graph_node import READERS_WAIT_S, GraphNode
+from kiro_hydraulic.nodes.graph_node import GraphNode
 from kiro_hydraulic.nodes.waitloop import LoopGroup
 
 
@@ -40,22 +40,12 @@ def _bad_params_file(argv: list[str]) -> str | None:
     return None
 
 
-EXIT_MARGIN_S = 15.0
-"""[s] Teardown time allowed beyond the nodes' waits for their readers (rclpy and DDS shutdown)."""
-
-
-def exit_deadline_s(n_nodes: int) -> float:
-    """[s] From the end of the loops to the process's exit at most: each node's wait for its readers'
-    acknowledgements (:meth:`GraphNode.wait_for_readers`, :data:`READERS_WAIT_S` at most) plus :data:`EXIT_MARGIN_S`.
-    Everything a run leaves (the final statuses, acknowledged) is out before; past it the process
-    prints where it hangs (faulthandler: every thread's Python stack) and exits 1, rather than hang."""
-    return READERS_WAIT_S * n_nodes + EXIT_MARGIN_S
 
 
 def bound_teardown(n_nodes: int) -> None:
-    """From now on the process exits within :func:`exit_deadline_s`: past it, every thread's stack goes to
+    """From now on the process exits within ``graph.exit_deadline_s``: past it, every thread's stack goes to
     stderr (the node's log) and the process exits 1."""
-    faulthandler.dump_traceback_later(exit_deadline_s(n_nodes), exit=True)
+    faulthandler.dump_traceback_later(graph.exit_deadline_s(n_nodes), exit=True)
 
 
 def run_main(cls, argv: list[str] | None = None) -> int:
