@@ -160,6 +160,17 @@ def hold_time_s(sts, node: str, topic: str, lo_ns: int, hi_ns: int) -> float:
     return total * 1e-9
 
 
+def forces(bufs) -> list[np.ndarray]:
+    """The wrench of each WrenchStamped that decodes (the stamp lies of the trusted test writer do not)."""
+    out = []
+    for b in bufs:
+        try:
+            out.append(wire.read_stamped_doubles(b, 6)[1])
+        except wire.Malformed:
+            pass
+    return out
+
+
 def check_forged_wrench_refused(msgs, sts, writer: str) -> dict[str, int]:
     """The forged wrench reached no law: no sensor fault on the wrench in the run, one ERROR input integrity per
     reader of the wrench naming ``writer``, its samples counted by each and kept in the bag's /wrench/foreign.
@@ -173,8 +184,7 @@ def check_forged_wrench_refused(msgs, sts, writer: str) -> dict[str, int]:
         assert counted[node] > 0, node
     assert len(msgs.get("wrench/foreign", ())) >= max(counted.values()), "the bag keeps the foreign samples apart"
     assert all(np.array_equal(wire.read_stamped_doubles(b, 6)[1], FORGED) for b in msgs["wrench/foreign"])
-    assert not any(np.array_equal(wire.read_stamped_doubles(b, 6)[1], FORGED) for b in msgs[T.WRENCH]), \
-        "a forged sample in /wrench"
+    assert not any(np.array_equal(v, FORGED) for v in forces(msgs[T.WRENCH])), "a forged sample in /wrench"
     return counted
 
 

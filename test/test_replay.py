@@ -62,7 +62,8 @@ def test_replayed_sensors_reproduce_estimator_and_impedance_outputs(tmp_path):
     # the nodes wait for the recorder (graph.extra_subscribers) to have matched every writer of theirs before
     # they take input, and say so ("taking input"); the replay starts after that
     recorded = OUTPUTS + ["ee_pose_desired", "/diagnostics"]
-    join = ["-p", "graph.extra_subscribers:=1"]
+    # the replay's writer is kiro_replay, not the plant: the nodes are told to trust it (docs/decisions/0021)
+    join = ["-p", "graph.extra_subscribers:=1", "-p", "graph.trusted_writers:=kiro_replay"]
     observer = GraphObserver(int(env["ROS_DOMAIN_ID"]))
     procs = {
         "rec": start(node_args("kiro_hydraulic.nodes.recorder_node", {

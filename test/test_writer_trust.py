@@ -99,6 +99,27 @@ def test_a_restarted_publisher_is_adopted_once_the_old_instance_has_been_silent(
     assert counts == {"joint_reference: foreign publisher": 2}
 
 
+def test_a_restart_whose_first_samples_came_while_the_old_instance_still_sent_is_adopted_once_it_is_silent(
+        monkeypatch):
+    """A quick restart: the new instance sends before the old one's last samples are SILENT_S old. Refused at first
+    (it cannot be told from a second process yet), it is asked again and adopted once the old one is silent."""
+    now = [100.0]
+    monkeypatch.setattr(writers.time, "monotonic", lambda: now[0])
+    trust, disc, counts, _statuses = make()
+    old, new = gid(1, 1), gid(2, 1)
+    disc.writers["valve_command"] = [(old, "/kiro_controller"), (new, "/kiro_controller")]
+    assert trust.admit("valve_command", sample(old), None)
+    now[0] += writers.REFRESH_S
+    assert not trust.admit("valve_command", sample(new), None)
+    steps = 0
+    while not trust.admit("valve_command", sample(new), None):
+        now[0] += 0.01
+        steps += 1
+        assert steps < 200, "never adopted"
+    assert writers.SILENT_S <= now[0] - 100.0 <= writers.SILENT_S * 1.3
+    assert counts["valve_command: foreign publisher"] == steps + 1
+
+
 def test_a_writer_discovery_has_not_named_yet_is_parked_then_delivered_in_order(monkeypatch):
     now = [10.0]
     monkeypatch.setattr(writers.time, "monotonic", lambda: now[0])

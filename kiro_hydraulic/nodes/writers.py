@@ -81,6 +81,7 @@ class WriterTrust:
         self.instance: dict[str, bytes] = {}  # publisher node name -> the adopted participant (GUID prefix)
         self.heard: dict[str, float] = {}  # instance key -> when it last sent a sample [monotonic s]
         self.names: dict[bytes, str] = {}  # GID -> its node's name, as discovery listed it
+        self.second: dict[bytes, float] = {}  # writers of another instance of a publisher -> when last asked
         self.foreign: dict[bytes, str] = {}  # foreign GIDs reported -> their node's name
         self.parked: deque = deque()  # (deadline, topic, got, deliver), in arrival order
         self._next_lookup: dict[str, float] = {}
@@ -97,6 +98,8 @@ class WriterTrust:
             self.heard[key] = time.monotonic()
             return True
         if key is None:
+            if gid in self.second and self._readopt(topic, gid, time.monotonic()):
+                return True
             self._refused(topic, gid)
             return False
         if len(self.parked) >= PARK_MAX:
@@ -130,11 +133,26 @@ class WriterTrust:
             key = f"{name}@{gid[:12].hex()}"
         elif name == self.publisher.get(topic):
             key = self._instance(topic, name, gid[:12], now)
+            if key is None:  # another instance of the publisher: asked again once the adopted one falls silent
+                self.second[gid] = now
         else:
             key = None
         self.known[gid] = key
         self.names[gid] = name
         return key
+
+    def _readopt(self, topic: str, gid: bytes, now: float) -> bool:
+        """A second instance's writer, at most every ``SILENT_S / 5``: adopted if the adopted instance is silent."""
+        if now - self.second[gid] < SILENT_S / 5:
+            return False
+        self.second[gid] = now
+        key = self._instance(topic, self.names[gid].removesuffix(" (superseded)"), gid[:12], now)
+        if key is None:
+            return False
+        del self.second[gid]
+        self.known[gid] = key
+        self.foreign.pop(gid, None)
+        return True
 
     def _instance(self, topic: str, name: str, prefix: bytes, now: float) -> str | None:
         """The adopted instance of publisher ``name`` if ``prefix`` is it, or replaces a silent one; else None."""
@@ -148,10 +166,10 @@ class WriterTrust:
         if silent < SILENT_S:
             return None
         self.instance[name] = prefix
-        for g, k in self.known.items():  # the old instance's writers: never again (it was taken for dead)
+        for g, k in self.known.items():  # the old instance's writers: a second instance now (it was taken for dead)
             if k == old:
                 self.known[g] = None
-                self.names[g] = f"{name} (superseded)"
+                self.second[g] = now
         self.report(1, self.status_name(topic), f"{name} restarted: its new instance is trusted (the old one sent "
                     f"nothing for {silent:.2f} s)", [("node", name), ("participant", prefix.hex())])
         return key
@@ -193,7 +211,10 @@ class WriterTrust:
                 self.heard[key] = now
                 deliver(got)
             elif key is None:
-                self._refused(topic, gid)
+                if gid in self.second and self._readopt(topic, gid, now):
+                    deliver(got)
+                else:
+                    self._refused(topic, gid)
             elif now >= deadline:
                 self._expire(topic)
             else:
