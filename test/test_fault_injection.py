@@ -69,18 +69,28 @@ def assert_started_and_ended(msgs, node: str, spec: str) -> None:
     assert any(lvl == 0 and "ended" in m for lvl, m in seen), seen
 
 
+def published(msgs) -> np.ndarray:
+    """The periods [ns] the realtime plant published: every /clock stamp in the bag. Behind the wall clock the plant
+    integrates the periods it missed and publishes only the present one (decision 0023), so on a loaded machine
+    some periods are never published, by design; the tests count against the published ones."""
+    return np.array(sorted({wire.stamp_ns(b) for _, b in msgs[T.CLOCK]}))
+
+
 def test_drop_withholds_about_the_fraction_and_the_estimator_counts_every_missing_period(tmp_path):
     spec = "drop:joint_states@1:0.3"
     result, msgs = run(tmp_path, spec)
     inj = injection(result, "kiro_plant")
-    assert inj["messages"] == 2001  # stamps 1.000 .. 3.000 s
+    sent = published(msgs)
+    window = np.sum(sent >= 1000 * MS)
+    assert inj["messages"] == window  # stamps 1.000 .. 3.000 s the plant published
+    assert window >= 2001 - result["timing"]["kiro_plant"]["skipped_periods"]
     dropped = inj["affected"]
     assert 0.25 < dropped / inj["messages"] < 0.35
     stamps = np.array([wire.stamp_ns(b) for _, b in msgs[T.JOINT_STATES]])
-    assert np.sum(stamps < 1000 * MS) == 1000  # nothing dropped before T
+    assert np.sum(stamps < 1000 * MS) == np.sum(sent < 1000 * MS)  # nothing dropped before T
     # the bag lacks exactly what was dropped (the recorder itself loses nothing)
-    assert len(stamps) == 3001 - dropped
-    assert 0.65 < np.sum(stamps >= 1000 * MS) / 2001 < 0.75
+    assert len(stamps) == len(sent) - dropped
+    assert 0.65 < np.sum(stamps >= 1000 * MS) / window < 0.75
     # the receiver: the estimator's last inputs report counts every missing period. It estimates every period
     # it received (its estimates carry the stamps), so what it missed is known from the bag: the dropped ones,
     # and on a machine where the graph needs more CPU than there is, what it lost itself by lagging more than
@@ -91,7 +101,11 @@ def test_drop_withholds_about_the_fraction_and_the_estimator_counts_every_missin
     assert not set(got) - set(stamps)  # it estimated only what was sent
     missed = (got[-1] - got[0]) // MS + 1 - len(got)
     assert missed >= np.setdiff1d(np.arange(got[0], got[-1] + 1, MS), stamps).size  # every dropped one
-    assert int(est[-1][2]["joint_states: missing"]) == missed
+    # what it did not estimate either never came (missing) or came in a pass behind a newer one (skipped: realtime
+    # estimates the newest of a pass, decision 0023)
+    counts = est[-1][2]
+    assert int(counts["joint_states: missing"]) + int(counts.get("joint_states: skipped (estimated past)", 0)) \
+        == missed
     assert "joint_states: frozen" not in est[-1][2]
     assert_started_and_ended(msgs, "kiro_plant", spec)
 
@@ -100,11 +114,12 @@ def test_delay_holds_messages_back_in_order_and_the_receiver_sees_their_age(tmp_
     spec = "delay:wrench@1:0.2:1"
     result, msgs = run(tmp_path, spec)  # the recorder's reception times (sim time, with the wall clock)
     inj = injection(result, "kiro_plant")
-    assert inj["affected"] == inj["messages"] == 1000
+    sent = published(msgs)
+    assert inj["affected"] == inj["messages"] == np.sum((sent >= 1000 * MS) & (sent < 2000 * MS))
     # delayed, not lost: every wrench is in the bag, in the order sent
     w = [(t, wire.stamp_ns(b)) for t, b in msgs[T.WRENCH]]
     stamps = [s for _, s in w]
-    assert stamps == [k * MS for k in range(3001)]
+    assert stamps == list(sent)
     # the age the receiver sees: the wrench arrived that long after the joint_states of the same stamp
     js = {wire.stamp_ns(b): t for t, b in msgs[T.JOINT_STATES]}
     age = {s: (t - js[s]) * 1e-9 for t, s in w if s in js}
@@ -128,15 +143,20 @@ def test_delay_holds_messages_back_in_order_and_the_receiver_sees_their_age(tmp_
 def test_freeze_repeats_the_last_angles_with_fresh_stamps_and_the_estimator_withholds_its_estimates(tmp_path):
     spec = "freeze:joint_states@1:0.5"
     result, msgs = run(tmp_path, spec)
-    assert injection(result, "kiro_plant")["affected"] == 500
+    sent = published(msgs)
+    assert injection(result, "kiro_plant")["affected"] == np.sum((sent >= 1000 * MS) & (sent < 1500 * MS))
     rows = [wire.joint_state(b) for _, b in msgs[T.JOINT_STATES]]
     stamps = np.array([r[0] for r in rows])
-    assert list(stamps) == [k * MS for k in range(3001)]  # stamps advance every period
+    assert list(stamps) == list(sent)  # stamps advance with every published period
     q = np.array([r[1] for r in rows])
-    frozen = q[999:1500]  # the last angles before T (stamp 0.999 s) and all 500 frozen ones
-    assert np.all(frozen == frozen[0])
-    assert not np.all(q[1500:1600] == frozen[0], axis=1).any()  # moving again after the freeze
-    assert not np.all(np.diff(q[500:999], axis=0) == 0, axis=1).any()  # a live arm never repeats
+
+    def between(a_ms, b_ms):
+        return q[(stamps >= a_ms * MS) & (stamps < b_ms * MS)]
+
+    before = between(0, 1000)[-1]  # the last angles before T
+    assert np.all(between(1000, 1500) == before)  # all the frozen ones
+    assert not np.all(between(1500, 1600) == before, axis=1).any()  # moving again after the freeze
+    assert not np.all(np.diff(between(500, 1000), axis=0) == 0, axis=1).any()  # a live arm never repeats
     # the estimator detects it (after graph.input_timeout_s = 50 ms) and withholds its estimates
     est = statuses(msgs, "kiro_estimator: frozen sensor")
     assert [lvl for lvl, _, _ in est] == [1, 0], est

@@ -223,11 +223,13 @@ def test_realtime_impedance_holds_the_reference_on_a_stale_wrench_and_resumes_wh
     node.pub[T.JOINT_REFERENCE].publish = lambda buf: refs.append(deserialize_message(buf, JointState))
     node.publish_diag = lambda statuses: diags.extend(statuses)
 
-    def joints(k):
+    def joints(k):  # one sample per pass of the wait set (realtime steps after a pass: after_pass)
         node.on_joint_states(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, (), np.zeros(6)), {})
+        node.after_pass()
 
     def wrench(k):
         node.on_wrench(cdr.encode_wrench_stamped(k * dt, "base_link", np.zeros(3), np.zeros(3)), {})
+        node.after_pass()
 
     for k in range(100):
         joints(k)
@@ -272,11 +274,13 @@ def test_realtime_impedance_holds_every_faulty_period_even_when_the_fault_ended_
     node.pub[T.JOINT_REFERENCE].publish = lambda buf: refs.append(deserialize_message(buf, JointState))
     node.publish_diag = lambda statuses: diags.extend(statuses)
 
-    def joints(k, off=0.0):
+    def joints(k, off=0.0):  # one sample per pass of the wait set (realtime steps after a pass: after_pass)
         node.on_joint_states(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0 + off, (), np.zeros(6)), {})
+        node.after_pass()
 
     def wrench(k, f=0.0):
         node.on_wrench(cdr.encode_wrench_stamped(k * dt, "base_link", (f, 0.0, 0.0), np.zeros(3)), {})
+        node.after_pass()
 
     for k in range(100):
         joints(k)
@@ -302,6 +306,42 @@ def test_realtime_impedance_holds_every_faulty_period_even_when_the_fault_ended_
     counts = node.guard.counts
     assert counts.get("joint_states: angle beyond joint limit", 0) + counts.get(
         "joint_states: angle jump beyond joint rate limit", 0) == 90, counts
+    node.loop.close()
+    node.node.destroy_node()
+
+
+@pytest.mark.graph  # in-process nodes: an rclpy context
+def test_realtime_impedance_steps_a_backlog_once_over_its_gap_not_period_by_period(ros_context):
+    """After a stall 30 periods of both inputs are queued: one pass takes them all and the node publishes one
+    reference, for the newest period; the 29 before it are stepped over at dt with the newest inputs held, so the
+    desired trajectory is where it would be after stepping every period (the task time is not paused)."""
+    from sensor_msgs.msg import JointState
+
+    from kiro_hydraulic.nodes.impedance_node import ImpedanceNode
+
+    node = ImpedanceNode(["--ros-args", "-p", "graph.mode:=realtime"])
+    dt, q0 = node.dt_ns, node.q0
+    node.clock_ns = lambda: 10**12
+    refs = []
+    node.pub[T.JOINT_REFERENCE].publish = lambda buf: refs.append(deserialize_message(buf, JointState))
+    node.publish_diag = lambda statuses: None
+
+    def take(ks):  # the samples of one pass
+        for k in ks:
+            node.on_joint_states(cdr.encode_joint_state(k * dt, "", JOINT_NAMES, q0, (), np.zeros(6)), {})
+        for k in ks:
+            node.on_wrench(cdr.encode_wrench_stamped(k * dt, "base_link", np.zeros(3), np.zeros(3)), {})
+        node.after_pass()
+
+    for k in range(20):
+        take([k])
+    x_d0, n0 = node.outer.state.x_desired.copy(), len(refs)
+    take(range(20, 50))
+    assert len(refs) == n0 + 1 and refs[-1].header.stamp.nanosec == 50 * dt  # one reference, for period 49 + 1
+    v_d = np.asarray(node.cfg["task.x_desired_velocity_mm_s"]) * 1e-3
+    assert np.allclose(node.outer.state.x_desired, x_d0 + 30 * v_d * dt * 1e-9, atol=1e-12)
+    assert node.stepped_over == 29 and node.paused_ns == 0
+    assert node.guard.counts["joint_states: periods stepped over"] == 29
     node.loop.close()
     node.node.destroy_node()
 

@@ -171,3 +171,39 @@ def test_compiled_one_step_map_equals_the_numpy_formulas(taylor):
         for a, b in zip(got, ref, strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
         z0, z1, z2 = ref
+
+
+@pytest.mark.parametrize("missed", [4, 19])
+def test_a_gap_in_the_samples_is_carried_over_by_the_taylor_prediction(missed):
+    """Samples missed (a realtime estimator steps once across a stall): with ``gap`` the estimate at the next
+    sample is that of its own time, within the second-order Taylor error of the skipped span, h³/6 |q⃛| for z0
+    and h²/2 |q⃛| for z1, plus the steady errors carried over it; without it the estimator reads the sample as one period
+    after the last and its velocity estimate jumps by the whole displacement over the gap."""
+    dt = 1e-3
+    L = JERK_MAX.copy()
+    t = np.arange(int(8.0 / dt)) * dt
+    q, qd, qdd = signals(t)
+    skip = int(6.0 / dt)
+    errs = {}
+    for with_gap in (True, False):
+        d = LevantDifferentiator(3, L, dt)
+        d.reset(q[0], qd[0], qdd[0])
+        for k in range(skip):
+            d.step(q[k])
+        k = skip + missed  # samples skip .. skip + missed - 1 never arrive
+        z0, z1, _ = d.step(q[k], (missed + 1) * dt if with_gap else None)
+        errs[with_gap] = (np.abs(z0 - q[k]), np.abs(z1 - qd[k]))
+    h = missed * dt
+    e0, e1 = errs[True]
+    # the Taylor remainder over h, plus the carried estimates' own steady errors (test_sine_accuracy_orders'
+    # bounds: z1 10 L τ², z2 6 L τ) propagated over h, plus the steady error of the sample's own step
+    assert np.all(e0 <= JERK_MAX * h**3 / 6 + h * 10.0 * L * dt**2 + h**2 / 2 * 6.0 * L * dt + 15.0 * L * dt**3), e0
+    assert np.all(e1 <= JERK_MAX * h**2 / 2 + h * 6.0 * L * dt + 10.0 * L * dt**2), e1
+    assert np.all(errs[False][0] > 10 * e0 + 1e-9)  # without it: off by the motion over the gap
+
+
+def test_a_gap_of_one_period_is_an_ordinary_step():
+    d1, d2 = LevantDifferentiator(1, 100.0, 1e-3), LevantDifferentiator(1, 100.0, 1e-3)
+    for k in range(50):
+        q = np.sin(0.01 * k)
+        assert np.array_equal(d1.step([q])[1], d2.step([q], 1e-3)[1])

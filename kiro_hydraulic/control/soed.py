@@ -98,15 +98,23 @@ class LevantDifferentiator:
         self.z1 = np.zeros(self.n) if v0 is None else np.broadcast_to(np.asarray(v0, float), (self.n,)).copy()
         self.z2 = np.zeros(self.n) if a0 is None else np.broadcast_to(np.asarray(a0, float), (self.n,)).copy()
 
-    def step(self, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def step(self, q, gap: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Take the sample q(t_k) and return (z0, z1, z2) ≈ (q, q̇, q̈) at t_k.
 
         The returned estimate is the state predicted for t_k by the previous steps (it depends on
         q(t_0) … q(t_{k−1})); q(t_k) then drives the one-step map to the estimate for t_{k+1}. The
         accuracy orders in the module docstring refer to this pairing (estimate vs. truth at t_k).
         Returned arrays are copies.
+
+        ``gap`` [s]: t_k − t_{k−1} when samples were missed (> dt). The previous step predicted t_{k−1} + dt;
+        the state is carried over the rest of the gap, h = gap − dt, by the same Taylor prediction without a
+        correction (z0 += h z1 + h²/2 z2, z1 += h z2): the estimate at t_k is then that of the time it is for.
         """
         q = np.asarray(q, dtype=float)
+        if gap is not None and gap > self.dt:
+            h = gap - self.dt
+            self.z0 = self.z0 + h * self.z1 + 0.5 * h * h * self.z2
+            self.z1 = self.z1 + h * self.z2
         out = (self.z0.copy(), self.z1.copy(), self.z2.copy())
         self.z0, self.z1, self.z2 = soed_step(self.z0, self.z1, self.z2, q, self.k0, self.k1, self.k2, self.dt,
                                               self.taylor)

@@ -2,7 +2,10 @@
 
 Subscribes to joint_states (angles [rad]); for every measurement m_k publishes
 joint_states_estimated stamped t_k: ``position`` z0 [rad], ``velocity`` z1 [rad/s], ``effort`` z2
-[rad/s²]. Event-driven in both modes: one SOED step per measurement (a repeated stamp is ignored).
+[rad/s²]. Event-driven in both modes: lockstep, one SOED step per measurement (a repeated stamp is
+ignored); realtime, one per pass of the wait set, on the newest measurement (every one is checked by
+nodes/inputs.py as it comes): after a stall the estimator does not work off the queue, it steps once
+across the gap (``LevantDifferentiator.step``'s ``gap``) and publishes the present estimate.
 
 Faults: a malformed measurement is dropped and counted (nodes/inputs.py; lockstep: the awaited
 period uses the last good angles). A gap in the stamps is counted (``gap``, and the periods it
@@ -44,6 +47,8 @@ class EstimatorNode(GraphNode):
         self.restart_ns = int(float(self.cfg["graph.input_timeout_s"]) * 1e9)
         self.same_since_ns = -1  # stamp since which the angles have not changed (frozen-sensor check)
         self.frozen = False
+        self.newest: tuple[int, np.ndarray] | None = None  # realtime: the newest measurement of this pass
+        self.skipped = 0  # realtime: measurements of this pass older than the newest (not estimated)
         self.listen(T.JOINT_STATES, self.on_joint_states)
 
     def on_joint_states(self, buf: bytes, _info) -> None:
@@ -58,10 +63,30 @@ class EstimatorNode(GraphNode):
             ns, q = got[0], got[1]
         if ns <= self.last_ns:
             return
+        if self.mode == "realtime":  # the newest of the pass is estimated after it (after_pass)
+            if self.newest is not None:
+                self.skipped += 1
+                self.guard.note(T.JOINT_STATES, "skipped (estimated past)")
+            self.newest = (ns, q)
+            return
+        self.estimate(ns, q)
+
+    def after_pass(self) -> None:
+        if self.newest is not None:
+            ns, q = self.newest
+            self.newest = None
+            self.estimate(ns, q)
+        super().after_pass()
+
+    def estimate(self, ns: int, q: np.ndarray) -> None:
+        """One SOED step on the measurement stamped ``ns``, across the gap since the last one; published."""
         self.stats.tick(time.perf_counter())
+        skipped, self.skipped = self.skipped, 0
         if self.last_ns >= 0 and ns - self.last_ns > self.dt_ns:
-            self.guard.note(T.JOINT_STATES, "gap")
-            self.guard.note(T.JOINT_STATES, "missing", int(round((ns - self.last_ns) / self.dt_ns)) - 1)
+            missing = int(round((ns - self.last_ns) / self.dt_ns)) - 1 - skipped  # never arrived
+            if missing > 0:
+                self.guard.note(T.JOINT_STATES, "gap")
+                self.guard.note(T.JOINT_STATES, "missing", missing)
             if ns - self.last_ns > self.restart_ns:
                 self.guard.note(T.JOINT_STATES, "restart after gap")
                 self.last_ns = -1
@@ -70,12 +95,15 @@ class EstimatorNode(GraphNode):
             if self.mode == "realtime":
                 return
         self.last_q = q
+        gap = None
         if self.last_ns < 0:
             self.soed.reset(q)
+        elif ns - self.last_ns > self.dt_ns:
+            gap = (ns - self.last_ns) * 1e-9
         self.last_ns = self.t_ns = ns
         if not self.started:
             self.mark_started()
-        z0, z1, z2 = self.soed.step(q)
+        z0, z1, z2 = self.soed.step(q, gap)
         self.send(T.ESTIMATED, ns, z0, z1, z2)
 
     def check_frozen(self, ns: int, q: np.ndarray) -> bool:

@@ -17,6 +17,11 @@ the controller holds position), a WARN ``kiro_impedance: stale input`` on /diagn
 when both are back the outer loop resumes where it stopped: its task time is paused for the gap
 (the trajectory x_d(t) does not jump ahead by the gap), and an OK status says so.
 
+Realtime, one outer step per pass of the wait set, on the newest period both inputs are in for: after
+a stall the node does not work off its queue. The periods it did not step (or the plant skipped:
+nodes/plant_node.py) are stepped over with this period's inputs held, at dt each (the filters and the
+IK are discretised at dt), unpublished, up to ``MAX_STEP_OVER``; beyond, the task time pauses.
+
 Valves disabled (``valves_enabled`` false, the plant's watchdog): every period re-initialises the
 outer loop from the measured pose (:meth:`OuterLoop.hold`: reference = measured tool position, force
 integral zero, tank disarmed until steady contact again, or the fade restarted after a detection)
@@ -52,6 +57,9 @@ from kiro_hydraulic.nodes.graph_node import GraphNode
 from kiro_hydraulic.nodes.lifecycle import run_main
 from kiro_hydraulic.nodes.live import LiveParams
 
+MAX_STEP_OVER = 50
+"""Realtime: the most periods a gap is stepped over (50 x ~0.2 ms); a longer gap pauses the task time beyond it."""
+
 
 class ImpedanceNode(GraphNode):
     """The outer-loop node (see the module docstring)."""
@@ -79,6 +87,8 @@ class ImpedanceNode(GraphNode):
         self.valves_enabled: bool | None = None  # None: not heard yet (the latched value comes on discovery)
         self.mid_run = False  # started after t = 0 (a restart): hold until the valves are known to be enabled
         self.task_t = 0.0  # task time of the newest period [s]
+        self.pass_newest: dict[str, int] = {}  # realtime: the newest stamp per input taken in this pass
+        self.stepped_over = 0  # realtime: periods stepped with held inputs, not published (a stall)
         self.live = LiveParams(self, lambda cfg: self.outer.retune(cfg, self.task_t, dry_run=True))
         self.listen(T.JOINT_STATES, self.on_joint_states)
         self.listen(T.WRENCH, self.on_wrench)
@@ -123,9 +133,23 @@ class ImpedanceNode(GraphNode):
             ns = got[0]
             store[ns] = self.good[topic] = got[1]
             self.newest[topic] = max(ns, self.newest.get(topic, ns))
+        if self.mode == "realtime":  # the newest pair of the pass is stepped after it (after_pass)
+            self.pass_newest[topic] = max(ns, self.pass_newest.get(topic, ns))
+            return
         self.try_step(ns)
-        if self.mode == "realtime" and ns > self.last_ns:
-            self.hold_if_stale(topic, ns)
+
+    def after_pass(self) -> None:
+        """Realtime: one outer step per pass, on the newest period both inputs are in for (a backlog after a stall
+        is not worked off: the gap is stepped over, :meth:`try_step`); then the stale-input check."""
+        if self.pass_newest:
+            both = self.q.keys() & self.w.keys()
+            if both:
+                self.try_step(max(both))
+            for topic, ns in sorted(self.pass_newest.items(), key=lambda kv: kv[1]):
+                if ns > self.last_ns:
+                    self.hold_if_stale(topic, ns)
+            self.pass_newest.clear()
+        super().after_pass()
 
     def hold_if_stale(self, topic: str, ns: int) -> None:
         """Realtime: the other input is too far behind ``ns``: send the held reference for period ns + dt."""
@@ -155,6 +179,7 @@ class ImpedanceNode(GraphNode):
             self.q.pop(old, None)
             self.w.pop(old, None)
         self.stats.tick(time.perf_counter())
+        skipped = (ns - self.last_ns) // self.dt_ns - 1 if self.last_ns >= 0 and self.stale is None else 0
         if self.stale is not None:  # realtime: both inputs are back; the task time skips the held gap
             self.paused_ns += ns - self.last_ns - self.dt_ns
             self.publish_diag([(0, f"{self.name}: stale input", f"inputs fresh; task time paused "
@@ -177,6 +202,8 @@ class ImpedanceNode(GraphNode):
         self.last_ns = self.t_ns = ns
         t = self.task_t = k * self.dt - self.paused_ns * 1e-9
         self.live.apply(ns, lambda cfg: self.outer.retune(cfg, t))  # ros2 param set, at this period boundary
+        if skipped > 0 and not hold:  # realtime, periods not stepped (a stall): their dt, the inputs held
+            t = self.step_over(skipped, t, w, q)
         q_d, qd_d, qdd_d = self.outer.hold(t, q) if hold else self.outer.step(t, w, q)
         if not (np.isfinite(q_d).all() and np.isfinite(qd_d).all() and np.isfinite(qdd_d).all()):
             self.guard.note(T.JOINT_REFERENCE, "non-finite output (reference held)")
@@ -191,6 +218,21 @@ class ImpedanceNode(GraphNode):
             self.publish_diag([T.contact_loss_status(*diag)])
         if self.mode == "realtime" or k + 1 < self.n_steps:
             self.send(T.JOINT_REFERENCE, ns + self.dt_ns, q_d, qd_d, qdd_d)
+
+    def step_over(self, skipped: int, t: float, w, q) -> float:
+        """Realtime: ``skipped`` periods before this one were not stepped (the node or the plant was behind). The
+        outer loop's filters and IK are discretised at dt, so it steps them with this period's inputs held (up to
+        :data:`MAX_STEP_OVER`; the rest of a long gap pauses the task time, as a stale-input hold does). Returns
+        this period's task time."""
+        n = min(skipped, MAX_STEP_OVER)
+        self.stepped_over += n
+        self.guard.note(T.JOINT_STATES, "periods stepped over", skipped)
+        if skipped > n:
+            self.paused_ns += (skipped - n) * self.dt_ns
+            t = self.task_t = t - (skipped - n) * self.dt
+        for j in range(n, 0, -1):
+            self.outer.step(t - j * self.dt, w, q)
+        return t
 
     def extra_stats(self) -> dict:
         return {"parameter_changes": self.live.applied} if self.live.applied else {}

@@ -20,7 +20,10 @@ joint_reference (only to know the outer loop has finished period k before sim ti
   over the next period unless it is older than ``graph.cmd_timeout_s`` (watchdog: valves centred,
   ERROR on /diagnostics, until fresh commands resume: OK). A trip lasting ``graph.disable_after_s``
   also sets ``valves_enabled`` false (the outer and inner loops then hold the measured pose); the
-  first fresh command sets it true. Command ages are measured from the DDS source timestamp.
+  first fresh command sets it true. Command ages are measured from the DDS source timestamp. Behind the
+  wall clock by whole periods (descheduled, an overloaded machine) the plant integrates the periods it
+  missed with the command in force (centred once stale) and publishes the present one: physics does not
+  wait, and no backlog of periods is run flat out (counted: ``skipped_periods``, missed deadlines).
 
 ``valves_enabled`` (transient local) is published true at start-up.
 
@@ -58,6 +61,8 @@ from kiro_hydraulic.nodes.stats import Samples
 
 TRIPPED_WAIT_S = 0.05
 """Lockstep, valves tripped: the longest wait for the impedance node's answer to a period [s]."""
+CATCH_UP_BLOCK = 20
+"""Realtime catch-up: periods integrated between two blocking passes of the wait set (20 x ~40-80 us)."""
 
 
 class PlantNode(GraphNode):
@@ -83,6 +88,7 @@ class PlantNode(GraphNode):
         self.ages = Samples(seed=2)  # command ages [s] (bounded: long realtime runs)
         self.watchdog_trips = 0  # lockstep: trips; realtime: steps run with the valves centred
         self.resumes = 0  # valves enabled again after a disable
+        self.skipped = 0  # realtime: periods integrated unpublished, the plant behind the wall clock
         self.valves_enabled = True
         self.send(T.VALVES_ENABLED, 0, True)
         self.u_limit = float(self.cfg["hydraulics.valve_voltage_limit_v"])
@@ -230,43 +236,65 @@ class PlantNode(GraphNode):
         self.publish_diag([self.watchdog_status(not enabled, age)])
 
     def run_realtime(self) -> None:
-        timeout = float(self.cfg["graph.cmd_timeout_s"])
-        disable_after = float(self.cfg["graph.disable_after_s"])
+        """Publish m_k at t0 + k·dt; hold the newest command over the period (module docstring). Behind the wall
+        clock by whole periods (the process was descheduled, the machine is overloaded), it integrates the periods
+        it missed with the command in force and publishes the present one: the clock never stretches and no
+        backlog of periods is published flat out (docs/decisions/0023)."""
+        self._timeout = float(self.cfg["graph.cmd_timeout_s"])
+        self._disable_after = float(self.cfg["graph.disable_after_s"])
         self.k = 0
         m = self.plant.reset()
         t0 = time.perf_counter()
-        tripped = False
-        trip_since = 0.0
+        self._tripped, self._trip_since = False, 0.0
         while self.running:
             deadline = t0 + self.k * self.dt
             while self.running and (now := time.perf_counter()) < deadline:
                 self.loop.spin_once(deadline - now)
             now = time.perf_counter()
-            if now - deadline > self.dt:
-                self.stats.missed += 1
+            behind = min(int((now - deadline) / self.dt), self.n_steps - 1 - self.k)
+            if behind > 0:  # m_k .. m_{k+behind-1} are past: integrated, not published
+                m = self.catch_up(m, behind, now)
             self.stats.tick(now)
             if not self.publish(m) or self.k + 1 >= self.n_steps:
                 break
             self.loop.spin_once(0.0)  # the newest command, then ZOH over [t_k, t_k+1]
-            age = (time.time_ns() - self.cmd[1]) * 1e-9 if self.cmd is not None else np.inf
-            self.ages.append(age)
-            fresh = age <= timeout
-            if not fresh:
-                self.watchdog_trips += 1
-            if fresh != (not tripped):
-                tripped = not fresh
-                trip_since = now
-                if fresh and not self.valves_enabled:
-                    self.enable_valves(True, age)
-                else:
-                    self.publish_diag([self.watchdog_status(tripped, age)])
-            elif tripped and self.valves_enabled and now - trip_since >= disable_after:
-                self.enable_valves(False, age)
-            u = self.cmd[0] if fresh else np.zeros(6)
-            m = self.plant.step(u)
+            m = self.plant.step(self.command_in_force(now))
             self.k += 1
             self.housekeeping()
         self.wall_s = time.perf_counter() - t0
+
+    def catch_up(self, m: Measurement, periods: int, now: float) -> Measurement:
+        """Integrate ``periods`` missed periods from m_k with the command in force (centred once stale), counted as
+        missed deadlines and ``skipped_periods``; every :data:`CATCH_UP_BLOCK` of them a pass of the wait set that
+        blocks (the real-time guard's budget is CPU without blocking) and takes a newer command."""
+        self.loop.spin_once(0.0)
+        for j in range(periods):
+            if j and j % CATCH_UP_BLOCK == 0:
+                self.loop.spin_once(1e-6)
+            m = self.plant.step(self.command_in_force(now))
+            self.k += 1
+        self.stats.missed += periods
+        self.skipped += periods
+        return m
+
+    def command_in_force(self, now: float) -> np.ndarray:
+        """The newest command unless it is older than ``graph.cmd_timeout_s`` (then centred: the valve watchdog,
+        counted per period); trips and resumes reported, the valves disabled after ``graph.disable_after_s``."""
+        age = (time.time_ns() - self.cmd[1]) * 1e-9 if self.cmd is not None else np.inf
+        self.ages.append(age)
+        fresh = age <= self._timeout
+        if not fresh:
+            self.watchdog_trips += 1
+        if fresh != (not self._tripped):
+            self._tripped = not fresh
+            self._trip_since = now
+            if fresh and not self.valves_enabled:
+                self.enable_valves(True, age)
+            else:
+                self.publish_diag([self.watchdog_status(self._tripped, age)])
+        elif self._tripped and self.valves_enabled and now - self._trip_since >= self._disable_after:
+            self.enable_valves(False, age)
+        return self.cmd[0] if fresh else np.zeros(6)
 
     def watchdog_status(self, tripped: bool, age: float):
         counts = [("trips", str(self.watchdog_trips)), ("resumes", str(self.resumes)), ("step", str(self.k)),
@@ -290,6 +318,8 @@ class PlantNode(GraphNode):
             out["wall_time_s"] = round(wall, 4)
             out["realtime_factor"] = round(max(self.k, 0) * self.dt / wall, 4)
         out.update({"watchdog_trips": self.watchdog_trips, "valve_resumes": self.resumes})
+        if self.mode == "realtime":
+            out["skipped_periods"] = self.skipped
         if self.mode == "realtime" and self.ages:
             a = self.ages.values()
             out.update({
