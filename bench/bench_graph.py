@@ -10,7 +10,18 @@
    simulated second; realtime (with the rt.* settings kiro run --mode realtime applies): controller
    rate, p99 period, commands older than 2 ms at the plant, watchdog trips, recorder losses, case-1
    acceptance;
-3. realtime again in the first layout with --busy busy-loop processes at normal priority beside it.
+3. realtime again in the first layout with --busy busy-loop processes at normal priority beside it;
+4. ``--disturb join,sub1k,param,busy2,none``: the headroom table, one realtime run per disturbance in the first
+   layout, the disturbance started 2 s of wall time after the plant began stepping: ``join`` a node joins the
+   domain (rclpy, no subscription) for 3 s, as ``ros2 node list`` does; ``sub1k`` a Python tool on rclpy's default
+   executor subscribes to joint_states and wrench for 4 s (as ``ros2 topic hz``); ``param`` five
+   ``ros2 param set`` calls on /kiro_impedance (the value it has); ``busy2`` two busy loops at normal priority;
+   ``none`` nothing. Each row: the plant's real-time factor, controller cycles per second of the plant's wall
+   time, the largest period of any node, valve watchdog trips, commands older than 2 ms, samples lost, demoted
+   processes, detection lag; then the engine's RTF (case 1 with its bag) measured in the same run;
+5. ``--slowdown F`` (with any of the above): every node's loop thread spends F times its own CPU again after each
+   pass (``KIRO_BENCH_SLOWDOWN``, nodes/waitloop.py): F = 1 emulates a slow hour of this machine (half the speed)
+   when none comes.
 Figures are printed with the load average (other jobs share the 2 cores): compare within one run.
 """
 
@@ -24,6 +35,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -176,6 +188,132 @@ def realtime(a, tmp: Path, layout: str, tag: str, rt_enabled: bool = True, extra
           f"{max(lost)} max, case 1 met in {sum(ok)}/{len(ok)}", flush=True)
 
 
+DISTURBANCES = {
+    "join": "import time, rclpy; rclpy.init(); n = rclpy.create_node('bench_join'); time.sleep(3.0)",
+    "sub1k": ("import time, rclpy\n"
+              "from sensor_msgs.msg import JointState\nfrom geometry_msgs.msg import WrenchStamped\n"
+              "rclpy.init(); n = rclpy.create_node('bench_hz'); got = [0]\n"
+              "n.create_subscription(JointState, 'joint_states', lambda m: got.__setitem__(0, got[0] + 1), 10)\n"
+              "n.create_subscription(WrenchStamped, 'wrench', lambda m: got.__setitem__(0, got[0] + 1), 10)\n"
+              "ex = rclpy.executors.SingleThreadedExecutor(); ex.add_node(n); t0 = time.monotonic()\n"
+              "while time.monotonic() - t0 < 4.0: ex.spin_once(timeout_sec=0.1)\n"
+              "print('bench_hz', got[0] / 4.0, 'msgs/s', flush=True)"),
+    "param": ("import time, rclpy\nfrom rcl_interfaces.srv import SetParameters, GetParameters\n"
+              "rclpy.init(); n = rclpy.create_node('bench_param')\n"
+              "get = n.create_client(GetParameters, '/kiro_impedance/get_parameters')\n"
+              "put = n.create_client(SetParameters, '/kiro_impedance/set_parameters')\n"
+              "get.wait_for_service(10.0); put.wait_for_service(10.0)\n"
+              "f = get.call_async(GetParameters.Request(names=['impedance.K_pf']))\n"
+              "rclpy.spin_until_future_complete(n, f, timeout_sec=10.0)\n"
+              "from rcl_interfaces.msg import Parameter\n"
+              "for _ in range(5):\n"
+              "    v = f.result().values[0]\n"
+              "    r = SetParameters.Request(parameters=[Parameter(name='impedance.K_pf', value=v)])\n"
+              "    g = put.call_async(r); rclpy.spin_until_future_complete(n, g, timeout_sec=10.0); time.sleep(0.2)"),
+}
+"""The disturbances of the headroom table (python -c programs on the graph's domain); busyN: N busy loops."""
+
+
+def _after_stepping(logs: Path, delay_s: float, start) -> None:
+    """Run ``start()`` ``delay_s`` after the plant's log says it began stepping (polled: start-up times vary)."""
+    import threading
+
+    def wait():
+        deadline = time.monotonic() + 120
+        log = logs / "kiro_plant.log"
+        while time.monotonic() < deadline:
+            if log.is_file() and "graph ready" in log.read_text(errors="replace"):
+                time.sleep(delay_s)
+                start()
+                return
+            time.sleep(0.05)
+
+    threading.Thread(target=wait, daemon=True).start()
+
+
+def engine_rtf(tmp: Path, duration: float) -> float:
+    """The engine's real-time factor on case 1 with its bag (kiro sim), the machine's speed in the same run."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "sim", "--duration", str(duration), "--quiet",
+                    "--out", str(tmp / "engine.mcap")], cwd=ROOT, check=True, capture_output=True)
+    wall = time.perf_counter() - t0
+    return duration / wall
+
+
+def disturbed(a, tmp: Path, layout: str, kind: str, variant: dict | None = None) -> dict:
+    """One realtime run of case 1 with the disturbance ``kind`` (module docstring, 4.) and the parameters
+    ``variant``."""
+    recorder = recorder_available()
+    overrides = graph_overrides({"scenario.duration_s": a.duration, **(variant or {})}, "tank", "realtime", recorder)
+    cfg = load_config("step_wall", overrides=overrides)
+    tag = f"disturb_{kind}_{int(time.time() * 1e3)}"
+    bag, logs = tmp / f"{tag}.mcap", tmp / tag
+    logs.mkdir()
+    procs: list[subprocess.Popen] = []
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    with claim_domain() as domain:
+        env = graph_env(domain)
+        if kind.startswith("busy"):
+            _after_stepping(logs, 2.0, lambda: procs.extend(busy_loops(int(kind[4:] or 2))))
+        elif kind in DISTURBANCES:
+            _after_stepping(logs, 2.0, lambda: procs.append(subprocess.Popen([sys.executable, "-c", DISTURBANCES[kind]],
+                                                                             env=env, stdout=subprocess.DEVNULL)))
+        try:
+            res = run_graph(cfg, str(bag) if recorder else None, logs, domain=domain, layout=layout,
+                            transport=a.transport)
+        finally:
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+                p.wait()
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    summary = summary_from_bag(bag, cfg) if recorder and bag.is_file() else {}
+    t = res["timing"]
+    p, c = t["kiro_plant"], t["kiro_controller"]
+    demoted = sorted(n for n, v in t.items() if (v.get("rt") or {}).get("demoted"))
+    row = {"disturbance": kind, "variant": ",".join(f"{k}={v}" for k, v in (variant or {}).items()),
+           "plant_rtf": p.get("realtime_factor"),
+           "controller_hz": round(c["cycles"] / p["wall_time_s"], 1) if p.get("wall_time_s") else None,
+           "period_max_ms": max(v.get("period_max_ms", 0.0) for v in t.values()),
+           "controller_p99_ms": c.get("period_p99_ms"), "watchdog_trips": p.get("watchdog_trips"),
+           "skipped_periods": p.get("skipped_periods"),
+           "cmd_older_than_2ms_pct": round(100 * (p.get("cmd_older_than_2ms_fraction") or 0.0), 3),
+           "lost_samples": summary.get("lost_samples"), "demoted": demoted,
+           "detection_lag_ms": summary.get("detection_lag_ms"),
+           "cpu_core_s_per_sim_s": round(((after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
+                                         / a.duration, 3)}
+    print("  " + json.dumps(row), f"load {os.getloadavg()[0]:.2f}", flush=True)
+    return row
+
+
+def headroom(a, tmp: Path, layout: str) -> None:
+    """The headroom table: a realtime run per disturbance, the engine's RTF in the same run (module docstring)."""
+    print(f"headroom ({layout}, {a.duration:g} s, slowdown {a.slowdown:g}); uptime load {os.getloadavg()}", flush=True)
+    rows = []
+    import yaml
+
+    variants = [{k: yaml.safe_load(x) for k, x in (kv.split("=", 1) for kv in v.split(",") if kv)}
+                for v in a.variants.split(";")]
+    for _rep in range(a.runs):
+        for kind in [k for k in a.disturb.split(",") if k]:
+            for variant in variants:  # A/B pairs alternate inside the run
+                rows.append(disturbed(a, tmp, layout, kind, variant))
+        print(f"  engine RTF (case 1 with its bag): {engine_rtf(tmp, a.duration):.2f}, load {os.getloadavg()[0]:.2f}",
+              flush=True)
+    print("| disturbance | variant | plant RTF | controller Hz | period max ms | p99 ms | trips | > 2 ms % | lost "
+          "| demoted | detection lag ms | CPU core-s/sim-s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for kind, var in dict.fromkeys((r["disturbance"], r["variant"]) for r in rows):
+        rs = [r for r in rows if (r["disturbance"], r["variant"]) == (kind, var)]
+        print(f"| {kind} | {var or 'default'} | {med([r['plant_rtf'] for r in rs]):.4f} | "
+              f"{med([r['controller_hz'] for r in rs]):.0f} | "
+              f"{med([r['period_max_ms'] for r in rs]):.1f} | {med([r['controller_p99_ms'] for r in rs]):.2f} | "
+              f"{med([r['watchdog_trips'] for r in rs]):.0f} | {med([r['cmd_older_than_2ms_pct'] for r in rs]):.2f} | "
+              f"{med([r['lost_samples'] for r in rs]):.0f} | {sum(bool(r['demoted']) for r in rs)}/{len(rs)} | "
+              f"{med([r['detection_lag_ms'] for r in rs]):.0f} | {med([r['cpu_core_s_per_sim_s'] for r in rs]):.2f} |",
+              flush=True)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=12.0)
@@ -188,7 +326,19 @@ def main() -> int:
     ap.add_argument("--skip-ring", action="store_true")
     ap.add_argument("--transport", choices=TRANSPORTS, default="shm", help="the graph's DDS transport (kiro run "
                     "--transport); A/B: alternate invocations")
+    ap.add_argument("--disturb", default="", help="the headroom table instead: comma-separated of join, sub1k, "
+                    "param, busyN, none (module docstring)")
+    ap.add_argument("--variants", default="", help="headroom A/B: ';'-separated sets of NAME=VALUE[,NAME=VALUE] "
+                    "schema overrides, alternated run by run (e.g. 'rt.threads=all;rt.threads=data')")
+    ap.add_argument("--slowdown", type=float, default=0.0, help="every node's loop spends F x its CPU again (an "
+                    "emulated slow hour: 1)")
     a = ap.parse_args()
+    if a.slowdown:
+        os.environ["KIRO_BENCH_SLOWDOWN"] = repr(a.slowdown)
+    if a.disturb:
+        with tempfile.TemporaryDirectory() as t:
+            headroom(a, Path(t), [x for x in a.layouts.split(",") if x][0])
+        return 0
     layouts = [x for x in a.layouts.split(",") if x]
     modes = a.modes.split(",")
     print(f"load average at start: {os.getloadavg()}  (2 cores shared with other jobs); transport {a.transport}",

@@ -14,6 +14,8 @@ queue is taken, not only those the wait set reported ready), so its cost per mes
 
 from __future__ import annotations
 
+import os
+import time
 from contextlib import ExitStack
 from typing import Protocol
 
@@ -23,6 +25,20 @@ from rclpy.qos import QoSProfile
 
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.nodes.qos import RELIABLE
+
+SLOWDOWN = float(os.environ.get("KIRO_BENCH_SLOWDOWN", "0") or 0)
+"""Benchmarks only (bench/bench_graph.py --slowdown F): before each wait the loop thread spends F times the CPU it
+used since the last one again, so the graph costs what it would on a machine 1 + F times slower (a slow hour of this
+shared machine: F = 1). 0, the default: nothing."""
+
+
+def _slow_down(since_cpu: float) -> float:
+    """Spin for SLOWDOWN x the thread CPU used since ``since_cpu`` [s]; returns the thread CPU now."""
+    now = time.thread_time()
+    until = now + SLOWDOWN * (now - since_cpu)
+    while time.thread_time() < until:
+        pass
+    return time.thread_time()
 
 
 class PassOwner(Protocol):
@@ -186,6 +202,7 @@ class LoopGroup:
         self._stack = ExitStack()
         self._ws = None
         self._count = -1
+        self._cpu_after_wait = time.thread_time()  # (SLOWDOWN)
 
     def invalidate(self) -> None:
         self._ws = None
@@ -235,7 +252,11 @@ class LoopGroup:
             ws.add_subscription(s.handle)
         for s in self.srvs:
             ws.add_service(s.handle)
+        if SLOWDOWN:
+            _slow_down(self._cpu_after_wait)
         ws.wait(max(0, int(timeout_s * 1e9)))
+        if SLOWDOWN:
+            self._cpu_after_wait = time.thread_time()
         if take_all:
             ready = self._order
         else:
