@@ -166,6 +166,7 @@
 
     rt:
       enabled: true                         # assumed: realtime runs get the rt.* settings below (decision 0010)
+      threads: all                          # assumed: every thread; discovery at normal priority stalled the loops 22-52 ms at a join (priority inversion: docs/decisions/0024)
       policy: fifo                          # assumed: SCHED_FIFO, as ros2_control's controller manager uses
       priority_io: 40                       # assumed: one priority for the whole graph (staggered ones stalled it: docs/architecture.md)
       priority_inner: 40                    # assumed: equal to the I/O (a lower-priority node stalled the higher ones)

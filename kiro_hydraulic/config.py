@@ -262,6 +262,9 @@ SCHEMA: tuple[Param, ...] = (
     # real-time process settings of the graph's nodes (kiro_hydraulic/rt.py); applied in graph.mode realtime only
     _p("rt.enabled", bool, "realtime mode: give each node process its scheduling policy, priority, CPU and locked "
        "memory below (default on; --param rt.enabled=false: the OS defaults)"),
+    _p("rt.threads", str, "which threads of a node process get the real-time policy: all, or data (the loop and "
+       "the middleware's data path, discovery at normal scheduling: measured worse, a priority inversion at a "
+       "participant's join, docs/decisions/0024)", choices=("all", "data")),
     _p("rt.policy", str, "real-time scheduling policy of the node processes that have a priority below",
        choices=("fifo", "rr")),
     _p("rt.priority_io", int, "real-time priority of the robot I/O process (kiro_plant); 0: normal scheduling",

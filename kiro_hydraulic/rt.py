@@ -7,8 +7,15 @@ recorder and tools at normal priority. The settings are the ``rt.*`` parameters 
 runs are never changed. A process hosting several nodes (kiro_container) gets the highest priority of
 its nodes (one loop thread serves them all) and the union of their CPUs.
 
-Every thread of the process is changed (``/proc/self/task``: the middleware's receive and event
-threads deliver the samples the loop waits for), and threads created later inherit the setting.
+Which threads (``rt.threads``, by the name Fast DDS gives each, :func:`thread_kind`): ``all`` (the
+default) changes every thread of the process. ``data`` puts only the loop (the main thread) and the
+middleware threads of the data path at the policy and priority -- the event thread (``dds.ev``:
+heartbeats, acknowledgements, repairs), the shared-memory watchdog and the reception threads of the
+user-data ports -- and leaves discovery at normal scheduling (the reception threads of the metatraffic
+ports, the asynchronous builtin writer ``dds.asyn``, rmw's graph listener). Measured, ``data`` is worse:
+at a participant's join the loops stalled 22-52 ms in two of three runs (0 with ``all``), a priority
+inversion -- the data path waits on locks the starved discovery threads hold (bench/bench_join_stall.py,
+docs/decisions/0024). Threads created later inherit the setting of the thread that creates them.
 
 When the OS refuses (no root, no ``RLIMIT_RTPRIO``, no ``CAP_IPC_LOCK``), the node says so once (WARN
 ``<node>: realtime`` on /diagnostics, :func:`status`) and runs on with what it got.
@@ -74,10 +81,13 @@ class Granted:
     """Who demotes on SIGXCPU: ``"thread"`` (the guard thread) or ``"handler"`` (the main thread's handler)."""
     refused: list[str] = field(default_factory=list)
     demoted: bool = False
+    threads: str | None = None
+    """Which threads got the policy (``rt.threads``): ``data`` or ``all``."""
 
     def summary(self) -> dict:
         out = {"policy": self.policy, "priority": self.priority, "cpus": self.cpus,
-               "memory_locked": self.memory_locked, "guard_ms": self.guard_ms, "guard_by": self.guard_by}
+               "memory_locked": self.memory_locked, "guard_ms": self.guard_ms, "guard_by": self.guard_by,
+               "threads": self.threads}
         if self.refused:
             out["refused"] = list(self.refused)
         if self.demoted:
@@ -106,7 +116,8 @@ def wanted(cfg, names) -> dict:
     cpus = sorted({int(cfg[f"rt.cpu_{r}"]) for r in roles} - {-1})
     pinned_all = all(int(cfg[f"rt.cpu_{r}"]) >= 0 for r in roles)
     return {"policy": cfg["rt.policy"], "priority": prio, "cpus": cpus if pinned_all else None,
-            "lock_memory": bool(cfg["rt.lock_memory"]), "guard_ms": float(cfg["rt.guard_ms"])}
+            "lock_memory": bool(cfg["rt.lock_memory"]), "guard_ms": float(cfg["rt.guard_ms"]),
+            "threads": cfg["rt.threads"]}
 
 
 def enter_before_exec(want: dict, startup_guard_s: float):
@@ -126,6 +137,49 @@ def enter_before_exec(want: dict, startup_guard_s: float):
             with contextlib.suppress(OSError):  # priority, not the parent's policy under its tighter guard;
                 os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # apply() reports the refusal
     return enter
+
+
+DDS_PORT_BASE, DDS_DOMAIN_GAIN = 7400, 250
+"""Fast DDS's well-known ports: PB + DG x domain + offset; even offsets (0, 10 + 2i) carry metatraffic (discovery),
+odd ones (1, 11 + 2i) user data (the RTPS specification's d0..d3 with PG = 2)."""
+
+
+def thread_kind(tid: int, name: str, domain: int, main_tid: int) -> str:
+    """``loop``, ``data`` (the middleware's data path), ``discovery`` or ``other``, from the thread's name
+    (Fast DDS 2.14 names its threads ``dds.<kind>.<...>``; see the module docstring)."""
+    if tid == main_tid:
+        return "loop"
+    if not name.startswith("dds."):
+        return "other"
+    kind, _, rest = name[4:].partition(".")
+    if kind == "ev" or rest == "wdog":
+        return "data"
+    if kind in ("udp", "shm", "tcp") and rest.isdigit():
+        offset = int(rest) - DDS_PORT_BASE - DDS_DOMAIN_GAIN * domain
+        return "discovery" if 0 <= offset and offset % 2 == 0 else "data"
+    return "discovery"
+
+
+def _thread_name(tid: int) -> str:
+    try:
+        with open(f"/proc/self/task/{tid}/comm") as f:
+            return f.read().strip()
+    except OSError:
+        return ""
+
+
+def _realtime_threads(which: str) -> list[int]:
+    """The threads :func:`apply` gives the real-time policy: every one (``all``) or the loop and data path
+    (``data``)."""
+    tids = _threads()
+    if which == "all":
+        return tids
+    try:
+        domain = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
+    except ValueError:
+        domain = 0
+    main = threading.main_thread().native_id
+    return [t for t in tids if thread_kind(t, _thread_name(t), domain, main) in ("loop", "data")]
 
 
 def _threads() -> list[int]:
@@ -247,9 +301,10 @@ def apply(want: dict) -> Granted:
         g.refused.append(f"RLIMIT_RTTIME guard: {err}: no real-time priority without it")
         return g
     try:
-        for tid in _threads():
+        for tid in _realtime_threads(want.get("threads", "all")):
             os.sched_setscheduler(tid, policy, os.sched_param(prio))
         g.policy, g.priority = want["policy"], prio
+        g.threads = want.get("threads", "all")
         g.guard_by = "thread" if _raise_guard_thread(POLICIES[want["policy"]], prio) else "handler"
     except OSError as err:
         _demote()
