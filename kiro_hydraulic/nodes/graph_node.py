@@ -29,7 +29,7 @@ from kiro_hydraulic.nodes.params import declare_config
 from kiro_hydraulic.nodes.qos import EVERY, LATCHED_INPUT, LATCHED_TOPICS, RELIABLE, publisher_qos
 from kiro_hydraulic.nodes.stats import TimingStats
 from kiro_hydraulic.nodes.waitloop import LoopGroup, WaitLoop
-from kiro_hydraulic.nodes.writers import WriterTrust
+from kiro_hydraulic.nodes.writers import WriterTrust, discovered_writers
 
 STAMPED = (msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED)  # header stamp first
 TIMING_LINE = "KIRO_TIMING "
@@ -66,7 +66,8 @@ class GraphNode(Joining):
                                                    publisher_qos(T.DIAGNOSTICS))
         self.stats = TimingStats(self.dt)
         self.guard = InputGuard(self, float(self.cfg["graph.fault_report_period_s"]), self.cfg)
-        self.loop.writers = WriterTrust(self.name, self.node.get_namespace(), self.writers_of,
+        self.loop.writers = WriterTrust(self.name, self.node.get_namespace(),
+                                        lambda topic: discovered_writers(self.node, topic),
                                         trusted_writers(self.cfg["graph.trusted_writers"]), self.guard.note,
                                         self.report_status)
         self.t_ns = 0  # newest sim time this node has seen [ns]
@@ -96,11 +97,6 @@ class GraphNode(Joining):
         elif self.mode == "lockstep":
             qos = EVERY
         return self.loop.subscribe(topic, T.BY_NAME[topic].schema, handler, qos, trust=topic)
-
-    def writers_of(self, topic: str) -> list[tuple[bytes, str]]:
-        """Discovery: every writer of ``topic`` as (GID, fully qualified node name) (nodes/writers.py)."""
-        infos = self.node.get_publishers_info_by_topic(self.node.resolve_topic_name(topic))
-        return [(bytes(i.endpoint_gid), f"{i.node_namespace.rstrip('/')}/{i.node_name}") for i in infos]
 
     def report_status(self, level: int, name: str, message: str, values: list) -> None:
         """One status on /diagnostics, and the same line in the log (ERROR, WARN or INFO by ``level``)."""

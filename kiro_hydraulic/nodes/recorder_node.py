@@ -67,7 +67,7 @@ from kiro_hydraulic.config import ConfigError, trusted_writers
 from kiro_hydraulic.nodes.params import declare_config
 from kiro_hydraulic.nodes.qos import publisher_qos
 from kiro_hydraulic.nodes.waitloop import WaitLoop
-from kiro_hydraulic.nodes.writers import WriterTrust
+from kiro_hydraulic.nodes.writers import WriterTrust, discovered_writers
 
 METADATA_NAME = T.RUN_METADATA
 END_NAME = T.RUN_END_METADATA
@@ -182,8 +182,9 @@ class Recorder:
         self.loop = WaitLoop(node)  # the parameter services and rclpy's /clock (use_sim_time) are in it too
         self.foreign_counts: dict[str, int] = {}
         if trusted is not None:
-            self.loop.writers = WriterTrust(node.get_name(), node.get_namespace(), self._writers_of, trusted,
-                                            self._note, self._log_status)
+            self.loop.writers = WriterTrust(node.get_name(), node.get_namespace(),
+                                            lambda topic: discovered_writers(node, topic), trusted, self._note,
+                                            self._log_status)
         self._pending: list[tuple[_Channel, list]] = []  # (channel, [(bytes, info)]) taken in this pass
         self.channels: list[_Channel] = []
         for name in wanted:
@@ -237,10 +238,6 @@ class Recorder:
                 c.foreign.channel_id = self.writer.add_topic(c.foreign.topic, c.schema, c.offered)
                 self.channels.append(c.foreign)
             self._pending.append((c.foreign, theirs))
-
-    def _writers_of(self, topic: str) -> list[tuple[bytes, str]]:
-        infos = self.node.get_publishers_info_by_topic(self.node.resolve_topic_name(topic))
-        return [(bytes(i.endpoint_gid), f"{i.node_namespace.rstrip('/')}/{i.node_name}") for i in infos]
 
     def _note(self, topic: str, what: str) -> None:
         if what != "foreign publisher":  # those are counted as the foreign channel's messages

@@ -52,6 +52,13 @@ Lookup = Callable[[str], list[tuple[bytes, str]]]
 """topic -> [(writer GID, fully qualified node name)] of every writer discovery lists on it."""
 
 
+def discovered_writers(node, topic: str) -> list[tuple[bytes, str]]:
+    """:data:`Lookup` on an rclpy ``node``: every writer discovery lists on ``topic`` (resolved in the node's
+    namespace), as (GID, fully qualified node name)."""
+    infos = node.get_publishers_info_by_topic(node.resolve_topic_name(topic))
+    return [(bytes(i.endpoint_gid), f"{i.node_namespace.rstrip('/')}/{i.node_name}") for i in infos]
+
+
 def full_name(namespace: str, name: str) -> str:
     """``("/", "kiro_plant")`` -> "/kiro_plant"; an absolute ``name`` stays as it is."""
     return name if name.startswith("/") else f"{namespace.rstrip('/')}/{name}"
