@@ -7,7 +7,7 @@ without blocking the kernel sends SIGXCPU, and the guard demotes the process; 1 
 sends SIGKILL. A Python signal handler runs only in the main thread, so rt.py takes SIGXCPU in a guard
 thread (``sigwait``, one priority above the loops) when every thread has it blocked
 (``rt.block_guard_signal`` before any thread starts), and falls back to the handler otherwise. In one
-realtime hostile-input test (docs/flake-count.md) a node with the handler died by SIGKILL and said
+realtime hostile-input test (an earlier session's test runs) a node with the handler died by SIGKILL and said
 nothing of a demotion.
 
 Each run is a child process given a node's settings by ``rt.apply`` (priority 40, CPU 1, the guard at
