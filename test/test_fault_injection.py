@@ -69,18 +69,19 @@ def assert_started_and_ended(msgs, node: str, spec: str) -> None:
     assert any(lvl == 0 and "ended" in m for lvl, m in seen), seen
 
 
-def published(msgs) -> np.ndarray:
-    """The periods [ns] the realtime plant published: every /clock stamp in the bag. Behind the wall clock the plant
-    integrates the periods it missed and publishes only the present one (decision 0023), so on a loaded machine
-    some periods are never published, by design; the tests count against the published ones."""
-    return np.array(sorted({wire.stamp_ns(b) for _, b in msgs[T.CLOCK]}))
+def published(msgs, topic: str) -> np.ndarray:
+    """The periods [ns] the realtime plant published: the stamps of ``topic``, a reliable stream the test does not
+    fault (not /clock: best effort, the recorder may miss some). Behind the wall clock the plant integrates the
+    periods it missed and publishes only the present one (decision 0023), so on a loaded machine some periods are
+    never published, by design; the tests count against the published ones."""
+    return np.array(sorted({wire.stamp_ns(b) for _, b in msgs[topic]}))
 
 
 def test_drop_withholds_about_the_fraction_and_the_estimator_counts_every_missing_period(tmp_path):
     spec = "drop:joint_states@1:0.3"
     result, msgs = run(tmp_path, spec)
     inj = injection(result, "kiro_plant")
-    sent = published(msgs)
+    sent = published(msgs, T.WRENCH)
     window = np.sum(sent >= 1000 * MS)
     assert inj["messages"] == window  # stamps 1.000 .. 3.000 s the plant published
     assert window >= 2001 - result["timing"]["kiro_plant"]["skipped_periods"]
@@ -114,7 +115,7 @@ def test_delay_holds_messages_back_in_order_and_the_receiver_sees_their_age(tmp_
     spec = "delay:wrench@1:0.2:1"
     result, msgs = run(tmp_path, spec)  # the recorder's reception times (sim time, with the wall clock)
     inj = injection(result, "kiro_plant")
-    sent = published(msgs)
+    sent = published(msgs, T.JOINT_STATES)
     assert inj["affected"] == inj["messages"] == np.sum((sent >= 1000 * MS) & (sent < 2000 * MS))
     # delayed, not lost: every wrench is in the bag, in the order sent
     w = [(t, wire.stamp_ns(b)) for t, b in msgs[T.WRENCH]]
@@ -143,7 +144,7 @@ def test_delay_holds_messages_back_in_order_and_the_receiver_sees_their_age(tmp_
 def test_freeze_repeats_the_last_angles_with_fresh_stamps_and_the_estimator_withholds_its_estimates(tmp_path):
     spec = "freeze:joint_states@1:0.5"
     result, msgs = run(tmp_path, spec)
-    sent = published(msgs)
+    sent = published(msgs, T.WRENCH)
     assert injection(result, "kiro_plant")["affected"] == np.sum((sent >= 1000 * MS) & (sent < 1500 * MS))
     rows = [wire.joint_state(b) for _, b in msgs[T.JOINT_STATES]]
     stamps = np.array([r[0] for r in rows])

@@ -139,6 +139,38 @@ def test_a_writer_discovery_has_not_named_yet_is_parked_then_delivered_in_order(
     assert counts == {} and trust.retry_in() == float("inf")
 
 
+def test_in_lockstep_a_parked_sample_keeps_the_arrival_order_of_the_trusted_ones_behind_it(monkeypatch):
+    """An unnamed writer's sample parks; a trusted writer's samples that come after it wait behind it (within
+    hold_s), so the node takes one period's inputs in the order they came, whichever writer discovery names
+    first. Past hold_s the trusted ones go on."""
+    now = [10.0]
+    monkeypatch.setattr(writers.time, "monotonic", lambda: now[0])
+    disc, got = Discovery(), []
+    trust = WriterTrust("kiro_controller", "/", disc, trusted_writers(""), lambda t, w: None,
+                        lambda *a: None, hold_s=writers.LOCKSTEP_HOLD_S)
+    plant, estimator = gid(1, 1), gid(2, 1)
+    disc.writers = {"joint_states_estimated": [(estimator, "/kiro_estimator")]}
+    assert trust.admit("joint_states_estimated", sample(estimator, 0), got.append)  # named: taken at once
+    assert not trust.admit("joint_states", sample(plant, 1), got.append)  # not named yet: parked
+    assert not trust.admit("joint_states_estimated", sample(estimator, 2), got.append)  # behind it: waits
+    assert got == []
+    disc.writers["joint_states"] = [(plant, "/kiro_plant")]
+    now[0] += writers.REFRESH_S
+    trust.retry()
+    assert [p[0] for p in got] == [b"payload 1", b"payload 2"]
+    assert not trust.admit("joint_states", sample(gid(3, 1), 3), got.append)  # another unnamed writer
+    now[0] += writers.LOCKSTEP_HOLD_S
+    assert trust.admit("joint_states_estimated", sample(estimator, 4), got.append)  # its hold is over
+
+
+def test_in_realtime_a_parked_sample_holds_nothing_behind_it():
+    trust, disc, _counts, _statuses = make()
+    plant, estimator = gid(1, 1), gid(2, 1)
+    disc.writers = {"joint_states_estimated": [(estimator, "/kiro_estimator")]}
+    assert not trust.admit("joint_states", sample(plant, 1), None)
+    assert trust.admit("joint_states_estimated", sample(estimator, 2), None)
+
+
 def test_parked_samples_of_a_writer_never_named_are_dropped_as_unverified_after_the_park_time(monkeypatch):
     now = [10.0]
     monkeypatch.setattr(writers.time, "monotonic", lambda: now[0])

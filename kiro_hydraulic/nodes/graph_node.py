@@ -29,7 +29,7 @@ from kiro_hydraulic.nodes.params import declare_config
 from kiro_hydraulic.nodes.qos import EVERY, LATCHED_INPUT, LATCHED_TOPICS, RELIABLE, publisher_qos
 from kiro_hydraulic.nodes.stats import TimingStats
 from kiro_hydraulic.nodes.waitloop import LoopGroup, WaitLoop
-from kiro_hydraulic.nodes.writers import WriterTrust, discovered_writers
+from kiro_hydraulic.nodes.writers import LOCKSTEP_HOLD_S, WriterTrust, discovered_writers
 
 STAMPED = (msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED)  # header stamp first
 TIMING_LINE = "KIRO_TIMING "
@@ -69,7 +69,7 @@ class GraphNode(Joining):
         self.loop.writers = WriterTrust(self.name, self.node.get_namespace(),
                                         lambda topic: discovered_writers(self.node, topic),
                                         trusted_writers(self.cfg["graph.trusted_writers"]), self.guard.note,
-                                        self.report_status)
+                                        self.report_status, LOCKSTEP_HOLD_S if self.mode == "lockstep" else 0.0)
         self.t_ns = 0  # newest sim time this node has seen [ns]
         # graph.inject: the faults on this node's topics (nodes/faults.py); the publishers are wrapped
         self.faulty = wrap_publishers(self, parse_faults(self.cfg["graph.inject"]), schemas, STAMPED,

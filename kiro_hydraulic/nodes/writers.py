@@ -43,6 +43,8 @@ PARK_S = 1.0
 """[s, wall] The longest a sample of a writer discovery has not named waits for its name."""
 PARK_MAX = 4000
 """Samples parked at most (a flood of an unnamed writer must not grow without bound): the oldest go first."""
+LOCKSTEP_HOLD_S = 0.2
+"""[s, wall] Lockstep: the longest a sample of a writer discovery has not named holds the trusted ones behind it."""
 SILENT_S = 0.5
 """[s, wall] An adopted publisher instance silent this long on every input may be replaced by a new one."""
 UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
@@ -74,14 +76,20 @@ class WriterTrust:
         allowed: topic -> extra trusted node names (``config.trusted_writers``).
         note: ``note(topic, what)`` counts an input event (``InputGuard.note``).
         report: ``report(level, name, message, values)`` publishes one status (and logs it).
+        hold_s: how long a parked sample keeps the trusted samples that arrive after it waiting behind it [s]:
+            lockstep :data:`LOCKSTEP_HOLD_S`, so parking never reorders one period's inputs across topics (an
+            estimate taken before the joint_states it was made from read as "stamp ahead" in a restarted
+            controller, and the period waited for it); realtime 0 (the newest trusted sample never waits).
     """
 
     def __init__(self, owner: str, namespace: str, lookup: Lookup, allowed: dict[str, tuple[str, ...]],
-                 note: Callable[[str, str], None], report: Callable[[int, str, str, list], None]):
+                 note: Callable[[str, str], None], report: Callable[[int, str, str, list], None],
+                 hold_s: float = 0.0):
         self.owner = owner
         self.lookup = lookup
         self.note = note
         self.report = report
+        self.hold_s = hold_s  # how long an unnamed writer's sample holds the trusted ones behind it [s]
         self.publisher = {t: full_name(namespace, T.BY_NAME[t].publisher) for t in allowed}
         self.allowed = {t: frozenset(full_name(namespace, n) for n in names) for t, names in allowed.items()}
         self.known: dict[bytes, str | None] = {}  # GID -> the instance key it belongs to (None: foreign)
@@ -98,20 +106,21 @@ class WriterTrust:
         """True: use ``got`` = (bytes, info with ``publisher_gid``) now. False: it was counted as foreign, or parked
         (``deliver(got)`` runs when its writer is named trusted, :meth:`retry`)."""
         gid = got[1]["publisher_gid"]
+        now = time.monotonic()
         key = self.known.get(gid, False)
         if key is False:
-            key = self._classify(topic, gid, time.monotonic())
-        if key:
-            self.heard[key] = time.monotonic()
+            key = self._classify(topic, gid, now)
+        if key and not (self.parked and now < self.parked[0][4] + self.hold_s):
+            self.heard[key] = now
             return True
         if key is None:
-            if gid in self.second and self._readopt(topic, gid, time.monotonic()):
+            if gid in self.second and self._readopt(topic, gid, now):
                 return True
             self._refused(topic, gid)
             return False
         if len(self.parked) >= PARK_MAX:
             self._expire(self.parked.popleft()[1])
-        self.parked.append((time.monotonic() + PARK_S, topic, got, deliver))
+        self.parked.append((now + PARK_S, topic, got, deliver, now))  # (a trusted one: behind a parked one)
         return False
 
     def _classify(self, topic: str, gid: bytes, now: float):
@@ -202,14 +211,19 @@ class WriterTrust:
         return REFRESH_S if self.parked else float("inf")
 
     def retry(self) -> None:
-        """Look at the parked samples again, in order: deliver, refuse or (after ``PARK_S``) drop each."""
+        """Look at the parked samples again, in order: deliver, refuse or (after ``PARK_S``) drop each. Within
+        ``hold_s`` of its arrival a sample still unnamed holds every sample behind it (the order of arrival
+        across topics is kept); past it, the others go on."""
         if not self.parked:
             return
         now = time.monotonic()
         keep: deque = deque()
         while self.parked:
             item = self.parked.popleft()
-            deadline, topic, got, deliver = item
+            deadline, topic, got, deliver, arrived = item
+            if keep and now < keep[0][4] + self.hold_s:  # an unnamed one ahead, within its hold
+                keep.append(item)
+                continue
             gid = got[1]["publisher_gid"]
             key = self.known.get(gid, False)
             if key is False:
