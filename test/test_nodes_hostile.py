@@ -216,6 +216,8 @@ def fault_motion(msgs, t, x, windows=FAULTS) -> dict[str, float]:
     out = {}
     for name, (a, d) in windows.items():
         win = (t >= a * NS) & (t <= (a + d + 0.3) * NS)
+        if not win.any():  # (no pose in it: see hold_motion)
+            continue
         k0 = int(np.argmax(win))
         rel = (x[win] - x[k0]) - (xd_at[win] - xd_at[k0])
         out[name] = float(np.linalg.norm(rel, axis=1).max())
