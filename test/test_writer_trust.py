@@ -39,6 +39,14 @@ def make(allowed: str = "", namespace: str = "/"):
     return trust, disc, counts, statuses
 
 
+@pytest.fixture
+def now(monkeypatch) -> list[float]:
+    """writers.py's monotonic clock [s], set by the test: ``now[0] += dt``."""
+    t = [100.0]
+    monkeypatch.setattr(writers.time, "monotonic", lambda: t[0])
+    return t
+
+
 def sample(g: bytes, n: int = 0):
     return (f"payload {n}".encode(), {"publisher_gid": g})
 
@@ -59,10 +67,8 @@ def test_the_topic_tables_publisher_is_trusted_and_any_other_writer_is_refused_c
     assert disc.lookups == 1  # one look-up decided both: afterwards the verdicts are remembered
 
 
-def test_a_second_instance_of_the_publisher_node_is_refused_while_the_first_is_alive(monkeypatch):
+def test_a_second_instance_of_the_publisher_node_is_refused_while_the_first_is_alive(now):
     """Trust by name is not enough: a second `ros2 run kiro_plant` is another participant with the same name."""
-    now = [10.0]
-    monkeypatch.setattr(writers.time, "monotonic", lambda: now[0])
     trust, disc, counts, statuses = make()
     first, second = gid(1, 1), gid(7, 1)
     disc.writers["joint_states"] = [(first, "/kiro_plant"), (second, "/kiro_plant")]
@@ -82,9 +88,7 @@ def test_another_writer_of_the_adopted_instance_is_trusted_on_its_own_topic():
     assert trust.admit("wrench", sample(wrench), None)
 
 
-def test_a_restarted_publisher_is_adopted_once_the_old_instance_has_been_silent(monkeypatch):
-    now = [100.0]
-    monkeypatch.setattr(writers.time, "monotonic", lambda: now[0])
+def test_a_restarted_publisher_is_adopted_once_the_old_instance_has_been_silent(now):
     trust, disc, counts, statuses = make()
     old, new = gid(1, 1), gid(2, 1)
     disc.writers["joint_reference"] = [(old, "/kiro_impedance"), (new, "/kiro_impedance")]
@@ -100,11 +104,9 @@ def test_a_restarted_publisher_is_adopted_once_the_old_instance_has_been_silent(
 
 
 def test_a_restart_whose_first_samples_came_while_the_old_instance_still_sent_is_adopted_once_it_is_silent(
-        monkeypatch):
+        now):
     """A quick restart: the new instance sends before the old one's last samples are SILENT_S old. Refused at first
     (it cannot be told from a second process yet), it is asked again and adopted once the old one is silent."""
-    now = [100.0]
-    monkeypatch.setattr(writers.time, "monotonic", lambda: now[0])
     trust, disc, counts, _statuses = make()
     old, new = gid(1, 1), gid(2, 1)
     disc.writers["valve_command"] = [(old, "/kiro_controller"), (new, "/kiro_controller")]
@@ -120,9 +122,7 @@ def test_a_restart_whose_first_samples_came_while_the_old_instance_still_sent_is
     assert counts["valve_command: foreign publisher"] == steps + 1
 
 
-def test_a_writer_discovery_has_not_named_yet_is_parked_then_delivered_in_order(monkeypatch):
-    now = [10.0]
-    monkeypatch.setattr(writers.time, "monotonic", lambda: now[0])
+def test_a_writer_discovery_has_not_named_yet_is_parked_then_delivered_in_order(now):
     trust, disc, counts, _statuses = make()
     g = gid(3, 1)
     disc.writers["valve_command"] = [(g, "/_NODE_NAME_UNKNOWN_")]
@@ -139,12 +139,10 @@ def test_a_writer_discovery_has_not_named_yet_is_parked_then_delivered_in_order(
     assert counts == {} and trust.retry_in() == float("inf")
 
 
-def test_in_lockstep_a_parked_sample_keeps_the_arrival_order_of_the_trusted_ones_behind_it(monkeypatch):
+def test_in_lockstep_a_parked_sample_keeps_the_arrival_order_of_the_trusted_ones_behind_it(now):
     """An unnamed writer's sample parks; a trusted writer's samples that come after it wait behind it (within
     hold_s), so the node takes one period's inputs in the order they came, whichever writer discovery names
     first. Past hold_s the trusted ones go on."""
-    now = [10.0]
-    monkeypatch.setattr(writers.time, "monotonic", lambda: now[0])
     disc, got = Discovery(), []
     trust = WriterTrust("kiro_controller", "/", disc, trusted_writers(""), lambda t, w: None,
                         lambda *a: None, hold_s=writers.LOCKSTEP_HOLD_S)
@@ -171,9 +169,7 @@ def test_in_realtime_a_parked_sample_holds_nothing_behind_it():
     assert trust.admit("joint_states_estimated", sample(estimator, 2), None)
 
 
-def test_parked_samples_of_a_writer_never_named_are_dropped_as_unverified_after_the_park_time(monkeypatch):
-    now = [10.0]
-    monkeypatch.setattr(writers.time, "monotonic", lambda: now[0])
+def test_parked_samples_of_a_writer_never_named_are_dropped_as_unverified_after_the_park_time(now):
     trust, disc, counts, _statuses = make()
     g = gid(3, 1)
     got = []
@@ -183,9 +179,7 @@ def test_parked_samples_of_a_writer_never_named_are_dropped_as_unverified_after_
     assert not got and not trust.parked and counts == {"wrench: unverified publisher": 1}
 
 
-def test_a_parked_sample_whose_writer_turns_out_foreign_is_counted_and_never_delivered(monkeypatch):
-    now = [10.0]
-    monkeypatch.setattr(writers.time, "monotonic", lambda: now[0])
+def test_a_parked_sample_whose_writer_turns_out_foreign_is_counted_and_never_delivered(now):
     trust, disc, counts, statuses = make()
     g = gid(3, 1)
     got = []

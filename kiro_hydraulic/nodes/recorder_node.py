@@ -180,11 +180,10 @@ class Recorder:
         if metadata:
             self.writer.add_metadata(METADATA_NAME, metadata)
         self.loop = WaitLoop(node)  # the parameter services and rclpy's /clock (use_sim_time) are in it too
-        self.foreign_counts: dict[str, int] = {}
         if trusted is not None:
             self.loop.writers = WriterTrust(node.get_name(), node.get_namespace(),
-                                            lambda topic: discovered_writers(node, topic), trusted, self._note,
-                                            self._log_status)
+                                            lambda topic: discovered_writers(node, topic), trusted,
+                                            lambda _topic, _what: None, self._log_status)
         self._pending: list[tuple[_Channel, list]] = []  # (channel, [(bytes, info)]) taken in this pass
         self.channels: list[_Channel] = []
         for name in wanted:
@@ -224,10 +223,10 @@ class Recorder:
         admit = self.loop.writers.admit
         ours, theirs = [], []
         for got in batch:
-            gid = got[1]["publisher_gid"]
-            if admit(topic, got, lambda g, c=c: self._pending.append((c, [g]))):
+            verdict = admit(topic, got, lambda g, c=c: self._pending.append((c, [g])))
+            if verdict:
                 ours.append(got)
-            elif self.loop.writers.known.get(gid, False) is None:
+            elif verdict is False:
                 theirs.append(got)
         if ours:
             self._pending.append((c, ours))
@@ -238,10 +237,6 @@ class Recorder:
                 c.foreign.channel_id = self.writer.add_topic(c.foreign.topic, c.schema, c.offered)
                 self.channels.append(c.foreign)
             self._pending.append((c.foreign, theirs))
-
-    def _note(self, topic: str, what: str) -> None:
-        if what != "foreign publisher":  # those are counted as the foreign channel's messages
-            self.foreign_counts[f"{topic}: {what}"] = self.foreign_counts.get(f"{topic}: {what}", 0) + 1
 
     def _log_status(self, level: int, _name: str, message: str, _values) -> None:
         (self.node.get_logger().warning if level else self.node.get_logger().info)(message)

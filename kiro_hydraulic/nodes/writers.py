@@ -97,31 +97,40 @@ class WriterTrust:
         self.heard: dict[str, float] = {}  # instance key -> when it last sent a sample [monotonic s]
         self.names: dict[bytes, str] = {}  # GID -> its node's name, as discovery listed it
         self.second: dict[bytes, float] = {}  # writers of another instance of a publisher -> when last asked
-        self.foreign: dict[bytes, str] = {}  # foreign GIDs reported -> their node's name
-        self.parked: deque = deque()  # (deadline, topic, got, deliver), in arrival order
+        self.reported: set[bytes] = set()  # foreign GIDs whose first sample was reported
+        self.parked: deque = deque()  # (deadline, topic, got, deliver, arrival time), in arrival order
         self._next_lookup: dict[str, float] = {}
 
     # --- the verdict ---------------------------------------------------------------------------------
-    def admit(self, topic: str, got, deliver: Callable) -> bool:
-        """True: use ``got`` = (bytes, info with ``publisher_gid``) now. False: it was counted as foreign, or parked
-        (``deliver(got)`` runs when its writer is named trusted, :meth:`retry`)."""
-        gid = got[1]["publisher_gid"]
+    def admit(self, topic: str, got, deliver: Callable) -> bool | None:
+        """True: use ``got`` = (bytes, info with ``publisher_gid``) now. False: its writer is foreign (counted).
+        None: parked (``deliver(got)`` runs when its writer is named trusted, :meth:`retry`)."""
         now = time.monotonic()
+        held = bool(self.parked) and now < self.parked[0][4] + self.hold_s  # a trusted one waits behind it too
+        verdict = self._verdict(topic, got[1]["publisher_gid"], now, count=not held)
+        if verdict is False or (verdict and not held):
+            return verdict
+        if len(self.parked) >= PARK_MAX:
+            self._expire(self.parked.popleft()[1])
+        self.parked.append((now + PARK_S, topic, got, deliver, now))
+        return None
+
+    def _verdict(self, topic: str, gid: bytes, now: float, count: bool = True) -> bool | None:
+        """True: a trusted writer (its instance heard now, if ``count``); False: a foreign one (its sample counted);
+        None: not named yet."""
         key = self.known.get(gid, False)
         if key is False:
             key = self._classify(topic, gid, now)
-        if key and not (self.parked and now < self.parked[0][4] + self.hold_s):
-            self.heard[key] = now
+        if key is None and gid in self.second and self._readopt(topic, gid, now):
+            key = self.known[gid]
+        if key:
+            if count:
+                self.heard[key] = now
             return True
         if key is None:
-            if gid in self.second and self._readopt(topic, gid, now):
-                return True
             self._refused(topic, gid)
             return False
-        if len(self.parked) >= PARK_MAX:
-            self._expire(self.parked.popleft()[1])
-        self.parked.append((now + PARK_S, topic, got, deliver, now))  # (a trusted one: behind a parked one)
-        return False
+        return None
 
     def _classify(self, topic: str, gid: bytes, now: float):
         """The writer's instance key (trusted), None (foreign), or "" (not named yet); remembered once decided.
@@ -162,12 +171,12 @@ class WriterTrust:
         if now - self.second[gid] < SILENT_S / 5:
             return False
         self.second[gid] = now
-        key = self._instance(topic, self.names[gid].removesuffix(" (superseded)"), gid[:12], now)
+        key = self._instance(topic, self.names[gid], gid[:12], now)
         if key is None:
             return False
         del self.second[gid]
         self.known[gid] = key
-        self.foreign.pop(gid, None)
+        self.reported.discard(gid)
         return True
 
     def _instance(self, topic: str, name: str, prefix: bytes, now: float) -> str | None:
@@ -193,9 +202,10 @@ class WriterTrust:
     def _refused(self, topic: str, gid: bytes) -> None:
         """A sample of a foreign writer: counted; its first one is reported (a writer that never sends is not)."""
         self.note(topic, "foreign publisher")
-        if gid in self.foreign:
+        if gid in self.reported:
             return
-        name = self.foreign[gid] = self.names.get(gid, "?")
+        self.reported.add(gid)
+        name = self.names.get(gid, "?")
         what = f"a second {name} (another process)" if name == self.publisher.get(topic) else name
         also = " and graph.trusted_writers'" if self.allowed.get(topic) else ""
         msg = (f"foreign {topic} publisher {what} (gid {gid.hex()}): its samples are never used; "
@@ -224,18 +234,11 @@ class WriterTrust:
             if keep and now < keep[0][4] + self.hold_s:  # an unnamed one ahead, within its hold
                 keep.append(item)
                 continue
-            gid = got[1]["publisher_gid"]
-            key = self.known.get(gid, False)
-            if key is False:
-                key = self._classify(topic, gid, now)
-            if key:
-                self.heard[key] = now
+            verdict = self._verdict(topic, got[1]["publisher_gid"], now)
+            if verdict:
                 deliver(got)
-            elif key is None:
-                if gid in self.second and self._readopt(topic, gid, now):
-                    deliver(got)
-                else:
-                    self._refused(topic, gid)
+            elif verdict is False:
+                pass
             elif now >= deadline:
                 self._expire(topic)
             else:
