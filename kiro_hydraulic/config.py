@@ -526,11 +526,20 @@ OFFSET_TOPICS = ("joint_states", "wrench", "chamber_pressures")
 """The sensor topics an ``offset`` fault can falsify (angles [rad], forces [N], pressures [Pa])."""
 
 
-def fault_topics() -> tuple[str, ...]:
-    """The topics a fault may be injected on: every data topic a graph node publishes."""
-    from kiro_hydraulic import topics as T
+FAULT_TOPICS = ("joint_states", "chamber_pressures", "wrench", "ee_pose", "wall_position", "joint_states_estimated",
+                "valve_command", "joint_reference", "ee_pose_desired", "ee_pose_commanded", "tank_state",
+                "valves_enabled")
+"""The topics a fault may be injected on (``graph.inject``): every data topic a graph node publishes.
 
-    return tuple(t.name for t in T.TOPICS if t.name not in (T.CLOCK, T.DIAGNOSTICS, T.PARAMETER_EVENTS))
+Spelled here, not derived from the topic table, because this schema validates ``graph.inject`` and
+``graph.trusted_writers`` when a configuration loads, and it sits below the table: topics.py brings
+the CDR encoders of bag/, and neither config.py nor the model that imports it may reach a file format
+(test/test_layers.py). test_layers checks that this list and :data:`INPUT_TOPICS` are the table's."""
+
+
+def fault_topics() -> tuple[str, ...]:
+    """:data:`FAULT_TOPICS`."""
+    return FAULT_TOPICS
 
 
 NODE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -546,11 +555,15 @@ WRITER_NAME = re.compile(r"/?([A-Za-z_][A-Za-z0-9_]*/)*[A-Za-z_][A-Za-z0-9_]*")
 """A ROS node name, relative or fully qualified (``my_ft_driver``, ``/sensors/my_ft_driver``)."""
 
 
-def input_topics() -> tuple[str, ...]:
-    """The topics a graph node reads from a writer of the topic table (writer trust: nodes/writers.py)."""
-    from kiro_hydraulic import topics as T
+INPUT_TOPICS = ("joint_states", "chamber_pressures", "wrench", "joint_states_estimated", "valve_command",
+                "joint_reference", "valves_enabled")
+"""The topics a graph node reads from a writer of the topic table (writer trust: nodes/writers.py), the
+topics ``graph.trusted_writers`` may name; spelled here for the reason :data:`FAULT_TOPICS` gives."""
 
-    return tuple(t.name for t in T.TOPICS if t.readers and t.publisher.startswith("kiro_"))
+
+def input_topics() -> tuple[str, ...]:
+    """:data:`INPUT_TOPICS`."""
+    return INPUT_TOPICS
 
 
 def trusted_writers(text: str) -> dict[str, tuple[str, ...]]:

@@ -30,6 +30,7 @@ import numpy as np
 import yaml
 
 from kiro_hydraulic.bag import cdr, msgdefs, wire
+from kiro_hydraulic.model.joints import JOINT_NAMES  # the model's joints name every JointState (T.JOINT_NAMES)
 
 
 @dataclass(frozen=True)
@@ -76,8 +77,6 @@ LATCHED_QOS = "reliable, transient_local, keep_last 1"
 TANK_STATE_LABELS = ("energy_J", "alpha", "beta", "gamma", "phi", "detected", "armed")
 PRESSURE_LABELS = tuple(f"P1_joint_{i}" for i in range(1, 7)) + tuple(f"P2_joint_{i}" for i in range(1, 7))
 BASE_FRAME = "base_link"
-JOINT_NAMES = tuple(f"joint_{i}" for i in range(1, 7))
-"""The six joints, in order: the names of every JointState of the graph (and of the URDF)."""
 NS_PER_S = 1_000_000_000
 
 PLANT, ESTIMATOR, CONTROLLER, IMPEDANCE = "kiro_plant", "kiro_estimator", "kiro_controller", "kiro_impedance"

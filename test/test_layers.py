@@ -3,7 +3,9 @@
 Lowest first; a module imports only from its own layer unit and from units listed before it.
 Units that share a rank are siblings and import nothing from each other: the engine (``sim``) and the
 deployment (``nodes``) are two runtimes of the same maths, and what both put on the wire lives below
-them (``topics``, ``bag``). The pure maths (``model``, ``control``) never imports rclpy. Across units
+them (``topics``, ``bag``). The parameter schema and the physics (``config``, ``model``) sit below every file
+format: they reach neither the topic table nor bag/, also not at run time (checked in a fresh
+interpreter). The pure maths (``model``, ``control``) never imports rclpy. Across units
 only public names are imported (no ``_name``). The runtime package never imports tools/ (the probe,
 the README table generator), which is not installed; bench/ and tools/ import anything public and reach no
 private attribute (``plant._args``) of what they import.
@@ -20,12 +22,13 @@ ROOT = Path(__file__).resolve().parent.parent
 PKG = ROOT / "kiro_hydraulic"
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("bag", "jsonsafe"),  # MCAP/CDR formats and the ROS message definitions; JSON without NaN: nothing of the project
+    ("jsonsafe",),  # JSON without NaN: nothing of the project
+    ("config",),  # the one parameter schema: nothing of the project either
+    ("model",),  # joint names, arm, hydraulics, environment, plant: below every file format
+    ("bag",),  # MCAP/CDR formats and the ROS message definitions
     ("topics",),  # the topic table: names, schemas, QoS (and what /diagnostics says on contact loss)
-    ("config",),  # the one parameter schema
     ("graph",),  # the graph's nodes (with their real-time roles), executables and run parameters
     ("rt",),  # real-time process settings (a node's role from graph)
-    ("model",),  # arm, hydraulics, environment, plant
     ("control",),  # SOED, backstepping, impedance, energy tank, IK
     ("launcher",),  # starting and watching the graph's processes (by module name: it imports no node)
     ("sim", "nodes"),  # the engine and the rclpy nodes: siblings
@@ -141,17 +144,20 @@ def test_every_unit_of_the_package_has_a_layer():
 
 
 def test_the_checker_sees_an_upward_import_a_sibling_and_a_private_name(tmp_path, monkeypatch):
-    """The rule can fail: a control module importing sim, a sim module importing nodes, a private name, a
-    benchmark reaching a private attribute."""
+    """The rule can fail: a control module importing sim, a sim module importing nodes, the model importing the
+    topic table, the schema importing bag/, a private name, a benchmark reaching a private attribute."""
     pkg = tmp_path / "kiro_hydraulic"
     (pkg / "control").mkdir(parents=True)
     (pkg / "sim").mkdir()
+    (pkg / "model").mkdir()
     (pkg / "control" / "x.py").write_text("from kiro_hydraulic.sim.engine import Engine\n")
+    (pkg / "model" / "w.py").write_text("from kiro_hydraulic.topics import JOINT_NAMES\n")
+    (pkg / "config.py").write_text("def f():\n    from kiro_hydraulic.bag import cdr\n")
     (pkg / "sim" / "y.py").write_text("def f():\n    from kiro_hydraulic.nodes import waitloop\n")
     (pkg / "sim" / "z.py").write_text("from ..model.plant import _kernel\n")
     monkeypatch.setitem(globals(), "ROOT", tmp_path)
     monkeypatch.setitem(globals(), "PKG", pkg)
-    for path in (pkg / "control" / "x.py", pkg / "sim" / "y.py"):
+    for path in (pkg / "control" / "x.py", pkg / "sim" / "y.py", pkg / "model" / "w.py", pkg / "config.py"):
         with pytest.raises(AssertionError, match="upwards or sideways"):
             test_modules_import_only_their_own_unit_and_the_layers_below(path)
     with pytest.raises(AssertionError, match="private"):
@@ -160,3 +166,28 @@ def test_the_checker_sees_an_upward_import_a_sibling_and_a_private_name(tmp_path
     (tmp_path / "bench" / "b.py").write_text("def f(plant, e):\n    return plant._args, e.__doc__\n")
     with pytest.raises(AssertionError, match=r"plant\._args \(line 2\)"):
         test_bench_and_tools_reach_no_private_attribute(tmp_path / "bench" / "b.py")
+
+
+def test_the_model_and_the_schema_reach_no_file_format():
+    """Importing the plant and the schema in a fresh interpreter loads neither the topic table nor bag/, and
+    validating a configuration (which parses ``graph.inject`` and ``graph.trusted_writers``) neither."""
+    import subprocess
+    import sys
+
+    code = ("import sys; import kiro_hydraulic.model.plant, kiro_hydraulic.config as c; c.load_config('step_wall'); "
+            "bad = [m for m in ('kiro_hydraulic.topics', 'kiro_hydraulic.bag') if m in sys.modules]; "
+            "assert not bad, bad")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+
+
+def test_the_schema_spells_the_topic_lists_of_the_topic_table():
+    """config.py names the topics ``graph.inject`` and ``graph.trusted_writers`` may name, as it may not import
+    the table (above): they are the table's."""
+    from kiro_hydraulic import config as C
+    from kiro_hydraulic import topics as T
+
+    assert C.FAULT_TOPICS == tuple(t.name for t in T.TOPICS if t.name not in (T.CLOCK, T.DIAGNOSTICS,
+                                                                               T.PARAMETER_EVENTS))
+    assert C.INPUT_TOPICS == tuple(t.name for t in T.TOPICS if t.readers and t.publisher.startswith("kiro_"))
+    assert set(C.OFFSET_TOPICS) <= set(C.FAULT_TOPICS)

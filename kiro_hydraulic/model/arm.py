@@ -18,9 +18,8 @@ from functools import cached_property
 import numpy as np
 import pinocchio as pin
 
-from kiro_hydraulic.topics import JOINT_NAMES
+from kiro_hydraulic.model.joints import JOINT_NAMES, N_JOINTS  # also imported from here (nodes, tests)
 
-N_JOINTS = len(JOINT_NAMES)
 LINK_NAMES = ("base_link",) + tuple(f"link_{i}" for i in range(1, N_JOINTS + 1))
 TOOL_FRAME = "tool0"
 _LOWER = np.tril_indices(N_JOINTS, -1)
