@@ -1,6 +1,7 @@
 """The project's docs stand alone and match the code: no reference outside the repository, every cited
 section of docs/equations.md exists and every equation the code cites is in it, docs/architecture.md's
-QoS table is the profiles of nodes/qos.py, the README topic table lists every published topic."""
+QoS table is the profiles of nodes/qos.py, the README topic table lists every published topic, the README's
+docs index lists every document and every docs/ path a document names exists."""
 
 from __future__ import annotations
 
@@ -107,3 +108,30 @@ def test_the_topics_a_node_reads_are_those_the_topic_table_lists_it_for(module):
     listened = {getattr(T, call.args[0].attr) for call in ast.walk(ast.parse(Path(mod.__file__).read_text()))
                 if isinstance(call, ast.Call) and isinstance(call.func, ast.Attribute) and call.func.attr == "listen"}
     assert listened == {t.name for t in T.PUBLISHED if cls.name in t.readers} - {T.DIAGNOSTICS}, cls.name
+
+
+def test_the_readme_is_a_door_with_the_whole_docs_index():
+    """At most 250 lines, and its docs index names every file of docs/ and docs/decisions/, one line each."""
+    readme = (ROOT / "README.md").read_text()
+    assert len(readme.splitlines()) <= 250
+    index = readme.split("\n## Docs\n", 1)[1]
+    listed = re.findall(r"^- (docs/\S+\.md): \S", index, re.M)
+    present = sorted(p.relative_to(ROOT).as_posix() for d in ("docs", "docs/decisions")
+                     for p in (ROOT / d).glob("*.md"))
+    assert sorted(listed) == present
+
+
+def test_every_docs_path_a_document_names_exists():
+    """``docs/x.md`` and ``docs/decisions/NNNN`` as written in the README, the docs and the sources: the file is there
+    (a moved section leaves no dangling pointer)."""
+    missing = []
+    for p, text in _texts().items():
+        if p == Path(__file__).resolve():
+            continue  # its own patterns
+        for ref in set(re.findall(r"docs/[\w/.-]*\w", text)):
+            number = re.fullmatch(r"docs/decisions/(\d{4})\b.*", ref)
+            ok = (any((ROOT / "docs/decisions").glob(f"{number.group(1)}-*.md")) if number and
+                  not (ROOT / ref).exists() else (ROOT / ref).exists())
+            if not ok:
+                missing.append(f"{p.relative_to(ROOT)}: {ref}")
+    assert not missing, missing

@@ -1,10 +1,11 @@
-"""Render the README's topic and parameter tables from the code that defines them.
+"""Render the generated tables of the docs from the code that defines them.
 
-    make readme                                     # rewrite README.md in place
-    .venv/bin/python tools/readme_tables.py --check # exit 1 if README.md is stale (test/test_readme.py)
+    make readme                                     # rewrite every file that holds a table, in place
+    .venv/bin/python tools/readme_tables.py --check # exit 1 if a table is stale (test/test_readme.py)
 
-The tables sit between ``<!-- BEGIN name -->`` / ``<!-- END name -->`` markers. A developer tool, not
-part of the installed package: it imports the installed kiro_hydraulic.
+Each table sits between ``<!-- BEGIN name -->`` / ``<!-- END name -->`` markers in the one file that
+holds it (:data:`TABLES`): the topic table in README.md, the parameter table in docs/parameters.md.
+A developer tool, not part of the installed package: it imports the installed kiro_hydraulic.
 """
 
 from __future__ import annotations
@@ -16,7 +17,9 @@ from pathlib import Path
 from kiro_hydraulic.config import SCHEMA, live_names, load_config
 from kiro_hydraulic.topics import PUBLISHED
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+PARAMETERS = ROOT / "docs" / "parameters.md"
 
 
 def topic_table() -> str:
@@ -42,14 +45,25 @@ def parameter_table() -> str:
     return "\n".join(rows)
 
 
-TABLES = {"topics": topic_table, "parameters": parameter_table}
+TABLES = {"topics": (README, topic_table), "parameters": (PARAMETERS, parameter_table)}
+"""Each generated table: the file that holds it, the function that makes it."""
 
 
-def render(text: str) -> str:
-    for name, make in TABLES.items():
+def files() -> dict[Path, tuple[str, ...]]:
+    """Every file that holds a generated table, with the names of its tables."""
+    out: dict[Path, tuple[str, ...]] = {}
+    for name, (path, _make) in TABLES.items():
+        out[path] = out.get(path, ()) + (name,)
+    return out
+
+
+def render(text: str, names: tuple[str, ...] | None = None) -> str:
+    """``text`` with the tables ``names`` (default: those :data:`TABLES` puts in README.md) made anew."""
+    for name in files()[README] if names is None else names:
+        make = TABLES[name][1]
         pattern = re.compile(rf"(<!-- BEGIN {name} -->\n).*?(<!-- END {name} -->)", re.S)
         if not pattern.search(text):
-            raise ValueError(f"README has no '{name}' table markers")
+            raise ValueError(f"{TABLES[name][0].name} has no '{name}' table markers")
         table = make()
         text = pattern.sub(lambda m, table=table: m.group(1) + table + "\n" + m.group(2), text)
     return text
@@ -57,14 +71,19 @@ def render(text: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    text = README.read_text()
-    new = render(text)
-    if "--check" in argv:
-        if new != text:
-            print("README.md tables are stale: run `make readme`", file=sys.stderr)
-            return 1
-        return 0
-    README.write_text(new)
+    stale = []
+    for path, names in files().items():
+        text = path.read_text()
+        new = render(text, names)
+        if new == text:
+            continue
+        if "--check" in argv:
+            stale.append(path.relative_to(ROOT).as_posix())
+        else:
+            path.write_text(new)
+    if stale:
+        print(f"{', '.join(stale)}: generated tables are stale: run `make readme`", file=sys.stderr)
+        return 1
     return 0
 
 
