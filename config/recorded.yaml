@@ -1,5 +1,5 @@
 # Layered on config/kiro.yaml when the nodes are started one by one with a kiro_recorder
-# (README, "Using it"): every node waits for the recorder before the first step, so the bag has
+# (README, "Quick starts"; docs/usage.md): every node waits for the recorder before the first step, so the bag has
 # every message from period 0 on; the recorder logs in sim time like the nodes.
 /**:
   ros__parameters:

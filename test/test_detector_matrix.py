@@ -1,6 +1,6 @@
 """The detector matrix: its file, the acceptance rules, and a few real runs of it on the in-process engine.
 
-The whole matrix is bench/bench_detector_matrix.py (README "Where the detector holds"); here a subset
+The whole matrix is bench/bench_detector_matrix.py (docs/results.md, "Where the detector holds"); here a subset
 of four runs (about a minute on 2 cores) checks that the runner, the physical metrics and the
 classification agree with what the physics of each case gives independently.
 """

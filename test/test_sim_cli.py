@@ -1,6 +1,6 @@
 """`kiro sim` / `kiro summary`: the paper's case-1 behaviours, and the summary is the same from a bag.
 
-The acceptance numbers are the project's reading of paper sec. 4.2 (see README "Results").
+The acceptance numbers are the project's reading of paper sec. 4.2 (see docs/results.md).
 """
 
 from __future__ import annotations
