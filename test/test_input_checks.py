@@ -40,7 +40,7 @@ class FakeNode:
     name = "test_node"
 
     def __init__(self):
-        self.node = type("N", (), {"get_logger": lambda _self: _Logger()})()
+        self.log = _Logger()
         self.diag: list = []
         self.now_ns = 0
 

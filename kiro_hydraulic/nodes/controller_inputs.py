@@ -155,7 +155,7 @@ class LockstepInputs(ControllerInputs):
             self.no_estimate = False
             step = ns // self.dt_ns
             self.node.publish_diag([(0, f"{self.node.name}: estimate", f"estimates back at step {step}", "kiro", [])])
-            self.node.node.get_logger().info(f"estimates back at step {step}")
+            self.node.log.info(f"estimates back at step {step}")
 
     def try_step(self) -> None:
         """Compute the awaited period once all its inputs are in (the newest complete one, if the awaited one
@@ -221,7 +221,7 @@ class LockstepInputs(ControllerInputs):
         self.guard.note(T.ESTIMATED, "missing")
         msg = f"no estimate for step {self.k} within {self.fallback_s} s: backward-difference velocity"
         self.node.publish_diag([(1, f"{self.node.name}: estimate", msg, "kiro", [])])
-        self.node.node.get_logger().warning(msg)
+        self.node.log.warning(msg)
         self.try_step()
 
     def timeout(self) -> float:
@@ -300,7 +300,7 @@ class RealtimeInputs(ControllerInputs):
                                    (T.JOINT_REFERENCE, self.r), (T.CHAMBER_PRESSURES, self.p)) if not st]
         msg = f"no {', '.join(missing)} after 2 s: not started"
         self.node.publish_diag([(1, f"{self.node.name}: inputs missing", msg, "kiro", [])])
-        self.node.node.get_logger().warning(msg)
+        self.node.log.warning(msg)
 
     def check_fresh(self) -> bool:
         """All inputs recent? On a change: /diagnostics WARN (stale) / OK, and the law restarts.

@@ -25,6 +25,7 @@ from kiro_hydraulic.graph import READERS_WAIT_S
 from kiro_hydraulic.nodes.faults import wrap_publishers
 from kiro_hydraulic.nodes.inputs import InputGuard
 from kiro_hydraulic.nodes.join import WAIT_REPORT_S, Joining
+from kiro_hydraulic.nodes.log import NodeLog
 from kiro_hydraulic.nodes.params import declare_config
 from kiro_hydraulic.nodes.qos import EVERY, LATCHED_INPUT, LATCHED_TOPICS, RELIABLE, publisher_qos
 from kiro_hydraulic.nodes.stats import TimingStats
@@ -54,6 +55,7 @@ class GraphNode(Joining):
         self.dt_ns = int(round(self.dt * 1e9))
         self.aux_every = T.aux_every(self.mode, float(self.cfg["graph.realtime_aux_rate_hz"]), self.dt)
         self.n_steps = int(round(float(self.cfg["scenario.duration_s"]) / self.dt)) + 1
+        self.log = NodeLog(self.node)  # the node's logger without rclpy's per-line caller search
         self.loop = WaitLoop(self.node, self, group)
         self.rt = rt.Granted()  # what this process was granted (run_main / kiro_container apply it)
         self._rt_said = (False, False)  # (granted status sent, demotion sent)
@@ -100,7 +102,7 @@ class GraphNode(Joining):
 
     def report_status(self, level: int, name: str, message: str, values: list) -> None:
         """One status on /diagnostics, and the same line in the log (ERROR, WARN or INFO by ``level``)."""
-        log = self.node.get_logger()
+        log = self.log
         (log.error if level >= 2 else log.warning if level == 1 else log.info)(message)
         self.publish_diag([(level, name, message, "kiro", values)])
 

@@ -228,7 +228,7 @@ class InputGuard:
         self.faults[topic] = err.reason
         at = f" stamped {err.stamp_ns * 1e-9:.3f} s" if err.stamp_ns is not None else ""
         msg = f"{topic}: {err.reason}{at}: samples dropped, safe hold until plausible data returns"
-        self.g.node.get_logger().error(msg)
+        self.g.log.error(msg)
         self.g.publish_diag([(2, f"{self.g.name}: sensor fault", msg, "kiro", [("topic", topic),
                                                                                ("reason", err.reason)])])
 
@@ -237,7 +237,7 @@ class InputGuard:
         self.clearing.pop(topic, None)
         n = self.fault_samples.pop(topic, 0)
         msg = f"{topic}: plausible again after {n} faulty samples ({reason}): hold released"
-        self.g.node.get_logger().info(msg)
+        self.g.log.info(msg)
         self.g.publish_diag([(0, f"{self.g.name}: sensor fault", msg, "kiro", [("topic", topic),
                                                                                ("faulty_samples", str(n))])])
 
@@ -263,5 +263,5 @@ class InputGuard:
         self._next = now + self.period
         self._reported = dict(self.counts)
         st = self.status()
-        self.g.node.get_logger().warning(f"{st[2]}: " + ", ".join(f"{k} {v}" for k, v in st[4][1:]))
+        self.g.log.warning(f"{st[2]}: " + ", ".join(f"{k} {v}" for k, v in st[4][1:]))
         self.g.publish_diag([st])

@@ -101,7 +101,7 @@ class Joining:
         if missing:
             msg = "waiting for " + "; ".join(missing)
             self.publish_diag([(1, f"{self.name}: graph", msg, "kiro", [])])
-            self.node.get_logger().warning(msg)
+            self.log.warning(msg)
 
     def announce_ready(self, now: float) -> None:
         """Before the first input (every 0.1 s, wall): ``GRAPH_READY`` once ready, else what is missing."""
@@ -166,9 +166,9 @@ class Joining:
                 f"{'' if acked else ' (timed out)'}; {dropped} queued input message(s) dropped")
         if matched and acked:
             if dropped or time.monotonic() - t0 > 0.5:
-                self.node.get_logger().info(line)
+                self.log.info(line)
         else:
-            self.node.get_logger().warning(line)
+            self.log.warning(line)
 
     def mark_started(self) -> None:
         """The first input has been taken (period ``t_ns``). A first input more than
@@ -177,4 +177,4 @@ class Joining:
         if self.t_ns > JOINED_AFTER_S * 1e9:
             msg = f"joined a running graph at sim time {self.t_ns * 1e-9:.3f} s"
             self.publish_diag([(0, f"{self.name}: graph", msg, "kiro", [])])
-            self.node.get_logger().info(msg)
+            self.log.info(msg)

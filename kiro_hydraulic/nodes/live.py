@@ -98,10 +98,10 @@ class LiveParams:
             take(cfg)
         except ValueError as err:  # the state moved since the dry run
             status = (2, f"{self.gn.name}: {STATUS}", f"not applied at sim time {t:.3f} s: {err}", "kiro", values)
-            self.gn.node.get_logger().error(status[2])
+            self.gn.log.error(status[2])
         else:
             self.gn.cfg = cfg
             self.applied.append({"sim_time_s": round(t, 9), **{n: _value(v) for n, v in changed.items()}})
             status = (0, f"{self.gn.name}: {STATUS}", f"applied at sim time {t:.3f} s: {shown}", "kiro", values)
-            self.gn.node.get_logger().info(status[2])
+            self.gn.log.info(status[2])
         self.gn.publish_diag([status])

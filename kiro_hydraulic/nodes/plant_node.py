@@ -134,7 +134,7 @@ class PlantNode(GraphNode):
         if not all(np.isfinite(a).all() for a in (m.q, m.p1, m.p2, m.wrench, m.tool_position)):
             self.publish_diag([(2, "kiro_plant: state", f"non-finite plant state at step {self.k}: run stopped",
                                 "kiro", [])])
-            self.node.get_logger().error(f"non-finite plant state at step {self.k}: run stopped")
+            self.log.error(f"non-finite plant state at step {self.k}: run stopped")
             self.rc = 1
             return False
         self.send(T.CLOCK, ns)
@@ -162,7 +162,7 @@ class PlantNode(GraphNode):
         self.node.destroy_subscription(self._diag_sub)
         self.started = True
         self.publish_diag([(0, "kiro_plant: graph", T.GRAPH_STEPPING, "kiro", [("periods", str(self.n_steps - 1))])])
-        self.node.get_logger().info(f"graph ready, {self.mode} run of {self.n_steps - 1} periods")
+        self.log.info(f"graph ready, {self.mode} run of {self.n_steps - 1} periods")
         if self.mode == "lockstep":
             self.run_lockstep()
         else:
@@ -195,7 +195,7 @@ class PlantNode(GraphNode):
                     tripped = True
                     self.watchdog_trips += 1
                     self.enable_valves(False, time.perf_counter() - start)
-                    self.node.get_logger().error(f"valve watchdog: no command for step {self.k} within {wait_s} s: "
+                    self.log.error(f"valve watchdog: no command for step {self.k} within {wait_s} s: "
                                                  "valves centred until commands resume")
             if not self.running or self.k + 1 >= self.n_steps:
                 break

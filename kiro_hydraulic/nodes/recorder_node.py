@@ -64,6 +64,7 @@ from kiro_hydraulic import rt
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.bag import BagWriter, msgdefs, qos_policies, qos_yaml
 from kiro_hydraulic.config import ConfigError, trusted_writers
+from kiro_hydraulic.nodes.log import NodeLog
 from kiro_hydraulic.nodes.params import declare_config
 from kiro_hydraulic.nodes.qos import publisher_qos
 from kiro_hydraulic.nodes.waitloop import WaitLoop
@@ -171,6 +172,7 @@ class Recorder:
                  discovery_timeout_s: float = 5.0, flush_period_s: float = 0.5, writer_backend: str = "chunk",
                  take_period_s: float = TAKE_PERIOD_S, trusted: dict[str, tuple[str, ...]] | None = None):
         self.node = node
+        self.log = NodeLog(node)
         table = table_entries()
         wanted = list(topics) or [t.name for t in T.TOPICS]
         trusted_topics = set(trusted or ())
@@ -239,7 +241,7 @@ class Recorder:
             self._pending.append((c.foreign, theirs))
 
     def _log_status(self, level: int, _name: str, message: str, _values) -> None:
-        (self.node.get_logger().warning if level else self.node.get_logger().info)(message)
+        (self.log.warning if level else self.log.info)(message)
 
     def _discover(self, names: list[str], timeout_s: float) -> dict[str, tuple[str, str]]:
         """Types of topics not in the table, from the ROS graph (waits up to ``timeout_s``)."""
@@ -406,7 +408,7 @@ def main(args: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     node = Node("kiro_recorder")
-    log = node.get_logger()
+    log = NodeLog(node)
     for name, default in OWN_PARAMETERS.items():
         node.declare_parameter(name, default)
     p = {name: node.get_parameter(name).value for name in OWN_PARAMETERS}
@@ -468,7 +470,8 @@ def _realtime(node: Node) -> rt.Granted:
                                  "guard_ms": float(node.get_parameter("rt_guard_ms").value)}
     granted = rt.apply(want)
     level, _name, message, *_ = rt.status(node.get_name(), granted)
-    (node.get_logger().warning if level else node.get_logger().info)(f"realtime: {message}")
+    log = NodeLog(node)
+    (log.warning if level else log.info)(f"realtime: {message}")
     return granted
 
 
