@@ -311,14 +311,20 @@ def test_realtime_impedance_holds_every_faulty_period_even_when_the_fault_ended_
 
 
 @pytest.mark.graph  # in-process nodes: an rclpy context
-def test_realtime_impedance_steps_a_backlog_once_over_its_gap_not_period_by_period(ros_context):
+@pytest.mark.parametrize("cpu_budget", [1e6, 0.0])
+def test_realtime_impedance_steps_a_backlog_once_over_its_gap_not_period_by_period(ros_context, monkeypatch,
+                                                                                   cpu_budget):
     """After a stall 30 periods of both inputs are queued: one pass takes them all and the node publishes one
-    reference, for the newest period; the 29 before it are stepped over at dt with the newest inputs held, so the
-    desired trajectory is where it would be after stepping every period (the task time is not paused)."""
+    reference, for the newest period; the 29 before it are stepped over at dt with the newest inputs held, as far
+    as the CPU budget of a step-over allows (impedance_node.STEP_OVER_CPU), and the rest pause the task time: so
+    the desired trajectory has advanced by the periods stepped, and stepped + paused = 29. With no budget limit
+    all 29 are stepped over (the task time is not paused); with none at all, all 29 pause it."""
     from sensor_msgs.msg import JointState
 
+    from kiro_hydraulic.nodes import impedance_node
     from kiro_hydraulic.nodes.impedance_node import ImpedanceNode
 
+    monkeypatch.setattr(impedance_node, "STEP_OVER_CPU", cpu_budget)
     node = ImpedanceNode(["--ros-args", "-p", "graph.mode:=realtime"])
     dt, q0 = node.dt_ns, node.q0
     node.clock_ns = lambda: 10**12
@@ -339,9 +345,11 @@ def test_realtime_impedance_steps_a_backlog_once_over_its_gap_not_period_by_peri
     take(range(20, 50))
     assert len(refs) == n0 + 1 and refs[-1].header.stamp.nanosec == 50 * dt  # one reference, for period 49 + 1
     v_d = np.asarray(node.cfg["task.x_desired_velocity_mm_s"]) * 1e-3
-    assert np.allclose(node.outer.state.x_desired, x_d0 + 30 * v_d * dt * 1e-9, atol=1e-12)
-    assert node.stepped_over == 29 and node.paused_ns == 0
-    assert node.guard.counts["joint_states: periods stepped over"] == 29
+    want = 29 if cpu_budget > 1 else 0
+    assert node.stepped_over == want and node.paused_ns == (29 - want) * dt
+    assert np.allclose(node.outer.state.x_desired, x_d0 + (1 + want) * v_d * dt * 1e-9, atol=1e-12)
+    assert node.guard.counts.get("joint_states: periods stepped over", 0) == want
+    assert node.guard.counts.get("joint_states: periods paused (not stepped over)", 0) == 29 - want
     node.loop.close()
     node.node.destroy_node()
 

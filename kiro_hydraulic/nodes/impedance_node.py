@@ -20,7 +20,8 @@ when both are back the outer loop resumes where it stopped: its task time is pau
 Realtime, one outer step per pass of the wait set, on the newest period both inputs are in for: after
 a stall the node does not work off its queue. The periods it did not step (or the plant skipped:
 nodes/plant_node.py) are stepped over with this period's inputs held, at dt each (the filters and the
-IK are discretised at dt), unpublished, up to ``MAX_STEP_OVER``; beyond, the task time pauses.
+IK are discretised at dt), unpublished, up to ``MAX_STEP_OVER`` and as long as that costs at most
+``STEP_OVER_CPU`` of the gap in CPU; beyond, the task time pauses.
 
 Valves disabled (``valves_enabled`` false, the plant's watchdog): every period re-initialises the
 outer loop from the measured pose (:meth:`OuterLoop.hold`: reference = measured tool position, force
@@ -59,6 +60,10 @@ from kiro_hydraulic.nodes.live import LiveParams
 
 MAX_STEP_OVER = 50
 """Realtime: the most periods a gap is stepped over (50 x ~0.2 ms); a longer gap pauses the task time beyond it."""
+STEP_OVER_CPU = 0.25
+"""Realtime: stepping over a gap may cost this node at most this fraction of the gap's length in CPU; the periods
+beyond pause the task time. Without the bound a node that fell behind spent more per pass the further behind it
+was (each missed period one more outer step), and an overloaded machine never caught up: the guard demoted it."""
 
 
 class ImpedanceNode(GraphNode):
@@ -109,7 +114,7 @@ class ImpedanceNode(GraphNode):
             status = (1, f"{self.name}: valves", "valves disabled: the outer loop holds the measured pose, "
                       "task time paused", "kiro", [])
         self.publish_diag([status])
-        self.node.get_logger().info(status[2])
+        self.log.info(status[2])
 
     def on_joint_states(self, buf: bytes, _info) -> None:
         self._take(T.JOINT_STATES, self.q, self.guard.check(T.JOINT_STATES, buf))
@@ -225,13 +230,19 @@ class ImpedanceNode(GraphNode):
         :data:`MAX_STEP_OVER`; the rest of a long gap pauses the task time, as a stale-input hold does). Returns
         this period's task time."""
         n = min(skipped, MAX_STEP_OVER)
-        self.stepped_over += n
-        self.guard.note(T.JOINT_STATES, "periods stepped over", skipped)
-        if skipped > n:
-            self.paused_ns += (skipped - n) * self.dt_ns
-            t = self.task_t = t - (skipped - n) * self.dt
-        for j in range(n, 0, -1):
-            self.outer.step(t - j * self.dt, w, q)
+        budget = STEP_OVER_CPU * skipped * self.dt  # [s of this thread's CPU]
+        cpu0 = time.thread_time()
+        done = 0
+        while done < n and time.thread_time() - cpu0 <= budget:
+            self.outer.step(t - (n - done) * self.dt, w, q)
+            done += 1
+        self.stepped_over += done
+        if done:
+            self.guard.note(T.JOINT_STATES, "periods stepped over", done)
+        if skipped > done:  # the rest of the gap: the task time pauses (its steps would cost the time it lacks)
+            self.guard.note(T.JOINT_STATES, "periods paused (not stepped over)", skipped - done)
+            self.paused_ns += (skipped - done) * self.dt_ns
+            t = self.task_t = t - (skipped - done) * self.dt
         return t
 
     def extra_stats(self) -> dict:
