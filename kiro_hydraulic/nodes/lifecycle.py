@@ -9,8 +9,10 @@ that outlasts ``graph.exit_deadline_s`` dumps every thread's stack to the log an
 from __future__ import annotations
 
 import faulthandler
+import os
 import signal
 import sys
+import time
 
 import rclpy
 from rclpy.signals import SignalHandlerOptions
@@ -96,7 +98,7 @@ def run_nodes(classes, argv: list[str] | None, prog: str, doc: str | None) -> in
             node.rt = granted
         rt.freeze_heap()
         try:
-            rc = spin_nodes(nodes)
+            rc = _profiled(spin_nodes, nodes)
         finally:
             rt.release()  # the loops are over: shutting down (teardown CPU work) at normal priority
             bound_teardown(len(nodes))
@@ -108,6 +110,21 @@ def run_nodes(classes, argv: list[str] | None, prog: str, doc: str | None) -> in
     finally:
         if rclpy.ok():
             rclpy.shutdown()
+
+
+def _profiled(spin, nodes):
+    """``spin(nodes)``, under cProfile when KIRO_PROFILE names a directory (bench/: where a node's period goes);
+    the statistics go to ``<dir>/<first node>.pstats``."""
+    out = os.environ.get("KIRO_PROFILE")
+    if not out:
+        return spin(nodes)
+    import cProfile
+
+    prof = cProfile.Profile(time.thread_time)  # the loop thread's CPU, not the wall time it waits
+    try:
+        return prof.runcall(spin, nodes)
+    finally:
+        prof.dump_stats(os.path.join(out, f"{nodes[0].name}.pstats"))
 
 
 def spin_nodes(nodes: list[GraphNode]) -> int:

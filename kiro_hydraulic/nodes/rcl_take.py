@@ -68,10 +68,13 @@ class GidTaker:
             raise MemoryError("rcutils_uint8_array_init failed")
         self._info = _MessageInfo()
 
+        self._take = self._rcl.rcl_take_serialized_message
+        self._refs = (ctypes.byref(self._msg), ctypes.byref(self._info), None)  # made once: a take is per sample
+
     def take(self, sub):
-        with sub.handle:
-            rc = self._rcl.rcl_take_serialized_message(sub.handle.pointer, ctypes.byref(self._msg),
-                                                       ctypes.byref(self._info), None)
+        handle = sub.handle
+        with handle:
+            rc = self._take(handle.pointer, *self._refs)
         if rc == RCL_RET_SUBSCRIPTION_TAKE_FAILED:
             return None
         if rc != RCL_RET_OK:
