@@ -6,7 +6,8 @@ each node's ``topics.GRAPH_DONE`` (its outputs of the last
 period are out: the run can be stopped) and every ``topics.TIMING_FINAL`` status (the summary a process
 sends when it stops: each node's ``<node>: timing``, the recorder's ``kiro_recorder: recording``, the
 Foxglove bridge's ``kiro_foxglove: timing``), keeps the newest message and key-values of every status
-(e.g. the bridge's port), and publishes kiro run's own statuses (``kiro run: inject``). It is one more
+(e.g. the bridge's port; the plant's 1 Hz timing, which kiro run's progress line shows), counts the ERROR
+statuses, and publishes kiro run's own statuses (``kiro run: inject``). It is one more
 reliable reader of /diagnostics, so a stopping node's last status is acknowledged before it goes.
 """
 
@@ -51,11 +52,14 @@ class GraphObserver:
         self.statuses: dict[str, tuple[str, dict[str, str]]] = {}  # status name -> newest (message, key-values)
         self.waiting: dict[str, str] = {}  # node name -> its latest "waiting for ..." (before it is ready)
         self.received = 0  # /diagnostics messages taken
+        self.errors = 0  # ERROR statuses taken (a tripped valve watchdog, a sensor fault, ...): kiro run's progress
 
     def _on_diagnostics(self, msg) -> None:
         self.received += 1
         for st in msg.status:
             node, _, what = st.name.partition(": ")
+            level = st.level[0] if isinstance(st.level, bytes) else int(st.level)
+            self.errors += level == 2
             # the plant steps: its "stepping", or (for a reader matched too late for that) its first timing status
             stepping = (what, st.message) == ("graph", T.GRAPH_STEPPING)
             plant_steps = node == "kiro_plant" and (what == "timing" or stepping)

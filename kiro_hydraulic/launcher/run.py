@@ -97,7 +97,7 @@ def graph_faults(specs: list[str] | None, mode: str) -> str:
 
 def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = None, domain: int | None = None,
               inject: list[tuple[str, str, float]] | None = None, foxglove: list[str] | None = None,
-              layout: str = "per-node", transport: str = "shm") -> dict:
+              layout: str = "per-node", transport: str = "shm", progress=None) -> dict:
     """Start the graph for ``cfg``; return {'timing': ..., 'returncodes': ..., 'wall_time_total_s': ...}.
 
     ``domain``: use this ROS_DOMAIN_ID (already claimed by the caller) instead of claiming one.
@@ -113,6 +113,9 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
     must be one of ``graph.extra_subscribers`` so the run waits for it; its final figures are
     ``timing["kiro_foxglove"]``. ``recorder_final``: the recorder's closing summary (counts, gaps, ``rt``),
     as it sent it on /diagnostics (None without a recorder, or if it did not stop cleanly).
+    ``progress``: called ``progress(observer)`` on every pass of the run's loop (about 20 a second) and once
+    ``progress(observer, finished=True)`` when the plant has exited, before the stop (kiro run's progress line,
+    cli/terminal.py).
     """
     pending = list(inject or [])
     done: list[dict] = []
@@ -186,6 +189,10 @@ def run_graph(cfg, bag: str | None, log_dir: Path, timeout_s: float | None = Non
                                            "subscribers besides the graph's own must join)")
                     raise RuntimeError(f"run did not end within {timeout_s:.0f} s")
                 observer.spin(0.05)
+                if progress is not None:
+                    progress(observer)
+            if progress is not None:
+                progress(observer, finished=True)
             if plant.returncode not in (0, -signal.SIGKILL) or (plant.returncode and plant_proc not in killed):
                 raise RuntimeError(f"{plant_proc} exited with code {plant.returncode}:\n"
                                    + tail(log_dir / f"{plant_proc}.log"))
