@@ -51,7 +51,7 @@ def files(tmp_path):
             "under_file": existing / "x.json"}
 
 
-SIM = ["sim", "--duration", "0.02", "--quiet"]
+SIM = ["sim", "--duration", "0.02", "--quiet", "--json"]
 
 
 def test_sim_out_into_a_missing_folder_or_onto_a_folder_is_one_line(files, capsys):
@@ -102,7 +102,7 @@ def test_a_scenario_yaml_of_ones_own_is_run(tmp_path, capsys):
     text = (package_config_dir() / "scenarios" / "step_wall.yaml").read_text()
     own.write_text(text.replace("loss_time_s: 7.62", "loss_time_s: 0.01").replace("wall_x_mm: 2200.0",
                                                                                      "wall_x_mm: 2150.0"))
-    code, out, err = run(["sim", "--scenario", own, "--duration", "0.02", "--quiet"], capsys)
+    code, out, err = run(["sim", "--scenario", own, "--duration", "0.02", "--quiet", "--json"], capsys)
     assert code == 0, err
     s = json.loads(out)
     assert s["scenario"] == "step_wall" and s["contact_loss_time_s"] == 0.01 and not err

@@ -149,9 +149,9 @@ def test_kiro_run_honours_ros_domain_id_and_says_so(tmp_path):
     for attempt in range(ATTEMPTS):
         domain = _free_test_domain()
         logs = tmp_path / f"logs{attempt}"
-        proc = subprocess.Popen([sys.executable, "-m", "kiro_hydraulic.cli.main", "run", "--duration", "2.0", "--bag",
-                                 str(bag), "--log-dir", str(logs)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                text=True, env=ros_env(domain), cwd=ROOT)
+        proc = subprocess.Popen([sys.executable, "-m", "kiro_hydraulic.cli.main", "run", "--json", "--duration", "2.0",
+                                 "--bag", str(bag), "--log-dir", str(logs)], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env=ros_env(domain), cwd=ROOT)
         first = proc.stderr.readline()  # the start line, printed once kiro run holds the domain; or the refusal
         if REFUSED in first and proc.wait(timeout=60) == 2:
             continue  # taken by another holder since the pick

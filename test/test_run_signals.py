@@ -219,7 +219,7 @@ def test_which_exits_fail_a_run(result, inject, complete, failed, slow):
 ], ids=["slow-teardown", "crash"])
 def test_kiro_run_says_which_exit_it_forgave_and_which_failed_it(monkeypatch, capsys, codes, took, rc, says):
     monkeypatch.setattr(run, "run_graph", lambda *_a, **_kw: _result(codes, took))
-    assert cli.main(["run", "--duration", "0.2"]) == rc
+    assert cli.main(["run", "--duration", "0.2", "--json"]) == rc
     captured = capsys.readouterr()
     assert captured.err.strip().splitlines()[-1] == says, captured.err
     summary = json.loads(captured.out)

@@ -1,6 +1,6 @@
 """The ``kiro`` command.
 
-    kiro sim --scenario step_wall --controller tank --out run.mcap --summary-json run.json
+    kiro sim --scenario step_wall --controller tank --out run.mcap --summary-json run.json   # [--json]
     kiro summary run.mcap
     kiro demo
 
@@ -18,6 +18,7 @@ from pathlib import Path
 
 from kiro_hydraulic import jsonsafe
 from kiro_hydraulic.cli.outputs import check_output_file, write_text_atomic
+from kiro_hydraulic.cli.terminal import SimProgress, summary_table
 from kiro_hydraulic.config import SCENARIOS, VARIANTS, ConfigError, load_layers, parse_override, parse_param_at
 
 
@@ -55,21 +56,19 @@ def simulate(scenario: str, controller: str, overrides: dict | None = None, out:
     window = tuple(record_window) if record_window else None  # (t0, t1) [s]: write only that span
     sink = BackgroundBagSink(out, run_metadata(cfg, controller), window=window) if out else None
 
-    def report(k, n):
-        print(f"\r  {scenario}/{controller}: {100 * k / n:5.1f} %", end="", file=sys.stderr, flush=True)
-
     end = end_record(False, "the engine stopped with an error", "engine")
+    report = SimProgress(f"{scenario}/{controller}") if progress else None
     try:
-        tr, timing = engine.run(sink=sink, progress=report if progress else None, param_at=changes)
+        tr, timing = engine.run(sink=sink, progress=report, param_at=changes)
         end = end_record(True, "run finished", "engine", steps_done=engine.steps_done, steps_expected=engine.n_steps)
     except KeyboardInterrupt:
         end = end_record(False, f"interrupted after {engine.steps_done} of {engine.n_steps} periods", "engine")
         raise
     finally:
+        if report is not None:
+            report.close()
         if sink is not None:
             sink.close(getattr(engine, "trace", None), getattr(engine, "steps_done", 0), end)
-    if progress:
-        print(file=sys.stderr)
     summary = summarize(signals_from_trace(tr), run_metadata(cfg, controller))
     summary.update({k: round(v, 4) for k, v in timing.items()})
     if out:
@@ -89,7 +88,7 @@ def cmd_sim(args) -> int:
                        progress=not args.quiet, record_window=args.record_window,
                        param_at=[parse_param_at(x) for x in args.param_at or []])
     summary["wall_time_total_s"] = round(time.perf_counter() - t0, 3)
-    _emit(summary, args.summary_json)
+    _emit(summary, args.summary_json, table=None if args.json else "sim")
     return 0
 
 
@@ -124,12 +123,13 @@ def cmd_demo(args) -> int:
     rows = []
     graph_bag = out / "graph_step_wall_tank.mcap"
     cmd = [sys.executable, "-m", "kiro_hydraulic.cli.main", "run", "--scenario", "step_wall", "--controller", "tank",
-           "--mode", "lockstep", "--bag", str(graph_bag), "--summary-json", str(out / "graph_step_wall_tank.json")]
+           "--mode", "lockstep", "--bag", str(graph_bag), "--summary-json", str(out / "graph_step_wall_tank.json"),
+           "--json"]
     print("kiro run --scenario step_wall --controller tank --mode lockstep --bag", graph_bag,
           "(4 node processes + recorder)", file=sys.stderr, flush=True)
-    done = subprocess.run(cmd, capture_output=True, text=True)
+    done = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)  # its progress and errors: on our stderr
     if done.returncode != 0:
-        print(f"kiro demo: the node graph run failed:\n{done.stderr.strip()}", file=sys.stderr)
+        print(f"kiro demo: the node graph run failed (exit {done.returncode}; kiro run's words above)", file=sys.stderr)
         return 1
     graph = json.loads(done.stdout)
     graph["controller"] = "tank (node graph)"
@@ -161,18 +161,21 @@ def _f(v, nd=3) -> str:
     return "-" if v is None else f"{v:.{nd}f}"
 
 
-def _emit(summary: dict, path: str | None) -> None:
+def _emit(summary: dict, path: str | None, table: str | None = None) -> None:
+    """The JSON summary to ``path`` (``--summary-json``) and on stdout; ``table`` ("sim", "run"): on stdout the short
+    table of that command instead (cli/terminal.py)."""
     text = jsonsafe.dumps(summary, indent=2)
     if path:
         write_text_atomic(path, text + "\n")
-    print(text)
+    print(summary_table(summary, table) if table else text)
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="kiro", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("sim", help="run the in-process engine (no DDS) and print the JSON summary")
+    p = sub.add_parser("sim", help="run the in-process engine (no DDS) and print its summary table (--json: the "
+                       "JSON summary)")
     p.add_argument("--scenario", default="step_wall", metavar="NAME|FILE",
                    help=f"built-in scenario ({', '.join(SCENARIOS)}) or a scenario YAML file of your own")
     p.add_argument("--controller", choices=VARIANTS, default="tank")
@@ -183,6 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--record-window", nargs=2, type=float, metavar=("T0", "T1"),
                    help="write only sim time T0 <= t <= T1 [s] to the bag (golden bags)")
     p.add_argument("--summary-json", help="also write the summary to this file")
+    p.add_argument("--json", action="store_true", help="print the whole JSON summary on stdout instead of the table")
     p.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a parameter (repeatable)")
     p.add_argument("--config", metavar="FILE", help="params file layered over the scenario (layers: config/kiro.yaml "
                    "< scenario < --config < --param; a value --config changes is a warning)")

@@ -1,7 +1,7 @@
 """``kiro run``: the node graph as separate processes, on a fresh ROS domain, with the recorder.
 
     kiro run --scenario step_wall --controller tank --mode lockstep --bag run.mcap [--summary-json s.json]
-             [--param name=value ...] [--duration S]
+             [--json] [--param name=value ...] [--duration S]
 
 1. the configuration is loaded and validated here first (a bad ``--param`` exits 2 before any
    process starts) and written as one params-file every node reads (``--ros-args --params-file``);
@@ -17,6 +17,12 @@
    teardown bound (launcher/processes.py ``graph_grace_s``: 22 s for one node), the recorder after 8 s;
 5. the summary is that of ``kiro sim`` computed from the bag (sim/summary.py), plus each node's
    timing figures (the final timing status each node sends on /diagnostics when it stops).
+
+What a person reads (cli/terminal.py): while the graph starts and runs, a progress line on stderr (the
+nodes ready, then sim time, real-time factor and the faults so far: watchdog trips, input events, ERROR
+statuses), rewritten in place on a terminal, else plain lines at most once a second (``--quiet``: none);
+at the end a short table of the key figures on stdout. ``--json`` prints the whole summary on stdout
+instead (what a script parses), ``--summary-json FILE`` writes it to a file.
 
 The graph's start, stop and fault injections are :func:`kiro_hydraulic.launcher.run.run_graph`; this
 module is the command line around it.
@@ -53,6 +59,7 @@ import tempfile
 from pathlib import Path
 
 from kiro_hydraulic import graph
+from kiro_hydraulic.cli.terminal import RunProgress, summary_table
 from kiro_hydraulic.config import ConfigError, load_layers, parse_override
 from kiro_hydraulic.launcher.domain import TRANSPORTS, claim_domain, requested_domain, transport_env
 from kiro_hydraulic.launcher.processes import LAYOUTS, recorder_available
@@ -174,14 +181,21 @@ def cmd_run(args) -> int:
         _SIGNALLED.clear()
         previous = {sig: signal.signal(sig, _on_stop_signal) for sig in (signal.SIGTERM, signal.SIGINT)
                     if sig == signal.SIGTERM or signal.getsignal(sig) is signal.default_int_handler}
+        progress = None if args.quiet else RunProgress(float(cfg["scenario.duration_s"]))
         try:
             if foxglove is not None:
                 where = (f"ws://127.0.0.1:{args.foxglove}" if args.foxglove else
                          "a free port (its /diagnostics status 'kiro_foxglove: bridge' says which)")
                 print(f"kiro run: live view on {where} (Foxglove: open connection; layout "
                       "share/kiro_hydraulic/config/foxglove/kiro_layout.json)", file=sys.stderr, flush=True)
-            result = run_graph(cfg, str(bag) if bag else None, log_dir, domain=domain, inject=inject, foxglove=foxglove,
-                               layout=layout, transport=args.transport)
+            if progress is not None:
+                progress.starting(len(LAYOUTS[layout]) + recorded + (foxglove is not None))
+            try:
+                result = run_graph(cfg, str(bag) if bag else None, log_dir, domain=domain, inject=inject,
+                                   foxglove=foxglove, layout=layout, transport=args.transport, progress=progress)
+            finally:
+                if progress is not None:
+                    progress.close()  # the line in place ends before kiro run's last words
         except RuntimeError as err:
             if _SIGNALLED:
                 return _stopped_by(_SIGNALLED[0])
@@ -220,7 +234,7 @@ def cmd_run(args) -> int:
     text = jsonsafe.dumps(summary, indent=2)
     if args.summary_json:
         write_text_atomic(args.summary_json, text + "\n")
-    print(text)
+    print(text if args.json else summary_table(summary, "run", Path(args.scenario).stem, args.controller), flush=True)
     bad, slow = exit_verdict(result, inject, summary.get("complete") is True if recorded else None)
     for name, sig in slow.items():
         took = result["teardown"][name]
@@ -236,13 +250,15 @@ def cmd_run(args) -> int:
 def add_parser(sub) -> None:
     from kiro_hydraulic.config import SCENARIOS, VARIANTS
 
-    p = sub.add_parser("run", help="run the ROS 2 node graph (separate processes) and print the JSON summary")
+    p = sub.add_parser("run", help="run the ROS 2 node graph (separate processes) and print its summary table")
     p.add_argument("--scenario", default="step_wall", metavar="NAME|FILE",
                    help=f"built-in scenario ({', '.join(SCENARIOS)}) or a scenario YAML file of your own")
     p.add_argument("--controller", choices=VARIANTS, default="tank")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--bag", help="record the run to this MCAP bag (needs the recorder node)")
     p.add_argument("--summary-json", help="also write the summary to this file")
+    p.add_argument("--json", action="store_true", help="print the whole JSON summary on stdout instead of the table")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr (the start line and warnings stay)")
     p.add_argument("--param", action="append", metavar="NAME=VALUE", help="override a parameter (repeatable)")
     p.add_argument("--duration", type=float, help="run length [s] (default: the scenario's)")
     p.add_argument("--config", metavar="FILE", help="params file layered over the scenario (layers: config/kiro.yaml "
