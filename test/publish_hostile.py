@@ -2,16 +2,16 @@
 
     python test/publish_hostile.py PLAN_JSON
 
-PLAN_JSON: {"stamps_at": T, "rogue_at": T, "rogue_s": D, "forge_at": T, "forge_s": D, "forge_node": NAME,
-"fuzz_at": T or null, "fuzz_until": T, "fuzz_per_topic": N, "seed": S, "rt_priority": P}; times are sim time [s] read
-from /clock; a phase whose time is missing or null is left out. Two nodes: ``publish_hostile`` writes the stamp lies
-and the fuzz (a test trusts it with graph.trusted_writers, so that they reach the decoders), and a second node
-(``forge_node``, default ``rogue_writer``; ``kiro_plant`` makes it a second plant) writes the rogue and the forged
-sensor, which no graph node may take (nodes/writers.py). Waits (≤ 60 s) until every topic it writes has its graph
-readers matched (on its side; at the end it waits for the readers' acknowledgements, so every sample reaches a
-reader that matched it later, by repair), then, each phase once sim time reaches it (P > 0: the process was started
-at SCHED_FIFO priority P, a realtime graph's; here every thread gets it, with the graph's runaway guard,
-kiro_hydraulic/rt.py, at 1 s):
+PLAN_JSON: {"stamps_at": T, "rogue_at": T, "rogue_s": D, "forge_at": T, "forge_s": D, "forge_node": NAME, "fuzz_at":
+T or null, "fuzz_until": T, "fuzz_per_topic": N, "seed": S, "rt_priority": P, "realtime": B}; times are sim time [s]
+read from /clock (realtime: extrapolated by the wall clock since the newest /clock); a phase whose time is missing
+or null is left out. Two nodes: ``publish_hostile`` writes the stamp lies and the fuzz (a test trusts it with
+graph.trusted_writers, so that they reach the decoders), and a second node (``forge_node``, default
+``rogue_writer``; ``kiro_plant`` makes it a second plant) writes the rogue and the forged sensor, which no graph
+node may take (nodes/writers.py). Waits (≤ 60 s) until every topic it writes has its graph readers matched (on its
+side; at the end it waits for the readers' acknowledgements, so every sample reaches a reader that matched it later,
+by repair), then, each phase once sim time reaches it (P > 0: the process was started at SCHED_FIFO priority P, a
+realtime graph's; here every thread gets it, with the graph's runaway guard, kiro_hydraulic/rt.py, at 1 s):
 
 * stamps: on joint_states and wrench, a copy of a valid message stamped +10 000 s ahead of sim time,
   one stamped −10 000 s from it (a negative stamp) and one 0.5 s behind it (3 per topic);
@@ -122,8 +122,9 @@ def main():
     rt.block_guard_signal()  # before rclpy's threads: rt.apply's guard thread takes SIGXCPU
     rclpy.init(args=[])
     node = rclpy.create_node("publish_hostile")
-    now = {"ns": 0}
-    node.create_subscription(Clock, "/clock", lambda m: now.update(ns=m.clock.sec * NS + m.clock.nanosec),
+    now = {"ns": 0, "wall": time.perf_counter()}
+    node.create_subscription(Clock, "/clock", lambda m: now.update(ns=m.clock.sec * NS + m.clock.nanosec,
+                                                                   wall=time.perf_counter()),
                              QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                                         reliability=ReliabilityPolicy.BEST_EFFORT))
     threading.Thread(target=rclpy.spin, args=(node,), daemon=True).start()
@@ -151,8 +152,17 @@ def main():
         sent.setdefault(topic, {}).setdefault(kind, 0)
         sent[topic][kind] += 1
 
+    def sim_ns() -> int:
+        """The graph's sim time [ns]: the newest /clock, and in realtime (where sim time follows the wall clock)
+        the wall time since it arrived. The spin thread that takes /clock starves while this thread floods a
+        topic at 6 kHz (the GIL): on an overloaded machine the newest /clock was then 0.2 s old, and a phase
+        that followed it alone started late and ended early."""
+        if not plan.get("realtime"):
+            return now["ns"]
+        return now["ns"] + int((time.perf_counter() - now["wall"]) * NS) if now["ns"] else 0
+
     def wait_until(t_s):
-        while now["ns"] < t_s * NS:
+        while sim_ns() < t_s * NS:
             time.sleep(0.001)
 
     if plan.get("stamps_at") is not None:
@@ -169,10 +179,10 @@ def main():
         if plan.get(f"{phase}_at") is None:
             continue
         wait_until(plan[f"{phase}_at"])
-        report[f"{phase}_from_s"] = now["ns"] / NS
+        report[f"{phase}_from_s"] = sim_ns() / NS
         end = (plan[f"{phase}_at"] + plan[f"{phase}_s"]) * NS
         n, w0, volt = 0, time.perf_counter(), 100.0
-        while now["ns"] < end:
+        while sim_ns() < end:
             while n < 6000 * (time.perf_counter() - w0):  # 6 kHz on average (bursts after a late wake-up)
                 volt = -volt
                 if phase == "rogue":
