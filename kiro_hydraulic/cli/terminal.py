@@ -1,5 +1,5 @@
 """What a person reads at the terminal: ``kiro run``'s progress on stderr, the summary table of ``kiro run``
-and ``kiro sim`` on stdout (docs/decisions/0025).
+and ``kiro sim`` on stdout (docs/decisions/0012, its addendum).
 
 The whole summary stays one flag away (``--json`` on stdout, ``--summary-json FILE``); the table shows the
 figures a reader looks at first, in the plain aligned style of ``kiro demo``'s table (``-`` for a figure the
