@@ -17,6 +17,7 @@ Offsets are relative to the payload after the 4-byte encapsulation header (plain
 
 from __future__ import annotations
 
+import math
 import struct
 from collections.abc import Sequence
 from struct import Struct
@@ -60,14 +61,79 @@ def _skip_string(buf: bytes, off: int) -> int:
     return off + 4 + _U32.unpack_from(buf, off)[0]
 
 
-def _f64_seq(buf: bytes, off: int) -> tuple[np.ndarray, int]:
+def _f64_span(buf: bytes, off: int) -> tuple[int, int, int]:
+    """A sequence<float64> at ``off``: (offset of its first value, its length, the offset after it)."""
     off = _align(off, 4)
     n = _U32.unpack_from(buf, off)[0]
     off += 4
     if not n:
-        return np.zeros(0), off
+        return off, 0, off
     off = _align(off, 8)
-    return np.array(Struct(f"<{n}d").unpack_from(buf, off)), off + 8 * n
+    if off + 8 * n > len(buf):
+        raise ValueError("sequence beyond the buffer")
+    return off, n, off + 8 * n
+
+
+def _f64_seq(buf: bytes, off: int) -> tuple[np.ndarray, int]:
+    lo, n, off = _f64_span(buf, off)
+    return (np.frombuffer(buf, "<f8", n, lo).copy() if n else np.zeros(0)), off
+
+
+class _Layout:
+    """The byte layout of one message shape the checked readers have accepted: its length, the bytes that are
+    neither the stamp nor float64 values (frame_id, names, sequence lengths, padding) and where the values
+    are. A message of the same length with the same such bytes has the same fields, so its values are read
+    in one ``struct`` call without parsing it again (a JointState: ~4 µs instead of ~18 µs; the realtime
+    graph reads ~10 inputs a period). Anything else takes the parsing path, which is the reference."""
+
+    __slots__ = ("fixed", "static", "values", "counts")
+
+    def __init__(self, buf: bytes, spans: list[tuple[int, int]], stamped: bool):
+        cuts = sorted([(4, 12)] if stamped else []) + [(lo, lo + 8 * n) for lo, n in spans if n]
+        cuts.sort()
+        self.fixed, at = [], 0
+        for lo, hi in cuts:
+            if lo > at:
+                self.fixed.append((at, lo))
+            at = max(at, hi)
+        if at < len(buf):
+            self.fixed.append((at, len(buf)))
+        self.static = self._static(buf)
+        fmt, at = "<", 0
+        for lo, n in spans:
+            if n:
+                fmt += f"{lo - at}x{n}d"
+                at = lo + 8 * n
+        self.values = Struct(fmt)
+        self.counts = tuple(n for _lo, n in spans)
+
+    def _static(self, buf: bytes) -> bytes:
+        return b"".join([buf[a:b] for a, b in self.fixed])
+
+    def read(self, buf: bytes, finite: bool, ns: int | None) -> list[np.ndarray]:
+        vals = self.values.unpack_from(buf)
+        if finite and not all(map(math.isfinite, vals)):
+            raise Malformed("non-finite", ns)
+        out, at = [], 0
+        for n in self.counts:
+            out.append(np.array(vals[at:at + n]) if n else np.zeros(0))
+            at += n
+        return out
+
+
+_LAYOUTS: dict = {}
+_MAX_LAYOUTS = 256
+
+
+def _known_layout(key, buf: bytes) -> _Layout | None:
+    lay = _LAYOUTS.get((key, len(buf)))
+    return lay if lay is not None and lay._static(buf) == lay.static else None
+
+
+def _remember_layout(key, buf: bytes, spans: list[tuple[int, int]], stamped: bool) -> None:
+    if len(_LAYOUTS) >= _MAX_LAYOUTS:  # a flood of odd shapes (fuzzing) must not grow it without bound
+        _LAYOUTS.clear()
+    _LAYOUTS[(key, len(buf))] = _Layout(buf, spans, stamped)
 
 
 def joint_state(buf: bytes) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
@@ -83,6 +149,13 @@ def joint_state_named(buf: bytes) -> tuple[int, tuple[bytes, ...], np.ndarray, n
 
 def joint_state_sized(buf: bytes):
     """:func:`joint_state_named` + the offset where the message ends (the rest of ``buf`` is not part of it)."""
+    names, spans, off = joint_state_spans(buf)
+    pos, vel, eff = ((np.frombuffer(buf, "<f8", n, lo).copy() if n else np.zeros(0)) for lo, n in spans)
+    return stamp_ns(buf), names, pos, vel, eff, off
+
+
+def joint_state_spans(buf: bytes) -> tuple[tuple[bytes, ...], list[tuple[int, int]], int]:
+    """sensor_msgs/JointState -> (names, [(offset, length)] of position, velocity and effort, end offset)."""
     off = _skip_string(buf, 12)  # frame_id
     off = _align(off, 4)
     n_names = _U32.unpack_from(buf, off)[0]
@@ -93,10 +166,11 @@ def joint_state_sized(buf: bytes):
         n = _U32.unpack_from(buf, off)[0]
         names.append(buf[off + 4:off + 3 + n])
         off += 4 + n
-    pos, off = _f64_seq(buf, off)
-    vel, off = _f64_seq(buf, off)
-    eff, off = _f64_seq(buf, off)
-    return stamp_ns(buf), tuple(names), pos, vel, eff, off
+    spans = []
+    for _ in range(3):
+        lo, n, off = _f64_span(buf, off)
+        spans.append((lo, n))
+    return tuple(names), spans, off
 
 
 def float64_multi_array(buf: bytes) -> np.ndarray:
@@ -106,6 +180,11 @@ def float64_multi_array(buf: bytes) -> np.ndarray:
 
 def float64_multi_array_sized(buf: bytes) -> tuple[np.ndarray, int]:
     """:func:`float64_multi_array` + the offset where the message ends."""
+    lo, n, end = _float64_multi_array_span(buf)
+    return (np.frombuffer(buf, "<f8", n, lo).copy() if n else np.zeros(0)), end
+
+
+def _float64_multi_array_span(buf: bytes) -> tuple[int, int, int]:
     off = 4
     n_dims = _U32.unpack_from(buf, off)[0]
     off += 4
@@ -113,7 +192,7 @@ def float64_multi_array_sized(buf: bytes) -> tuple[np.ndarray, int]:
         off = _skip_string(buf, off)
         off = _align(off, 4) + 8  # size, stride
     off = _align(off, 4) + 4  # data_offset
-    return _f64_seq(buf, off)
+    return _f64_span(buf, off)
 
 
 def wrench_stamped(buf: bytes) -> tuple[int, np.ndarray]:
@@ -169,18 +248,24 @@ def read_joint_state(buf: bytes, names: tuple[bytes, ...], need: Sequence[str] =
 
     Fields in ``need`` must hold ``len(names)`` values, the others that many or none."""
     ns = _stamp(buf)
+    key = ("joint_state", names, tuple(need))
+    lay = _known_layout(key, buf)
+    if lay is not None:
+        return (ns, *lay.read(buf, finite, ns))
     try:
-        _, got, *arrays, end = joint_state_sized(buf)
+        got, spans, end = joint_state_spans(buf)
     except _UNDECODABLE:
         raise Malformed("undecodable", ns) from None
     _no_tail(buf, end, ns)
     if got != names:
         raise Malformed("wrong joint names", ns)
+    arrays = [np.frombuffer(buf, "<f8", n, lo).copy() if n else np.zeros(0) for lo, n in spans]
     for field, a in zip(("position", "velocity", "effort"), arrays, strict=True):
         if field in need or len(a):
             _length(a, len(names), ns)
         if finite:
             check_finite(a, ns)
+    _remember_layout(key, buf, spans, stamped=True)
     return (ns, *arrays)
 
 
@@ -188,6 +273,10 @@ def read_stamped_doubles(buf: bytes, n: int, finite: bool = True) -> tuple[int, 
     """A WrenchStamped (``n`` = 6: force, torque) or PoseStamped (7: position, quaternion x y z w) ->
     (stamp [ns], the ``n`` values)."""
     ns = _stamp(buf)
+    key = ("stamped_doubles", n)
+    lay = _known_layout(key, buf)
+    if lay is not None:
+        return ns, lay.read(buf, finite, ns)[0]
     try:
         _, values, end = _stamped_doubles_sized(buf, n)
     except _UNDECODABLE:
@@ -195,6 +284,7 @@ def read_stamped_doubles(buf: bytes, n: int, finite: bool = True) -> tuple[int, 
     _no_tail(buf, end, ns)
     if finite:
         check_finite(values, ns)
+    _remember_layout(key, buf, [(end - 8 * n, n)], stamped=True)
     return ns, values
 
 
@@ -202,14 +292,20 @@ def read_float64_multi_array(buf: bytes, n: int, finite: bool = True) -> np.ndar
     """A Float64MultiArray of exactly ``n`` values (no stamp)."""
     if buf[:4] != ENCAPSULATION:
         raise Malformed("undecodable")
+    key = ("float64_multi_array", n)
+    lay = _known_layout(key, buf)
+    if lay is not None:
+        return lay.read(buf, finite, None)[0]
     try:
-        data, end = float64_multi_array_sized(buf)
+        lo, m, end = _float64_multi_array_span(buf)
     except _UNDECODABLE:
         raise Malformed("undecodable") from None
+    data = np.frombuffer(buf, "<f8", m, lo).copy() if m else np.zeros(0)
     _no_tail(buf, end, None)
     _length(data, n, None)
     if finite:
         check_finite(data)
+    _remember_layout(key, buf, [(lo, m)], stamped=False)
     return data
 
 
