@@ -114,8 +114,11 @@ class GraphNode(Joining):
         self.pub[topic].publish(T.ENCODE[topic](stamp_ns, *values))
 
     def clock_ns(self) -> int:
-        """This node's clock [ns] (sim time: the newest /clock) that input stamps are checked against."""
-        return self.node.get_clock().now().nanoseconds
+        """This node's clock [ns] (sim time: the newest /clock) that input stamps are checked against: what
+        ``Clock.now().nanoseconds`` gives, without building the ``Time`` (every input sample asks)."""
+        handle = self.node.get_clock().handle
+        with handle:
+            return handle.get_now().nanoseconds
 
     def publish_diag(self, statuses) -> None:
         self.diag_pub.publish(T.ENCODE[T.DIAGNOSTICS](self.t_ns, statuses))

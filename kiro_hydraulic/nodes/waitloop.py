@@ -30,6 +30,12 @@ SLOWDOWN = float(os.environ.get("KIRO_BENCH_SLOWDOWN", "0") or 0)
 """Benchmarks only (bench/bench_graph.py --slowdown F): before each wait the loop thread spends F times the CPU it
 used since the last one again, so the graph costs what it would on a machine 1 + F times slower (a slow hour of this
 shared machine: F = 1). 0, the default: nothing."""
+SERVICE_EVERY = 10
+"""A pass of a busy loop (one that waits less than :data:`SERVICE_WAIT_S`) takes the services (rclpy's parameter
+services: seven per node) only every this many passes: each in the wait set cost ~1 us of every rcl_wait, 8 us a
+pass in all, and a ``ros2 param`` request waits at most that many passes (10 ms at 1 kHz) longer."""
+SERVICE_WAIT_S = 0.005
+"""[s] A pass that may wait this long or longer always takes the services (an idle loop answers at once)."""
 
 
 def _slow_down(since_cpu: float) -> float:
@@ -203,6 +209,7 @@ class LoopGroup:
         self._ws = None
         self._count = -1
         self._cpu_after_wait = time.thread_time()  # (SLOWDOWN)
+        self._passes = 0
 
     def invalidate(self) -> None:
         self._ws = None
@@ -250,8 +257,11 @@ class LoopGroup:
         ws.clear_entities()
         for s in self.subs:
             ws.add_subscription(s.handle)
-        for s in self.srvs:
-            ws.add_service(s.handle)
+        self._passes += 1
+        with_services = timeout_s >= SERVICE_WAIT_S or self._passes % SERVICE_EVERY == 0
+        if with_services:
+            for s in self.srvs:
+                ws.add_service(s.handle)
         if SLOWDOWN:
             _slow_down(self._cpu_after_wait)
         ws.wait(max(0, int(timeout_s * 1e9)))
@@ -264,7 +274,7 @@ class LoopGroup:
             ready = sorted((handler[p] for p in ws.get_ready_entities("subscription")), key=lambda h: h[3])
         for sub, loop, batch, _raw in ready:
             loop.take(sub, batch)
-        for ptr in ws.get_ready_entities("service"):
+        for ptr in (ws.get_ready_entities("service") if with_services else ()):
             srv = self._srv_by_ptr[ptr]
             got = srv.handle.service_take_request(srv.srv_type.Request)
             if got is not None and got[1] is not None:
