@@ -7,7 +7,7 @@ controller and the median engine time per run. Results are kept in ``--out`` (de
 matrix resumes, and a changed parameter recomputes its runs. The hash does not cover the code:
 after a change to the code use ``--fresh``.
 
-    python bench/bench_detector_matrix.py --fresh --readme     # recompute, rewrite the README section
+    python bench/bench_detector_matrix.py --fresh --readme     # recompute, rewrite the docs/results.md section
     python bench/bench_detector_matrix.py --cases "paper case 1,step away 30 mm" --no-noise
 """
 
@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT))  # this checkout, not an installed copy
 from kiro_hydraulic.sim import acceptance  # noqa: E402
 from kiro_hydraulic.sim.matrix import load_matrix, matrix_points, run_matrix  # noqa: E402
 
-README = ROOT / "README.md"
+README = ROOT / "docs" / "results.md"
 BEGIN, END = "<!-- BEGIN detector-matrix -->", "<!-- END detector-matrix -->"
 
 
@@ -41,7 +41,7 @@ def write_readme(block: str) -> None:
     text = README.read_text()
     pattern = re.compile(rf"({re.escape(BEGIN)}\n).*?({re.escape(END)})", re.S)
     if not pattern.search(text):
-        raise SystemExit(f"README.md has no {BEGIN} ... {END} markers")
+        raise SystemExit(f"docs/results.md has no {BEGIN} ... {END} markers")
     README.write_text(pattern.sub(lambda m: m.group(1) + block + m.group(2), text))
 
 
@@ -54,7 +54,7 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", default=str(ROOT / "runs" / "detector_matrix"), help="result cache directory")
     ap.add_argument("--fresh", action="store_true", help="discard the cached results first")
-    ap.add_argument("--readme", action="store_true", help="rewrite README.md's 'Where the detector holds' table")
+    ap.add_argument("--readme", action="store_true", help="rewrite docs/results.md's 'Where the detector holds' table")
     args = ap.parse_args()
     matrix = load_matrix(args.matrix)
     cases = [c.strip() for c in args.cases.split(",")] if args.cases else None
@@ -79,7 +79,7 @@ def main() -> int:
         commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
                                 text=True).stdout.strip() or "?"
         write_readme(readme_block(results, commit))
-        print(f"README.md: 'Where the detector holds' rewritten ({len(results)} runs)", file=sys.stderr)
+        print(f"docs/results.md: 'Where the detector holds' rewritten ({len(results)} runs)", file=sys.stderr)
     return 0
 
 

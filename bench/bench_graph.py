@@ -234,7 +234,7 @@ def _after_stepping(logs: Path, delay_s: float, start) -> None:
 def engine_rtf(tmp: Path, duration: float) -> float:
     """The engine's real-time factor on case 1 with its bag (kiro sim's ``realtime_factor``: its loop, start-up
     apart), the machine's speed in the same run."""
-    p = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "sim", "--duration", str(duration),
+    p = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "sim", "--json", "--duration", str(duration),
                         "--quiet", "--out", str(tmp / "engine.mcap")], cwd=ROOT, check=True, capture_output=True,
                        text=True)
     return float(json.loads(p.stdout)["realtime_factor"])

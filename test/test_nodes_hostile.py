@@ -57,7 +57,7 @@ PLAN = {"stamps_at": 1.6, "rogue_at": 1.7, "rogue_s": 0.3, "fuzz_at": None, "fuz
 FAULTS = {"wrench 1e9 N": (3.0, 0.1), "joint_states +30 deg": (3.6, 0.1)}
 LIMIT_M = 0.005
 CREEP_M_S = 0.013
-"""[m/s] How fast the tool creeps in case 1 contact with the valves centred (internal leakage; README)."""
+"""[m/s] How fast the tool creeps in case 1 contact with the valves centred (internal leakage; docs/safety.md)."""
 SUBSCRIBED = {  # node -> the topics publish_hostile.py writes that it reads (valve_command: see the plant)
     "kiro_estimator": ("joint_states",),
     "kiro_controller": ("joint_states", "wrench", "joint_states_estimated", "joint_reference", "chamber_pressures",
@@ -331,7 +331,7 @@ def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_w
     # (sensors.fault_clear_s), so through the fuzz the valves are centred for the spans the controller reported, while
     # the task's set point moves on. The tool then lags the clean run by at most the set point's travel over those
     # spans, plus the creep of loaded cylinders with centred valves (internal leakage: ≈ 13 mm in the first second
-    # after a trip in case 1, README "Faults and safety"), + 5 mm.
+    # after a trip in case 1, docs/safety.md), + 5 mm.
     held = hold_time_s(stamped_statuses(msgs), "kiro_controller", T.CHAMBER_PRESSURES, 2.1 * NS, 3.0 * NS)
     speed = float(np.linalg.norm(cfg["task.x_desired_velocity_mm_s"])) * 1e-3 + CREEP_M_S
     print(f"lockstep: the controller held the valves {held:.3f} s on faulty pressures in the fuzz; allowed "

@@ -29,7 +29,7 @@ controller bridges a dead estimator (docs/decisions/0005-lockstep-watchdog.md).
 
 Leakage: the watchdog tests use new-seal internal leakage (1e-14 m³/(s·Pa), ~6 mL/min at 100 bar). With the
 package's worn-seal default (2e-13) the single-rod cylinders creep with centred valves until their
-chamber pressures equalise, ≈ 13 mm in the first second (README, "Faults and safety"); that is the
+chamber pressures equalise, ≈ 13 mm in the first second (docs/safety.md); that is the
 plant's physics, not the watchdog's.
 
 Transport: the tests that start a killed node again run on ``--transport udp`` (RESTART_TRANSPORT).
