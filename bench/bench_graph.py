@@ -19,7 +19,10 @@
    ``none`` nothing. Each row: the plant's real-time factor, controller cycles per second of the plant's wall
    time, the largest period of any node, valve watchdog trips, commands older than 2 ms, samples lost, demoted
    processes, detection lag; then the engine's RTF (case 1 with its bag) measured in the same run;
-5. ``--slowdown F`` (with any of the above): every node's loop thread spends F times its own CPU again after each
+5. ``--modes steady``: the steady CPU of the realtime graph and of the engine (kiro sim, case 1 with its bag), each
+   the slope of its processes' CPU (kiro run's own included) between a 3 s and a 13 s run, in alternating pairs,
+   and their ratio;
+6. ``--slowdown F`` (with any of the above): every node's loop thread spends F times its own CPU again after each
    pass (``KIRO_BENCH_SLOWDOWN``, nodes/waitloop.py): F = 1 emulates a slow hour of this machine (half the speed)
    when none comes.
 Figures are printed with the load average (other jobs share the 2 cores): compare within one run.
@@ -106,10 +109,9 @@ def graph(mode: str, duration: float, tmp: Path, tag: str, layout: str, rt_enabl
     bag = tmp / f"{tag}.mcap"
     logs = tmp / tag
     logs.mkdir()
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    before = cpu_s()
     res = run_graph(cfg, str(bag) if recorder else None, logs, layout=layout, transport=transport)
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    cpu = cpu_s() - before
     res["cpu_per_sim_s"] = cpu / duration
     res["summary"] = summary_from_bag(bag, cfg) if recorder and bag.is_file() else {}
     # samples sent but not recorded: the publishers' sequence gaps the recorder saw per 1 kHz topic (in realtime a
@@ -137,6 +139,55 @@ def busy_loops(n: int) -> list[subprocess.Popen]:
 def med(xs):
     xs = [x for x in xs if x is not None]
     return statistics.median(xs) if xs else float("nan")
+
+
+def cpu_s() -> float:
+    """[core-s] CPU used so far by this process (kiro run's orchestration runs in it) and its waited-for children
+    (the graph's processes)."""
+    return sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),
+                                                 resource.getrusage(resource.RUSAGE_CHILDREN)))
+
+
+def engine_cpu(tmp: Path, duration: float) -> tuple[float, float]:
+    """(CPU [core-s], real-time factor) of ``kiro sim`` on case 1 with its bag, start-up included."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    p = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "sim", "--json", "--duration", str(duration),
+                        "--quiet", "--out", str(tmp / "engine.mcap")], cwd=ROOT, check=True, capture_output=True,
+                       text=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return cpu, float(json.loads(p.stdout)["realtime_factor"])
+
+
+def steady(a, tmp: Path, layout: str) -> None:
+    """Steady CPU [core-s per simulated second] of the realtime graph and of the engine on case 1, recording on:
+    the slope of all their processes' CPU between a short and a long run, so that start-up and shutdown cancel.
+    Graph and engine alternate in pairs; the ratio is taken pair by pair."""
+    short, long_ = STEADY_S
+    graph_slope, engine_slope, ratios, rtfs, hz = [], [], [], [], []
+    for i in range(a.runs):
+        g = {d: graph("realtime", d, tmp, f"steady_{layout}_{i}_{d:g}", layout, transport=a.transport)
+             for d in (short, long_)}
+        e = {d: engine_cpu(tmp, d) for d in (short, long_)}
+        gs = (g[long_]["cpu_per_sim_s"] * long_ - g[short]["cpu_per_sim_s"] * short) / (long_ - short)
+        es = (e[long_][0] - e[short][0]) / (long_ - short)
+        c = g[long_]["timing"]["kiro_controller"]
+        graph_slope.append(gs)
+        engine_slope.append(es)
+        ratios.append(gs / es)
+        rtfs.append(e[long_][1])
+        hz.append(c["cycles"] / long_)
+        print(f"  steady {layout} pair {i}: graph {gs:.3f}, engine {es:.3f} core-s/sim-s, ratio {gs / es:.2f}; "
+              f"engine RTF {e[long_][1]:.2f}; controller {hz[-1]:.0f} Hz in the {long_:g} s run; "
+              f"load {os.getloadavg()[0]:.2f}", flush=True)
+    print(f"steady CPU {layout} (realtime, recording on, slope {short:g} -> {long_:g} s): graph median "
+          f"{med(graph_slope):.3f}, engine median {med(engine_slope):.3f} core-s per sim s, ratio median "
+          f"{med(ratios):.2f} (pairs: {', '.join(f'{r:.2f}' for r in ratios)}); engine RTF median {med(rtfs):.2f}; "
+          f"controller median {med(hz):.0f} Hz", flush=True)
+
+
+STEADY_S = (3.0, 13.0)
+"""[s] The short and the long run of :func:`steady`."""
 
 
 def startup(a, tmp: Path, layout: str) -> float:
@@ -234,10 +285,7 @@ def _after_stepping(logs: Path, delay_s: float, start) -> None:
 def engine_rtf(tmp: Path, duration: float) -> float:
     """The engine's real-time factor on case 1 with its bag (kiro sim's ``realtime_factor``: its loop, start-up
     apart), the machine's speed in the same run."""
-    p = subprocess.run([sys.executable, "-m", "kiro_hydraulic.cli.main", "sim", "--json", "--duration", str(duration),
-                        "--quiet", "--out", str(tmp / "engine.mcap")], cwd=ROOT, check=True, capture_output=True,
-                       text=True)
-    return float(json.loads(p.stdout)["realtime_factor"])
+    return engine_cpu(tmp, duration)[1]
 
 
 def disturbed(a, tmp: Path, layout: str, kind: str, variant: dict | None = None) -> dict:
@@ -319,7 +367,7 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=12.0)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--layouts", default=",".join(LAYOUTS), help="comma-separated, of " + ", ".join(LAYOUTS))
-    ap.add_argument("--modes", default="lockstep,realtime", help="of startup, lockstep, realtime")
+    ap.add_argument("--modes", default="lockstep,realtime", help="of startup, steady, lockstep, realtime")
     ap.add_argument("--busy", type=int, default=2, help="busy-loop processes beside the last realtime runs (0: none)")
     ap.add_argument("--no-rt", action="store_true", help="also run realtime without the real-time settings")
     ap.add_argument("--clock-readers", action="store_true", help="also run realtime with a /clock reader per node")
@@ -351,6 +399,8 @@ def main() -> int:
         for layout in layouts:
             if "startup" in modes:
                 startup(a, tmp, layout)
+            if "steady" in modes:
+                steady(a, tmp, layout)
             if "lockstep" in modes:
                 lockstep(a, tmp, layout)
             if "realtime" in modes:
