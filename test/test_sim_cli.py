@@ -84,6 +84,22 @@ def test_sim_refuses_an_invalid_parameter_naming_it_and_its_range():
     assert len(r.stderr.strip().splitlines()) == 1
 
 
+def test_sim_refuses_a_fault_spec_it_would_silently_not_inject(tmp_path):
+    """The engine has no fault injection: graph.inject must stop kiro sim, from --param or a config file, and an
+    empty one (the default) must not."""
+    spec = "freeze:wrench@5:0.3"
+    r = kiro("sim", "--param", f"graph.inject={spec}", "--duration", "0.01", "--quiet")
+    assert r.returncode == 2 and "graph.inject" in r.stderr and spec in r.stderr and "kiro run" in r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    cfg = tmp_path / "faulted.yaml"
+    cfg.write_text(f"/**:\n  ros__parameters:\n    graph:\n      inject: \"{spec}\"\n")
+    r = kiro("sim", "--config", str(cfg), "--duration", "0.01", "--quiet")
+    assert r.returncode == 2 and "graph.inject" in r.stderr, r.stderr
+    r = kiro("sim", "--param", "graph.inject=''", "--duration", "0.01", "--quiet", "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["sim_time_s"] > 0
+
+
 @pytest.mark.parametrize("content", [None, b"not an mcap file", b"\x89MCAP0\r\n" + b"\x00" * 10])
 def test_summary_of_a_missing_or_unreadable_bag_is_one_line_and_exit_2(tmp_path, content):
     path = tmp_path / "bad.mcap"

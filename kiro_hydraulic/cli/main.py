@@ -33,6 +33,14 @@ def _gain_overrides(args) -> dict:
     return ov
 
 
+ENGINE_HAS_NO_INJECT = ("graph.inject = {!r}: the in-process engine injects no faults (the nodes' fault handling is "
+                        "not in it), so the run would be a clean one; for a faulted run use "
+                        "kiro run --mode lockstep --inject SPEC")
+"""``kiro sim`` refuses a fault spec (``--param graph.inject=...`` or a config file's; ``--param-at`` refuses it as
+not live-tunable) rather than accept it and run clean: a fault study that silently has no fault
+proves nothing (docs/usage.md)."""
+
+
 def simulate(scenario: str, controller: str, overrides: dict | None = None, out: str | None = None,
              config: str | None = None, progress: bool = False, record_window=None, param_at=()) -> dict:
     """Run the in-process engine; write the bag if ``out``; return the summary with timing.
@@ -45,6 +53,8 @@ def simulate(scenario: str, controller: str, overrides: dict | None = None, out:
     cfg, warnings = load_layers(scenario, config, overrides)
     for w in warnings:
         print(f"kiro sim: warning: {w}", file=sys.stderr)
+    if cfg["graph.inject"]:
+        raise ConfigError(ENGINE_HAS_NO_INJECT.format(cfg["graph.inject"]))
     changes, later = [], cfg
     for t_s, name, value in sorted(param_at, key=lambda c: c[0]):
         later = later.with_overrides({name: value})  # a bad value stops here, before the run
