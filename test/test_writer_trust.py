@@ -230,3 +230,23 @@ def test_a_bad_trusted_writers_entry_is_refused_at_start_up_with_the_parameters_
 
 def test_closed_by_default():
     assert all(not names for names in trusted_writers(load_config("step_wall")["graph.trusted_writers"]).values())
+
+
+def test_a_parked_sample_refused_later_goes_to_the_refuse_callback_whether_named_foreign_expired_or_evicted(now):
+    """What the recorder relies on to keep every sample: a parked one ends in exactly one of deliver or refuse."""
+    trust, disc, counts, _statuses = make()
+    rogue, unnamed, flood = gid(3, 1), gid(4, 1), gid(5, 1)
+    got, refused = [], []
+    assert trust.admit("wrench", sample(rogue, 1), got.append, refused.append) is None
+    assert trust.admit("wrench", sample(unnamed, 2), got.append, refused.append) is None
+    disc.writers["wrench"] = [(rogue, "/rogue")]
+    now[0] += writers.REFRESH_S
+    trust.retry()
+    assert [p[0] for p in refused] == [b"payload 1"] and len(trust.parked) == 1  # named foreign: refused now
+    now[0] += writers.PARK_S
+    trust.retry()
+    assert [p[0] for p in refused] == [b"payload 1", b"payload 2"] and not trust.parked  # expired unnamed
+    for n in range(writers.PARK_MAX + 3):
+        trust.admit("chamber_pressures", sample(flood, n), got.append, refused.append)
+    assert [p[0] for p in refused[2:]] == [b"payload 0", b"payload 1", b"payload 2"]  # evicted: the oldest first
+    assert not got and counts["wrench: unverified publisher"] == 1

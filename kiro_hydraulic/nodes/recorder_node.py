@@ -221,11 +221,13 @@ class Recorder:
 
     def _split(self, c: _Channel, topic: str, batch: list) -> None:
         """A batch of a graph topic: the trusted writers' samples to ``c``, the others to its foreign channel; the
-        samples of a writer not named yet wait (nodes/writers.py) and are written when it is."""
+        samples of a writer not named yet wait (nodes/writers.py) and are written to ``c`` when it is named
+        trusted, to the foreign channel when it is named foreign or not named in time (nothing is lost)."""
         admit = self.loop.writers.admit
         ours, theirs = [], []
         for got in batch:
-            verdict = admit(topic, got, lambda g, c=c: self._pending.append((c, [g])))
+            verdict = admit(topic, got, lambda g, c=c: self._pending.append((c, [g])),
+                            lambda g, c=c: self._pending.append((self._foreign(c), [g])))
             if verdict:
                 ours.append(got)
             elif verdict is False:
@@ -233,12 +235,16 @@ class Recorder:
         if ours:
             self._pending.append((c, ours))
         if theirs:
-            if c.foreign is None:
-                c.foreign = _Channel(c.schema)
-                c.foreign.topic = c.topic + FOREIGN_SUFFIX
-                c.foreign.channel_id = self.writer.add_topic(c.foreign.topic, c.schema, c.offered)
-                self.channels.append(c.foreign)
-            self._pending.append((c.foreign, theirs))
+            self._pending.append((self._foreign(c), theirs))
+
+    def _foreign(self, c: _Channel) -> _Channel:
+        """``c``'s channel ``<topic>/foreign`` in the bag (made at its first sample)."""
+        if c.foreign is None:
+            c.foreign = _Channel(c.schema)
+            c.foreign.topic = c.topic + FOREIGN_SUFFIX
+            c.foreign.channel_id = self.writer.add_topic(c.foreign.topic, c.schema, c.offered)
+            self.channels.append(c.foreign)
+        return c.foreign
 
     def _log_status(self, level: int, _name: str, message: str, _values) -> None:
         (self.log.warning if level else self.log.info)(message)

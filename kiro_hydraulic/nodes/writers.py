@@ -20,7 +20,9 @@ with the sender's GID (nodes/rcl_take.py) and asks :class:`WriterTrust` what the
   the participant's announcements, which can come after the first data). The sample is parked, not
   dropped: a lockstep period must not stall on the order in which discovery arrives. The parked
   samples are looked at again every :data:`REFRESH_S`, in order, and delivered once their writer is
-  trusted; after :data:`PARK_S` unnamed they are dropped, counted ``<topic>: unverified publisher``.
+  trusted; after :data:`PARK_S` unnamed they are dropped, counted ``<topic>: unverified publisher``. A
+  reader that keeps what it does not use (the recorder) passes ``refuse``: a parked sample whose writer turns
+  out foreign, or that expires unnamed, goes there rather than nowhere.
 
 Out of scope, and why: ``/clock`` is read by rclpy's own time source (deserialised, no GID; a second
 clock writer is a misconfiguration the stamp checks of nodes/inputs.py bound: a stamp more than
@@ -98,21 +100,22 @@ class WriterTrust:
         self.names: dict[bytes, str] = {}  # GID -> its node's name, as discovery listed it
         self.second: dict[bytes, float] = {}  # writers of another instance of a publisher -> when last asked
         self.reported: set[bytes] = set()  # foreign GIDs whose first sample was reported
-        self.parked: deque = deque()  # (deadline, topic, got, deliver, arrival time), in arrival order
+        self.parked: deque = deque()  # (deadline, topic, got, deliver, arrival time, refuse), in arrival order
         self._next_lookup: dict[str, float] = {}
 
     # --- the verdict ---------------------------------------------------------------------------------
-    def admit(self, topic: str, got, deliver: Callable) -> bool | None:
+    def admit(self, topic: str, got, deliver: Callable, refuse: Callable | None = None) -> bool | None:
         """True: use ``got`` = (bytes, info with ``publisher_gid``) now. False: its writer is foreign (counted).
-        None: parked (``deliver(got)`` runs when its writer is named trusted, :meth:`retry`)."""
+        None: parked (``deliver(got)`` runs when its writer is named trusted, :meth:`retry`; ``refuse(got)``, if
+        given, when it is named foreign or expires unnamed)."""
         now = time.monotonic()
         held = bool(self.parked) and now < self.parked[0][4] + self.hold_s  # a trusted one waits behind it too
         verdict = self._verdict(topic, got[1]["publisher_gid"], now, count=not held)
         if verdict is False or (verdict and not held):
             return verdict
         if len(self.parked) >= PARK_MAX:
-            self._expire(self.parked.popleft()[1])
-        self.parked.append((now + PARK_S, topic, got, deliver, now))
+            self._expire(self.parked.popleft())
+        self.parked.append((now + PARK_S, topic, got, deliver, now, refuse))
         return None
 
     def _verdict(self, topic: str, gid: bytes, now: float, count: bool = True) -> bool | None:
@@ -230,7 +233,7 @@ class WriterTrust:
         keep: deque = deque()
         while self.parked:
             item = self.parked.popleft()
-            deadline, topic, got, deliver, arrived = item
+            deadline, topic, got, deliver, _arrived, refuse = item
             if keep and now < keep[0][4] + self.hold_s:  # an unnamed one ahead, within its hold
                 keep.append(item)
                 continue
@@ -238,12 +241,17 @@ class WriterTrust:
             if verdict:
                 deliver(got)
             elif verdict is False:
-                pass
+                if refuse is not None:
+                    refuse(got)
             elif now >= deadline:
-                self._expire(topic)
+                self._expire(item)
             else:
                 keep.append(item)
         self.parked = keep
 
-    def _expire(self, topic: str) -> None:
+    def _expire(self, item) -> None:
+        """A parked sample dropped unnamed (its deadline passed, or the park is full): counted, and refused."""
+        _deadline, topic, got, _deliver, _arrived, refuse = item
         self.note(topic, "unverified publisher")
+        if refuse is not None:
+            refuse(got)
