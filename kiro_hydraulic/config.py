@@ -269,15 +269,15 @@ SCHEMA: tuple[Param, ...] = (
        choices=("fifo", "rr")),
     _p("rt.priority_io", int, "real-time priority of the robot I/O process (kiro_plant); 0: normal scheduling",
        None, 0, 98),
-    _p("rt.priority_inner", int, "real-time priority of the inner loop (kiro_controller); 0: normal scheduling",
+    _p("rt.priority_inner", int, "real-time priority of the inner loop and the estimator it reads (kiro_controller, "
+       "kiro_estimator); 0: normal scheduling", None, 0, 98),
+    _p("rt.priority_outer", int, "real-time priority of the outer loop (kiro_impedance); 0: normal scheduling",
        None, 0, 98),
-    _p("rt.priority_outer", int, "real-time priority of the estimator and the outer loop (kiro_estimator, "
-       "kiro_impedance); 0: normal scheduling", None, 0, 98),
     _p("rt.priority_recorder", int, "real-time priority of the recorder (kiro run's kiro_recorder), below the graph's: "
        "starved at normal priority it lost samples and stalled the graph's writers; 0: normal scheduling", None, 0, 98),
     _p("rt.cpu_io", int, "CPU the robot I/O process is pinned to; -1: any", None, -1, 1023),
-    _p("rt.cpu_inner", int, "CPU the inner-loop process is pinned to; -1: any", None, -1, 1023),
-    _p("rt.cpu_outer", int, "CPU the estimator and outer-loop processes are pinned to; -1: any", None, -1, 1023),
+    _p("rt.cpu_inner", int, "CPU the inner-loop and estimator processes are pinned to; -1: any", None, -1, 1023),
+    _p("rt.cpu_outer", int, "CPU the outer-loop process is pinned to; -1: any", None, -1, 1023),
     _p("rt.lock_memory", bool, "mlockall (current and future pages) in the processes that get a real-time priority"),
     _p("rt.guard_ms", F, "a real-time thread that runs this long without blocking is demoted to normal scheduling "
        "(SIGXCPU of RLIMIT_RTTIME), and killed 1 s later if it could not be [ms]", None, 5, 10000),

@@ -33,8 +33,10 @@ def _spec(short: str, rt_role: str | None = None) -> NodeSpec:
 
 
 RECORDER = _spec("recorder")
-GRAPH = (_spec("impedance", "outer"), _spec("controller", "inner"), _spec("estimator", "outer"), _spec("plant", "io"))
-"""The four graph nodes in start order: the plant last (it steps once the others said they are ready)."""
+GRAPH = (_spec("impedance", "outer"), _spec("controller", "inner"), _spec("estimator", "inner"), _spec("plant", "io"))
+"""The four graph nodes in start order: the plant last (it steps once the others said they are ready). The estimator
+has the inner loop's real-time role: the controller's law waits on its joint_states_estimated every period, so a
+lower priority for it than for the controller would be a priority inversion."""
 PLANT = "kiro_plant"
 _CREATED = tuple(s.name for s in reversed(GRAPH))  # a container creates its nodes plant first
 
@@ -56,7 +58,7 @@ LAYOUT = "per-node"
 
 
 READERS_WAIT_S = 5.0
-"""[s] The longest a stopping node waits for its readers' acknowledgements (``GraphNode.wait_for_readers``)."""
+"""[s] The longest a stopping node waits for its readers' acknowledgements (``NodeAdapter.wait_for_readers``)."""
 EXIT_MARGIN_S = 15.0
 """[s] Teardown time allowed beyond the nodes' waits for their readers (rclpy and DDS shutdown)."""
 
@@ -65,7 +67,7 @@ def exit_deadline_s(n_nodes: int) -> float:
     """[s] From the end of the loops to the exit of a process hosting ``n_nodes`` graph nodes at most: each node's
     wait for its readers' acknowledgements (:data:`READERS_WAIT_S` at most) plus :data:`EXIT_MARGIN_S`. Everything a
     run leaves (the final statuses, acknowledged) is out before; past it the process prints where it hangs and exits
-    1 (nodes/lifecycle.py), and kiro run's SIGINT grace covers it (launcher/processes.py)."""
+    1 (nodes/process.py), and kiro run's SIGINT grace covers it (launcher/processes.py)."""
     return READERS_WAIT_S * n_nodes + EXIT_MARGIN_S
 
 

@@ -2,7 +2,7 @@
 
 Each row (:class:`Topic`) says what a topic carries, who publishes it, which graph nodes read it, its
 rate and QoS, and holds its encoder and its decoder: the engine's recording (sim/recording.py) and the
-publishing node (``GraphNode.send``) make every message with the encoder, the reading nodes
+publishing node (``NodeAdapter.send``) make every message with the encoder, the reading nodes
 (``InputGuard.check``) and the bag readers (``sim.recording.load_signals``) read it with the decoder;
 the nodes' publishers take their QoS from the row and the join handshake waits for its readers
 (docs/architecture.md, "One graph description").

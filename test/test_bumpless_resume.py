@@ -43,12 +43,12 @@ def resume(rate: float, seconds: float):
     outer = OuterLoop(cfg, arm, q0, "conventional")
     R_held = arm.tool_pose(q0)[1]
     q_d, _, _ = outer.hold(0.0, q_hold)
-    qs, qds, xs = [q_d], [np.zeros(6)], [outer.state.x_commanded]
+    qs, qds, xs = [q_d], [np.zeros(6)], [outer.state.x_ref]
     for _k in range(int(round(seconds / outer.dt))):
         q_d, qd_d, _ = outer.step(0.0, np.zeros(6), q_d)  # the arm follows its reference exactly
         qs.append(q_d)
         qds.append(qd_d)
-        xs.append(outer.state.x_commanded)
+        xs.append(outer.state.x_ref)
     return cfg, arm, q_hold, R_held, np.array(qs), np.array(qds), np.array(xs)
 
 

@@ -12,7 +12,7 @@ import pytest
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.nodes import qos as node_qos
-from kiro_hydraulic.nodes.graph_node import GraphNode
+from kiro_hydraulic.nodes.adapter import NodeAdapter
 
 ROOT = Path(__file__).resolve().parents[1]
 TREES = ("kiro_hydraulic", "config", "docs", "test", "bench", "launch")
@@ -87,8 +87,8 @@ def test_readme_topic_table_lists_every_published_topic(module):
     import importlib
 
     mod = importlib.import_module(f"kiro_hydraulic.nodes.{module}")
-    node_classes = [c for c in vars(mod).values() if isinstance(c, type) and issubclass(c, GraphNode)
-                    and c is not GraphNode]
+    node_classes = [c for c in vars(mod).values() if isinstance(c, type) and issubclass(c, NodeAdapter)
+                    and c is not NodeAdapter]
     published = {t.name for t in T.PUBLISHED}
     readme = (ROOT / "README.md").read_text()
     for cls in node_classes:
@@ -104,7 +104,8 @@ def test_the_topics_a_node_reads_are_those_the_topic_table_lists_it_for(module):
     import importlib
 
     mod = importlib.import_module(f"kiro_hydraulic.nodes.{module}")
-    (cls,) = [c for c in vars(mod).values() if isinstance(c, type) and issubclass(c, GraphNode) and c is not GraphNode]
+    (cls,) = [c for c in vars(mod).values()
+              if isinstance(c, type) and issubclass(c, NodeAdapter) and c is not NodeAdapter]
     listened = {getattr(T, call.args[0].attr) for call in ast.walk(ast.parse(Path(mod.__file__).read_text()))
                 if isinstance(call, ast.Call) and isinstance(call.func, ast.Attribute) and call.func.attr == "listen"}
     assert listened == {t.name for t in T.PUBLISHED if cls.name in t.readers} - {T.DIAGNOSTICS}, cls.name

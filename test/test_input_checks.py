@@ -35,7 +35,7 @@ class _Logger:
 
 
 class FakeNode:
-    """What InputGuard needs of a GraphNode: name, logger, /diagnostics, the clock."""
+    """What InputGuard needs of a NodeAdapter: name, logger, /diagnostics, the clock."""
 
     name = "test_node"
 

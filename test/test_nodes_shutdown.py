@@ -90,7 +90,7 @@ def test_signal_stops_every_node_and_closes_the_bag(tmp_path, sig, code):
 
 def test_a_teardown_past_its_deadline_prints_where_it_hangs_and_exits_1():
     """A node process whose teardown hangs (rclpy or DDS shutdown) does not hang its caller."""
-    code = ("import time\nimport kiro_hydraulic.graph as G\nimport kiro_hydraulic.nodes.lifecycle as L\n"
+    code = ("import time\nimport kiro_hydraulic.graph as G\nimport kiro_hydraulic.nodes.process as L\n"
             "G.EXIT_MARGIN_S = 0.3\n"
             "L.bound_teardown(0)\ndef shutting_down():\n    time.sleep(60)\nshutting_down()\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30,

@@ -15,7 +15,7 @@ controller bridges a dead estimator (docs/decisions/0005-lockstep-watchdog.md).
   F_d with the tank re-armed. A restarted impedance node starts from the measured pose at the
   current sim time (it cannot know the pause: x_d has moved on). The restarted node's first status
   ("joined a running graph") and every output from its first period on are in the bag: a node takes no
-  input before the recorder has matched its writers (``GraphNode.wait_for_extra_readers``).
+  input before the recorder has matched its writers (``NodeAdapter.wait_for_extra_readers``).
 * In-process, same plant and same instant: holding the last command instead (what an amplifier
   without a watchdog does) moves the tool more than 5 mm in that second — the protection is what
   keeps it within the bound.

@@ -79,8 +79,10 @@ def test_each_role_asks_for_its_priority_and_a_container_for_the_highest_of_its_
     c = cfg(priority_io=60, priority_inner=55, priority_outer=40)
     assert rt.wanted(c, ["kiro_plant"])["priority"] == 60
     assert rt.wanted(c, ["kiro_controller"])["priority"] == 55
-    assert rt.wanted(c, ["kiro_estimator"])["priority"] == rt.wanted(c, ["kiro_impedance"])["priority"] == 40
-    assert rt.wanted(c, ["kiro_estimator", "kiro_controller", "kiro_impedance"])["priority"] == 55
+    # the estimator has the inner loop's role: the inner law waits on its estimate (no priority inversion)
+    assert rt.wanted(c, ["kiro_estimator"])["priority"] == 55
+    assert rt.wanted(c, ["kiro_impedance"])["priority"] == 40
+    assert rt.wanted(c, ["kiro_estimator", "kiro_impedance"])["priority"] == 55
     assert rt.wanted(c, ["kiro_recorder"]) == {}  # tools: normal scheduling
 
 

@@ -128,7 +128,7 @@ def test_stop_gives_each_process_its_own_grace_and_says_which_signal_ended_it(mo
 
 def test_a_node_process_dies_of_sigterm_only_once_python_has_finished_with_it():
     """Why a node process's -15 means its teardown was over: a node's SIGTERM handler only ends its loops
-    (nodes/lifecycle.py), so a SIGTERM during the run or its Python teardown is taken by it; the interpreter
+    (nodes/process.py), so a SIGTERM during the run or its Python teardown is taken by it; the interpreter
     restores the default action as it finalizes, where rclpy's and DDS's objects are destroyed, and a SIGTERM
     there kills. The stand-in's finalization is a destructor that does not return."""
     code = ("import os, signal, sys, time\n"

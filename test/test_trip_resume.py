@@ -33,7 +33,7 @@ def run_with_trip(protect: bool) -> dict[str, np.ndarray]:
     ref = (plant.q0.copy(), np.zeros(6), np.zeros(6))
     paused = 0.0
     n = int(round(T_END / dt)) + 1
-    out = {name: np.zeros((n, 3)) for name in ("x", "x_commanded", "x_desired", "force")}
+    out = {name: np.zeros((n, 3)) for name in ("x", "x_ref", "x_desired", "force")}
     out["t"], out["u_max"], out["armed"] = np.arange(n) * dt, np.zeros(n), np.zeros(n, bool)
     out["walls"] = []  # (arming time [s], measured wall stiffness [N/mm], trip advance [mm]) at each arming
     for k in range(n):
@@ -49,7 +49,7 @@ def run_with_trip(protect: bool) -> dict[str, np.ndarray]:
         else:
             new_ref = outer.step(t - paused, m.wrench, m.q)
         out["x"][k], out["force"][k] = m.tool_position, m.wrench[:3]
-        out["x_commanded"][k], out["x_desired"][k] = outer.state.x_commanded, outer.state.x_desired
+        out["x_ref"][k], out["x_desired"][k] = outer.state.x_ref, outer.state.x_desired
         out["u_max"][k] = np.abs(u).max()
         out["armed"][k] = outer.tank.armed
         if outer.tank.armed and (k == 0 or not out["armed"][k - 1]):
@@ -73,7 +73,7 @@ def window(r, t0, t1):
 def test_held_reference_follows_the_measured_tool_while_the_valves_are_disabled(runs):
     r = runs[True]
     w = window(r, T_TRIP + 0.01, T_RESUME)
-    gap = np.abs(r["x_commanded"][w] - r["x"][w]).max() * 1e3
+    gap = np.abs(r["x_ref"][w] - r["x"][w]).max() * 1e3
     assert gap < 0.5, f"x_ref is {gap:.2f} mm from the tool while disabled"
     assert not r["armed"][w].any(), "the tank must be disarmed while the valves are disabled"
 
@@ -85,8 +85,8 @@ def at(r, t):
 def test_resume_after_disable_is_gentle_and_force_tracking_recovers(runs):
     r, F_d, k = runs[True], 100.0, at(runs[True], T_RESUME)
     after = window(r, T_RESUME, T_RESUME + 1.0)
-    jump = np.abs(r["x_commanded"][k] - r["x"][k]).max() * 1e3
-    lag = np.abs(r["x_commanded"][after] - r["x"][after]).max() * 1e3
+    jump = np.abs(r["x_ref"][k] - r["x"][k]).max() * 1e3
+    lag = np.abs(r["x_ref"][after] - r["x"][after]).max() * 1e3
     peak = r["force"][after, 0].max()
     f_late = r["force"][window(r, T_END - 0.5, T_END + 1.0), 0].mean()
     print(f"protected resume: x_ref {jump:.2f} mm from the tool at the resume, tracking error after it "
@@ -111,9 +111,9 @@ def test_without_the_hold_the_wound_up_reference_jumps_at_the_resume(runs):
     good, bad = runs[True], runs[False]
     after = window(bad, T_RESUME, T_RESUME + 1.0)
     k = at(bad, T_RESUME)
-    jump = np.abs(bad["x_commanded"][k] - bad["x"][k]).max() * 1e3
-    lag_bad = np.abs(bad["x_commanded"][after] - bad["x"][after]).max() * 1e3
-    lag_good = np.abs(good["x_commanded"][after] - good["x"][after]).max() * 1e3
+    jump = np.abs(bad["x_ref"][k] - bad["x"][k]).max() * 1e3
+    lag_bad = np.abs(bad["x_ref"][after] - bad["x"][after]).max() * 1e3
+    lag_good = np.abs(good["x_ref"][after] - good["x"][after]).max() * 1e3
     print(f"unprotected: x_ref {jump:.0f} mm from the tool at the resume, tracking error after it {lag_bad:.0f} mm "
           f"(protected {lag_good:.1f} mm)")
     assert jump > 20.0

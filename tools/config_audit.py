@@ -55,7 +55,7 @@ SCENARIO_OF = {"scenario.ripple_amplitude_mm": "rippled_wall", "scenario.ripple_
                "scenario.ripple_end_s": "rippled_wall", "scenario.friction_ratio": "friction"}
 SHORT_S = {("plant.dt_s", "min"): 0.05, ("plant.substeps", "max"): 0.05}
 """Run lengths [s] of the parameters whose extreme makes a period expensive (1e-5 s periods, 1000 substeps)."""
-TRACE_FIELDS = ("q", "q_ref", "valve", "wrench", "x", "x_commanded")  # tank_energy is NaN for conventional
+TRACE_FIELDS = ("q", "q_ref", "valve", "wrench", "x", "x_ref")  # tank_energy is NaN for conventional
 NOT_RUN = {("scenario.duration_s", "max"): "the run length itself: a run as long as asked"}
 SKIP = ("graph.inject",)  # free-form fault specs: test_fault_injection.py and test_config.py cover them
 

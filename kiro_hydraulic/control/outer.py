@@ -48,7 +48,7 @@ class OuterState:
     """What the outer loop publishes each period (SI except where noted)."""
 
     x_desired: np.ndarray  # task trajectory x_d [m]
-    x_commanded: np.ndarray  # reference x_ref handed to IK [m]
+    x_ref: np.ndarray  # reference x_ref handed to IK [m] (published as ee_pose_commanded)
     x_measured: np.ndarray  # tool position from the encoders [m]
     tank_energy: float  # T [J] (nan for the conventional variant)
     alpha: int
@@ -219,7 +219,7 @@ class OuterLoop:
             self._turn_back()
         q_d, qd_d, qdd_d = self.ik.step(x_ref * 1e-3, v_ref * 1e-3)
         self.state = OuterState(
-            x_desired=x_d * 1e-3, x_commanded=x_ref * 1e-3, x_measured=x_meas * 1e-3,
+            x_desired=x_d * 1e-3, x_ref=x_ref * 1e-3, x_measured=x_meas * 1e-3,
             tank_energy=self.tank.energy if self.tank else float("nan"),
             alpha=alpha, beta=beta, gamma=gamma, phi=float(phi[0]),
             detected=detected, armed=self.armed, held_orientation=self._held,

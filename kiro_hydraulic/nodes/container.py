@@ -17,16 +17,16 @@ from __future__ import annotations
 import importlib
 import sys
 
-from kiro_hydraulic.nodes.graph_node import GraphNode
+from kiro_hydraulic.nodes.adapter import NodeAdapter
 from kiro_hydraulic.nodes.join import GRAPH_NODES
-from kiro_hydraulic.nodes.lifecycle import run_nodes
+from kiro_hydraulic.nodes.process import run_nodes
 
 
-def node_class(name: str) -> type[GraphNode]:
-    """The GraphNode class of the graph node ``name`` (module ``kiro_hydraulic.nodes.<short name>_node``)."""
+def node_class(name: str) -> type[NodeAdapter]:
+    """The NodeAdapter class of the graph node ``name`` (module ``kiro_hydraulic.nodes.<short name>_node``)."""
     module = importlib.import_module(f"kiro_hydraulic.nodes.{name.removeprefix('kiro_')}_node")
     return next(c for c in vars(module).values()
-                if isinstance(c, type) and issubclass(c, GraphNode) and c.name == name)
+                if isinstance(c, type) and issubclass(c, NodeAdapter) and c.name == name)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -41,9 +41,9 @@ from kiro_hydraulic.control.inner import inner_law
 from kiro_hydraulic.model.arm import KiroArm
 from kiro_hydraulic.model.hydraulics import HydraulicParams
 from kiro_hydraulic.model.plant import initial_configuration, resting_pressures
+from kiro_hydraulic.nodes.adapter import NodeAdapter
 from kiro_hydraulic.nodes.controller_inputs import MODES
-from kiro_hydraulic.nodes.graph_node import GraphNode
-from kiro_hydraulic.nodes.lifecycle import run_main
+from kiro_hydraulic.nodes.process import run_main
 from kiro_hydraulic.nodes.qos import ENCODER_CHAIN, NEWEST
 
 SENSORS = (T.JOINT_STATES, T.WRENCH, T.CHAMBER_PRESSURES)
@@ -52,7 +52,7 @@ Holding the law on a last good value instead let the arm wander with the law's t
 realtime on this machine is tens of mm per 0.1 s; with the valves centred the tool moved 2-7 mm over a 0.1 s lie."""
 
 
-class ControllerNode(GraphNode):
+class ControllerNode(NodeAdapter):
     """The inner-loop node (see the module docstring)."""
 
     name = "kiro_controller"
@@ -68,7 +68,7 @@ class ControllerNode(GraphNode):
         self.inner.step(q0, np.zeros(6), p1, p2, np.zeros(6), q0, np.zeros(6), np.zeros(6))  # warm-up
         self.inner.reset()
         self.inputs = MODES[self.mode](self)
-        i = self.inputs  # realtime QoS (lockstep: every sample, GraphNode.listen)
+        i = self.inputs  # realtime QoS (lockstep: every sample, NodeAdapter.listen)
         self.listen(T.JOINT_STATES, i.on_joint_states, ENCODER_CHAIN)
         self.listen(T.CHAMBER_PRESSURES, i.on_pressures, NEWEST)
         self.listen(T.WRENCH, i.on_wrench, NEWEST)

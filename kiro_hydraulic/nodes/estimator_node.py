@@ -28,11 +28,11 @@ import numpy as np
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.control.soed import LevantDifferentiator
-from kiro_hydraulic.nodes.graph_node import GraphNode
-from kiro_hydraulic.nodes.lifecycle import run_main
+from kiro_hydraulic.nodes.adapter import NodeAdapter
+from kiro_hydraulic.nodes.process import run_main
 
 
-class EstimatorNode(GraphNode):
+class EstimatorNode(NodeAdapter):
     """The estimator node (see the module docstring)."""
 
     name = "kiro_estimator"

@@ -2,7 +2,7 @@
 
 The node that publishes a topic wraps that topic's publisher in :class:`FaultyPublisher` when
 ``graph.inject`` names the topic (docs/decisions/0004-fault-injection.md). Each fault switches on
-when the node's sim time (the stamp of the period being published, ``GraphNode.t_ns``) reaches T and
+when the node's sim time (the stamp of the period being published, ``NodeAdapter.t_ns``) reaches T and
 off after DURATION (or at the end of the run); at both instants the node publishes a status
 ``<node>: inject`` on /diagnostics (WARN "…: started", OK "…: ended", with the counts), so the bag
 shows it. What the receivers see:

@@ -54,9 +54,9 @@ from kiro_hydraulic.control.outer import OuterLoop
 from kiro_hydraulic.model.arm import KiroArm
 from kiro_hydraulic.model.plant import initial_configuration
 from kiro_hydraulic.nodes import inputs
-from kiro_hydraulic.nodes.graph_node import GraphNode
-from kiro_hydraulic.nodes.lifecycle import run_main
+from kiro_hydraulic.nodes.adapter import NodeAdapter
 from kiro_hydraulic.nodes.live import LiveParams
+from kiro_hydraulic.nodes.process import run_main
 
 MAX_STEP_OVER = 50
 """Realtime: the most periods a gap is stepped over (50 x ~0.2 ms); a longer gap pauses the task time beyond it."""
@@ -66,7 +66,7 @@ beyond pause the task time. Without the bound a node that fell behind spent more
 was (each missed period one more outer step), and an overloaded machine never caught up: the guard demoted it."""
 
 
-class ImpedanceNode(GraphNode):
+class ImpedanceNode(NodeAdapter):
     """The outer-loop node (see the module docstring)."""
 
     name = "kiro_impedance"
@@ -216,7 +216,7 @@ class ImpedanceNode(GraphNode):
         self.q_d_good = np.asarray(q_d, dtype=float).copy()
         s = self.outer.state
         self.send(T.EE_POSE_DESIRED, ns, s.x_desired, s.held_orientation)
-        self.send(T.EE_POSE_COMMANDED, ns, s.x_commanded, s.held_orientation)
+        self.send(T.EE_POSE_COMMANDED, ns, s.x_ref, s.held_orientation)
         self.send(T.TANK_STATE, ns, s.tank_energy, s.alpha, s.beta, s.gamma, s.phi, s.detected, s.armed)
         diag = (int(s.detected), int(s.armed))
         if self.contact_loss.due(diag, ns):

@@ -14,7 +14,7 @@ every ``graph.fault_report_period_s`` while the counts change, and once at the e
 Two more checks run on every message that decodes (:meth:`InputGuard.check`):
 
 * **time sanity** (stamped messages): a stamp more than ``graph.stamp_tolerance_s`` ahead of the
-  node's clock (``GraphNode.clock_ns``: sim time), or of its newest accepted input when that is later,
+  node's clock (``NodeAdapter.clock_ns``: sim time), or of its newest accepted input when that is later,
   is ``stamp ahead``; a stamp before the newest one
   accepted on that topic is ``stamp behind``. Both are dropped like a malformed message, so no single
   message can move a node's notion of "the newest period" (one joint_states stamped +10 000 s once

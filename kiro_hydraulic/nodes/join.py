@@ -43,7 +43,7 @@ all nodes launched together, is ready within 1-3 s here)."""
 
 
 class Joining:
-    """The join protocol of a :class:`~kiro_hydraulic.nodes.graph_node.GraphNode` (a mixin: it uses the
+    """The join protocol of a :class:`~kiro_hydraulic.nodes.adapter.NodeAdapter` (a mixin: it uses the
     node's ``cfg``, ``name``, ``node``, ``pub``, ``diag_pub``, ``loop``, ``running``, ``started``, ``t_ns``,
     the wall times ``_next_diag`` and ``_next_wait_report``, and :meth:`publish_diag`)."""
 

@@ -36,20 +36,20 @@ def _text(value) -> str:
 
 
 class LiveParams:
-    """The on-set-parameters callback and the pending change of one :class:`~kiro_hydraulic.nodes.graph_node.GraphNode`.
+    """The on-set-parameters callback and the pending change of one :class:`~kiro_hydraulic.nodes.adapter.NodeAdapter`.
 
     ``check(cfg)`` raises ValueError when the node could not take ``cfg`` now (a dry run).
     """
 
-    def __init__(self, graph_node, check: Callable[[Config], None]):
-        self.gn = graph_node
+    def __init__(self, adapter, check: Callable[[Config], None]):
+        self.gn = adapter
         self.check = check
-        self.names = live_names(graph_node.name)
+        self.names = live_names(adapter.name)
         self.pending: Config | None = None
         self.changed: dict = {}
         self.applied: list[dict] = []  # {"sim_time_s", name: value ...} per applied change (timing line)
-        graph_node.node.add_pre_set_parameters_callback(self._as_declared)
-        graph_node.node.add_on_set_parameters_callback(self._on_set)
+        adapter.node.add_pre_set_parameters_callback(self._as_declared)
+        adapter.node.add_on_set_parameters_callback(self._on_set)
 
     def _as_declared(self, params: list[Parameter]) -> list[Parameter]:
         """``ros2 param set … "[1, 1, 1]"`` sends integers for a float parameter: make them doubles (as ``-p`` does)."""

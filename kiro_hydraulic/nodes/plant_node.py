@@ -53,9 +53,9 @@ import numpy as np
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.model.arm import urdf_from_dh
 from kiro_hydraulic.model.plant import Measurement, Plant
-from kiro_hydraulic.nodes.graph_node import GraphNode
+from kiro_hydraulic.nodes.adapter import NodeAdapter
 from kiro_hydraulic.nodes.join import PEERS
-from kiro_hydraulic.nodes.lifecycle import run_main
+from kiro_hydraulic.nodes.process import run_main
 from kiro_hydraulic.nodes.qos import NEWEST
 from kiro_hydraulic.nodes.stats import Samples
 
@@ -65,7 +65,7 @@ CATCH_UP_BLOCK = 20
 """Realtime catch-up: periods integrated between two blocking passes of the wait set (20 x ~40-80 us)."""
 
 
-class PlantNode(GraphNode):
+class PlantNode(NodeAdapter):
     """The plant node (see the module docstring)."""
 
     name = "kiro_plant"

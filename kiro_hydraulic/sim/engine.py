@@ -56,7 +56,7 @@ class Trace:
     quat: np.ndarray = field(init=False)
     held_quat: np.ndarray = field(init=False)  # orientation the outer loop holds (x, y, z, w)
     x_desired: np.ndarray = field(init=False)
-    x_commanded: np.ndarray = field(init=False)
+    x_ref: np.ndarray = field(init=False)
     wall_x: np.ndarray = field(init=False)
     tank_energy: np.ndarray = field(init=False)
     switches: np.ndarray = field(init=False)  # alpha, beta, gamma, phi
@@ -68,7 +68,7 @@ class Trace:
         for name in ("q", "q_est", "qd_est", "qdd_est", "q_ref", "qd_ref", "qdd_ref", "p1", "p2",
                      "actuator_force", "valve", "wrench"):
             setattr(self, name, np.zeros((n, 6)))
-        for name in ("x", "x_desired", "x_commanded"):
+        for name in ("x", "x_desired", "x_ref"):
             setattr(self, name, np.zeros((n, 3)))
         self.quat = np.zeros((n, 4))
         self.held_quat = np.zeros((n, 4))
@@ -158,7 +158,7 @@ class Engine:
         tr.q_est[k], tr.qd_est[k], tr.qdd_est[k] = z
         tr.q_ref[k], tr.qd_ref[k], tr.qdd_ref[k] = ref
         tr.valve[k] = u
-        tr.x_desired[k], tr.x_commanded[k], tr.held_quat[k] = s.x_desired, s.x_commanded, s.held_orientation
+        tr.x_desired[k], tr.x_ref[k], tr.held_quat[k] = s.x_desired, s.x_ref, s.held_orientation
         tr.tank_energy[k] = s.tank_energy
         tr.switches[k] = (s.alpha, s.beta, s.gamma, s.phi)
         tr.tank_flags[k] = (s.detected, s.armed)

@@ -59,7 +59,7 @@ class BagSink:
         w(T.VALVE_COMMAND, tr.valve[k])
         w(T.JOINT_REFERENCE, tr.q_ref[k], tr.qd_ref[k], tr.qdd_ref[k])
         w(T.EE_POSE_DESIRED, tr.x_desired[k], tr.held_quat[k])
-        w(T.EE_POSE_COMMANDED, tr.x_commanded[k], tr.held_quat[k])
+        w(T.EE_POSE_COMMANDED, tr.x_ref[k], tr.held_quat[k])
         w(T.TANK_STATE, tr.tank_energy[k], *tr.switches[k], *tr.tank_flags[k])
         diag = (int(tr.tank_flags[k, 0]), int(tr.tank_flags[k, 1]))
         if self.contact_loss.due(diag, ns):

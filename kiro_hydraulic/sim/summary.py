@@ -103,7 +103,7 @@ def signals_from_trace(tr) -> dict[str, np.ndarray]:
     """The same signal dict as a bag gives, straight from an engine :class:`Trace`."""
     tank = np.column_stack([tr.tank_energy, tr.switches, tr.tank_flags])
     sig = {T.WRENCH: tr.wrench, T.EE_POSE: tr.x, T.EE_POSE_DESIRED: tr.x_desired,
-           T.EE_POSE_COMMANDED: tr.x_commanded, T.TANK_STATE: tank, T.WALL_POSITION: tr.wall_x}
+           T.EE_POSE_COMMANDED: tr.x_ref, T.TANK_STATE: tank, T.WALL_POSITION: tr.wall_x}
     for name in list(sig):
         sig["t_" + name] = tr.t
     return sig

@@ -1,11 +1,13 @@
-"""The node shell the four graph nodes share: schema parameters, raw publishers, a wait loop, timing, shutdown.
+"""The adapter the four graph nodes share between rclpy and their law: schema parameters, raw publishers, a wait
+loop, timing, shutdown.
 
-A :class:`GraphNode` declares the whole parameter schema (nodes/params.py), creates its publishers with
-the QoS of nodes/qos.py, takes its inputs through a :class:`~kiro_hydraulic.nodes.waitloop.WaitLoop`,
-joins the graph by the protocol of nodes/join.py and keeps its loop's timing (nodes/stats.py). At 1 Hz
-(wall) it reports its timing on /diagnostics; when it stops, its final timing goes to /diagnostics as
-the status ``<node>: timing`` with message ``topics.TIMING_FINAL`` and the whole summary as JSON under the key
-``summary`` (what ``kiro run`` collects), and once more as a ``KIRO_TIMING`` line in its log for a reader.
+A :class:`NodeAdapter` is not an rclpy ``Node``: it owns one (``self.node``) and puts the law on it. It declares the
+whole parameter schema (nodes/params.py), creates its publishers with the QoS of nodes/qos.py, takes its inputs
+through a :class:`~kiro_hydraulic.nodes.waitloop.WaitLoop`, joins the graph by the protocol of nodes/join.py and
+keeps its loop's timing (nodes/stats.py). At 1 Hz (wall) it reports its timing on /diagnostics; when it stops, its
+final timing goes to /diagnostics as the status ``<node>: timing`` with message ``topics.TIMING_FINAL`` and the
+whole summary as JSON under the key ``summary`` (what ``kiro run`` collects), and once more as a ``KIRO_TIMING``
+line in its log for a reader.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ STAMPED = (msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED)  #
 TIMING_LINE = "KIRO_TIMING "
 
 
-class GraphNode(Joining):
+class NodeAdapter(Joining):
     """An rclpy node with the schema parameters, raw publishers, a :class:`WaitLoop` and timing stats."""
 
     name = "kiro_node"

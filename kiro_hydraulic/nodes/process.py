@@ -19,7 +19,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from kiro_hydraulic import graph, rt
 from kiro_hydraulic.config import ConfigError
-from kiro_hydraulic.nodes.graph_node import GraphNode
+from kiro_hydraulic.nodes.adapter import NodeAdapter
 from kiro_hydraulic.nodes.waitloop import LoopGroup
 
 
@@ -75,7 +75,7 @@ def run_nodes(classes, argv: list[str] | None, prog: str, doc: str | None) -> in
         return 0
     rt.block_guard_signal()  # before rclpy starts the middleware's threads: they inherit the mask
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    nodes: list[GraphNode] = []
+    nodes: list[NodeAdapter] = []
 
     def stop(signum, _frame):
         if not nodes:
@@ -127,7 +127,7 @@ def _profiled(spin, nodes):
         prof.dump_stats(os.path.join(out, f"{nodes[0].name}.pstats"))
 
 
-def spin_nodes(nodes: list[GraphNode]) -> int:
+def spin_nodes(nodes: list[NodeAdapter]) -> int:
     """Run the nodes of one process: a node that drives the graph (the plant's stepping loop) runs its
     own loop and the shared wait set serves the others on each of its passes; otherwise one loop serves
     all. Ends when a node stops (the driver at the end of the run, or all on a signal)."""
