@@ -196,7 +196,8 @@ class InputGuard:
     def _check_time(self, topic: str, ns: int) -> None:
         # the reference is the node's clock, or its newest accepted input if that is later: /clock is best effort
         # and on a loaded machine a node's clock fell > 20 ms behind its reliable inputs (lockstep, load 24)
-        if ns > max(self.g.clock_ns(), self.newest_any) + self.tolerance_ns:
+        # (the clock is read only when the newest input does not already vouch for the stamp: it costs ~5 us)
+        if ns > self.newest_any + self.tolerance_ns and ns > self.g.clock_ns() + self.tolerance_ns:
             raise Malformed("stamp ahead", ns)
         if ns < self.newest.get(topic, -1):
             raise Malformed("stamp behind", ns)

@@ -242,6 +242,10 @@ class PlantNode(NodeAdapter):
         backlog of periods is published flat out (docs/decisions/0023)."""
         self._timeout = float(self.cfg["graph.cmd_timeout_s"])
         self._disable_after = float(self.cfg["graph.disable_after_s"])
+        # Its inputs are polled, not in the wait set: the command is needed only when the period is stepped (the
+        # newest then is the one a wake-up at its arrival would have stored), and the reference not at all in
+        # realtime. One wake-up per period instead of one per arrival (three: deadline, command, reference).
+        self.loop.set_polled([T.VALVE_COMMAND, T.JOINT_REFERENCE])
         self.k = 0
         m = self.plant.reset()
         t0 = time.perf_counter()
@@ -257,7 +261,8 @@ class PlantNode(NodeAdapter):
             self.stats.tick(now)
             if not self.publish(m) or self.k + 1 >= self.n_steps:
                 break
-            self.loop.spin_once(0.0)  # the newest command, then ZOH over [t_k, t_k+1]
+            self.loop.spin_once(0.0)
+            self.loop.poll()  # the newest command, then ZOH over [t_k, t_k+1]
             m = self.plant.step(self.command_in_force(now))
             self.k += 1
             self.housekeeping()
@@ -268,9 +273,11 @@ class PlantNode(NodeAdapter):
         missed deadlines and ``skipped_periods``; every :data:`CATCH_UP_BLOCK` of them a pass of the wait set that
         blocks (the real-time guard's budget is CPU without blocking) and takes a newer command."""
         self.loop.spin_once(0.0)
+        self.loop.poll()
         for j in range(periods):
             if j and j % CATCH_UP_BLOCK == 0:
                 self.loop.spin_once(1e-6)
+                self.loop.poll()
             m = self.plant.step(self.command_in_force(now))
             self.k += 1
         self.stats.missed += periods
