@@ -176,7 +176,8 @@ class NodeAdapter(Joining):
         """The final timing on /diagnostics (what ``kiro run`` collects) and in the log, then let the readers
         acknowledge and release the handles."""
         ended = [st for p in self.faulty for st in p.finish()]
-        summary = {**self.stats.summary(), **self.extra_stats(), "rt": self.rt.summary()}
+        summary = {**self.stats.summary(), **self.extra_stats(), "rt": self.rt.summary(),
+                   "wait_passes": self.loop.group.passes}  # of its process's wait set (a container's: shared)
         if self.faulty:
             summary["injections"] = [a.summary(self.name) for p in self.faulty for a in p.faults]
         summary = {"node": self.name, "mode": self.mode, **summary}

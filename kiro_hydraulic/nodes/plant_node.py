@@ -261,7 +261,6 @@ class PlantNode(NodeAdapter):
             self.stats.tick(now)
             if not self.publish(m) or self.k + 1 >= self.n_steps:
                 break
-            self.loop.spin_once(0.0)
             self.loop.poll()  # the newest command, then ZOH over [t_k, t_k+1]
             m = self.plant.step(self.command_in_force(now))
             self.k += 1

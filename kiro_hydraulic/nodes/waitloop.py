@@ -209,7 +209,7 @@ class LoopGroup:
         self._ws = None
         self._count = -1
         self._cpu_after_wait = time.thread_time()  # (SLOWDOWN)
-        self._passes = 0
+        self.passes = 0  # waits so far (the timing summary's wait_passes)
 
     def invalidate(self) -> None:
         self._ws = None
@@ -257,8 +257,8 @@ class LoopGroup:
         ws.clear_entities()
         for s in self.subs:
             ws.add_subscription(s.handle)
-        self._passes += 1
-        with_services = timeout_s >= SERVICE_WAIT_S or self._passes % SERVICE_EVERY == 0
+        self.passes += 1
+        with_services = timeout_s >= SERVICE_WAIT_S or self.passes % SERVICE_EVERY == 0
         if with_services:
             for s in self.srvs:
                 ws.add_service(s.handle)
