@@ -32,7 +32,7 @@ def profile_blocks(duration_s: float = 12.0) -> dict[str, float]:
 
     e = Engine(load_config("step_wall", overrides={"scenario.duration_s": duration_s}), "tank")
     m = e.plant.reset()
-    e.soed.reset(m.q)
+    e.estimator.soed.reset(m.q)
     e.inner.reset()
     e.outer.reset(e.plant.q0)
     ref = (e.plant.q0.copy(), np.zeros(6), np.zeros(6))
@@ -42,7 +42,7 @@ def profile_blocks(duration_s: float = 12.0) -> dict[str, float]:
     for k in range(e.n_steps):
         t = k * e.dt
         c0 = clock()
-        z = e.soed.step(m.q)
+        z = e.estimator.soed.step(m.q)
         c1 = clock()
         u = e.inner.step(m.q, z[1], m.p1, m.p2, m.wrench, *ref)
         c2 = clock()

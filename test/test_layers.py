@@ -30,6 +30,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("graph",),  # the graph's nodes (with their real-time roles), executables and run parameters
     ("rt",),  # real-time process settings (a node's role from graph)
     ("control",),  # SOED, backstepping, impedance, energy tank, IK
+    ("runtime",),  # the nodes' supervision around the laws, ROS-free: the engine runs it too
     ("launcher",),  # starting and watching the graph's processes (by module name: it imports no node)
     ("sim", "nodes"),  # the engine and the rclpy nodes: siblings
     ("report",),  # figures and tables from bags and sweep points
@@ -37,7 +38,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 )
 RANK = {unit: rank for rank, units in enumerate(LAYERS) for unit in units}
 
-PURE = ("model", "control")
+PURE = ("model", "control", "runtime")
 SOURCES = sorted(p for p in PKG.rglob("*.py") if "__pycache__" not in p.parts)
 OUTSIDE = sorted([*(ROOT / "test").glob("*.py"), *(ROOT / "bench").glob("*.py"), *(ROOT / "tools").glob("*.py")])
 TOOLS = {p.stem for p in (ROOT / "tools").glob("*.py")}

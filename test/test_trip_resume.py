@@ -25,7 +25,7 @@ T_TRIP, T_RESUME, T_END = 4.0, 5.0, 6.5  # in steady contact; the step wall move
 def run_with_trip(protect: bool) -> dict[str, np.ndarray]:
     cfg = load_config(scenario="step_wall", overrides={"scenario.duration_s": T_END})
     eng = Engine(cfg, "tank")
-    plant, soed, inner, outer, dt = eng.plant, eng.soed, eng.inner, eng.outer, eng.dt
+    plant, soed, inner, outer, dt = eng.plant, eng.estimator.soed, eng.inner, eng.outer, eng.dt
     m = plant.reset()
     soed.reset(m.q)
     inner.reset()

@@ -25,8 +25,8 @@ import numpy as np
 from kiro_hydraulic.config import ConfigError, changed_parameters
 from kiro_hydraulic.control.inner import inner_law
 from kiro_hydraulic.control.outer import OuterLoop
-from kiro_hydraulic.control.soed import LevantDifferentiator
 from kiro_hydraulic.model.plant import Measurement, Plant
+from kiro_hydraulic.runtime.estimator import EstimatorSupervisor
 
 
 class Diverged(ConfigError):
@@ -87,14 +87,14 @@ class Engine:
         self.plant = Plant(cfg)
         self.arm = self.plant.arm
         self.dt = self.plant.dt
-        self.soed = LevantDifferentiator(6, np.asarray(cfg["estimator.lipschitz_rad_s3"]), self.dt)
+        self.dt_ns = int(round(self.dt * 1e9))  # the period as the graph stamps it [ns]
+        self.estimator = EstimatorSupervisor(cfg, withhold_frozen=False)  # as the lockstep kiro_estimator
         self.inner = inner_law(cfg, self.arm, self.plant.hp)
         self.outer = OuterLoop(cfg, self.arm, self.plant.q0, self.variant)
         self.n_steps = int(round(float(cfg["scenario.duration_s"]) / self.dt)) + 1
         # compile (or load from numba's cache, ~10 ms each) every kernel of the loop before any timing;
         # run() resets all four
         m = self.plant.step(np.zeros(6))
-        self.soed.step(m.q)
         self.inner.step(m.q, np.zeros(6), m.p1, m.p2, m.wrench, self.plant.q0, np.zeros(6), np.zeros(6))
         self.outer.step(0.0, m.wrench, m.q)
 
@@ -111,7 +111,7 @@ class Engine:
             k = int(round(float(t_s) / self.dt))
             changes.setdefault(k, {}).update(values)
         m: Measurement = self.plant.reset()
-        self.soed.reset(m.q)
+        self.estimator.reset()
         self.inner.reset()
         self.outer.reset(self.plant.q0)
         ref = self.outer.initial_reference()  # r_{-1}
@@ -120,7 +120,8 @@ class Engine:
         wall0 = time.perf_counter()
         for k in range(self.n_steps):
             t = k * self.dt
-            z0, z1, z2 = self.soed.step(m.q)
+            est, _events = self.estimator.step(k * self.dt_ns, m.q)
+            z0, z1, z2 = est.z0, est.z1, est.z2
             u = self.inner.step(m.q, z1, m.p1, m.p2, m.wrench, *ref)
             if k in changes:
                 cfg = cfg.with_overrides(changes[k])
