@@ -328,3 +328,10 @@ def read_bool(buf: bytes) -> bool:
     if len(buf) < 5 or len(buf) > 8 or buf[:4] != ENCAPSULATION or buf[4] > 1:
         raise Malformed("undecodable")
     return bool(buf[4])
+
+
+def read_time(buf: bytes) -> int:
+    """A message that is one builtin_interfaces/Time (rosgraph_msgs/Clock) -> [ns] (sec ≥ 0, nanosec < 1e9)."""
+    ns = _stamp(buf)
+    _no_tail(buf, 12, ns)
+    return ns

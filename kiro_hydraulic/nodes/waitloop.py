@@ -3,9 +3,11 @@
 rclpy's SingleThreadedExecutor spends most of a 1 ms period on its own bookkeeping (docs/architecture.md,
 "Executor / loop decision"), so every node runs :class:`WaitLoop`, a wait-set/take loop over the node's
 subscriptions and services (the parameter services included, so ``ros2 param get`` works).
-Subscriptions of the data topics are raw (bytes in, bytes out with the ``bag.cdr`` encoders); only
-rclpy's own ``/clock`` subscription (use_sim_time) and the services are deserialised. The nodes of one
-process (kiro_container) share one wait set (:class:`LoopGroup`).
+Subscriptions of the data topics are raw (bytes in, bytes out with the ``bag.cdr`` encoders); only the
+services are deserialised. rclpy's own ``/clock`` subscription (its time source, use_sim_time) is taken raw
+too and the newest time set on the node's clock directly (:meth:`WaitLoop._take_clock`): the deserialised
+take with the time source's callback cost 30-45 us a period in every node. The nodes of one process
+(kiro_container) share one wait set (:class:`LoopGroup`).
 
 The recorder runs the same loop: its subscriptions are *batch* subscriptions (the handler gets every
 message queued on the subscription in one list, once per pass), and it sweeps (``take_all``: every
@@ -19,10 +21,14 @@ import time
 from contextlib import ExitStack
 from typing import Protocol
 
+from rclpy.clock_type import ClockType
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from rclpy.time import Time
+from rclpy.time_source import TimeSource
 
+from kiro_hydraulic.bag import wire
 from kiro_hydraulic.bag.msgdefs import message_class
 from kiro_hydraulic.nodes.qos import RELIABLE
 
@@ -157,8 +163,28 @@ class WaitLoop:
                 if admit(topic, got, deliver):
                     self.handle(sub, got)
             return
+        if self._is_time_source(sub):
+            self._take_clock(sub)
+            return
         for got in self._take_all(sub):
             self.handle(sub, got)
+
+    def _is_time_source(self, sub) -> bool:
+        """``sub`` is rclpy's time source subscription (/clock of a node with use_sim_time)."""
+        return isinstance(getattr(sub.callback, "__self__", None), TimeSource) and not self.is_raw(sub)
+
+    def _take_clock(self, sub) -> None:
+        """Every /clock queued on rclpy's time source subscription, taken raw; the newest well-formed time goes to
+        the node's clock, as ``TimeSource.clock_callback`` sets it, without the Clock and Time messages it builds. A
+        malformed or negative time is counted in ``errors`` and not set (rclpy's callback raised on it)."""
+        newest = None
+        while (got := sub.handle.take_message(sub.msg_type, True)) is not None:
+            try:
+                newest = wire.read_time(got[0])
+            except wire.Malformed:
+                self.errors += 1
+        if newest is not None:
+            self.node.get_clock().set_ros_time_override(Time(nanoseconds=newest, clock_type=ClockType.ROS_TIME))
 
     def _deliverer(self, sub):
         """What runs a parked sample of ``sub`` once its writer is trusted (one callable per subscription)."""
