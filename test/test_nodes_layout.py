@@ -11,6 +11,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from ros_procs import claim_test_domain
 
 ROOT = Path(__file__).resolve().parents[1]
 VENV = ROOT / ".venv"
@@ -56,7 +57,7 @@ def test_each_installed_executable_starts(exe):
     path = VENV / "lib/kiro_hydraulic" / exe
     ok = sourced(f"{path} --help")
     assert ok.returncode == 0 and "params-file" in ok.stdout, ok.stderr
-    bad = sourced(f"ROS_DOMAIN_ID=29 {path} --ros-args -p plant.dt_s:=-1.0")
+    bad = sourced(f"ROS_DOMAIN_ID={claim_test_domain()} {path} --ros-args -p plant.dt_s:=-1.0")
     assert bad.returncode == 2 and "plant.dt_s" in bad.stderr, bad.stderr
 
 
@@ -64,8 +65,9 @@ def test_the_container_hosts_named_nodes_and_refuses_a_bad_parameter_or_node_nam
     path = VENV / "lib/kiro_hydraulic/kiro_container"
     ok = sourced(f"{path} kiro_estimator kiro_impedance --help")
     assert ok.returncode == 0 and "params-file" in ok.stdout, ok.stderr
-    bad = sourced(f"ROS_DOMAIN_ID=29 {path} kiro_estimator kiro_impedance --ros-args -p plant.dt_s:=-1.0")
+    domain = claim_test_domain()
+    bad = sourced(f"ROS_DOMAIN_ID={domain} {path} kiro_estimator kiro_impedance --ros-args -p plant.dt_s:=-1.0")
     assert bad.returncode == 2 and "plant.dt_s" in bad.stderr, bad.stderr
     for args in ("", "kiro_estimator kiro_nothing", "kiro_estimator kiro_estimator"):
-        wrong = sourced(f"ROS_DOMAIN_ID=29 {path} {args} --ros-args")
+        wrong = sourced(f"ROS_DOMAIN_ID={domain} {path} {args} --ros-args")
         assert wrong.returncode == 2 and wrong.stderr.startswith("kiro_container: name each node once"), wrong.stderr
