@@ -204,7 +204,8 @@ def test_lockstep_estimator_goes_on_with_the_last_good_angles(ros_context):
     q = np.radians(node.cfg["robot.q_initial_guess_deg"])  # inside the joint limits (plausible)
     node.on_joint_states(cdr.encode_joint_state(0, "", JOINT_NAMES, q, (), ()), {})
     node.on_joint_states(cdr.encode_joint_state(dt, "", ["x"] * 6, q, (), ()), {})
-    assert node.sup.last_ns == dt and node.guard.counts == {"joint_states: wrong joint names": 1, "joint_states: held": 1}
+    assert node.sup.last_ns == dt
+    assert node.guard.counts == {"joint_states: wrong joint names": 1, "joint_states: held": 1}
     node.on_joint_states(cdr.encode_joint_state(7 * dt, "", JOINT_NAMES, [np.nan] * 6, (), ()), {})
     assert node.sup.last_ns == dt  # not the awaited period: only dropped
     node.loop.close()
