@@ -60,8 +60,9 @@ def _diag_values(bufs) -> dict[str, list[dict]]:
 
 def test_malformed_messages_from_another_process_are_dropped_counted_and_reported(tmp_path):
     # long enough that the graph still runs when every bad message is acknowledged (a reader that matches the
-    # publisher late gets its messages by repair, at the writer's next heartbeat: up to 3 s later)
-    duration = 6.0
+    # publisher late gets its messages by repair, at the writer's next heartbeat: up to 3 s later). 6 s ran out
+    # once (a fresh-clone make test, load 4.5): the faster the lockstep graph, the less wall time a sim second is
+    duration = 10.0
     cfg = load_config("step_wall", overrides={"scenario.duration_s": duration, "graph.extra_subscribers": 1,
                                               "graph.fault_report_period_s": 0.2, "graph.trusted_writers": TRUSTED})
     result: dict = {}
