@@ -232,7 +232,13 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 rclpy.init()
 node = rclpy.create_node("kiro_gone_reader")
-node.create_subscription(DiagnosticArray, "/diagnostics", lambda _m: print("got", flush=True),
+want, seen = {"kiro_estimator", "kiro_controller", "kiro_impedance"}, set()
+def on_diag(msg):
+    before = want <= seen
+    seen.update(st.name.split(":")[0] for st in msg.status)
+    if want <= seen and not before:
+        print("got", flush=True)  # every node of the container has matched this reader
+node.create_subscription(DiagnosticArray, "/diagnostics", on_diag,
                          QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
 rclpy.spin(node)
 """
@@ -270,8 +276,8 @@ def test_a_container_whose_nodes_each_wait_for_a_gone_reader_is_let_finish(tmp_p
         th.start()
         env = {**graph_env(domain), "FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)}
         reader = start(["-c", GONE_READER], env)
-        try:
-            assert wait_for_line(reader, "got", 120), "the reader got no /diagnostics"
+        try:  # killed once each of the container's nodes has sent it something (so each one waits for it at the end)
+            assert wait_for_line(reader, "got", 120), "the reader got no /diagnostics from each container node"
         finally:
             reader.kill()
             reader.wait()
