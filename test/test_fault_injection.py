@@ -105,12 +105,8 @@ def test_drop_withholds_about_the_fraction_and_the_estimator_counts_every_missin
     # what it did not estimate either never came (missing) or came in a pass behind a newer one (skipped: realtime
     # estimates the newest of a pass, decision 0023)
     counts = est[-1][2]
-    counted = int(counts["joint_states: missing"]) + int(counts.get("joint_states: skipped (estimated past)", 0))
-    # exact up to the last estimate in the bag; after it, the run's end may cut an estimate off the bag while the
-    # estimator still counts the samples it skipped or missed before it (once in a fresh-clone make test: 735
-    # counted, 734 missed in the bag), so at most the measurements sent after that estimate come on top
-    tail = int(np.sum(sent > got[-1]))
-    assert missed <= counted <= missed + tail, (counted, missed, tail)
+    assert int(counts["joint_states: missing"]) + int(counts.get("joint_states: skipped (estimated past)", 0)) \
+        == missed
     assert "joint_states: frozen" not in est[-1][2]
     assert_started_and_ended(msgs, "kiro_plant", spec)
 
