@@ -104,9 +104,12 @@ def test_drop_withholds_about_the_fraction_and_the_estimator_counts_every_missin
     assert missed >= np.setdiff1d(np.arange(got[0], got[-1] + 1, MS), stamps).size  # every dropped one
     # what it did not estimate either never came (missing) or came in a pass behind a newer one (skipped: realtime
     # estimates the newest of a pass, decision 0023)
+    # (the measurements before its first estimate were received in its first pass, behind the newest: skipped. A
+    # burst at the start, e.g. 0-2 ms in one pass, made the first estimate 2 ms and the count 2 above the range's)
+    first = np.sum(stamps < got[0])
     counts = est[-1][2]
-    assert int(counts["joint_states: missing"]) + int(counts.get("joint_states: skipped (estimated past)", 0)) \
-        == missed
+    counted = int(counts["joint_states: missing"]) + int(counts.get("joint_states: skipped (estimated past)", 0))
+    assert counted == missed + first, (counted, missed, first)
     assert "joint_states: frozen" not in est[-1][2]
     assert_started_and_ended(msgs, "kiro_plant", spec)
 
