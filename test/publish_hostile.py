@@ -44,6 +44,7 @@ import time
 
 import numpy as np
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_procs import acknowledged
 from rosgraph_msgs.msg import Clock
@@ -127,7 +128,10 @@ def main():
                                                                    wall=time.perf_counter()),
                              QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                                         reliability=ReliabilityPolicy.BEST_EFFORT))
-    threading.Thread(target=rclpy.spin, args=(node,), daemon=True).start()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
     latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)  # what the valves_enabled readers ask for
     pubs = {t: node.create_publisher(message_class(s), t, latched if t == "valves_enabled" else 1000)
@@ -213,7 +217,15 @@ def main():
     # waited for only now: the phases are timed in sim time, and a slow acknowledgement must not eat one
     acked = acknowledged(list(pubs.values()) + [rogue, forged])
     print(json.dumps({"sent": sent, "acked": acked, "ready_s": ready_s, **report}), flush=True)
-    os._exit(0)  # the spin thread is still in rclpy: a normal interpreter exit aborts in its destructor
+    # leave the domain cleanly before the process ends: a participant that vanishes with its DDS threads running
+    # can leave a shared-memory port locked, and a graph writer that pushes to it then blocks for ever inside
+    # Fast DDS 2.14 (seen: the lockstep plant stuck in publish of /clock, SharedMemManager::Port::regenerate_port)
+    executor.shutdown(timeout_sec=2.0)
+    spinner.join(timeout=2.0)
+    other.destroy_node()
+    node.destroy_node()
+    rclpy.shutdown()
+    os._exit(0)  # DDS is down; skip the interpreter's teardown of what rclpy left
 
 
 if __name__ == "__main__":
