@@ -105,3 +105,20 @@ def test_the_engine_steps_the_same_supervisor_the_node_does():
     for k in range(eng.n_steps):
         out, _ = sup.step(k * eng.dt_ns, tr.q[k])
         assert np.array_equal(out.z1, tr.qd_est[k]), k
+
+
+def test_a_freeze_is_timed_from_the_last_change_received_even_when_that_sample_was_not_estimated():
+    """Realtime estimates the newest sample of a pass; the ones behind it are observed only. A freeze whose last
+    moving sample was skipped is still detected graph.input_timeout_s after that sample, not a pass later."""
+    sup = EstimatorSupervisor(CFG, withhold_frozen=True)
+    for k in range(10):
+        sup.step(k * DT_NS, angles(k))
+    sup.observe(10 * DT_NS, angles(10))  # the last moving sample, behind the newest of its pass
+    first = None
+    for k in range(11, 120):  # the stream repeats it from here on
+        out, events = sup.step(k * DT_NS, angles(10), skipped=1 if k == 11 else 0)
+        if any(e.kind == "frozen" for e in events):
+            first = k
+            break
+        assert out is not None
+    assert first == 10 + TIMEOUT_NS // DT_NS + 1

@@ -4,10 +4,10 @@ Subscribes to joint_states (angles [rad]); for every measurement m_k publishes
 joint_states_estimated stamped t_k: ``position`` z0 [rad], ``velocity`` z1 [rad/s], ``effort`` z2
 [rad/s²]. Event-driven in both modes: lockstep, one SOED step per measurement (a repeated stamp is
 ignored); realtime, one per pass of the wait set, on the newest measurement (every one is checked by
-nodes/inputs.py as it comes): after a stall the estimator does not work off the queue, it steps once
+runtime/inputs.py as it comes): after a stall the estimator does not work off the queue, it steps once
 across the gap (``LevantDifferentiator.step``'s ``gap``) and publishes the present estimate.
 
-Faults: a malformed measurement is dropped and counted (nodes/inputs.py; lockstep: the awaited
+Faults: a malformed measurement is dropped and counted (runtime/inputs.py; lockstep: the awaited
 period uses the last good angles). A gap in the stamps is counted (``gap``, and the periods it
 lacks: ``missing``); a gap longer than ``graph.input_timeout_s`` (the plant or the link was gone)
 restarts the differentiator at the new sample instead of differentiating across the jump.
@@ -63,6 +63,7 @@ class EstimatorNode(NodeAdapter):
             if self.newest is not None:
                 self.skipped += 1
                 self.guard.note(T.JOINT_STATES, "skipped (estimated past)")
+                sup.observe(*self.newest)  # the frozen check sees every measurement
             self.newest = (ns, q)
             return
         self.estimate(ns, q)

@@ -58,8 +58,18 @@ class EstimatorSupervisor:
         """Forget the stream: the next measurement starts the differentiator."""
         self.last_ns = -1  # stamp of the last measurement stepped (or seen frozen) [ns]; -1: restart at the next
         self.last_q: np.ndarray | None = None  # its angles [rad]
+        self.seen_q: np.ndarray | None = None  # the angles of the last measurement seen, stepped or observed [rad]
         self.same_since_ns = -1  # stamp since which the angles have not changed [ns]
         self.frozen = False
+
+    def observe(self, ns: int, q: np.ndarray) -> None:
+        """A measurement stamped ``ns`` [ns] that the caller does not estimate (realtime: one behind the newest of a
+        pass): only the frozen check sees it, so a freeze is timed from the last change in the stream received, not
+        from the last measurement estimated (a pass that skipped the last moving sample made the withholding start
+        up to a pass later)."""
+        if self.seen_q is None or not np.array_equal(q, self.seen_q):
+            self.seen_q = q
+            self.same_since_ns = ns
 
     def step(self, ns: int, q: np.ndarray, skipped: int = 0) -> tuple[Estimate | None, list[Event]]:
         """One measurement stamped ``ns`` [ns] with angles ``q`` [rad], newer than the last; ``skipped``: newer
@@ -89,7 +99,8 @@ class EstimatorSupervisor:
 
     def _frozen(self, ns: int, q: np.ndarray, events: list[Event]) -> bool:
         """True while the angles are frozen; a change of state goes to ``events``."""
-        if self.last_q is None or not np.array_equal(q, self.last_q):
+        if self.seen_q is None or not np.array_equal(q, self.seen_q):
+            self.seen_q = q
             self.same_since_ns = ns
             if self.frozen:
                 self.frozen = False
