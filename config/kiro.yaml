@@ -162,7 +162,7 @@
       trusted_writers: ""                   # assumed: closed: every input only from the topic table's publisher (docs/decisions/0021)
       inject: ""                            # assumed: no fault injection (kiro run --inject drop/delay/freeze sets it)
       realtime_aux_rate_hz: 100.0           # assumed: ground truth / visualisation at 100 Hz in realtime (docs/architecture.md)
-      realtime_clock_readers: true          # assumed: the stamp checks (nodes/inputs.py) need sim time; false saves ~3 % CPU
+      realtime_clock_readers: true          # assumed: the stamp checks (runtime/inputs.py) need sim time; false saves ~3 % CPU
 
     rt:
       enabled: true                         # assumed: realtime runs get the rt.* settings below (decision 0010)

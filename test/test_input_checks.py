@@ -1,4 +1,4 @@
-"""Sensor plausibility and time sanity of the nodes' input checks (nodes/inputs.py), in-process.
+"""Sensor plausibility and time sanity of the nodes' input checks (runtime/inputs.py), in-process.
 
 The bounds come from the schema; the rate bound is checked against what the plant itself can do at
 full valve opening (the physics it stands for), and the clean case-1 run against the F/T range.
@@ -17,13 +17,13 @@ from kiro_hydraulic.bag.wire import float64_multi_array, joint_state, wrench_sta
 from kiro_hydraulic.config import ConfigError, load_config, parse_faults
 from kiro_hydraulic.model.arm import JOINT_NAMES
 from kiro_hydraulic.model.plant import Plant
-from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.faults import offset_message
+from kiro_hydraulic.runtime import inputs
 
 CFG = load_config("step_wall")
 DT = 1_000_000
 CLEAR = round(CFG["sensors.fault_clear_s"] * 1e9 / DT)
-"""Plausible periods after a sensor lie that still belong to the fault (nodes/inputs.py, the hysteresis)."""
+"""Plausible periods after a sensor lie that still belong to the fault (runtime/inputs.py, the hysteresis)."""
 Q0 = Plant(CFG).initial_state()[:6]
 
 
@@ -305,7 +305,8 @@ def test_a_fault_on_any_sensor_the_law_reads_centres_the_valves_until_that_senso
     (1e9 N), chamber pressures (10x supply) or encoder angles (+30 deg) are implausible gets u = 0 exactly (the
     valves centred) although the period is computed with the last good values, and so do the plausible periods
     until the fault ends (sensors.fault_clear_s: 20 of them); the next one gets the law's command again."""
-    from kiro_hydraulic.nodes.controller_node import SENSORS, ControllerNode
+    from kiro_hydraulic.nodes.controller_node import ControllerNode
+    from kiro_hydraulic.runtime.controller import SENSORS
 
     assert set(SENSORS) == {T.JOINT_STATES, T.WRENCH, T.CHAMBER_PRESSURES}
     node = ControllerNode(None)

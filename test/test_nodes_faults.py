@@ -253,7 +253,7 @@ def test_realtime_impedance_holds_the_reference_on_a_stale_wrench_and_resumes_wh
         wrench(k)
     v_d = np.asarray(node.cfg["task.x_desired_velocity_mm_s"]) * 1e-3
     x_d_expected = x_d_before + 3 * v_d * dt * 1e-9
-    assert np.allclose(node.outer.state.x_desired, x_d_expected, atol=1e-12), (node.paused_ns, diags[-1])
+    assert np.allclose(node.outer.state.x_desired, x_d_expected, atol=1e-12), (node.sup.paused_ns, diags[-1])
     assert diags[-1][0] == 0 and "paused 0.100 s" in diags[-1][2], diags[-1]
     assert len(refs) == len([r for r in refs if np.isfinite(r.position).all()])
     node.loop.close()
@@ -348,7 +348,7 @@ def test_realtime_impedance_steps_a_backlog_once_over_its_gap_not_period_by_peri
     assert len(refs) == n0 + 1 and refs[-1].header.stamp.nanosec == 50 * dt  # one reference, for period 49 + 1
     v_d = np.asarray(node.cfg["task.x_desired_velocity_mm_s"]) * 1e-3
     want = 29 if cpu_budget > 1 else 0
-    assert node.stepped_over == want and node.paused_ns == (29 - want) * dt
+    assert node.stepped_over == want and node.sup.paused_ns == (29 - want) * dt
     assert np.allclose(node.outer.state.x_desired, x_d0 + (1 + want) * v_d * dt * 1e-9, atol=1e-12)
     assert node.guard.counts.get("joint_states: periods stepped over", 0) == want
     assert node.guard.counts.get("joint_states: periods paused (not stepped over)", 0) == 29 - want

@@ -376,7 +376,7 @@ def test_lockstep_graph_in_contact_shrugs_off_lying_sensors_bad_stamps_a_rogue_w
 DROP_REASONS = ("undecodable", "non-finite", "wrong length", "wrong joint names", "bad stamp", "stamp ahead",
                 "stamp behind", "force beyond rated range", "torque beyond rated range", "pressure out of range",
                 "angle beyond joint limit", "angle jump beyond joint rate limit")
-"""The reasons nodes/inputs.py drops a message for (the other counts of a node's inputs status are events:
+"""The reasons runtime/inputs.py drops a message for (the other counts of a node's inputs status are events:
 held, gap, stale, ...)."""
 
 

@@ -33,6 +33,7 @@ RTOL, ATOL = 1e-9, 1e-12
 CONTACT_LOSS = "kiro_impedance: contact loss"
 SCHEMAS = {t.name: t.schema for t in T.TOPICS}
 TIMING_KEYS = ("sim_time_s", "wall_time_s", "realtime_factor", "wall_time_total_s", "bag")
+FAULT_KEYS = ("injections", "input_events", "sensor_faults")  # kiro sim --inject's, beside the bag's summary
 
 
 def flat(v) -> list:
@@ -141,7 +142,7 @@ def assert_reproduces_the_engine(r, duration: float) -> None:
     worst = assert_same(r["expected"], r["got"], "probe")
     print(f"lockstep vs engine ({duration} s, dt {r['cfg']['plant.dt_s']} s): max relative difference {worst:g}")
     probe_bag(r["tmp"] / "probe.mcap", r["cfg"], r["variant"], r["got"])
-    want = {k: v for k, v in r["sim_summary"].items() if k not in TIMING_KEYS}
+    want = {k: v for k, v in r["sim_summary"].items() if k not in TIMING_KEYS + FAULT_KEYS}
     assert summarize(*load_signals(r["tmp"] / "probe.mcap")) == want
     if r["recorder"]:  # the recorder's bag: same messages, same summary (log time = its sim-time clock)
         assert_same(r["expected"], bag_messages(r["run_bag"]), "recorder bag")
@@ -191,3 +192,28 @@ def test_every_documented_topic_is_seen_with_its_type_and_rate(lockstep_run):
     for node, figures in timing.items():
         assert figures["cycles"] == n and figures["period_p50_ms"] > 0, node
     assert timing["kiro_controller"]["latency_p99_ms"] > 0
+
+
+FAULTED = {  # spec -> run length [s] (to the fault's end and 0.2 s after)
+    "freeze:wrench@5:0.3": 5.5,
+    "freeze:joint_states@5:0.05": 5.25,
+    "offset:wrench@3:1e9:0.1,offset:joint_states@3.6:0.5236:0.1": 3.9,
+}
+
+
+@pytest.mark.parametrize("spec", FAULTED)
+def test_a_lockstep_graph_with_injected_faults_reproduces_kiro_sim_inject(tmp_path, spec):
+    """``graph.inject`` in both: the plant node falsifies its messages and the nodes' checks and holds act on them;
+    the engine falsifies its measurements and runs the same supervision (runtime/). Every message and the summary
+    are the same, and the faults acted (the engine's commands are not its clean run's)."""
+    duration = FAULTED[spec]
+    r = run_lockstep(tmp_path, "per-node", {"scenario.duration_s": duration, "graph.inject": spec})
+    assert_reproduces_the_engine(r, duration)
+    injected = sorted(r["sim_summary"]["injections"], key=lambda i: i["spec"])
+    assert injected == sorted(r["result"]["timing"]["kiro_plant"]["injections"], key=lambda i: i["spec"])
+    assert all(i["affected"] for i in injected)
+    clean = tmp_path / "clean.mcap"
+    simulate("step_wall", r["variant"], {"scenario.duration_s": duration}, out=str(clean))
+    assert bag_messages(clean)[T.VALVE_COMMAND] != r["expected"][T.VALVE_COMMAND]
+    if spec.startswith("offset"):  # each lie: a sensor fault that set and cleared
+        assert [st[1] for st in r["sim_summary"]["sensor_faults"]] == [2, 0, 2, 0]

@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from kiro_hydraulic.cli.main import simulate
+from kiro_hydraulic.cli.main import main, simulate
 
 LOSS = 7.62
 
@@ -84,20 +84,43 @@ def test_sim_refuses_an_invalid_parameter_naming_it_and_its_range():
     assert len(r.stderr.strip().splitlines()) == 1
 
 
-def test_sim_refuses_a_fault_spec_it_would_silently_not_inject(tmp_path):
-    """The engine has no fault injection: graph.inject must stop kiro sim, from --param or a config file, and an
-    empty one (the default) must not."""
-    spec = "freeze:wrench@5:0.3"
-    r = kiro("sim", "--param", f"graph.inject={spec}", "--duration", "0.01", "--quiet")
-    assert r.returncode == 2 and "graph.inject" in r.stderr and spec in r.stderr and "kiro run" in r.stderr
-    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+def kiro_here(capsys, *args) -> tuple[int, str, str]:
+    """``kiro ARGS`` in this process (the engine's kernels are compiled already): (exit code, stdout, stderr)."""
+    code = main(list(args))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_sim_injects_a_fault_from_inject_param_or_config_file_alike(tmp_path, capsys):
+    """graph.inject acts in kiro sim whichever way it comes (--inject, --param, a config file): the same run, with
+    the fault listed and the nodes' checks' verdicts in the summary; the table names them."""
+    spec = "offset:wrench@0.05:1e9:0.02"
+    args = ("--duration", "0.2", "--quiet", "--json")
     cfg = tmp_path / "faulted.yaml"
     cfg.write_text(f"/**:\n  ros__parameters:\n    graph:\n      inject: \"{spec}\"\n")
-    r = kiro("sim", "--config", str(cfg), "--duration", "0.01", "--quiet")
-    assert r.returncode == 2 and "graph.inject" in r.stderr, r.stderr
-    r = kiro("sim", "--param", "graph.inject=''", "--duration", "0.01", "--quiet", "--json")
-    assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout)["sim_time_s"] > 0
+    summaries = []
+    for way in (("--inject", spec), ("--param", f"graph.inject={spec}"), ("--config", str(cfg))):
+        code, out, err = kiro_here(capsys, "sim", *way, *args)
+        assert code == 0, err
+        summaries.append({k: v for k, v in json.loads(out).items() if not k.startswith(("wall_time", "realtime"))})
+    assert summaries[0] == summaries[1] == summaries[2]
+    s = summaries[0]
+    assert [(i["kind"], i["topic"], i["affected"]) for i in s["injections"]] == [("offset", "wrench", 20)]
+    assert s["input_events"] == {"wrench: force beyond rated range": 20, "wrench: held": 20}
+    assert [st[1] for st in s["sensor_faults"]] == [2, 0] and s["max_force_N"] >= 1e9
+    code, out, _ = kiro_here(capsys, "sim", "--inject", spec, "--duration", "0.2", "--quiet")
+    assert code == 0 and "injections" in out and "sensor faults" in out
+
+
+@pytest.mark.parametrize("spec, says", [("drop:wrench@1:0.3", "graph.mode realtime"),
+                                        ("delay:wrench@1:0.1", "graph.mode realtime"),
+                                        ("freeze:ee_pose@1", "the engine injects only freeze and offset"),
+                                        ("kill:controller@1", "kiro run --inject"),
+                                        ("offset:wrench@0:1e9", "before any good sample")])
+def test_sim_refuses_a_fault_it_cannot_reproduce_with_one_line(spec, says, capsys):
+    code, _out, err = kiro_here(capsys, "sim", "--inject", spec, "--duration", "0.05", "--quiet")
+    assert code == 2 and says in err, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize("content", [None, b"not an mcap file", b"\x89MCAP0\r\n" + b"\x00" * 10])

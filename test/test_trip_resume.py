@@ -1,10 +1,10 @@
 """Valves disabled mid-contact and enabled again: the outer and inner loops re-initialise from the measured pose.
 
-The in-process loop of ``sim.engine`` (same data flow and delays as the node graph), with the valve
-watchdog's effect put in by hand: from ``T_TRIP`` to ``T_RESUME`` the valves are centred. With the
-protection (what the impedance and controller nodes do while ``valves_enabled`` is false) every
-disabled period calls ``OuterLoop.hold`` and restarts the inner law, and the task time stands
-still. Without it the loops run on as if the arm were following: the trajectory and the impedance
+The engine's supervisors (runtime/: what the impedance and controller nodes run) stepped in the engine's order,
+with the valve watchdog's effect put in by hand: from ``T_TRIP`` to ``T_RESUME`` the valves are centred. With the
+protection (the nodes' policy while ``valves_enabled`` is false) every disabled period is a hold of
+``ImpedanceSupervisor`` (``OuterLoop.hold``, the task time stands still) and ``ControllerSupervisor`` restarts the
+inner law. Without it the loops run on as if the arm were following: the trajectory and the impedance
 move the reference on, and at the resume it is tens of millimetres from the tool (32 mm after the
 1 s here; 350 mm after a 4 s trip short of the wall in docs/decisions/0005).
 """
@@ -25,29 +25,24 @@ T_TRIP, T_RESUME, T_END = 4.0, 5.0, 6.5  # in steady contact; the step wall move
 def run_with_trip(protect: bool) -> dict[str, np.ndarray]:
     cfg = load_config(scenario="step_wall", overrides={"scenario.duration_s": T_END})
     eng = Engine(cfg, "tank")
-    plant, soed, inner, outer, dt = eng.plant, eng.estimator.soed, eng.inner, eng.outer, eng.dt
+    plant, est, ctl, imp, outer, dt = eng.plant, eng.estimator, eng.controller, eng.impedance, eng.outer, eng.dt
     m = plant.reset()
-    soed.reset(m.q)
-    inner.reset()
+    est.reset()
+    ctl.reset()
     outer.reset(plant.q0)
+    imp.reset()
     ref = (plant.q0.copy(), np.zeros(6), np.zeros(6))
-    paused = 0.0
     n = int(round(T_END / dt)) + 1
     out = {name: np.zeros((n, 3)) for name in ("x", "x_ref", "x_desired", "force")}
     out["t"], out["u_max"], out["armed"] = np.arange(n) * dt, np.zeros(n), np.zeros(n, bool)
     out["walls"] = []  # (arming time [s], measured wall stiffness [N/mm], trip advance [mm]) at each arming
     for k in range(n):
-        t = k * dt
+        t, ns = k * dt, k * eng.dt_ns
         disabled = T_TRIP <= t < T_RESUME
-        z0, z1, z2 = soed.step(m.q)
-        if disabled and protect:
-            inner.reset()
-        u = inner.step(m.q, z1, m.p1, m.p2, m.wrench, *ref)
-        if disabled and protect:
-            paused += dt
-            new_ref = outer.hold(t - paused, m.q)
-        else:
-            new_ref = outer.step(t - paused, m.wrench, m.q)
+        hold = disabled and protect  # the nodes' policy while valves_enabled is false (runtime/); else none
+        z1 = est.step(ns, m.q)[0].z1
+        u, _ = ctl.command(m.q, z1, (m.p1, m.p2), m.wrench, ref, faults=(), valves_enabled=not hold)
+        new_ref, _ = imp.reference(imp.period(ns, hold), m.wrench, m.q, hold)
         out["x"][k], out["force"][k] = m.tool_position, m.wrench[:3]
         out["x_ref"][k], out["x_desired"][k] = outer.state.x_ref, outer.state.x_desired
         out["u_max"][k] = np.abs(u).max()

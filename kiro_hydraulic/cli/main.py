@@ -33,12 +33,8 @@ def _gain_overrides(args) -> dict:
     return ov
 
 
-ENGINE_HAS_NO_INJECT = ("graph.inject = {!r}: the in-process engine injects no faults (the nodes' fault handling is "
-                        "not in it), so the run would be a clean one; for a faulted run use "
-                        "kiro run --mode lockstep --inject SPEC")
-"""``kiro sim`` refuses a fault spec (``--param graph.inject=...`` or a config file's; ``--param-at`` refuses it as
-not live-tunable) rather than accept it and run clean: a fault study that silently has no fault
-proves nothing (docs/usage.md)."""
+PROCESS_FAULTS = ("kill", "start")
+"""Fault kinds that act on a process (``kiro run --inject kill:NODE@T``): the engine has none."""
 
 
 def simulate(scenario: str, controller: str, overrides: dict | None = None, out: str | None = None,
@@ -53,8 +49,6 @@ def simulate(scenario: str, controller: str, overrides: dict | None = None, out:
     cfg, warnings = load_layers(scenario, config, overrides)
     for w in warnings:
         print(f"kiro sim: warning: {w}", file=sys.stderr)
-    if cfg["graph.inject"]:
-        raise ConfigError(ENGINE_HAS_NO_INJECT.format(cfg["graph.inject"]))
     changes, later = [], cfg
     for t_s, name, value in sorted(param_at, key=lambda c: c[0]):
         later = later.with_overrides({name: value})  # a bad value stops here, before the run
@@ -80,10 +74,24 @@ def simulate(scenario: str, controller: str, overrides: dict | None = None, out:
         if sink is not None:
             sink.close(getattr(engine, "trace", None), getattr(engine, "steps_done", 0), end)
     summary = summarize(signals_from_trace(tr), run_metadata(cfg, controller))
+    faults = {k: timing.pop(k) for k in ("injections", "input_events", "statuses") if k in timing}
     summary.update({k: round(v, 4) for k, v in timing.items()})
+    if faults:  # graph.inject: what was falsified and what the nodes' checks made of it
+        summary.update({"injections": faults["injections"], "input_events": faults["input_events"],
+                        "sensor_faults": faults["statuses"]})
     if out:
         summary["bag"] = str(out)
     return summary
+
+
+def engine_faults(specs: list[str]) -> list[str]:
+    """``--inject`` of kiro sim (repeatable, comma-separated) -> the fault items; a process fault is refused."""
+    items = [x.strip() for spec in specs for x in spec.split(",") if x.strip()]
+    for item in items:
+        if item.partition(":")[0] in PROCESS_FAULTS:
+            raise ConfigError(f"--inject {item}: kill and start act on the node processes, which the in-process engine "
+                              "does not have: use kiro run --inject")
+    return items
 
 
 def cmd_sim(args) -> int:
@@ -94,7 +102,10 @@ def cmd_sim(args) -> int:
         raise ConfigError("--out and --summary-json name the same file")
     if args.record_window and not (args.record_window[0] <= args.record_window[1]):
         raise ConfigError(f"--record-window {args.record_window[0]:g} {args.record_window[1]:g}: T0 must be <= T1")
-    summary = simulate(args.scenario, args.controller, _gain_overrides(args), args.out, args.config,
+    overrides = _gain_overrides(args)
+    if args.inject:
+        overrides["graph.inject"] = ",".join(engine_faults(args.inject))
+    summary = simulate(args.scenario, args.controller, overrides, args.out, args.config,
                        progress=not args.quiet, record_window=args.record_window,
                        param_at=[parse_param_at(x) for x in args.param_at or []])
     summary["wall_time_total_s"] = round(time.perf_counter() - t0, 3)
@@ -203,6 +214,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--param-at", action="append", metavar="T:NAME=VALUE",
                    help="change a live parameter at sim time T [s], as `ros2 param set` on kiro_impedance does at "
                    "the period it announces (repeatable)")
+    p.add_argument("--inject", action="append", metavar="SPEC",
+                   help="falsify the plant's measurements as kiro run --inject does (repeatable or comma-separated): "
+                   "freeze:TOPIC@T[:DUR], offset:TOPIC@T:VALUE[:DUR] on joint_states, wrench or chamber_pressures; "
+                   "the nodes' input checks and safe holds then act as in the lockstep graph")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=cmd_sim)
 

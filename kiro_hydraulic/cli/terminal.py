@@ -88,8 +88,10 @@ def table_rows(summary: dict, command: str) -> list[tuple[str, str]]:
         plant = (s.get("timing") or {}).get("kiro_plant") or {}
         rows += [("watchdog trips", fmt(plant.get("watchdog_trips"), 0)),
                  ("samples lost", _lost(s))]
-        if s.get("injections"):
-            rows.append(("injections", str(len(s["injections"]))))
+    if s.get("injections"):
+        rows.append(("injections", str(len(s["injections"]))))
+    if "sensor_faults" in s:  # kiro sim --inject
+        rows.append(("sensor faults", str(sum(1 for st in s["sensor_faults"] if st[1] == 2))))
     rtf = fmt(s.get("realtime_factor"), 2)
     if s.get("sim_time_s") is not None and s.get("wall_time_s") is not None:
         rtf += f"   ({fmt(s['sim_time_s'])} s sim in {fmt(s['wall_time_s'], 2)} s)"

@@ -25,7 +25,6 @@ from kiro_hydraulic.bag import msgdefs
 from kiro_hydraulic.config import parse_faults, trusted_writers
 from kiro_hydraulic.graph import READERS_WAIT_S
 from kiro_hydraulic.nodes.faults import wrap_publishers
-from kiro_hydraulic.nodes.inputs import InputGuard
 from kiro_hydraulic.nodes.join import WAIT_REPORT_S, Joining
 from kiro_hydraulic.nodes.log import NodeLog
 from kiro_hydraulic.nodes.params import declare_config
@@ -33,6 +32,7 @@ from kiro_hydraulic.nodes.qos import EVERY, LATCHED_INPUT, LATCHED_TOPICS, RELIA
 from kiro_hydraulic.nodes.stats import TimingStats
 from kiro_hydraulic.nodes.waitloop import LoopGroup, WaitLoop
 from kiro_hydraulic.nodes.writers import LOCKSTEP_HOLD_S, WriterTrust, discovered_writers
+from kiro_hydraulic.runtime.inputs import InputGuard
 
 STAMPED = (msgdefs.JOINT_STATE, msgdefs.WRENCH_STAMPED, msgdefs.POSE_STAMPED)  # header stamp first
 TIMING_LINE = "KIRO_TIMING "

@@ -1,7 +1,7 @@
 """kiro_controller's input handling: when the law runs, and on which samples. One class per clock mode.
 
 Both take joint_states, chamber_pressures, wrench, joint_states_estimated and joint_reference through the
-node's :class:`~kiro_hydraulic.nodes.inputs.InputGuard` and call ``node.compute(q, src_ns, p, wrench, z1, r)``
+node's :class:`~kiro_hydraulic.runtime.inputs.InputGuard` and call ``node.compute(q, src_ns, p, wrench, z1, r)``
 (the law, :mod:`kiro_hydraulic.nodes.controller_node`) for a period:
 
 * :class:`LockstepInputs`: keyed by stamp; period k is computed as soon as all five of its inputs are in
@@ -22,7 +22,7 @@ from collections import deque
 import numpy as np
 
 from kiro_hydraulic import topics as T
-from kiro_hydraulic.nodes import inputs
+from kiro_hydraulic.runtime import inputs
 
 MAX_PENDING = 2000
 """Lockstep: periods kept per input while the awaited one cannot complete (a dead node upstream)."""
@@ -322,7 +322,7 @@ class RealtimeInputs(ControllerInputs):
                 self.guard.note(stale.split()[0], "stale")
                 self.node.publish_diag([(1, f"{name}: stale input", f"{stale}: zero valve command", "kiro", [])])
             else:
-                self.node.inner.reset()
+                self.node.sup.reset()
                 self.node.publish_diag([(0, f"{name}: stale input", "inputs fresh", "kiro", [])])
         self.stale = stale
         return stale is None

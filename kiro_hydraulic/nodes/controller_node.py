@@ -17,17 +17,18 @@ joint_states it was computed from.
   ``periods skipped`` on ``kiro_controller: inputs``);
 * valves disabled (``valves_enabled`` false): the law restarts every period (its adaptive estimates
   and integrators cannot wind up while the valves do not act), and goes on from there on enable;
-* sensor fault (nodes/inputs.py, ERROR ``kiro_controller: sensor fault``): the faulty sample's period
+* sensor fault (runtime/inputs.py, ERROR ``kiro_controller: sensor fault``): the faulty sample's period
   uses the last good value (an implausible chamber_pressures too); while a sensor the law reads is faulty
-  (encoders, F/T sensor, chamber pressures: :data:`SENSORS`) the command is zero (valves centred: the
-  cylinders lock where they are) and the law restarts, until that sensor is plausible again; a topic in
+  (encoders, F/T sensor, chamber pressures) the command is zero (valves centred: the cylinders lock where
+  they are) and the law restarts, until that sensor is plausible again; a topic in
   a sensor fault is alive, not stale (realtime: no stale-input WARN, the law runs on its last good value);
 * realtime: its own 1 kHz timer on the steady clock runs the law on the newest data; a tick later
   than one period is a missed deadline (the schedule skips ahead). Sensor-to-command latency = publish
   time − DDS source time of a joint_states sample, at the first command computed from it.
 
 When the law runs and on which samples is :mod:`kiro_hydraulic.nodes.controller_inputs` (one class per
-mode); this module holds the law's side: warm-up, restarts, the output guard and the command.
+mode); what it commands is :class:`kiro_hydraulic.runtime.controller.ControllerSupervisor` (sensor faults, valves
+disabled, the output guard), which the engine runs too; this module is the adapter: warm-up, the command sent.
 """
 
 from __future__ import annotations
@@ -45,11 +46,7 @@ from kiro_hydraulic.nodes.adapter import NodeAdapter
 from kiro_hydraulic.nodes.controller_inputs import MODES
 from kiro_hydraulic.nodes.process import run_main
 from kiro_hydraulic.nodes.qos import ENCODER_CHAIN, NEWEST
-
-SENSORS = (T.JOINT_STATES, T.WRENCH, T.CHAMBER_PRESSURES)
-"""The sensor streams the law reads: a fault on any of them centres the valves (the safe hold's inner half).
-Holding the law on a last good value instead let the arm wander with the law's tracking error, which in
-realtime on this machine is tens of mm per 0.1 s; with the valves centred the tool moved 2-7 mm over a 0.1 s lie."""
+from kiro_hydraulic.runtime.controller import ControllerSupervisor
 
 
 class ControllerNode(NodeAdapter):
@@ -67,6 +64,7 @@ class ControllerNode(NodeAdapter):
         p1, p2 = resting_pressures(arm, hp, q0)  # the plant's initial pressures
         self.inner.step(q0, np.zeros(6), p1, p2, np.zeros(6), q0, np.zeros(6), np.zeros(6))  # warm-up
         self.inner.reset()
+        self.sup = ControllerSupervisor(self.inner)  # the command's policy, which the engine runs too
         self.inputs = MODES[self.mode](self)
         i = self.inputs  # realtime QoS (lockstep: every sample, NodeAdapter.listen)
         self.listen(T.JOINT_STATES, i.on_joint_states, ENCODER_CHAIN)
@@ -89,19 +87,12 @@ class ControllerNode(NodeAdapter):
     # --- the law ---------------------------------------------------------------------------------------
     def compute(self, q, src_ns: int, p, w, z1, r) -> None:
         """u for the period ``self.t_ns`` from its inputs (pressures ``p`` = (P1, P2)), published."""
-        if not self.started or not self.valves_enabled:  # valves disabled: nothing may wind up
-            self.inner.reset()
-            if not self.started:
-                self.mark_started()
-        if any(t in self.guard.faults for t in SENSORS):  # a sensor fault (nodes/inputs.py): centred, law restarted
-            self.inner.reset()
-            self.publish_u(np.zeros(6), src_ns)
-            return
-        u = self.inner.step(q, z1, *p, w, *r)
-        if not np.isfinite(u).all():  # never command a non-finite voltage: centre, restart the law
-            self.guard.note(T.VALVE_COMMAND, "non-finite output")
-            u = np.zeros(6)
-            self.inner.reset()
+        first = not self.started
+        if first:
+            self.mark_started()
+        u, events = self.sup.command(q, z1, p, w, r, self.guard.faults, self.valves_enabled and not first)
+        for e in events:
+            self.guard.note(T.VALVE_COMMAND, e)
         self.publish_u(u, src_ns)
 
     def publish_u(self, u: np.ndarray, src_ns: int) -> None:

@@ -17,7 +17,7 @@ shows it. What the receivers see:
   both modes: the stamps keep the lockstep pairing intact;
 * ``offset``: VALUE is added to every angle [rad] of joint_states, every force component [N] of
   wrench, or every pressure [Pa] of chamber_pressures — a sensor that lies with well-formed messages
-  (the receivers' plausibility checks must catch it: nodes/inputs.py). Both modes.
+  (the receivers' plausibility checks must catch it: runtime/inputs.py). Both modes.
 
 No rclpy here: the wrapper gets the publisher object and the node.
 """
@@ -32,36 +32,7 @@ import numpy as np
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.config import Fault
-
-
-class _Active:
-    def __init__(self, fault: Fault, dt_ns: int):
-        self.f = fault
-        self.start_ns = int(round(fault.start_s * 1e9 / dt_ns)) * dt_ns
-        self.end_ns = None if fault.duration_s is None else self.start_ns + int(round(fault.duration_s * 1e9))
-        self.state = "pending"  # -> "active" -> "ended"
-        self.seen = 0  # messages published while active
-        self.hit = 0  # messages dropped / delayed / replaced
-        self.started_s: float | None = None
-        self.ended_s: float | None = None
-
-    def describe(self) -> str:
-        f = self.f
-        if f.kind == "drop":
-            what = f"{f.value:.0%} of messages dropped"
-        elif f.kind == "delay":
-            what = f"messages delayed {f.value:g} s"
-        elif f.kind == "offset":
-            what = f"{f.value:g} added to every value"
-        else:
-            what = "last value repeated, fresh stamps"
-        until = f"{f.duration_s:g} s" if f.duration_s is not None else "the end of the run"
-        return f"{f.kind} {f.topic} from {f.start_s:g} s for {until}: {what}"
-
-    def summary(self, node: str) -> dict:
-        return {"kind": self.f.kind, "topic": self.f.topic, "node": node, "spec": self.f.text(),
-                "at_s": self.f.start_s, "started_s": self.started_s, "ended_s": self.ended_s,
-                "messages": self.seen, "affected": self.hit}
+from kiro_hydraulic.runtime.faults import ScheduledFault, offset_values
 
 
 class FaultyPublisher:
@@ -72,7 +43,7 @@ class FaultyPublisher:
         self.topic = topic
         self.g = gnode
         self.stamped = stamped
-        self.faults = [_Active(f, gnode.dt_ns) for f in faults]
+        self.faults = [ScheduledFault(f, gnode.dt_ns) for f in faults]
         self.rng = np.random.default_rng([seed, zlib.crc32(topic.encode())])
         self.last: bytes | None = None  # the newest message sent before a freeze
         self.frozen: bytes | None = None
@@ -81,26 +52,21 @@ class FaultyPublisher:
     def __getattr__(self, name):
         return getattr(self._pub, name)
 
-    def _status(self, a: _Active, level: int, what: str):
+    def _status(self, a: ScheduledFault, level: int, what: str):
         return (level, f"{self.g.name}: inject", f"{a.describe()}: {what}", "kiro",
                 [("kind", a.f.kind), ("topic", a.f.topic), ("spec", a.f.text()), ("t_s", f"{self.g.t_ns * 1e-9:.3f}"),
                  ("messages", str(a.seen)), ("affected", str(a.hit))])
 
     def _switch(self, now_ns: int) -> None:
         for a in self.faults:
-            if a.state == "pending" and now_ns >= a.start_ns:
-                a.state, a.started_s = "active", round(now_ns * 1e-9, 6)
+            if a.starts(now_ns):
                 if a.f.kind == "freeze":
                     self.frozen = None
                 self.g.publish_diag([self._status(a, 1, "started")])
-            if a.state == "active" and a.end_ns is not None and now_ns >= a.end_ns:
-                self.end(a, now_ns)
-
-    def end(self, a: _Active, now_ns: int, why: str = "ended") -> None:
-        a.state, a.ended_s = "ended", round(now_ns * 1e-9, 6)
-        if a.f.kind == "delay":
-            self.flush(force=True)
-        self.g.publish_diag([self._status(a, 0, why)])
+            if a.ends(now_ns):
+                if a.f.kind == "delay":
+                    self.flush(force=True)
+                self.g.publish_diag([self._status(a, 0, "ended")])
 
     def publish(self, buf: bytes) -> None:
         self._switch(self.g.t_ns)
@@ -143,8 +109,7 @@ class FaultyPublisher:
         """End of the run: the statuses of faults still active (ended by the run's end)."""
         out = []
         for a in self.faults:
-            if a.state == "active":
-                a.state, a.ended_s = "ended", round(self.g.t_ns * 1e-9, 6)
+            if a.stop(self.g.t_ns):
                 out.append(self._status(a, 0, "ended (end of the run)"))
         return out
 
@@ -153,13 +118,7 @@ def offset_message(topic: str, buf: bytes, value: float) -> bytes:
     """``buf`` (the plant's message) with ``value`` added to its angles (joint_states), forces (wrench) or
     pressures (both chambers), through the topic's decoder and encoder."""
     ns, *values = T.DECODE[topic](buf, finite=False)
-    if topic == T.JOINT_STATES:
-        values[0] = values[0] + value
-    elif topic == T.WRENCH:
-        values[0] = np.concatenate([values[0][:3] + value, values[0][3:]])
-    else:
-        values = [p + value for p in values]
-    return T.ENCODE[topic](ns or 0, *values)
+    return T.ENCODE[topic](ns or 0, *offset_values(topic, values, value))
 
 
 def wrap_publishers(gnode, faults, schemas: dict[str, str], stamped_schemas: tuple[str, ...], seed: int) -> list:

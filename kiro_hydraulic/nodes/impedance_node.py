@@ -8,7 +8,7 @@ every second of sim time, ERROR once a loss is detected); then joint_reference (
 ``effort`` = q̈_d [rad/s²]) stamped t_{k+1}: the stamp is the control period the reference is for
 (the outer loop runs beside the inner loop, one period ahead; r_{−1} = (q0, 0, 0) is sent stamped 0).
 
-Faults: a malformed input is dropped and counted (nodes/inputs.py; lockstep: the awaited period
+Faults: a malformed input is dropped and counted (runtime/inputs.py; lockstep: the awaited period
 t_{k+1} uses the last good value). A non-finite outer-loop output is never sent: the reference is
 held (last good q_d, zero velocity and acceleration) and counted. Realtime, stale input: when one
 of joint_states / wrench is more than ``graph.input_timeout_s`` (sim time) behind the other, each
@@ -31,7 +31,7 @@ the valves are enabled again the loop goes on from there (WARN / OK ``kiro_imped
 node started mid-run (a restart) begins the same way, from the measured pose, and holds until it
 has heard that the valves are enabled (the latched value arrives when discovery completes).
 
-Sensor fault (an implausible joint_states or wrench, nodes/inputs.py: ERROR ``kiro_impedance: sensor
+Sensor fault (an implausible joint_states or wrench, runtime/inputs.py: ERROR ``kiro_impedance: sensor
 fault``): the faulty sample's period is computed with the last good value of that input, and every
 period while the fault lasts holds the measured pose the same way (:meth:`OuterLoop.hold`, task time
 paused), until a plausible sample of the input comes again. A period whose sample was faulty is held
@@ -53,10 +53,11 @@ from kiro_hydraulic import topics as T
 from kiro_hydraulic.control.outer import OuterLoop
 from kiro_hydraulic.model.arm import KiroArm
 from kiro_hydraulic.model.plant import initial_configuration
-from kiro_hydraulic.nodes import inputs
 from kiro_hydraulic.nodes.adapter import NodeAdapter
 from kiro_hydraulic.nodes.live import LiveParams
 from kiro_hydraulic.nodes.process import run_main
+from kiro_hydraulic.runtime import inputs
+from kiro_hydraulic.runtime.impedance import ImpedanceSupervisor
 
 MAX_STEP_OVER = 50
 """Realtime: the most periods a gap is stepped over (50 x ~0.2 ms); a longer gap pauses the task time beyond it."""
@@ -78,23 +79,20 @@ class ImpedanceNode(NodeAdapter):
         self.q0 = initial_configuration(self.cfg, arm)
         self.outer = OuterLoop(self.cfg, arm, self.q0, self.cfg["controller.variant"])
         self.outer.step(0.0, np.zeros(6), self.q0)  # warm-up (first calls are slow); reset at the first period
+        self.sup = ImpedanceSupervisor(self.outer, self.q0, self.dt)  # task time and hold, as the engine runs them
         self.q: dict[int, np.ndarray] = {}
         self.w: dict[int, np.ndarray] = {}
-        self.last_ns = -1
         self.good: dict[str, np.ndarray] = {}
         self.fault_periods: set[int] = set()  # periods [ns] whose joint_states or wrench was a sensor fault (held)
-        self.q_d_good = self.q0.copy()
         self.contact_loss = T.Cadence(self.dt_ns)
         self.input_timeout_ns = int(float(self.cfg["graph.input_timeout_s"]) * 1e9)
         self.newest: dict[str, int] = {}  # newest stamp per input topic [ns]
         self.stale: str | None = None  # realtime: what is stale, while the reference is held
-        self.paused_ns = 0  # task time lost to stale-input holds [ns]
         self.valves_enabled: bool | None = None  # None: not heard yet (the latched value comes on discovery)
         self.mid_run = False  # started after t = 0 (a restart): hold until the valves are known to be enabled
-        self.task_t = 0.0  # task time of the newest period [s]
         self.pass_newest: dict[str, int] = {}  # realtime: the newest stamp per input taken in this pass
         self.stepped_over = 0  # realtime: periods stepped with held inputs, not published (a stall)
-        self.live = LiveParams(self, lambda cfg: self.outer.retune(cfg, self.task_t, dry_run=True))
+        self.live = LiveParams(self, lambda cfg: self.outer.retune(cfg, self.sup.task_t, dry_run=True))
         self.listen(T.JOINT_STATES, self.on_joint_states)
         self.listen(T.WRENCH, self.on_wrench)
         self.listen(T.VALVES_ENABLED, self.on_valves_enabled)
@@ -109,7 +107,7 @@ class ImpedanceNode(NodeAdapter):
             return
         if enabled:
             status = (0, f"{self.name}: valves", "valves enabled: the outer loop goes on from the measured pose; "
-                      f"task time paused {self.paused_ns * 1e-9:.3f} s in all", "kiro", [])
+                      f"task time paused {self.sup.paused_ns * 1e-9:.3f} s in all", "kiro", [])
         else:
             status = (1, f"{self.name}: valves", "valves disabled: the outer loop holds the measured pose, "
                       "task time paused", "kiro", [])
@@ -125,8 +123,8 @@ class ImpedanceNode(NodeAdapter):
     def _take(self, topic: str, store: dict, got) -> None:
         if got is None:  # lockstep: the awaited period uses the last good value; both modes: a sensor fault's
             ns = self.guard.bad.stamp_ns  # period too (and the outer loop holds, see try_step)
-            fault = isinstance(self.guard.bad, inputs.Implausible) and ns is not None and ns > self.last_ns
-            awaited = ns == self.last_ns + self.dt_ns if self.mode == "lockstep" else fault
+            fault = isinstance(self.guard.bad, inputs.Implausible) and ns is not None and ns > self.sup.last_ns
+            awaited = ns == self.sup.last_ns + self.dt_ns if self.mode == "lockstep" else fault
             if not awaited or topic not in self.good or ns in store:
                 return
             self.guard.note(topic, "held")
@@ -151,7 +149,7 @@ class ImpedanceNode(NodeAdapter):
             if both:
                 self.try_step(max(both))
             for topic, ns in sorted(self.pass_newest.items(), key=lambda kv: kv[1]):
-                if ns > self.last_ns:
+                if ns > self.sup.last_ns:
                     self.hold_if_stale(topic, ns)
             self.pass_newest.clear()
         super().after_pass()
@@ -160,7 +158,7 @@ class ImpedanceNode(NodeAdapter):
         """Realtime: the other input is too far behind ``ns``: send the held reference for period ns + dt."""
         other = T.WRENCH if topic == T.JOINT_STATES else T.JOINT_STATES
         behind = ns - self.newest.get(other, -1 << 62)
-        if self.last_ns < 0 or behind <= self.input_timeout_ns:
+        if self.sup.last_ns < 0 or behind <= self.input_timeout_ns:
             return
         for store in (self.q, self.w):  # samples that will never be paired
             for old in [s for s in store if s < ns]:
@@ -170,7 +168,7 @@ class ImpedanceNode(NodeAdapter):
             self.guard.note(other, "stale")
             self.publish_diag([(1, f"{self.name}: stale input", f"{self.stale}: reference held", "kiro", [])])
         self.t_ns = ns
-        self.send(T.JOINT_REFERENCE, ns + self.dt_ns, self.q_d_good, np.zeros(6), np.zeros(6))
+        self.send(T.JOINT_REFERENCE, ns + self.dt_ns, self.sup.q_d_good, np.zeros(6), np.zeros(6))
 
     def try_step(self, ns: int) -> None:
         if ns not in self.q or ns not in self.w:
@@ -178,42 +176,39 @@ class ImpedanceNode(NodeAdapter):
         q, w = self.q.pop(ns), self.w.pop(ns)
         faulty = ns in self.fault_periods
         self.fault_periods = {s for s in self.fault_periods if s > ns}
-        if ns <= self.last_ns:
+        sup = self.sup
+        last_ns = sup.last_ns
+        if ns <= last_ns:
             return
         for old in [s for s in self.q if s < ns] + [s for s in self.w if s < ns]:  # realtime: drop stale halves
             self.q.pop(old, None)
             self.w.pop(old, None)
         self.stats.tick(time.perf_counter())
-        skipped = (ns - self.last_ns) // self.dt_ns - 1 if self.last_ns >= 0 and self.stale is None else 0
+        skipped = (ns - last_ns) // self.dt_ns - 1 if last_ns >= 0 and self.stale is None else 0
         if self.stale is not None:  # realtime: both inputs are back; the task time skips the held gap
-            self.paused_ns += ns - self.last_ns - self.dt_ns
+            sup.pause(ns - last_ns - self.dt_ns)
             self.publish_diag([(0, f"{self.name}: stale input", f"inputs fresh; task time paused "
-                                f"{self.paused_ns * 1e-9:.3f} s in all", "kiro", [])])
+                                f"{sup.paused_ns * 1e-9:.3f} s in all", "kiro", [])])
             self.stale = None
         k = int(round(ns / self.dt_ns))
         # valves disabled (or this node restarted mid-run): hold the measured pose, task time stands still
-        if self.last_ns < 0 and k > 0:
+        if last_ns < 0 and k > 0:
             self.mid_run = True
-        hold = self.valves_enabled is False or (self.mid_run and (self.valves_enabled is None or self.last_ns < 0)) \
+        hold = self.valves_enabled is False or (self.mid_run and (self.valves_enabled is None or last_ns < 0)) \
             or faulty or bool(self.guard.faults.keys() & {T.JOINT_STATES, T.WRENCH})  # a sensor fault: safe hold
-        if hold and self.last_ns >= 0:
-            self.paused_ns += ns - self.last_ns
-        if self.last_ns < 0:
-            self.t_ns = ns
+        t = sup.period(ns, hold)
+        self.t_ns = ns
+        if last_ns < 0:
             self.mark_started()
             if k == 0:
                 self.outer.reset(self.q0)
                 self.send(T.JOINT_REFERENCE, 0, *self.outer.initial_reference())  # r_{-1}
-        self.last_ns = self.t_ns = ns
-        t = self.task_t = k * self.dt - self.paused_ns * 1e-9
         self.live.apply(ns, lambda cfg: self.outer.retune(cfg, t))  # ros2 param set, at this period boundary
         if skipped > 0 and not hold:  # realtime, periods not stepped (a stall): their dt, the inputs held
             t = self.step_over(skipped, t, w, q)
-        q_d, qd_d, qdd_d = self.outer.hold(t, q) if hold else self.outer.step(t, w, q)
-        if not (np.isfinite(q_d).all() and np.isfinite(qd_d).all() and np.isfinite(qdd_d).all()):
-            self.guard.note(T.JOINT_REFERENCE, "non-finite output (reference held)")
-            q_d, qd_d, qdd_d = self.q_d_good, np.zeros(6), np.zeros(6)
-        self.q_d_good = np.asarray(q_d, dtype=float).copy()
+        (q_d, qd_d, qdd_d), events = sup.reference(t, w, q, hold)
+        for e in events:
+            self.guard.note(T.JOINT_REFERENCE, e)
         s = self.outer.state
         self.send(T.EE_POSE_DESIRED, ns, s.x_desired, s.held_orientation)
         self.send(T.EE_POSE_COMMANDED, ns, s.x_ref, s.held_orientation)
@@ -241,8 +236,8 @@ class ImpedanceNode(NodeAdapter):
             self.guard.note(T.JOINT_STATES, "periods stepped over", done)
         if skipped > done:  # the rest of the gap: the task time pauses (its steps would cost the time it lacks)
             self.guard.note(T.JOINT_STATES, "periods paused (not stepped over)", skipped - done)
-            self.paused_ns += (skipped - done) * self.dt_ns
-            t = self.task_t = t - (skipped - done) * self.dt
+            self.sup.pause((skipped - done) * self.dt_ns)
+            t = self.sup.task_t
         return t
 
     def extra_stats(self) -> dict:

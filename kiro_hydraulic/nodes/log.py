@@ -6,7 +6,7 @@ node has loaded): about 4 ms of CPU per line here, 40 ms under a profiler. At re
 that is a 4 ms stall of a 1 kHz loop for every fault, watchdog or counter line. :class:`NodeLog`
 hands the same line to the same rcutils call (console, log file and /rosout alike), with the caller
 taken from ``sys._getframe``: 0.025 ms. No filters (throttle, once): the nodes throttle their
-reports themselves (nodes/inputs.py).
+reports themselves (runtime/inputs.py).
 """
 
 from __future__ import annotations

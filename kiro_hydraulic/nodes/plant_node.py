@@ -36,7 +36,7 @@ first samples). A command beyond ±``hydraulics.valve_voltage_limit_v`` is a fau
 counted, WARN (the controller saturates its output, so it never sends one). Threat model:
 docs/decisions/0011-threat-model.md.
 
-Faults: a malformed valve_command or joint_reference is dropped and counted (nodes/inputs.py): the
+Faults: a malformed valve_command or joint_reference is dropped and counted (runtime/inputs.py): the
 valves keep the last good command until the watchdog centres them (realtime), or the plant waits
 for the good command of the period (lockstep; the controller never sends a malformed one). A
 non-finite plant state ends the run: ERROR on /diagnostics, exit 1.

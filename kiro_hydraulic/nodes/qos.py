@@ -31,7 +31,7 @@ ENCODER_CHAIN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliabili
                            durability=DurabilityPolicy.VOLATILE)
 """The realtime controller's joint_states: like :data:`NEWEST` it acts on the newest sample, but it sees every one.
 
-The encoder rate check (nodes/inputs.py) compares each sample with the last accepted one and allows the
+The encoder rate check (runtime/inputs.py) compares each sample with the last accepted one and allows the
 motion the stamps between them could hold (``sensors.joint_rate_limit_rad_s`` x their gap). A 1-deep reader
 that stalls for 30 ms sees a sample 30 ms after its last one, and then a +30 deg lie is within the allowance:
 it was taken for motion and drove the valves to their limit. With 0.1 s of samples queued, a pass takes them

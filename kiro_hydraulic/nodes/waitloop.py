@@ -257,7 +257,7 @@ class LoopGroup:
                 self._handler[s.handle.pointer] = (s, loop, loop.batch_handlers.get(s.handle), raw)
             self.srvs.extend(loop.node.services)
         # the order of a pass: rclpy's own subscriptions (the /clock of the time source) first -- the inputs'
-        # stamps are checked against the node's clock (nodes/inputs.py), which must be the newest received,
+        # stamps are checked against the node's clock (runtime/inputs.py), which must be the newest received,
         # not the one of before a stall --, then the raw ones in the order they were created
         self._order = sorted((self._handler[s.handle.pointer] for s in self.subs), key=lambda h: h[3])
         for e in self.subs + self.srvs:

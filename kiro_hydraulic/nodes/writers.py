@@ -25,7 +25,7 @@ with the sender's GID (nodes/rcl_take.py) and asks :class:`WriterTrust` what the
   out foreign, or that expires unnamed, goes there rather than nowhere.
 
 Out of scope, and why: ``/clock`` is read by rclpy's own time source (deserialised, no GID; a second
-clock writer is a misconfiguration the stamp checks of nodes/inputs.py bound: a stamp more than
+clock writer is a misconfiguration the stamp checks of runtime/inputs.py bound: a stamp more than
 ``graph.stamp_tolerance_s`` ahead of both the clock and the newest input is dropped); ``/diagnostics``
 has many writers by design (every node, kiro run, a user's tools) and carries reports, not inputs of a
 law; the plant reads it only before period 0, for the start-up handshake.

@@ -18,15 +18,20 @@ number, and both write the same topics (``sink``).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from kiro_hydraulic.config import ConfigError, changed_parameters
+from kiro_hydraulic import topics as T
+from kiro_hydraulic.config import ConfigError, changed_parameters, parse_faults
 from kiro_hydraulic.control.inner import inner_law
 from kiro_hydraulic.control.outer import OuterLoop
 from kiro_hydraulic.model.plant import Measurement, Plant
+from kiro_hydraulic.runtime.controller import ControllerSupervisor
 from kiro_hydraulic.runtime.estimator import EstimatorSupervisor
+from kiro_hydraulic.runtime.faults import MeasurementFaults
+from kiro_hydraulic.runtime.impedance import ImpedanceSupervisor
+from kiro_hydraulic.runtime.inputs import CheckedSensors
 
 
 class Diverged(ConfigError):
@@ -88,9 +93,17 @@ class Engine:
         self.arm = self.plant.arm
         self.dt = self.plant.dt
         self.dt_ns = int(round(self.dt * 1e9))  # the period as the graph stamps it [ns]
-        self.estimator = EstimatorSupervisor(cfg, withhold_frozen=False)  # as the lockstep kiro_estimator
+        # the nodes' supervision, as the lockstep nodes run it (runtime/)
+        self.estimator = EstimatorSupervisor(cfg, withhold_frozen=False)
         self.inner = inner_law(cfg, self.arm, self.plant.hp)
+        self.controller = ControllerSupervisor(self.inner)
         self.outer = OuterLoop(cfg, self.arm, self.plant.q0, self.variant)
+        self.impedance = ImpedanceSupervisor(self.outer, self.plant.q0, self.dt)
+        try:  # graph.inject: the plant's measurements falsified as its node publishes them (kiro sim --inject)
+            self.faults = parse_faults(cfg["graph.inject"])
+            MeasurementFaults(self.faults, self.dt_ns)
+        except ValueError as err:
+            raise ConfigError(f"graph.inject: {err}") from None
         self.n_steps = int(round(float(cfg["scenario.duration_s"]) / self.dt)) + 1
         # compile (or load from numba's cache, ~10 ms each) every kernel of the loop before any timing;
         # run() resets all four
@@ -104,6 +117,14 @@ class Engine:
         ``param_at``: live parameter changes ``[(t_s, {name: value}), ...]``, each applied to the outer
         loop (:meth:`OuterLoop.retune`) at the start of the period t_s [s] (rounded to a period), as
         kiro_impedance applies a ``ros2 param set`` at the period boundary it announces on /diagnostics.
+
+        With ``graph.inject`` (freeze, offset: :class:`~kiro_hydraulic.runtime.faults.MeasurementFaults`) the
+        trace holds the measurements as published (falsified), the laws get them through the nodes' input checks
+        (:class:`~kiro_hydraulic.runtime.inputs.CheckedSensors`), and the info also has ``injections`` (each fault's
+        figures, as kiro run lists them), ``input_events`` (the checks' counts) and ``statuses`` (the sensor-fault
+        statuses, ``[t_s, level, name, message]``). Without faults the checks are left out: a clean measurement
+        passes every one (the lockstep graph reproduces this engine bit for bit, checks and all), and they would
+        cost the engine a third of its speed.
         """
         changes = {}
         cfg = self.cfg
@@ -112,29 +133,49 @@ class Engine:
             changes.setdefault(k, {}).update(values)
         m: Measurement = self.plant.reset()
         self.estimator.reset()
-        self.inner.reset()
+        self.controller.reset()
         self.outer.reset(self.plant.q0)
+        self.impedance.reset()
+        faults = MeasurementFaults(self.faults, self.dt_ns) if self.faults else None
+        checks = CheckedSensors(cfg) if faults else None
         ref = self.outer.initial_reference()  # r_{-1}
         tr = self.trace = Trace(self.n_steps)
         self.steps_done = 0
+        no_faults: frozenset = frozenset()
+        hold = False
         wall0 = time.perf_counter()
         for k in range(self.n_steps):
             t = k * self.dt
-            est, _events = self.estimator.step(k * self.dt_ns, m.q)
-            z0, z1, z2 = est.z0, est.z1, est.z2
-            u = self.inner.step(m.q, z1, m.p1, m.p2, m.wrench, *ref)
+            ns = k * self.dt_ns
+            if faults is None:
+                q, p, w = m.q, (m.p1, m.p2), m.wrench
+                sensor_faults = no_faults
+            else:
+                m = self._published(faults, ns, m)
+                try:
+                    q, p, w, hold = checks.period(ns, m)
+                except ValueError as err:
+                    raise ConfigError(f"graph.inject: {err}") from None
+                sensor_faults = checks.guard.faults
+            est, est_events = self.estimator.step(ns, q)
+            if checks is not None:  # counted as kiro_estimator counts them (a clean run has none)
+                for e in est_events:
+                    if e.kind != "moving again":
+                        checks.guard.note(T.JOINT_STATES, e.kind, int(e.value) if e.kind == "missing" else 1)
+            u, u_events = self.controller.command(q, est.z1, p, w, ref, sensor_faults)
+            t_task = self.impedance.period(ns, hold)
             if k in changes:
                 cfg = cfg.with_overrides(changes[k])
-                self.outer.retune(cfg, t)
-            new_ref = self.outer.step(t, m.wrench, m.q)
-            self.record_period(tr, k, t, m, (z0, z1, z2), ref, u)
+                self.outer.retune(cfg, t_task)
+            new_ref, r_events = self.impedance.reference(t_task, w, q, hold)
+            self.record_period(tr, k, t, m, (est.z0, est.z1, est.z2), ref, u)
             self.steps_done = k + 1
             if sink is not None:
                 sink.record(k, tr)
             if progress is not None and k % 1000 == 0:
                 progress(k, self.n_steps)
             ref = new_ref
-            if not (np.isfinite(u).all() and np.isfinite(new_ref[0]).all()):
+            if u_events or r_events:  # the nodes would centre the valves / hold the reference: here a bad config
                 raise Diverged(self._diverged_text(t, "the control"))
             if k + 1 < self.n_steps:
                 m = self.plant.step(u)
@@ -142,7 +183,22 @@ class Engine:
                     raise Diverged(self._diverged_text(t + self.dt, "the plant"))
         wall = time.perf_counter() - wall0
         sim_time = (self.n_steps - 1) * self.dt
-        return tr, {"sim_time_s": sim_time, "wall_time_s": wall, "realtime_factor": sim_time / wall}
+        info = {"sim_time_s": sim_time, "wall_time_s": wall, "realtime_factor": sim_time / wall}
+        if faults is not None:
+            faults.finish((self.n_steps - 1) * self.dt_ns)
+            info["injections"] = faults.summaries()
+            info["input_events"] = dict(sorted(checks.guard.counts.items()))
+            info["statuses"] = [[round(ns * 1e-9, 6), level, name, msg] for ns, level, name, msg in
+                                checks.reports.statuses if name.endswith(": sensor fault")]
+        return tr, info
+
+    @staticmethod
+    def _published(faults: MeasurementFaults, ns: int, m: Measurement) -> Measurement:
+        """The measurement of period ``ns`` as the plant node publishes it through ``faults``."""
+        q, force = faults.publish(ns, T.JOINT_STATES, [m.q, m.actuator_force])
+        p1, p2 = faults.publish(ns, T.CHAMBER_PRESSURES, [m.p1, m.p2])
+        (w,) = faults.publish(ns, T.WRENCH, [m.wrench])
+        return replace(m, q=q, actuator_force=force, p1=p1, p2=p2, wrench=w)
 
     def _diverged_text(self, t: float, what: str) -> str:
         return (f"{what} diverged at t = {t:.3f} s (NaN or inf in its state): the configuration is beyond what "

@@ -1,5 +1,6 @@
 """Input checks of the nodes: malformed, insane and implausible messages are dropped, counted and
-reported, never used.
+reported, never used. ROS-free: a node's adapter is the :class:`Reporter` its :class:`InputGuard` reports to,
+and the engine runs the same checks on its measurements when it injects faults (:class:`CheckedSensors`).
 
 Every raw message a node takes goes through :meth:`InputGuard.check` before any of its values
 reaches the physics or a control law; it decodes with the topic's decoder in the topic table
@@ -54,6 +55,7 @@ What a node does *instead* of the dropped message (docs/architecture.md, "Faults
 from __future__ import annotations
 
 import time
+from typing import Protocol
 
 import numpy as np
 
@@ -137,15 +139,53 @@ class JointRate:
         self.fault_ns = self.prev = None
 
 
+class Reporter(Protocol):
+    """Whom an :class:`InputGuard` reports to: a node's adapter (nodes/adapter.py) or :class:`Reports` (the engine)."""
+
+    name: str  # the node's name: the statuses are ``<name>: inputs`` and ``<name>: sensor fault``
+    log: object  # .error / .warning / .info (str)
+
+    def clock_ns(self) -> int:
+        """The owner's clock [ns] (sim time) that stamps are checked against."""
+
+    def publish_diag(self, statuses: list) -> None:
+        """Publish ``[(level, name, message, hardware_id, [(key, value), ...]), ...]``."""
+
+
+class _Quiet:
+    def error(self, _msg: str) -> None:
+        pass
+
+    warning = info = error
+
+
+class Reports:
+    """A :class:`Reporter` that keeps what it is told, for a run without ROS (the engine): ``statuses`` =
+    ``[(stamp [ns], level, name, message), ...]``; the clock is ``t_ns``, which the owner sets every period."""
+
+    def __init__(self, name: str):
+        self.name = name
+        self.log = _Quiet()
+        self.t_ns = 0
+        self.statuses: list[tuple[int, int, str, str]] = []
+
+    def clock_ns(self) -> int:
+        return self.t_ns
+
+    def publish_diag(self, statuses: list) -> None:
+        self.statuses += [(self.t_ns, st[0], st[1], st[2]) for st in statuses]
+
+
 class InputGuard:
-    """Counts dropped inputs (and other input events: gaps, holds) of one node; reports them throttled.
+    """Counts dropped inputs (and other input events: gaps, holds) of one node; reports them throttled to its
+    :class:`Reporter` ``gnode``.
 
     With ``cfg`` it also runs the time-sanity and sensor-plausibility checks (module docstring) and keeps
     the sensor-fault state per topic (``faults``: topic -> reason)."""
 
     SENSOR_TOPICS = ("joint_states", "wrench", "chamber_pressures")
 
-    def __init__(self, gnode, period_s: float, cfg=None):
+    def __init__(self, gnode: Reporter, period_s: float, cfg=None):
         self.g = gnode
         self.period = period_s
         self.counts: dict[str, int] = {}
@@ -170,20 +210,21 @@ class InputGuard:
         or None (counted) when the message must not be used; ``self.bad`` = the error."""
         try:
             got = T.DECODE[topic](buf)
-            ns = got[0]
+        except Malformed as err:
+            return self._drop(topic, err)
+        return self.check_values(topic, got)
+
+    def check_values(self, topic: str, got: tuple):
+        """:meth:`check` on a message already decoded, ``got`` = ``(stamp_ns or None, *values)`` (the engine's
+        measurements, which are never bytes): time sanity + plausibility; ``got``, or None (counted)."""
+        ns = got[0]
+        try:
             if ns is not None and self.tolerance_ns is not None:
                 self._check_time(topic, ns)
             if self.bounds is not None and topic in self.SENSOR_TOPICS:
                 self._check_sensor(topic, got)
         except Malformed as err:
-            self.bad = err
-            self.dropped += 1
-            key = f"{topic}: {err.reason}"
-            self._drop_keys.add(key)
-            if isinstance(err, Implausible):
-                self._fault(topic, err)
-            self.note(topic, err.reason)
-            return None
+            return self._drop(topic, err)
         if ns is not None and self.tolerance_ns is not None:
             self.newest[topic] = ns
             self.newest_any = max(self.newest_any, ns)
@@ -192,6 +233,16 @@ class InputGuard:
         if topic in self.faults:
             self._clear(topic, ns)
         return got
+
+    def _drop(self, topic: str, err: Malformed) -> None:
+        """``err``'s message is not used: counted (and a sensor fault, if implausible); None."""
+        self.bad = err
+        self.dropped += 1
+        self._drop_keys.add(f"{topic}: {err.reason}")
+        if isinstance(err, Implausible):
+            self._fault(topic, err)
+        self.note(topic, err.reason)
+        return None
 
     def _check_time(self, topic: str, ns: int) -> None:
         # the reference is the node's clock, or its newest accepted input if that is later: /clock is best effort
@@ -266,3 +317,42 @@ class InputGuard:
         st = self.status()
         self.g.log.warning(f"{st[2]}: " + ", ".join(f"{k} {v}" for k, v in st[4][1:]))
         self.g.publish_diag([st])
+
+
+class CheckedSensors:
+    """The lockstep nodes' checks of each period's sensor samples, without ROS (the engine's, with injected faults).
+
+    One :class:`InputGuard` stands for the estimator's, the controller's and the impedance node's: each of them
+    checks the same samples of a topic in the same order, and a topic's verdicts and fault state depend on that
+    topic's samples only, so theirs agree. A rejected sample is replaced by the last good value of its topic and
+    counted ``held``, as each lockstep node does for the period it awaits."""
+
+    STAMPED = {T.JOINT_STATES: True, T.CHAMBER_PRESSURES: False, T.WRENCH: True}
+
+    def __init__(self, cfg, name: str = "engine"):
+        self.reports = Reports(name)
+        self.guard = InputGuard(self.reports, float(cfg["graph.fault_report_period_s"]), cfg)
+        self.good: dict[str, tuple] = {}
+
+    def period(self, ns: int, m) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], np.ndarray, bool]:
+        """The measurement ``m`` (``model.plant.Measurement``, as published) of period ``ns`` [ns] as the laws get
+        it: angles [rad], pressures (P1, P2) [Pa], wrench [N, N·m], and whether the outer loop holds this period
+        (a faulty joint_states or wrench sample, or a fault on either not yet cleared)."""
+        self.reports.t_ns = ns
+        (q, _force), bad_q = self._take(ns, T.JOINT_STATES, (m.q, m.actuator_force))
+        p, _ = self._take(ns, T.CHAMBER_PRESSURES, (m.p1, m.p2))
+        (w,), bad_w = self._take(ns, T.WRENCH, (m.wrench,))
+        hold = bad_q or bad_w or T.JOINT_STATES in self.guard.faults or T.WRENCH in self.guard.faults
+        return q, p, w, hold
+
+    def _take(self, ns: int, topic: str, values: tuple) -> tuple[tuple, bool]:
+        """(the values the laws use, whether the sample was a sensor fault)."""
+        got = self.guard.check_values(topic, (ns if self.STAMPED[topic] else None, *values))
+        if got is not None:
+            self.good[topic] = got[1:]
+            return got[1:], False
+        if topic not in self.good:
+            raise ValueError(f"{topic} rejected at {ns * 1e-9:.3f} s ({self.guard.bad.reason}) before any good sample: "
+                             "no node can stand in for it (the lockstep graph would wait for it for ever)")
+        self.guard.note(topic, "held")
+        return self.good[topic], isinstance(self.guard.bad, Implausible)
