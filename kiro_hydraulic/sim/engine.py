@@ -124,7 +124,7 @@ class Engine:
         figures, as kiro run lists them), ``input_events`` (the checks' counts) and ``statuses`` (the sensor-fault
         statuses, ``[t_s, level, name, message]``). Without faults the checks are left out: a clean measurement
         passes every one (the lockstep graph reproduces this engine bit for bit, checks and all), and they would
-        cost the engine a third of its speed.
+        cost the engine about a sixth of its speed (docs/decisions/0026).
         """
         changes = {}
         cfg = self.cfg
