@@ -233,3 +233,32 @@ def test_a_lying_sensor_is_held_on_its_last_good_value_and_the_hold_lasts_until_
 def test_a_lie_in_the_first_period_has_no_good_value_to_stand_in_and_is_refused():
     with pytest.raises(ValueError, match="before any good sample"):
         CheckedSensors(CFG).period(0, published(0, force=1e9))
+
+
+# --- the plant's realtime valve watchdog -------------------------------------------------------------------------
+def test_the_valve_watchdog_centres_stale_commands_disables_after_a_long_trip_and_resumes_on_a_fresh_one():
+    from kiro_hydraulic.runtime.plant import ValveWatchdog
+
+    timeout, disable_after = float(CFG["graph.cmd_timeout_s"]), float(CFG["graph.disable_after_s"])
+    w, u = ValveWatchdog(timeout, disable_after), np.full(6, 0.5)
+    log = []
+
+    def period(k, age, cmd=u):
+        out, events = w.command(cmd, age, k * DT)
+        log.append((k, events))
+        return out
+
+    assert not period(0, np.inf, None).any() and log[-1][1] == ["tripped"]  # nothing yet: centred
+    assert np.array_equal(period(1, 0.0), u) and log[-1][1] == ["fresh"]
+    assert np.array_equal(period(2, timeout), u) and log[-1][1] == []  # at the limit: still fresh
+    n_stale = int(np.ceil(disable_after / DT)) + 5
+    outs = [period(3 + j, timeout * 2) for j in range(n_stale)]
+    assert not np.any(outs) and w.trips == 1 + n_stale
+    events = [(k, e) for k, e in log[3:] if e]
+    assert events[0] == (3, ["tripped"]) and events[1][1] == ["disabled"] and len(events) == 2
+    assert (events[1][0] - 3) * DT == pytest.approx(disable_after, abs=DT)  # disabled after disable_after_s
+    assert not w.enabled
+    k = 3 + n_stale
+    assert np.array_equal(period(k, 0.0), u) and log[-1][1] == ["enabled"] and w.resumes == 1 and w.enabled
+    assert not period(k + 1, timeout * 2).any() and log[-1][1] == ["tripped"]  # a short trip: centred, enabled
+    assert np.array_equal(period(k + 2, 0.0), u) and log[-1][1] == ["fresh"] and w.resumes == 1

@@ -20,7 +20,7 @@ joint_reference (only to know the outer loop has finished period k before sim ti
   over the next period unless it is older than ``graph.cmd_timeout_s`` (watchdog: valves centred,
   ERROR on /diagnostics, until fresh commands resume: OK). A trip lasting ``graph.disable_after_s``
   also sets ``valves_enabled`` false (the outer and inner loops then hold the measured pose); the
-  first fresh command sets it true. Command ages are measured from the DDS source timestamp. Behind the
+  first fresh command sets it true (the policy: :class:`kiro_hydraulic.runtime.plant.ValveWatchdog`). Command ages are measured from the DDS source timestamp. Behind the
   wall clock by whole periods (descheduled, an overloaded machine) the plant integrates the periods it
   missed with the command in force (centred once stale) and publishes the present one: physics does not
   wait, and no backlog of periods is run flat out (counted: ``skipped_periods``, missed deadlines).
@@ -58,6 +58,7 @@ from kiro_hydraulic.nodes.join import PEERS
 from kiro_hydraulic.nodes.process import run_main
 from kiro_hydraulic.nodes.qos import NEWEST
 from kiro_hydraulic.nodes.stats import Samples
+from kiro_hydraulic.runtime.plant import ValveWatchdog
 
 TRIPPED_WAIT_S = 0.05
 """Lockstep, valves tripped: the longest wait for the impedance node's answer to a period [s]."""
@@ -188,6 +189,7 @@ class PlantNode(NodeAdapter):
                     self.await_command(time.perf_counter() + wait_s)
                 if self.cmd is not None:
                     tripped = False
+                    self.resumes += 1
                     self.enable_valves(True, time.perf_counter() - start)
             else:
                 self.await_command(start + wait_s)
@@ -230,8 +232,6 @@ class PlantNode(NodeAdapter):
     def enable_valves(self, enabled: bool, age: float) -> None:
         """Publish valves_enabled (latched) and the watchdog status on /diagnostics."""
         self.valves_enabled = enabled
-        if enabled:
-            self.resumes += 1
         self.send(T.VALVES_ENABLED, self.t_ns, enabled)
         self.publish_diag([self.watchdog_status(not enabled, age)])
 
@@ -240,8 +240,7 @@ class PlantNode(NodeAdapter):
         clock by whole periods (the process was descheduled, the machine is overloaded), it integrates the periods
         it missed with the command in force and publishes the present one: the clock never stretches and no
         backlog of periods is published flat out (docs/decisions/0023)."""
-        self._timeout = float(self.cfg["graph.cmd_timeout_s"])
-        self._disable_after = float(self.cfg["graph.disable_after_s"])
+        self.watchdog = ValveWatchdog(float(self.cfg["graph.cmd_timeout_s"]), float(self.cfg["graph.disable_after_s"]))
         # Its inputs are polled, not in the wait set: the command is needed only when the period is stepped (the
         # newest then is the one a wake-up at its arrival would have stored), and the reference not at all in
         # realtime. One wake-up per period instead of one per arrival (three: deadline, command, reference).
@@ -249,7 +248,6 @@ class PlantNode(NodeAdapter):
         self.k = 0
         m = self.plant.reset()
         t0 = time.perf_counter()
-        self._tripped, self._trip_since = False, 0.0
         while self.running:
             deadline = t0 + self.k * self.dt
             while self.running and (now := time.perf_counter()) < deadline:
@@ -284,23 +282,20 @@ class PlantNode(NodeAdapter):
         return m
 
     def command_in_force(self, now: float) -> np.ndarray:
-        """The newest command unless it is older than ``graph.cmd_timeout_s`` (then centred: the valve watchdog,
-        counted per period); trips and resumes reported, the valves disabled after ``graph.disable_after_s``."""
-        age = (time.time_ns() - self.cmd[1]) * 1e-9 if self.cmd is not None else np.inf
+        """The command the valves hold over the next period: the realtime valve watchdog (runtime/plant.py) on the
+        newest command's age (DDS source time against the system clock); its changes reported."""
+        u, src = self.cmd if self.cmd is not None else (None, None)
+        age = ValveWatchdog.age(src, time.time_ns())
         self.ages.append(age)
-        fresh = age <= self._timeout
-        if not fresh:
-            self.watchdog_trips += 1
-        if fresh != (not self._tripped):
-            self._tripped = not fresh
-            self._trip_since = now
-            if fresh and not self.valves_enabled:
-                self.enable_valves(True, age)
+        w = self.watchdog
+        u, events = w.command(u, age, now)
+        self.watchdog_trips, self.resumes = w.trips, w.resumes
+        for e in events:
+            if e in ("enabled", "disabled"):
+                self.enable_valves(e == "enabled", age)
             else:
-                self.publish_diag([self.watchdog_status(self._tripped, age)])
-        elif self._tripped and self.valves_enabled and now - self._trip_since >= self._disable_after:
-            self.enable_valves(False, age)
-        return self.cmd[0] if fresh else np.zeros(6)
+                self.publish_diag([self.watchdog_status(w.tripped, age)])
+        return u
 
     def watchdog_status(self, tripped: bool, age: float):
         counts = [("trips", str(self.watchdog_trips)), ("resumes", str(self.resumes)), ("step", str(self.k)),
