@@ -20,10 +20,11 @@ joint_reference (only to know the outer loop has finished period k before sim ti
   over the next period unless it is older than ``graph.cmd_timeout_s`` (watchdog: valves centred,
   ERROR on /diagnostics, until fresh commands resume: OK). A trip lasting ``graph.disable_after_s``
   also sets ``valves_enabled`` false (the outer and inner loops then hold the measured pose); the
-  first fresh command sets it true (the policy: :class:`kiro_hydraulic.runtime.plant.ValveWatchdog`). Command ages are measured from the DDS source timestamp. Behind the
-  wall clock by whole periods (descheduled, an overloaded machine) the plant integrates the periods it
-  missed with the command in force (centred once stale) and publishes the present one: physics does not
-  wait, and no backlog of periods is run flat out (counted: ``skipped_periods``, missed deadlines).
+  first fresh command sets it true (the policy: :class:`kiro_hydraulic.runtime.plant.ValveWatchdog`).
+  Command ages are measured from the DDS source timestamp. Behind the wall clock by whole periods
+  (descheduled, an overloaded machine) the plant integrates the periods it missed with the command in force
+  (centred once stale) and publishes the present one: physics does not wait, and no backlog of periods is
+  run flat out (counted: ``skipped_periods``, missed deadlines).
 
 ``valves_enabled`` (transient local) is published true at start-up.
 
