@@ -403,19 +403,30 @@ def fault_free(busy, length: float, start: float, end: float) -> dict[str, tuple
             if not any(lo < a + length - 1e-9 and a + 1e-9 < hi for lo, hi in busy)}
 
 
+def joint_references(msgs) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """(stamp [ns], q̇_d, q̈_d) of every decodable joint_reference in the bag (the fuzz sent on it is not)."""
+    out = []
+    for buf in msgs[T.JOINT_REFERENCE]:
+        try:
+            ns, _q, qd, qdd = T.DECODE[T.JOINT_REFERENCE](buf)
+        except wire.Malformed:
+            continue
+        out.append((ns, qd, qdd))
+    return out
+
+
+def cfg_dt_ns(cfg) -> int:
+    return int(round(float(cfg["plant.dt_s"]) * 1e9))
+
+
 def check_holds(msgs, windows=FAULTS) -> int:
     """Every joint reference the impedance node sent for a period of a sensor fault (stamped t + dt for period t,
     t in [a, a + d)) is a hold: zero velocity and acceleration, whatever the machine's timing. Returns how many.
     (The bag also holds the fuzz sent on joint_reference: undecodable, or stamped long before the faults.)"""
-    refs = []
-    for buf in msgs[T.JOINT_REFERENCE]:
-        try:
-            refs.append(T.DECODE[T.JOINT_REFERENCE](buf))
-        except wire.Malformed:
-            pass
+    refs = joint_references(msgs)
     n = 0
     for name, (a, d) in windows.items():
-        for ns, _q, qd, qdd in refs:
+        for ns, qd, qdd in refs:
             if a * NS < ns <= (a + d) * NS + 1:
                 assert not qd.any() and not qdd.any(), (name, ns, qd, qdd)
                 n += 1
@@ -462,15 +473,19 @@ def test_realtime_graph_holds_against_lying_sensors_bad_stamps_and_a_rogue_write
                       if lv == 2 and name.endswith(": realtime") and "demoted" in _m})
     print("realtime: demoted", demoted or "none")
     assert n_held > 0 or "kiro_impedance" in demoted
-    # The workspace box bounds what the graph commands: every x_ref the impedance node handed to IK (the lies
-    # included) lies in it. The tool itself follows x_ref only as well as the inner loop keeps its rate: on an
-    # overloaded machine (CI once: the plant demoted, the watchdog centring 2357 of 4101 steps) the arm swung
-    # 274 mm in a fault-free 0.1 s and left the box by 94 mm in y with no lie near. So the tool's excursion is
-    # printed; the lies' own effect on the tool is judged above against the run's fault-free windows.
+    # The workspace box bounds what the graph commands: every x_ref the impedance node computed (the lies
+    # included) lies in it. A hold is not computed: it takes the measured tool pose as x_ref (OuterLoop.hold), and
+    # the step after it clamps x_ref back onto the box. The tool itself follows x_ref only as well as the inner
+    # loop keeps its rate: on an overloaded machine (CI once: the plant demoted, the watchdog centring 2357 of 4101
+    # steps) the arm swung 274 mm in a fault-free 0.1 s and left the box by 94 mm in y with no lie near, and a
+    # fresh-clone run (the plant demoted, 3080 of 4101 periods skipped) held it at y 0.36-0.38 m. So the tool's
+    # excursion is printed; the lies' own effect on the tool is judged above against the fault-free windows.
     lo = np.asarray(cfg["impedance.workspace_min_mm"]) * 1e-3
     hi = np.asarray(cfg["impedance.workspace_max_mm"]) * 1e-3
     tc, xc = poses(msgs[T.EE_POSE_COMMANDED])
-    assert len(tc) > 0 and ((xc >= lo - 1e-9) & (xc <= hi + 1e-9)).all(), (xc.min(0), xc.max(0))
+    holds = {ns - cfg_dt_ns(cfg) for ns, qd, qdd in joint_references(msgs) if not qd.any() and not qdd.any()}
+    outside = [(s, x) for s, x in zip(tc, xc, strict=True) if not ((x >= lo - 1e-9) & (x <= hi + 1e-9)).all()]
+    assert len(tc) > 0 and all(s in holds for s, _x in outside), [(s, x) for s, x in outside if s not in holds]
     late = t > 1.0 * NS
     out_mm = np.maximum(np.maximum(lo - x[late], x[late] - hi), 0.0).max(0) * 1e3
     print("realtime: the tool beyond the workspace box after 1 s, per axis [mm]:", np.round(out_mm, 1))
