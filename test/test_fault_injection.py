@@ -120,8 +120,9 @@ def test_delay_holds_messages_back_in_order_and_the_receiver_sees_their_age(tmp_
     inj = injection(result, "kiro_plant")
     sent = published(msgs, T.JOINT_STATES)
     assert inj["affected"] == inj["messages"] == np.sum((sent >= 1000 * MS) & (sent < 2000 * MS))
-    # delayed, not lost: every wrench is in the bag, in the order sent
-    w = [(t, wire.stamp_ns(b)) for t, b in msgs[T.WRENCH]]
+    # delayed, not lost: every wrench is in the bag, in the order sent (by log time, the reception time: the bag's
+    # write order puts a sample whose writer discovery had not named yet after newer ones, nodes/writers.py)
+    w = sorted(((t, wire.stamp_ns(b)) for t, b in msgs[T.WRENCH]))
     stamps = [s for _, s in w]
     assert stamps == list(sent)
     # the age the receiver sees: the wrench arrived that long after the joint_states of the same stamp
@@ -149,9 +150,12 @@ def test_freeze_repeats_the_last_angles_with_fresh_stamps_and_the_estimator_with
     result, msgs = run(tmp_path, spec)
     sent = published(msgs, T.WRENCH)
     assert injection(result, "kiro_plant")["affected"] == np.sum((sent >= 1000 * MS) & (sent < 1500 * MS))
-    rows = [wire.joint_state(b) for _, b in msgs[T.JOINT_STATES]]
+    # by stamp: the bag is in the order written, and the recorder writes a sample of a writer its discovery had not
+    # named yet when it is named (nodes/writers.py), after newer ones (its log time is still its reception time:
+    # a fresh clone's bag began 6, 7, 0, 1, 2, 4, 5 ms, log times alike)
+    rows = sorted((wire.joint_state(b) for _, b in msgs[T.JOINT_STATES]), key=lambda r: r[0])
     stamps = np.array([r[0] for r in rows])
-    assert list(stamps) == list(sent)  # stamps advance with every published period
+    assert list(stamps) == list(sent)  # stamps advance with every published period, each once
     q = np.array([r[1] for r in rows])
 
     def between(a_ms, b_ms):
@@ -174,7 +178,7 @@ def test_freeze_in_lockstep_repeats_the_angles_and_the_graph_still_steps_every_p
     spec = "freeze:joint_states@0.2:0.2"
     result, msgs = run(tmp_path, spec, mode="lockstep", duration=0.6)
     assert result["timing"]["kiro_plant"]["steps"] == 601
-    rows = [wire.joint_state(b) for _, b in msgs[T.JOINT_STATES]]
+    rows = sorted((wire.joint_state(b) for _, b in msgs[T.JOINT_STATES]), key=lambda r: r[0])  # (see above)
     assert [r[0] for r in rows] == [k * MS for k in range(601)]
     q = np.array([r[1] for r in rows])
     assert not np.all(np.diff(q[100:200], axis=0) == 0, axis=1).any()  # moving before the freeze
