@@ -86,12 +86,16 @@ def test_drop_withholds_about_the_fraction_and_the_estimator_counts_every_missin
     assert inj["messages"] == window  # stamps 1.000 .. 3.000 s the plant published
     assert window >= 2001 - result["timing"]["kiro_plant"]["skipped_periods"]
     dropped = inj["affected"]
-    assert 0.25 < dropped / inj["messages"] < 0.35
+    # each message is dropped with probability 0.3 (seeded, but how many the plant publishes depends on the
+    # machine: behind the wall clock it publishes only the present period). Within 5 binomial sigmas: +-0.05 at the
+    # 2001 messages of a run that keeps up, +-0.09 at the 645 of an overloaded fresh-clone run (156 dropped, 0.242)
+    tol = 5 * np.sqrt(0.3 * 0.7 / inj["messages"])
+    assert abs(dropped / inj["messages"] - 0.3) < tol, (dropped, inj["messages"], tol)
     stamps = np.array([wire.stamp_ns(b) for _, b in msgs[T.JOINT_STATES]])
     assert np.sum(stamps < 1000 * MS) == np.sum(sent < 1000 * MS)  # nothing dropped before T
     # the bag lacks exactly what was dropped (the recorder itself loses nothing)
     assert len(stamps) == len(sent) - dropped
-    assert 0.65 < np.sum(stamps >= 1000 * MS) / window < 0.75
+    assert abs(np.sum(stamps >= 1000 * MS) / window - 0.7) < tol
     # the receiver: the estimator's last inputs report counts every missing period. It estimates every period
     # it received (its estimates carry the stamps), so what it missed is known from the bag: the dropped ones,
     # and on a machine where the graph needs more CPU than there is, what it lost itself by lagging more than
