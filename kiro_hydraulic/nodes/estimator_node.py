@@ -94,7 +94,7 @@ class EstimatorNode(NodeAdapter):
             self.publish_diag([(0, f"{self.name}: frozen sensor", "joint_states moving again: "
                                 "differentiator restarted", "kiro", [])])
             return
-        self.guard.note(T.JOINT_STATES, e.kind, int(e.value) if e.kind == "missing" else 1)
+        self.guard.note(T.JOINT_STATES, e.kind, e.count)
         if e.kind == "frozen":
             held = "estimates withheld" if self.mode == "realtime" else "estimates go on (lockstep)"
             self.publish_diag([(1, f"{self.name}: frozen sensor", f"joint_states unchanged for {e.value:.0f} ms "

@@ -32,6 +32,12 @@ class Event(NamedTuple):
     kind: str
     value: float = 1
 
+    @property
+    def count(self) -> int:
+        """How much it adds to the node's ``joint_states: <kind>`` count: the periods of ``missing``, 1 for the
+        others, 0 for ``moving again`` (an end, not an event of the stream)."""
+        return 0 if self.kind == "moving again" else int(self.value) if self.kind == "missing" else 1
+
 
 class Estimate(NamedTuple):
     """The SOED's output for the measurement stamped ``ns`` [ns]: z0 [rad], z1 [rad/s], z2 [rad/s²]."""

@@ -101,7 +101,6 @@ class MeasurementFaults:
         self.by_topic = {t: fs for t, fs in self.by_topic.items() if fs}
         self.last: dict[str, list] = {}  # topic -> the values last published outside a freeze
         self.frozen: dict[str, list | None] = {}
-        self.events: list[tuple[int, str, ScheduledFault]] = []  # (stamp [ns], "started" | "ended", fault)
 
     def publish(self, ns: int, topic: str, values: list) -> list:
         """The values published for period ``ns`` [ns] on ``topic`` in place of the measured ``values``."""
@@ -109,12 +108,9 @@ class MeasurementFaults:
         if not faults:
             return values
         for a in faults:
-            if a.starts(ns):
-                self.events.append((ns, "started", a))
-                if a.f.kind == "freeze":
-                    self.frozen[topic] = None
-            if a.ends(ns):
-                self.events.append((ns, "ended", a))
+            if a.starts(ns) and a.f.kind == "freeze":
+                self.frozen[topic] = None
+            a.ends(ns)
         freezing = False
         for a in faults:
             if a.state != "active":
@@ -136,8 +132,7 @@ class MeasurementFaults:
         """The run's last period was ``ns`` [ns]: the faults still on end with it."""
         for fs in self.by_topic.values():
             for a in fs:
-                if a.stop(ns):
-                    self.events.append((ns, "ended (end of the run)", a))
+                a.stop(ns)
 
     def summaries(self) -> list[dict]:
         """Each fault's figures, as ``kiro run`` lists the plant's (``injections``)."""

@@ -160,8 +160,8 @@ class Engine:
             est, est_events = self.estimator.step(ns, q)
             if checks is not None:  # counted as kiro_estimator counts them (a clean run has none)
                 for e in est_events:
-                    if e.kind != "moving again":
-                        checks.guard.note(T.JOINT_STATES, e.kind, int(e.value) if e.kind == "missing" else 1)
+                    if e.count:
+                        checks.guard.note(T.JOINT_STATES, e.kind, e.count)
             u, u_events = self.controller.command(q, est.z1, p, w, ref, sensor_faults)
             t_task = self.impedance.period(ns, hold)
             if k in changes:
