@@ -21,7 +21,7 @@
    processes, detection lag; then the engine's RTF (case 1 with its bag) measured in the same run;
 5. ``--modes steady``: the steady CPU of the realtime graph and of the engine (kiro sim, case 1 with its bag), each
    the slope of its processes' CPU (kiro run's own included) between a 3 s and a 13 s run, in alternating pairs,
-   and their ratio;
+   and their ratio; with ``--unrecorded`` each pair also runs the graph without the recorder (what recording costs);
 6. ``--slowdown F`` (with any of the above): every node's loop thread spends F times its own CPU again after each
    pass (``KIRO_BENCH_SLOWDOWN``, nodes/waitloop.py): F = 1 emulates a slow hour of this machine (half the speed)
    when none comes.
@@ -99,9 +99,10 @@ def ring(kind: str, n: int = 4, cycles: int = 3000) -> float:
 
 
 def graph(mode: str, duration: float, tmp: Path, tag: str, layout: str, rt_enabled: bool = True,
-          extra: dict | None = None, transport: str = "shm") -> dict:
-    """One run as `kiro run` does it (recording on); adds the CPU of all its processes [core-s per sim s]."""
-    recorder = recorder_available()
+          extra: dict | None = None, transport: str = "shm", record: bool = True) -> dict:
+    """One run as `kiro run` does it (recording on unless ``record`` is false); adds the CPU of all its processes
+    [core-s per sim s]."""
+    recorder = record and recorder_available()
     overrides = graph_overrides({"scenario.duration_s": duration}, "tank", mode, recorder)
     overrides["rt.enabled"] = rt_enabled and mode == "realtime"
     overrides.update(extra or {})
@@ -164,12 +165,21 @@ def steady(a, tmp: Path, layout: str) -> None:
     the slope of all their processes' CPU between a short and a long run, so that start-up and shutdown cancel.
     Graph and engine alternate in pairs; the ratio is taken pair by pair."""
     short, long_ = STEADY_S
-    graph_slope, engine_slope, ratios, rtfs, hz = [], [], [], [], []
+    graph_slope, engine_slope, ratios, rtfs, hz, bare_slope = [], [], [], [], [], []
+
+    def slope(runs: dict) -> float:
+        return (runs[long_]["cpu_per_sim_s"] * long_ - runs[short]["cpu_per_sim_s"] * short) / (long_ - short)
+
     for i in range(a.runs):
         g = {d: graph("realtime", d, tmp, f"steady_{layout}_{i}_{d:g}", layout, transport=a.transport)
              for d in (short, long_)}
+        if a.unrecorded:  # the same graph without the recorder, in the same pair
+            bare = {d: graph("realtime", d, tmp, f"steady_bare_{layout}_{i}_{d:g}", layout, transport=a.transport,
+                             record=False) for d in (short, long_)}
+            bare_slope.append(slope(bare))
+            print(f"  steady {layout} pair {i}: graph without recording {bare_slope[-1]:.3f} core-s/sim-s", flush=True)
         e = {d: engine_cpu(tmp, d) for d in (short, long_)}
-        gs = (g[long_]["cpu_per_sim_s"] * long_ - g[short]["cpu_per_sim_s"] * short) / (long_ - short)
+        gs = slope(g)
         es = (e[long_][0] - e[short][0]) / (long_ - short)
         c = g[long_]["timing"]["kiro_controller"]
         graph_slope.append(gs)
@@ -184,6 +194,10 @@ def steady(a, tmp: Path, layout: str) -> None:
           f"{med(graph_slope):.3f}, engine median {med(engine_slope):.3f} core-s per sim s, ratio median "
           f"{med(ratios):.2f} (pairs: {', '.join(f'{r:.2f}' for r in ratios)}); engine RTF median {med(rtfs):.2f}; "
           f"controller median {med(hz):.0f} Hz", flush=True)
+    if bare_slope:
+        print(f"steady CPU {layout} without recording: median {med(bare_slope):.3f} core-s per sim s (pairs: "
+              f"{', '.join(f'{b:.3f}' for b in bare_slope)}); recording costs {med(graph_slope) - med(bare_slope):.3f}",
+              flush=True)
 
 
 STEADY_S = (3.0, 13.0)
@@ -378,6 +392,8 @@ def main() -> int:
                     "param, busyN, none (module docstring)")
     ap.add_argument("--variants", default="", help="headroom A/B: ';'-separated sets of NAME=VALUE[,NAME=VALUE] "
                     "schema overrides, alternated run by run (e.g. 'rt.threads=all;rt.threads=data')")
+    ap.add_argument("--unrecorded", action="store_true", help="steady: each pair also runs the graph without "
+                    "the recorder (what recording costs the graph)")
     ap.add_argument("--slowdown", type=float, default=0.0, help="every node's loop spends F x its CPU again (an "
                     "emulated slow hour: 1)")
     a = ap.parse_args()
