@@ -389,8 +389,8 @@ def test_realtime_latency_is_counted_once_per_encoder_sample_at_its_first_comman
     """Ticks that find no new joint_states reuse the last sample and send a command each, but add no
     sensor-to-command latency (else the ticks after the plant stops would read as 1-100 ms latencies);
     each new sample adds one, its wall age at that first command."""
-    from kiro_hydraulic.nodes import controller_inputs
     from kiro_hydraulic.nodes.controller_node import ControllerNode
+    from kiro_hydraulic.runtime import controller_inputs
 
     monkeypatch.setattr(controller_inputs, "STALE_S", 600.0)  # a stalled test process must not read as run end
     node = ControllerNode(["--ros-args", "-p", "graph.mode:=realtime"])

@@ -26,7 +26,7 @@ joint_states it was computed from.
   than one period is a missed deadline (the schedule skips ahead). Sensor-to-command latency = publish
   time − DDS source time of a joint_states sample, at the first command computed from it.
 
-When the law runs and on which samples is :mod:`kiro_hydraulic.nodes.controller_inputs` (one class per
+When the law runs and on which samples is :mod:`kiro_hydraulic.runtime.controller_inputs` (one class per
 mode); what it commands is :class:`kiro_hydraulic.runtime.controller.ControllerSupervisor` (sensor faults, valves
 disabled, the output guard), which the engine runs too; this module is the adapter: warm-up, the command sent.
 """
@@ -43,10 +43,10 @@ from kiro_hydraulic.model.arm import KiroArm
 from kiro_hydraulic.model.hydraulics import HydraulicParams
 from kiro_hydraulic.model.plant import initial_configuration, resting_pressures
 from kiro_hydraulic.nodes.adapter import NodeAdapter
-from kiro_hydraulic.nodes.controller_inputs import MODES
 from kiro_hydraulic.nodes.process import run_main
 from kiro_hydraulic.nodes.qos import ENCODER_CHAIN, NEWEST
 from kiro_hydraulic.runtime.controller import ControllerSupervisor
+from kiro_hydraulic.runtime.controller_inputs import MODES
 
 
 class ControllerNode(NodeAdapter):
@@ -103,6 +103,9 @@ class ControllerNode(NodeAdapter):
         if src_ns != self.latency_src_ns:
             self.latency_src_ns = src_ns
             self.stats.latencies.append((time.time_ns() - src_ns) * 1e-9)
+
+    def poll(self) -> None:
+        self.loop.poll()
 
     def timeout(self) -> float:
         return self.inputs.timeout()

@@ -12,7 +12,7 @@
   integrators cannot wind up while the valves do not act, and goes on from there on enable.
 
 Which samples a period gets (lockstep pairing by stamp, the realtime tick, the last good value standing in for a
-faulty sample) is the caller's: kiro_controller (nodes/controller_inputs.py) or the engine.
+faulty sample) is the caller's: kiro_controller (runtime/controller_inputs.py) or the engine.
 """
 
 from __future__ import annotations

@@ -1,8 +1,10 @@
-"""kiro_controller's input handling: when the law runs, and on which samples. One class per clock mode.
+"""kiro_controller's input handling, ROS-free: when the law runs, and on which samples. One class per clock mode.
 
-Both take joint_states, chamber_pressures, wrench, joint_states_estimated and joint_reference through the
-node's :class:`~kiro_hydraulic.runtime.inputs.InputGuard` and call ``node.compute(q, src_ns, p, wrench, z1, r)``
-(the law, :mod:`kiro_hydraulic.nodes.controller_node`) for a period:
+Both take joint_states, chamber_pressures, wrench, joint_states_estimated and joint_reference (the bytes, and the
+DDS sample info's ``source_timestamp``) through the host's :class:`~kiro_hydraulic.runtime.inputs.InputGuard` and
+call ``host.compute(q, src_ns, p, wrench, z1, r)`` for a period; the host (:class:`ControllerHost`: kiro_controller,
+nodes/controller_node.py, or a test) owns the wire, the law's policy (``host.sup``,
+:class:`~kiro_hydraulic.runtime.controller.ControllerSupervisor`) and the reports:
 
 * :class:`LockstepInputs`: keyed by stamp; period k is computed as soon as all five of its inputs are in
   (its chamber_pressures are the first sent after its joint_states, by DDS source time). A malformed input
@@ -18,6 +20,7 @@ from __future__ import annotations
 import itertools
 import time
 from collections import deque
+from typing import Protocol
 
 import numpy as np
 
@@ -32,11 +35,41 @@ STALE_S = 0.1
 """Realtime: newest joint_states older than this [s] means the plant has stopped; the timer idles."""
 
 
-class ControllerInputs:
-    """What both modes share: the checked inputs, per topic, and the handlers the node subscribes."""
+class ControllerHost(Protocol):
+    """What the input handling needs of its node: the checks, the law, the timing, the reports."""
 
-    def __init__(self, node):
+    name: str
+    cfg: object  # the parameter schema's values (``graph.estimate_fallback_s``, ``graph.input_timeout_s``)
+    dt: float  # [s]
+    dt_ns: int
+    t_ns: int  # the period being computed [ns] (set here)
+    guard: inputs.InputGuard
+    sup: object  # ControllerSupervisor: ``reset()`` when stale inputs are fresh again
+    stats: object  # nodes/stats.py TimingStats: ``tick(now_s)``, ``missed``
+
+    def compute(self, q, src_ns: int, p, w, z1, r) -> None:
+        """The law on one period's inputs; the command sent."""
+
+    def publish_u(self, u: np.ndarray, src_ns: int) -> None:
+        """Send the command ``u`` [V] for period ``t_ns``."""
+
+    def report_status(self, level: int, name: str, message: str, values: list) -> None:
+        """One status on /diagnostics (and the log)."""
+
+    def housekeeping(self) -> None:
+        """The node's periodic reports."""
+
+    def poll(self) -> None:
+        """Take every input queued since the last poll (realtime: they are not in the wait set)."""
+
+
+class ControllerInputs:
+    """What both modes share: the checked inputs, per topic, and the handlers the node subscribes.
+    ``clock``: the monotonic clock [s] of the timeouts (``time.monotonic``; a test's own)."""
+
+    def __init__(self, node: ControllerHost, clock=time.monotonic):
         self.node = node
+        self.clock = clock
         self.guard = node.guard
         self.dt, self.dt_ns = node.dt, node.dt_ns
         self.q: dict[int, tuple[np.ndarray, int]] = {}  # stamp -> (angles, DDS source time [ns])
@@ -66,7 +99,7 @@ class ControllerInputs:
             p = got[1:]  # (P1, P2)
         self.p_good = p
         self.put_pressures(info["source_timestamp"], p)
-        self.p_wall = time.monotonic()
+        self.p_wall = self.clock()
         self.arrived()
 
     def on_wrench(self, buf: bytes, _info) -> None:
@@ -119,8 +152,8 @@ class ControllerInputs:
 class LockstepInputs(ControllerInputs):
     """Period k is computed once all of its inputs are in (see the module docstring)."""
 
-    def __init__(self, node):
-        super().__init__(node)
+    def __init__(self, node: ControllerHost, clock=time.monotonic):
+        super().__init__(node, clock)
         self.k = 0  # the awaited period
         self.fallback_s = float(node.cfg["graph.estimate_fallback_s"])
         self.no_estimate = False  # running on backward differences (estimator missing)
@@ -154,8 +187,7 @@ class LockstepInputs(ControllerInputs):
         if self.no_estimate and ns >= (self.k - 1) * self.dt_ns:
             self.no_estimate = False
             step = ns // self.dt_ns
-            self.node.publish_diag([(0, f"{self.node.name}: estimate", f"estimates back at step {step}", "kiro", [])])
-            self.node.log.info(f"estimates back at step {step}")
+            self.node.report_status(0, f"{self.node.name}: estimate", f"estimates back at step {step}", [])
 
     def try_step(self) -> None:
         """Compute the awaited period once all its inputs are in (the newest complete one, if the awaited one
@@ -165,9 +197,9 @@ class LockstepInputs(ControllerInputs):
         if not self.complete(ns, with_estimate=False):
             return
         if ns not in self.z and not self.no_estimate:
-            self.waiting_since = self.waiting_since or time.monotonic()
+            self.waiting_since = self.waiting_since or self.clock()
             return
-        self.node.stats.tick(time.perf_counter())
+        self.node.stats.tick(self.clock())
         (q, src), w, r = self.q.pop(ns), self.w.pop(ns), self.r.pop(ns)
         z1 = self.z.pop(ns) if ns in self.z else self.backward_difference(q)
         self.node.t_ns = ns
@@ -215,13 +247,12 @@ class LockstepInputs(ControllerInputs):
 
     def check_estimate_wait(self) -> None:
         """The awaited period has waited too long for its estimate only -> run without it."""
-        if self.no_estimate or self.waiting_since is None or time.monotonic() - self.waiting_since < self.fallback_s:
+        if self.no_estimate or self.waiting_since is None or self.clock() - self.waiting_since < self.fallback_s:
             return
         self.no_estimate = True
         self.guard.note(T.ESTIMATED, "missing")
         msg = f"no estimate for step {self.k} within {self.fallback_s} s: backward-difference velocity"
-        self.node.publish_diag([(1, f"{self.node.name}: estimate", msg, "kiro", [])])
-        self.node.log.warning(msg)
+        self.node.report_status(1, f"{self.node.name}: estimate", msg, [])
         self.try_step()
 
     def timeout(self) -> float:
@@ -236,8 +267,8 @@ class LockstepInputs(ControllerInputs):
 class RealtimeInputs(ControllerInputs):
     """The law on the newest samples at the node's own 1 kHz ticks (see the module docstring)."""
 
-    def __init__(self, node):
-        super().__init__(node)
+    def __init__(self, node: ControllerHost, clock=time.monotonic):
+        super().__init__(node, clock)
         self.input_timeout = float(node.cfg["graph.input_timeout_s"])
         self.stale: str | None = None  # the stale input, while the command is held at zero
         self.next_tick: float | None = None
@@ -256,15 +287,15 @@ class RealtimeInputs(ControllerInputs):
     def timeout(self) -> float:
         if self.next_tick is None:
             return self.dt  # waiting for the first inputs, which are polled
-        return max(0.0, self.next_tick - time.perf_counter())
+        return max(0.0, self.next_tick - self.clock())
 
     def after_pass(self) -> None:
         """The 1 kHz tick, when due: take what arrived since the last one (the inputs are polled, not waited
         for: one wake-up per period), then the law on the newest data."""
         node = self.node
-        now = time.perf_counter()
+        now = self.clock()
         if self.next_tick is None or now >= self.next_tick:
-            node.loop.poll()
+            node.poll()
         if self.next_tick is None:
             if not (self.q and self.w and self.z and self.r and self.p):
                 self.report_missing(now)
@@ -299,8 +330,7 @@ class RealtimeInputs(ControllerInputs):
         missing = [t for t, st in ((T.JOINT_STATES, self.q), (T.WRENCH, self.w), (T.ESTIMATED, self.z),
                                    (T.JOINT_REFERENCE, self.r), (T.CHAMBER_PRESSURES, self.p)) if not st]
         msg = f"no {', '.join(missing)} after 2 s: not started"
-        self.node.publish_diag([(1, f"{self.node.name}: inputs missing", msg, "kiro", [])])
-        self.node.log.warning(msg)
+        self.node.report_status(1, f"{self.node.name}: inputs missing", msg, [])
 
     def check_fresh(self) -> bool:
         """All inputs recent? On a change: /diagnostics WARN (stale) / OK, and the law restarts.
@@ -314,16 +344,16 @@ class RealtimeInputs(ControllerInputs):
             if age > lim and topic not in self.guard.faults:
                 stale = f"{topic} {age * 1e-6:.1f} ms behind joint_states"
                 break
-        if stale is None and time.monotonic() - self.p_wall > self.input_timeout:
-            stale = f"{T.CHAMBER_PRESSURES} {(time.monotonic() - self.p_wall) * 1e3:.1f} ms old"
+        if stale is None and self.clock() - self.p_wall > self.input_timeout:
+            stale = f"{T.CHAMBER_PRESSURES} {(self.clock() - self.p_wall) * 1e3:.1f} ms old"
         name = self.node.name
         if (stale is None) != (self.stale is None):
             if stale is not None:
                 self.guard.note(stale.split()[0], "stale")
-                self.node.publish_diag([(1, f"{name}: stale input", f"{stale}: zero valve command", "kiro", [])])
+                self.node.report_status(1, f"{name}: stale input", f"{stale}: zero valve command", [])
             else:
                 self.node.sup.reset()
-                self.node.publish_diag([(0, f"{name}: stale input", "inputs fresh", "kiro", [])])
+                self.node.report_status(0, f"{name}: stale input", "inputs fresh", [])
         self.stale = stale
         return stale is None
 
