@@ -5,7 +5,8 @@ rate and QoS, and holds its encoder and its decoder: the engine's recording (sim
 publishing node (``NodeAdapter.send``) make every message with the encoder, the reading nodes
 (``InputGuard.check``) and the bag readers (``sim.recording.load_signals``) read it with the decoder;
 the nodes' publishers take their QoS from the row and the join handshake waits for its readers
-(docs/architecture.md, "One graph description").
+(docs/architecture.md, "One graph description"). :data:`PERIOD` says which system reads and writes which topic
+at which period offset, in the order the engine steps them.
 
 Names are relative (a namespace or remap moves the whole graph) except ``/clock``,
 ``/diagnostics`` and ``/parameter_events``, which ROS tools expect at the root. Units are SI
@@ -270,6 +271,45 @@ def published_by(node: str) -> tuple[str, ...]:
 def readers(topic: str) -> tuple[str, ...]:
     """The graph nodes that read ``topic`` (none for an unknown topic)."""
     return BY_NAME[topic].readers if topic in BY_NAME else ()
+
+
+@dataclass(frozen=True)
+class Step:
+    """One system's work in period k (t_k = k·dt): the samples it reads and those it writes, each as ``(topic,
+    offset)``: the sample stamped t_{k+offset}."""
+
+    system: str
+    reads: tuple[tuple[str, int], ...] = ()
+    writes: tuple[tuple[str, int], ...] = ()
+
+
+PERIOD: tuple[Step, ...] = (
+    Step(PLANT, writes=((JOINT_STATES, 0), (CHAMBER_PRESSURES, 0), (WRENCH, 0), (EE_POSE, 0), (WALL_POSITION, 0))),
+    Step(ESTIMATOR, reads=((JOINT_STATES, 0),), writes=((ESTIMATED, 0),)),
+    Step(CONTROLLER, reads=((JOINT_STATES, 0), (CHAMBER_PRESSURES, 0), (WRENCH, 0), (ESTIMATED, 0),
+                            (JOINT_REFERENCE, 0)), writes=((VALVE_COMMAND, 0),)),
+    Step(IMPEDANCE, reads=((JOINT_STATES, 0), (WRENCH, 0)),
+         writes=((EE_POSE_DESIRED, 0), (EE_POSE_COMMANDED, 0), (TANK_STATE, 0), (JOINT_REFERENCE, 1))),
+    Step(PLANT, reads=((VALVE_COMMAND, 0), (JOINT_REFERENCE, 1))),
+)
+"""One period of the graph, in the order the engine (sim/engine.py) steps the systems and the lockstep graph's data
+dependencies allow: the plant publishes m_k; the estimator, the inner loop (kiro_controller) and the outer loop
+(kiro_impedance) compute from it; the plant holds u_k over [t_k, t_{k+1}]. The outer loop writes the reference one
+period ahead (stamped t_{k+1}: it runs beside the inner loop, off its critical path), so the inner loop's u_k uses
+the r_k of period k−1; the lockstep plant steps once u_k and r_{k+1} are in (the outer loop has finished period k).
+Every read is of a sample written earlier: in an earlier period, or in this one by an earlier step (checked by
+test_graph_period.py, with the topic table's readers). Status topics (/diagnostics, valves_enabled) are read on
+change, not per period, and are not listed."""
+
+
+def write_offset(system: str, topic: str) -> int:
+    """The stamp offset [periods] of ``topic`` as ``system`` writes it in :data:`PERIOD` (1: t_{k+1} in period k)."""
+    return next(o for s in PERIOD if s.system == system for t, o in s.writes if t == topic)
+
+
+def read_offset(system: str, topic: str) -> int:
+    """The stamp offset [periods] of the sample of ``topic`` that ``system`` reads in period k (:data:`PERIOD`)."""
+    return next(o for s in PERIOD if s.system == system for t, o in s.reads if t == topic)
 
 
 class Cadence:

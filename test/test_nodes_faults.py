@@ -318,15 +318,15 @@ def test_realtime_impedance_steps_a_backlog_once_over_its_gap_not_period_by_peri
                                                                                    cpu_budget):
     """After a stall 30 periods of both inputs are queued: one pass takes them all and the node publishes one
     reference, for the newest period; the 29 before it are stepped over at dt with the newest inputs held, as far
-    as the CPU budget of a step-over allows (impedance_node.STEP_OVER_CPU), and the rest pause the task time: so
+    as the CPU budget of a step-over allows (runtime/impedance.py STEP_OVER_CPU), and the rest pause the task time: so
     the desired trajectory has advanced by the periods stepped, and stepped + paused = 29. With no budget limit
     all 29 are stepped over (the task time is not paused); with none at all, all 29 pause it."""
     from sensor_msgs.msg import JointState
 
-    from kiro_hydraulic.nodes import impedance_node
     from kiro_hydraulic.nodes.impedance_node import ImpedanceNode
+    from kiro_hydraulic.runtime import impedance
 
-    monkeypatch.setattr(impedance_node, "STEP_OVER_CPU", cpu_budget)
+    monkeypatch.setattr(impedance, "STEP_OVER_CPU", cpu_budget)
     node = ImpedanceNode(["--ros-args", "-p", "graph.mode:=realtime"])
     dt, q0 = node.dt_ns, node.q0
     node.clock_ns = lambda: 10**12

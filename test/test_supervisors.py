@@ -262,3 +262,69 @@ def test_the_valve_watchdog_centres_stale_commands_disables_after_a_long_trip_an
     assert np.array_equal(period(k, 0.0), u) and log[-1][1] == ["enabled"] and w.resumes == 1 and w.enabled
     assert not period(k + 1, timeout * 2).any() and log[-1][1] == ["tripped"]  # a short trip: centred, enabled
     assert np.array_equal(period(k + 2, 0.0), u) and log[-1][1] == ["fresh"] and w.resumes == 1
+
+
+def test_the_lockstep_watchdog_disables_on_a_missed_command_at_once_and_resumes_on_the_next_one():
+    from kiro_hydraulic.runtime.plant import LockstepWatchdog
+
+    w = LockstepWatchdog()
+    assert w.awaited(True) == [] and w.status(0.0, 0)[:3] == (0, "kiro_plant: valve watchdog", "commands fresh")
+    assert w.awaited(False) == ["disabled"] and w.tripped and not w.enabled and w.trips == 1
+    level, name, msg, _hw, values = w.status(0.5, 7)
+    assert level == 2 and "lockstep_cmd_timeout (500.00 ms): valves centred and disabled" in msg
+    assert dict(values) == {"trips": "1", "resumes": "0", "step": "7", "valves_enabled": "false"}
+    assert w.awaited(False) == [] and w.trips == 1  # still tripped: one trip, however many periods it lasts
+    assert w.awaited(True) == ["enabled"] and w.enabled and not w.tripped and w.resumes == 1
+    assert w.status(0.0, 9)[:3] == (0, "kiro_plant: valve watchdog", "commands resumed: valves enabled")
+    assert w.awaited(False) == ["disabled"] and w.trips == 2
+
+
+def test_a_realtime_trip_reports_centred_while_enabled_and_centred_and_disabled_after_disable_after():
+    from kiro_hydraulic.runtime.plant import ValveWatchdog
+
+    w = ValveWatchdog(0.002, 0.01)
+    w.command(np.ones(6), 0.0, 0.0)
+    w.command(np.ones(6), 0.005, 0.001)
+    assert w.status(0.005, 1)[2] == "no command newer than cmd_timeout (5.00 ms): valves centred"
+    w.command(np.ones(6), 0.02, 0.02)
+    assert w.status(0.02, 2)[2].endswith("valves centred and disabled")
+
+
+# --- the impedance node's step over a gap ------------------------------------------------------------------------
+def stepped_supervisor():
+    """An ImpedanceSupervisor after 20 ordinary periods, and its x_d then."""
+    outer = OuterLoop(CFG, PLANT.arm, Q0, "tank")
+    sup = ImpedanceSupervisor(outer, Q0, DT)
+    for k in range(20):
+        sup.reference(sup.period(k * DT_NS, False), M0.wrench, Q0, False)
+    return sup, outer.state.x_desired.copy()
+
+
+class CpuClock:
+    """A thread-CPU clock [s] that advances ``per_call`` every reading: each outer step costs that much."""
+
+    def __init__(self, per_call: float):
+        self.t, self.per_call = 0.0, per_call
+
+    def __call__(self) -> float:
+        self.t += self.per_call
+        return self.t
+
+
+@pytest.mark.parametrize("per_step, skipped, stepped", [(1e-7, 29, 29), (1e-3, 29, 7), (1e-7, 80, 50)])
+def test_a_gap_is_stepped_over_within_its_cpu_budget_and_at_most_max_step_over_the_rest_pauses(per_step, skipped,
+                                                                                                stepped):
+    """29 periods missed at 0.1 us a step: all stepped over; at 1 ms a step the budget (a quarter of the 29 ms gap,
+    7.25 ms) takes 7; 80 missed: at most MAX_STEP_OVER (50). The desired trajectory advances by the periods stepped
+    (over and this one), the task time pauses for the rest."""
+    from kiro_hydraulic.runtime import impedance
+
+    sup, x_d0 = stepped_supervisor()
+    ns = (20 + skipped) * DT_NS
+    t = sup.period(ns, False)
+    t, done = sup.step_over(skipped, t, M0.wrench, Q0, cpu=CpuClock(per_step))
+    sup.reference(t, M0.wrench, Q0, False)
+    assert done == stepped and impedance.MAX_STEP_OVER == 50
+    assert sup.paused_ns == (skipped - stepped) * DT_NS and t == pytest.approx((20 + stepped) * DT)
+    v_d = np.asarray(CFG["task.x_desired_velocity_mm_s"]) * 1e-3
+    assert np.allclose(sup.outer.state.x_desired, x_d0 + (1 + stepped) * v_d * DT, atol=1e-12)

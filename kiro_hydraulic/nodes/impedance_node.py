@@ -19,9 +19,8 @@ when both are back the outer loop resumes where it stopped: its task time is pau
 
 Realtime, one outer step per pass of the wait set, on the newest period both inputs are in for: after
 a stall the node does not work off its queue. The periods it did not step (or the plant skipped:
-nodes/plant_node.py) are stepped over with this period's inputs held, at dt each (the filters and the
-IK are discretised at dt), unpublished, up to ``MAX_STEP_OVER`` and as long as that costs at most
-``STEP_OVER_CPU`` of the gap in CPU; beyond, the task time pauses.
+nodes/plant_node.py) are stepped over, unpublished (``ImpedanceSupervisor.step_over``: with this period's inputs
+held, within a CPU budget; beyond it the task time pauses).
 
 Valves disabled (``valves_enabled`` false, the plant's watchdog): every period re-initialises the
 outer loop from the measured pose (:meth:`OuterLoop.hold`: reference = measured tool position, force
@@ -59,13 +58,6 @@ from kiro_hydraulic.nodes.process import run_main
 from kiro_hydraulic.runtime import inputs
 from kiro_hydraulic.runtime.impedance import ImpedanceSupervisor
 
-MAX_STEP_OVER = 50
-"""Realtime: the most periods a gap is stepped over (50 x ~0.2 ms); a longer gap pauses the task time beyond it."""
-STEP_OVER_CPU = 0.25
-"""Realtime: stepping over a gap may cost this node at most this fraction of the gap's length in CPU; the periods
-beyond pause the task time. Without the bound a node that fell behind spent more per pass the further behind it
-was (each missed period one more outer step), and an overloaded machine never caught up: the guard demoted it."""
-
 
 class ImpedanceNode(NodeAdapter):
     """The outer-loop node (see the module docstring)."""
@@ -86,6 +78,7 @@ class ImpedanceNode(NodeAdapter):
         self.fault_periods: set[int] = set()  # periods [ns] whose joint_states or wrench was a sensor fault (held)
         self.contact_loss = T.Cadence(self.dt_ns)
         self.input_timeout_ns = int(float(self.cfg["graph.input_timeout_s"]) * 1e9)
+        self.ahead_ns = T.write_offset(self.name, T.JOINT_REFERENCE) * self.dt_ns  # the reference's stamp - t_k
         self.newest: dict[str, int] = {}  # newest stamp per input topic [ns]
         self.stale: str | None = None  # realtime: what is stale, while the reference is held
         self.valves_enabled: bool | None = None  # None: not heard yet (the latched value comes on discovery)
@@ -168,7 +161,7 @@ class ImpedanceNode(NodeAdapter):
             self.guard.note(other, "stale")
             self.publish_diag([(1, f"{self.name}: stale input", f"{self.stale}: reference held", "kiro", [])])
         self.t_ns = ns
-        self.send(T.JOINT_REFERENCE, ns + self.dt_ns, self.sup.q_d_good, np.zeros(6), np.zeros(6))
+        self.send(T.JOINT_REFERENCE, ns + self.ahead_ns, self.sup.q_d_good, np.zeros(6), np.zeros(6))
 
     def try_step(self, ns: int) -> None:
         if ns not in self.q or ns not in self.w:
@@ -217,27 +210,17 @@ class ImpedanceNode(NodeAdapter):
         if self.contact_loss.due(diag, ns):
             self.publish_diag([T.contact_loss_status(*diag)])
         if self.mode == "realtime" or k + 1 < self.n_steps:
-            self.send(T.JOINT_REFERENCE, ns + self.dt_ns, q_d, qd_d, qdd_d)
+            self.send(T.JOINT_REFERENCE, ns + self.ahead_ns, q_d, qd_d, qdd_d)
 
     def step_over(self, skipped: int, t: float, w, q) -> float:
-        """Realtime: ``skipped`` periods before this one were not stepped (the node or the plant was behind). The
-        outer loop's filters and IK are discretised at dt, so it steps them with this period's inputs held (up to
-        :data:`MAX_STEP_OVER`; the rest of a long gap pauses the task time, as a stale-input hold does). Returns
-        this period's task time."""
-        n = min(skipped, MAX_STEP_OVER)
-        budget = STEP_OVER_CPU * skipped * self.dt  # [s of this thread's CPU]
-        cpu0 = time.thread_time()
-        done = 0
-        while done < n and time.thread_time() - cpu0 <= budget:
-            self.outer.step(t - (n - done) * self.dt, w, q)
-            done += 1
+        """Realtime: ``skipped`` periods before this one were not stepped: stepped over or paused (the supervisor's
+        policy), counted. Returns this period's task time."""
+        t, done = self.sup.step_over(skipped, t, w, q)
         self.stepped_over += done
         if done:
             self.guard.note(T.JOINT_STATES, "periods stepped over", done)
-        if skipped > done:  # the rest of the gap: the task time pauses (its steps would cost the time it lacks)
+        if skipped > done:
             self.guard.note(T.JOINT_STATES, "periods paused (not stepped over)", skipped - done)
-            self.sup.pause((skipped - done) * self.dt_ns)
-            t = self.sup.task_t
         return t
 
     def extra_stats(self) -> dict:

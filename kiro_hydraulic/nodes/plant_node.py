@@ -20,13 +20,16 @@ joint_reference (only to know the outer loop has finished period k before sim ti
   over the next period unless it is older than ``graph.cmd_timeout_s`` (watchdog: valves centred,
   ERROR on /diagnostics, until fresh commands resume: OK). A trip lasting ``graph.disable_after_s``
   also sets ``valves_enabled`` false (the outer and inner loops then hold the measured pose); the
-  first fresh command sets it true (the policy: :class:`kiro_hydraulic.runtime.plant.ValveWatchdog`).
+  first fresh command sets it true.
   Command ages are measured from the DDS source timestamp. Behind the wall clock by whole periods
   (descheduled, an overloaded machine) the plant integrates the periods it missed with the command in force
   (centred once stale) and publishes the present one: physics does not wait, and no backlog of periods is
   run flat out (counted: ``skipped_periods``, missed deadlines).
 
 ``valves_enabled`` (transient local) is published true at start-up.
+
+The watchdogs' policy, counts and status are :mod:`kiro_hydraulic.runtime.plant`'s (``LockstepWatchdog``,
+``ValveWatchdog``); the waiting is this node's.
 
 Command integrity: the plant applies a valve_command only when its DDS writer (``publisher_gid``,
 nodes/rcl_take.py) is one the discovery lists for the node ``kiro_controller`` in this namespace. A
@@ -59,7 +62,7 @@ from kiro_hydraulic.nodes.join import PEERS
 from kiro_hydraulic.nodes.process import run_main
 from kiro_hydraulic.nodes.qos import NEWEST
 from kiro_hydraulic.nodes.stats import Samples
-from kiro_hydraulic.runtime.plant import ValveWatchdog
+from kiro_hydraulic.runtime.plant import LockstepWatchdog, ValveWatchdog
 
 TRIPPED_WAIT_S = 0.05
 """Lockstep, valves tripped: the longest wait for the impedance node's answer to a period [s]."""
@@ -84,14 +87,14 @@ class PlantNode(NodeAdapter):
         self.cmd: tuple[np.ndarray, int] | None = None  # the command to apply, its source time [ns, system clock]
         self.heard_cmd = False  # lockstep: a good command (any period) arrived since the flag was cleared
         self.ref_ns = -1  # stamp of the newest joint reference
+        self.ref_ahead = T.read_offset(self.name, T.JOINT_REFERENCE)  # lockstep: step once r_{k+ref_ahead} is in
         self.heard: set[str] = set()
         self.k = -1
         self.rc = 0
         self.ages = Samples(seed=2)  # command ages [s] (bounded: long realtime runs)
-        self.watchdog_trips = 0  # lockstep: trips; realtime: steps run with the valves centred
-        self.resumes = 0  # valves enabled again after a disable
+        self.watchdog = LockstepWatchdog() if self.mode == "lockstep" else \
+            ValveWatchdog(float(self.cfg["graph.cmd_timeout_s"]), float(self.cfg["graph.disable_after_s"]))
         self.skipped = 0  # realtime: periods integrated unpublished, the plant behind the wall clock
-        self.valves_enabled = True
         self.send(T.VALVES_ENABLED, 0, True)
         self.u_limit = float(self.cfg["hydraulics.valve_voltage_limit_v"])
         self.listen(T.VALVE_COMMAND, self.on_command, NEWEST)
@@ -175,31 +178,27 @@ class PlantNode(NodeAdapter):
         wait_s = float(self.cfg["graph.lockstep_cmd_timeout_s"])
         self.k = 0
         m = self.plant.reset()
-        tripped = False
+        w = self.watchdog
         while self.running:
             self.cmd = None
             start = time.perf_counter()
             self.stats.tick(start)
             if not self.publish(m):
                 break
-            if tripped:  # valves centred; a command of any period means the controller is back
+            if w.tripped:  # valves centred; a command of any period means the controller is back
                 self.heard_cmd = False
                 self.pace_tripped(start)
                 self.housekeeping()
                 if self.heard_cmd and self.cmd is None:  # resume: sim time stands still until u_k comes
                     self.await_command(time.perf_counter() + wait_s)
-                if self.cmd is not None:
-                    tripped = False
-                    self.resumes += 1
-                    self.enable_valves(True, time.perf_counter() - start)
             else:
                 self.await_command(start + wait_s)
-                if self.cmd is None and self.running:
-                    tripped = True
-                    self.watchdog_trips += 1
-                    self.enable_valves(False, time.perf_counter() - start)
+            if self.running or self.cmd is not None:  # a stop ends the wait: no trip
+                events = w.awaited(self.cmd is not None)
+                self.report_watchdog(events, time.perf_counter() - start)
+                if "disabled" in events:
                     self.log.error(f"valve watchdog: no command for step {self.k} within {wait_s} s: "
-                                                 "valves centred until commands resume")
+                                   "valves centred until commands resume")
             if not self.running or self.k + 1 >= self.n_steps:
                 break
             m = self.plant.step(self.cmd[0] if self.cmd is not None else np.zeros(6))
@@ -211,7 +210,7 @@ class PlantNode(NodeAdapter):
         nodes stay in step, so a restarted one finds no backlog to work through); without an answer to
         the previous period (impedance dead) at 1 ms of wall time per period. A u_k ends the wait."""
         with_impedance = self.ref_ns >= self.k * self.dt_ns
-        want_ref = (self.k + 1) * self.dt_ns
+        want_ref = (self.k + self.ref_ahead) * self.dt_ns
         deadline = start + (TRIPPED_WAIT_S if with_impedance else self.dt)
         while self.running and self.cmd is None and (left := deadline - time.perf_counter()) > 0:
             if with_impedance and self.ref_ns >= want_ref:
@@ -225,23 +224,23 @@ class PlantNode(NodeAdapter):
         its commands for earlier periods are not taken (their stamps say so), so the loop closes on u_k
         without delay (docs/decisions/0005).
         """
-        want_ref = (self.k + 1) * self.dt_ns if self.k + 1 < self.n_steps else -1
+        want_ref = (self.k + self.ref_ahead) * self.dt_ns if self.k + 1 < self.n_steps else -1
         while self.running and (self.cmd is None or self.ref_ns < want_ref) and time.perf_counter() < deadline:
             self.loop.spin_once(min(0.1, max(0.0, deadline - time.perf_counter())))
             self.housekeeping()
 
-    def enable_valves(self, enabled: bool, age: float) -> None:
-        """Publish valves_enabled (latched) and the watchdog status on /diagnostics."""
-        self.valves_enabled = enabled
-        self.send(T.VALVES_ENABLED, self.t_ns, enabled)
-        self.publish_diag([self.watchdog_status(not enabled, age)])
+    def report_watchdog(self, events: list[str], age: float) -> None:
+        """The watchdog's events: valves_enabled (latched) on a change of it, and the status on /diagnostics."""
+        for e in events:
+            if e in ("enabled", "disabled"):
+                self.send(T.VALVES_ENABLED, self.t_ns, self.watchdog.enabled)
+            self.publish_diag([self.watchdog.status(age, self.k)])
 
     def run_realtime(self) -> None:
         """Publish m_k at t0 + k·dt; hold the newest command over the period (module docstring). Behind the wall
         clock by whole periods (the process was descheduled, the machine is overloaded), it integrates the periods
         it missed with the command in force and publishes the present one: the clock never stretches and no
         backlog of periods is published flat out (docs/decisions/0023)."""
-        self.watchdog = ValveWatchdog(float(self.cfg["graph.cmd_timeout_s"]), float(self.cfg["graph.disable_after_s"]))
         # Its inputs are polled, not in the wait set: the command is needed only when the period is stepped (the
         # newest then is the one a wake-up at its arrival would have stored), and the reference not at all in
         # realtime. One wake-up per period instead of one per arrival (three: deadline, command, reference).
@@ -288,26 +287,9 @@ class PlantNode(NodeAdapter):
         u, src = self.cmd if self.cmd is not None else (None, None)
         age = ValveWatchdog.age(src, time.time_ns())
         self.ages.append(age)
-        w = self.watchdog
-        u, events = w.command(u, age, now)
-        self.watchdog_trips, self.resumes = w.trips, w.resumes
-        for e in events:
-            if e in ("enabled", "disabled"):
-                self.enable_valves(e == "enabled", age)
-            else:
-                self.publish_diag([self.watchdog_status(w.tripped, age)])
+        u, events = self.watchdog.command(u, age, now)
+        self.report_watchdog(events, age)
         return u
-
-    def watchdog_status(self, tripped: bool, age: float):
-        counts = [("trips", str(self.watchdog_trips)), ("resumes", str(self.resumes)), ("step", str(self.k)),
-                  ("valves_enabled", str(self.valves_enabled).lower())]
-        if tripped:
-            limit = "lockstep_cmd_timeout" if self.mode == "lockstep" else "cmd_timeout"
-            state = "centred and disabled" if not self.valves_enabled else "centred"
-            return (2, "kiro_plant: valve watchdog", f"no command newer than {limit} ({age * 1e3:.2f} ms): "
-                    f"valves {state}", "kiro", counts)
-        msg = "commands resumed: valves enabled" if self.resumes else "commands fresh"
-        return (0, "kiro_plant: valve watchdog", msg, "kiro", counts)
 
     def timing_status(self, final: dict | None = None):
         level, name, msg, hw, values = super().timing_status(final)
@@ -319,7 +301,7 @@ class PlantNode(NodeAdapter):
         if wall:
             out["wall_time_s"] = round(wall, 4)
             out["realtime_factor"] = round(max(self.k, 0) * self.dt / wall, 4)
-        out.update({"watchdog_trips": self.watchdog_trips, "valve_resumes": self.resumes})
+        out.update({"watchdog_trips": self.watchdog.trips, "valve_resumes": self.watchdog.resumes})
         if self.mode == "realtime":
             out["skipped_periods"] = self.skipped
         if self.mode == "realtime" and self.ages:

@@ -9,6 +9,10 @@
   mid-run): the outer loop re-initialises from the measured pose (:meth:`OuterLoop.hold`: reference = measured
   tool position, force integral zero, tank disarmed, or the fade restarted after a detection) and the task time
   stands still;
+* **a gap** (realtime: periods the node or the plant did not step, a stall): :meth:`step_over` steps the outer
+  loop over them with this period's inputs held, at dt each (its filters and the IK are discretised at dt), up to
+  :data:`MAX_STEP_OVER` and as long as that costs at most :data:`STEP_OVER_CPU` of the gap in CPU; the rest of
+  the gap pauses the task time;
 * **non-finite output**: never sent; the reference is held (the last good q_d, zero velocity and acceleration) and
   the event ``non-finite output (reference held)`` says so.
 
@@ -18,7 +22,16 @@ valve rules, nodes/impedance_node.py) or the engine (the sensor faults of runtim
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
+
+MAX_STEP_OVER = 50
+"""The most periods a gap is stepped over (50 x ~0.2 ms); a longer gap pauses the task time beyond it."""
+STEP_OVER_CPU = 0.25
+"""Stepping over a gap may cost at most this fraction of the gap's length in CPU; the periods beyond pause the task
+time. Without the bound a node that fell behind spent more per pass the further behind it was (each missed period
+one more outer step), and an overloaded machine never caught up: the real-time guard demoted it."""
 
 
 class ImpedanceSupervisor:
@@ -52,6 +65,23 @@ class ImpedanceSupervisor:
         """The task time stands still for ``gap_ns`` [ns] more (a gap the outer loop did not step)."""
         self.paused_ns += gap_ns
         self.task_t -= gap_ns * 1e-9
+
+    def step_over(self, skipped: int, t: float, wrench, q, cpu=time.thread_time) -> tuple[float, int]:
+        """``skipped`` periods before the one at task time ``t`` [s] were not stepped: step the outer loop over them
+        with this period's wrench [N, N·m] and angles [rad] held, within the bounds of the module docstring (CPU
+        time from ``cpu`` [s]: the calling thread's). Returns this period's task time (less the paused rest of the
+        gap) and how many periods were stepped over."""
+        n = min(skipped, MAX_STEP_OVER)
+        budget = STEP_OVER_CPU * skipped * self.dt  # [s of CPU]
+        cpu0 = cpu()
+        done = 0
+        while done < n and cpu() - cpu0 <= budget:
+            self.outer.step(t - (n - done) * self.dt, wrench, q)
+            done += 1
+        if skipped > done:  # the rest of the gap: the task time pauses (its steps would cost the time it lacks)
+            self.pause((skipped - done) * self.dt_ns)
+            t = self.task_t
+        return t, done
 
     def reference(self, t: float, wrench, q, hold: bool) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], list]:
         """The joint reference (q_d [rad], q̇_d [rad/s], q̈_d [rad/s²]) at task time ``t`` [s] from the wrench [N, N·m]

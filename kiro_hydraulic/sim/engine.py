@@ -5,14 +5,15 @@ The data flow and delays are exactly those of the node graph in lockstep mode (d
     period k (t_k = k dt):
       plant        publishes measurement m_k (state after holding u_{k−1} over [t_{k−1}, t_k])
       estimator    z_k = SOED(q_k)
-      impedance    r_k = outer(t_k, wrench_k, q_k)           (joint reference)
       controller   u_k = inner(q_k, z_k, P_k, wrench_k, r_{k−1})
+      impedance    r_k = outer(t_k, wrench_k, q_k)           (joint reference, stamped t_{k+1})
       plant        holds u_k over [t_k, t_{k+1}]
 
 The controller uses the reference of the previous period because in the node graph the outer
 loop runs beside the inner loop, not in front of it (it is off the 1 kHz critical path); r_{−1} is
 the initial configuration at rest. A lockstep ROS run therefore reproduces this engine number for
-number, and both write the same topics (``sink``).
+number, and both write the same topics (``sink``). The order and the offsets are the graph's one description of a
+period, :data:`kiro_hydraulic.topics.PERIOD` (:data:`ORDER`).
 """
 
 from __future__ import annotations
@@ -32,6 +33,12 @@ from kiro_hydraulic.runtime.estimator import EstimatorSupervisor
 from kiro_hydraulic.runtime.faults import MeasurementFaults
 from kiro_hydraulic.runtime.impedance import ImpedanceSupervisor
 from kiro_hydraulic.runtime.inputs import CheckedSensors
+
+ORDER = (T.PLANT, T.ESTIMATOR, T.CONTROLLER, T.IMPEDANCE, T.PLANT)
+"""The systems in the order :meth:`Engine.run` steps them in a period: that of ``topics.PERIOD``."""
+REFERENCE_DELAY = 1
+"""[periods] The reference the outer loop computes in period k is the inner loop's in period k + 1: the outer
+loop's write offset of joint_reference less the inner loop's read offset (``topics.PERIOD``)."""
 
 
 class Diverged(ConfigError):
