@@ -1,12 +1,14 @@
 """Valves disabled mid-contact and enabled again: the outer and inner loops re-initialise from the measured pose.
 
 The engine's supervisors (runtime/: what the impedance and controller nodes run) stepped in the engine's order,
-with the valve watchdog's effect put in by hand: from ``T_TRIP`` to ``T_RESUME`` the valves are centred. With the
-protection (the nodes' policy while ``valves_enabled`` is false) every disabled period is a hold of
-``ImpedanceSupervisor`` (``OuterLoop.hold``, the task time stands still) and ``ControllerSupervisor`` restarts the
-inner law. Without it the loops run on as if the arm were following: the trajectory and the impedance
-move the reference on, and at the resume it is tens of millimetres from the tool (32 mm after the
-1 s here; 350 mm after a 4 s trip short of the wall in docs/decisions/0005).
+with the realtime plant's ``ValveWatchdog`` between the controller and the plant: from ``T_TRIP`` to ``T_RESUME``
+the controller's commands do not reach the plant (they are lost on the way), so the watchdog centres the valves
+once the last one is ``graph.cmd_timeout_s`` old and disables them ``graph.disable_after_s`` later; the first command
+after ``T_RESUME`` enables them again. With the protection (the nodes' policy while ``valves_enabled`` is false)
+every disabled period is a hold of ``ImpedanceSupervisor`` (``OuterLoop.hold``, the task time stands still) and
+``ControllerSupervisor`` restarts the inner law. Without it the loops run on as if the arm were following: the
+trajectory and the impedance move the reference on, and at the resume it is tens of millimetres from the tool
+(32 mm after the 1 s here; 350 mm after a 4 s trip short of the wall in docs/decisions/0005).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 import pytest
 
 from kiro_hydraulic.config import load_config
+from kiro_hydraulic.runtime.plant import ValveWatchdog
 from kiro_hydraulic.sim.engine import Engine
 
 pytestmark = pytest.mark.slow  # full engine runs with a valve trip
@@ -35,11 +38,14 @@ def run_with_trip(protect: bool) -> dict[str, np.ndarray]:
     n = int(round(T_END / dt)) + 1
     out = {name: np.zeros((n, 3)) for name in ("x", "x_ref", "x_desired", "force")}
     out["t"], out["u_max"], out["armed"] = np.arange(n) * dt, np.zeros(n), np.zeros(n, bool)
+    out["enabled"] = np.ones(n, bool)  # valves_enabled as the loops saw it in period k
     out["walls"] = []  # (arming time [s], measured wall stiffness [N/mm], trip advance [mm]) at each arming
+    watchdog = ValveWatchdog(float(cfg["graph.cmd_timeout_s"]), float(cfg["graph.disable_after_s"]))
+    u_sent, t_sent = None, -np.inf  # the newest command that reached the plant, its send time [s]
     for k in range(n):
         t, ns = k * dt, k * eng.dt_ns
-        disabled = T_TRIP <= t < T_RESUME
-        hold = disabled and protect  # the nodes' policy while valves_enabled is false (runtime/); else none
+        out["enabled"][k] = watchdog.enabled
+        hold = protect and not watchdog.enabled  # the nodes' policy while valves_enabled is false; else none
         z1 = est.step(ns, m.q)[0].z1
         u, _ = ctl.command(m.q, z1, (m.p1, m.p2), m.wrench, ref, faults=(), valves_enabled=not hold)
         new_ref, _ = imp.reference(imp.period(ns, hold), m.wrench, m.q, hold)
@@ -51,8 +57,11 @@ def run_with_trip(protect: bool) -> dict[str, np.ndarray]:
             a = outer.detector.arming
             out["walls"].append((t, a.stiffness, a.trip_advance_mm))
         ref = new_ref
+        if not T_TRIP <= t < T_RESUME:  # in between the commands are lost on the way
+            u_sent, t_sent = u, t
+        u_held, _ = watchdog.command(u_sent, t - t_sent, t)
         if k + 1 < n:
-            m = plant.step(np.zeros(6) if disabled else u)
+            m = plant.step(u_held)
     return out
 
 
@@ -65,9 +74,27 @@ def window(r, t0, t1):
     return (r["t"] >= t0) & (r["t"] < t1)
 
 
+def disabled_span(r) -> tuple[float, float]:
+    """[first, last] time [s] the loops saw valves_enabled false."""
+    t_off = r["t"][~r["enabled"]]
+    return float(t_off[0]), float(t_off[-1])
+
+
+def test_the_watchdog_disables_the_valves_after_its_timeouts_and_enables_them_on_the_first_command(runs):
+    cfg = load_config(scenario="step_wall")
+    dt = runs[True]["t"][1]
+    expect_off = T_TRIP + float(cfg["graph.cmd_timeout_s"]) + float(cfg["graph.disable_after_s"])
+    for protect, r in runs.items():
+        off, last = disabled_span(r)
+        assert off == pytest.approx(expect_off, abs=2.5 * dt), (protect, off)
+        assert last == pytest.approx(T_RESUME, abs=1.5 * dt), (protect, last)
+        assert not (~r["enabled"])[window(r, last + dt / 2, T_END + 1)].any(), "enabled again for good"
+
+
 def test_held_reference_follows_the_measured_tool_while_the_valves_are_disabled(runs):
     r = runs[True]
-    w = window(r, T_TRIP + 0.01, T_RESUME)
+    off, last = disabled_span(r)
+    w = window(r, off + 0.01, last)
     gap = np.abs(r["x_ref"][w] - r["x"][w]).max() * 1e3
     assert gap < 0.5, f"x_ref is {gap:.2f} mm from the tool while disabled"
     assert not r["armed"][w].any(), "the tank must be disarmed while the valves are disabled"
@@ -98,7 +125,7 @@ def test_resume_after_disable_is_gentle_and_force_tracking_recovers(runs):
 
 def test_task_time_stands_still_while_the_valves_are_disabled(runs):
     r = runs[True]
-    x_d_trip, x_d_resume = (r["x_desired"][at(r, t)] for t in (T_TRIP, T_RESUME))
+    x_d_trip, x_d_resume = (r["x_desired"][at(r, t)] for t in disabled_span(r))
     assert np.abs(x_d_resume - x_d_trip).max() * 1e3 < 0.1
 
 
