@@ -8,6 +8,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from fake_host import FakeReporter
 
 from kiro_hydraulic import topics as T
 from kiro_hydraulic.config import load_config
@@ -32,23 +33,16 @@ class Clock:
         return self.now
 
 
-class Host:
+class Host(FakeReporter):
     """A :class:`~kiro_hydraulic.runtime.controller_inputs.ControllerHost` that keeps what it is given."""
 
     name = "kiro_controller"
 
-    class _Log:
-        def error(self, _m):
-            pass
-
-        warning = info = error
-
     def __init__(self):
+        super().__init__()
         self.cfg, self.dt, self.dt_ns, self.t_ns = CFG, DT, DT_NS, 0
-        self.log = self._Log()
         self.computed: list[tuple[int, tuple]] = []  # (t_ns, (q, src_ns, p, w, z1, r))
         self.sent: list[tuple[int, np.ndarray]] = []  # publish_u
-        self.statuses: list[tuple[int, str, str]] = []
         self.resets = 0
         self.polls = 0
         self.stats = TimingStats(DT)
@@ -60,15 +54,6 @@ class Host:
                 host.resets += 1
 
         self.sup = Sup()
-
-    def clock_ns(self) -> int:
-        return 10**12  # sim time far ahead: no stamp is ever ahead of it
-
-    def publish_diag(self, statuses) -> None:
-        self.statuses += [(st[0], st[1], st[2]) for st in statuses]
-
-    def report_status(self, level, name, message, values) -> None:
-        self.statuses.append((level, name, message))
 
     def compute(self, q, src_ns, p, w, z1, r) -> None:
         self.computed.append((self.t_ns, (q, src_ns, p, w, z1, r)))

@@ -241,7 +241,7 @@ def test_realtime_impedance_holds_the_reference_on_a_stale_wrench_and_resumes_wh
     for k in range(100, 200):  # the F/T sensor stops: 100 ms without a wrench
         joints(k)
     held = refs[n_before:]
-    timeout_steps = int(round(node.input_timeout_ns / dt))
+    timeout_steps = int(round(node.inputs.input_timeout_ns / dt))
     assert len(held) == 200 - (99 + timeout_steps + 1), len(held)  # from the first period beyond the timeout
     assert all(np.array_equal(r.position, refs[n_before - 1].position) and not np.any(r.velocity)
                and not np.any(r.effort) for r in held)

@@ -17,7 +17,7 @@
   the event ``non-finite output (reference held)`` says so.
 
 Which samples a period gets and when a period is a hold is the caller's: kiro_impedance (its stale-input and
-valve rules, nodes/impedance_node.py) or the engine (the sensor faults of runtime/inputs.py).
+valve rules, runtime/impedance_inputs.py) or the engine (the sensor faults of runtime/inputs.py).
 """
 
 from __future__ import annotations
