@@ -340,7 +340,10 @@ def disturbed(a, tmp: Path, layout: str, kind: str, variant: dict | None = None)
            "controller_p99_ms": c.get("period_p99_ms"), "watchdog_trips": p.get("watchdog_trips"),
            "skipped_periods": p.get("skipped_periods"),
            "cmd_older_than_2ms_pct": round(100 * (p.get("cmd_older_than_2ms_fraction") or 0.0), 3),
-           "lost_samples": summary.get("lost_samples"), "demoted": demoted,
+           "lost_samples": summary.get("lost_samples"),  # expected periods not in the bag (skipped ones too)
+           "recorder_gaps": sum(v["publisher_gaps"] for v in (summary.get("recorded_samples") or {}).values())
+           if summary.get("recorded_samples") else None,  # published but not recorded
+           "demoted": demoted,
            "detection_lag_ms": summary.get("detection_lag_ms"),
            "cpu_core_s_per_sim_s": round(((after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
                                          / a.duration, 3)}
@@ -362,16 +365,17 @@ def headroom(a, tmp: Path, layout: str) -> None:
                 rows.append(disturbed(a, tmp, layout, kind, variant))
         print(f"  engine RTF (case 1 with its bag): {engine_rtf(tmp, a.duration):.2f}, load {os.getloadavg()[0]:.2f}",
               flush=True)
-    print("| disturbance | variant | plant RTF | controller Hz | period max ms | p99 ms | trips | > 2 ms % | lost "
-          "| demoted | detection lag ms | CPU core-s/sim-s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| disturbance | variant | plant RTF | controller Hz | period max ms | p99 ms | trips | > 2 ms % "
+          "| not in bag | published, not recorded | demoted | detection lag ms | CPU core-s/sim-s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for kind, var in dict.fromkeys((r["disturbance"], r["variant"]) for r in rows):
         rs = [r for r in rows if (r["disturbance"], r["variant"]) == (kind, var)]
         print(f"| {kind} | {var or 'default'} | {med([r['plant_rtf'] for r in rs]):.4f} | "
               f"{med([r['controller_hz'] for r in rs]):.0f} | "
               f"{med([r['period_max_ms'] for r in rs]):.1f} | {med([r['controller_p99_ms'] for r in rs]):.2f} | "
               f"{med([r['watchdog_trips'] for r in rs]):.0f} | {med([r['cmd_older_than_2ms_pct'] for r in rs]):.2f} | "
-              f"{med([r['lost_samples'] for r in rs]):.0f} | {sum(bool(r['demoted']) for r in rs)}/{len(rs)} | "
+              f"{med([r['lost_samples'] for r in rs]):.0f} | {med([r['recorder_gaps'] for r in rs]):.0f} | "
+              f"{sum(bool(r['demoted']) for r in rs)}/{len(rs)} | "
               f"{med([r['detection_lag_ms'] for r in rs]):.0f} | {med([r['cpu_core_s_per_sim_s'] for r in rs]):.2f} |",
               flush=True)
 
