@@ -5,31 +5,26 @@ Publishes per period t_k (``/clock`` first): joint_states (encoder angles [rad],
 transient local: robot_description (URDF). Subscribes to valve_command [V] and, in lockstep, to
 joint_reference (only to know the outer loop has finished period k before sim time moves on).
 
-* lockstep: after publishing m_k it waits for the command u_k (and the reference of period k+1),
-  then holds u_k over [t_k, t_{k+1}]; the run ends after ``scenario.duration_s``, when u_{N−1} is in.
-  Watchdog: no command within ``graph.lockstep_cmd_timeout_s`` of wall time (a dead controller, or a
-  dead node it waits for) → valves centred, ``valves_enabled`` false, ERROR on /diagnostics, and the
-  plant steps on: each period as soon as the impedance node has answered it (so the live nodes and
-  the recorder stay in step), or at 1 ms of wall time per period while the impedance is silent. The
-  first command after that (of any period: a restarted controller) starts the resume: sim time
-  stands still until the command stamped with the current period arrives (the restarted pipeline
-  has worked through its backlog up to m_k), then it is applied, ``valves_enabled`` goes true and
-  lockstep goes on; no u_k within the timeout → back to stepping with the valves centred
-  (docs/decisions/0005-lockstep-watchdog.md). A command stamped with another period is never applied.
-* realtime: m_k is published at wall time t0 + k·dt; the newest command at that instant is held
-  over the next period unless it is older than ``graph.cmd_timeout_s`` (watchdog: valves centred,
-  ERROR on /diagnostics, until fresh commands resume: OK). A trip lasting ``graph.disable_after_s``
-  also sets ``valves_enabled`` false (the outer and inner loops then hold the measured pose); the
-  first fresh command sets it true.
-  Command ages are measured from the DDS source timestamp. Behind the wall clock by whole periods
-  (descheduled, an overloaded machine) the plant integrates the periods it missed with the command in force
-  (centred once stale) and publishes the present one: physics does not wait, and no backlog of periods is
-  run flat out (counted: ``skipped_periods``, missed deadlines).
+The period loop in each clock mode is :mod:`kiro_hydraulic.runtime.plant_loop`'s, over this node as its
+``PlantHost``:
+
+* lockstep: after publishing m_k it waits for the command u_k (and the reference of period k+1), then holds u_k
+  over [t_k, t_{k+1}]; the run ends after ``scenario.duration_s``, when u_{N−1} is in. No command within
+  ``graph.lockstep_cmd_timeout_s`` of wall time (a dead controller, or a dead node it waits for): valves centred,
+  ``valves_enabled`` false, ERROR on /diagnostics, and the plant steps on in step with the impedance node (or at
+  1 ms of wall time per period while it is silent) until the first command of the current period resumes
+  lockstep (docs/decisions/0005-lockstep-watchdog.md). A command stamped with another period is never applied.
+* realtime: m_k is published at wall time t0 + k·dt; the newest command at that instant is held over the next
+  period unless it is older than ``graph.cmd_timeout_s`` (valves centred, ERROR on /diagnostics, until fresh
+  commands resume: OK); a trip lasting ``graph.disable_after_s`` also sets ``valves_enabled`` false, the first fresh
+  command sets it true. Command ages are measured from the DDS source timestamp. Behind the wall clock by whole
+  periods the plant integrates the periods it missed with the command in force and publishes the present one
+  (counted: ``skipped_periods``, missed deadlines).
 
 ``valves_enabled`` (transient local) is published true at start-up.
 
 The watchdogs' policy, counts and status are :mod:`kiro_hydraulic.runtime.plant`'s (``LockstepWatchdog``,
-``ValveWatchdog``); the waiting is this node's.
+``ValveWatchdog``); the passes of the wait set the loop waits in are this node's.
 
 Command integrity: the plant applies a valve_command only when its DDS writer (``publisher_gid``,
 nodes/rcl_take.py) is one the discovery lists for the node ``kiro_controller`` in this namespace. A
@@ -50,8 +45,6 @@ Exits 0 at the end of the run (``kiro run`` waits for that), 2 on a parameter er
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from kiro_hydraulic import topics as T
@@ -62,12 +55,8 @@ from kiro_hydraulic.nodes.join import PEERS
 from kiro_hydraulic.nodes.process import run_main
 from kiro_hydraulic.nodes.qos import NEWEST
 from kiro_hydraulic.nodes.stats import Samples
+from kiro_hydraulic.runtime import plant_loop
 from kiro_hydraulic.runtime.plant import LockstepWatchdog, ValveWatchdog
-
-TRIPPED_WAIT_S = 0.05
-"""Lockstep, valves tripped: the longest wait for the impedance node's answer to a period [s]."""
-CATCH_UP_BLOCK = 20
-"""Realtime catch-up: periods integrated between two blocking passes of the wait set (20 x ~40-80 us)."""
 
 
 class PlantNode(NodeAdapter):
@@ -169,65 +158,14 @@ class PlantNode(NodeAdapter):
         self.publish_diag([(0, "kiro_plant: graph", T.GRAPH_STEPPING, "kiro", [("periods", str(self.n_steps - 1))])])
         self.log.info(f"graph ready, {self.mode} run of {self.n_steps - 1} periods")
         if self.mode == "lockstep":
-            self.run_lockstep()
+            plant_loop.run_lockstep(self, float(self.cfg["graph.lockstep_cmd_timeout_s"]))
         else:
-            self.run_realtime()
+            # Its inputs are polled, not in the wait set: the command is needed only when the period is stepped (the
+            # newest then is the one a wake-up at its arrival would have stored), and the reference not at all in
+            # realtime. One wake-up per period instead of one per arrival (three: deadline, command, reference).
+            self.loop.set_polled([T.VALVE_COMMAND, T.JOINT_REFERENCE])
+            plant_loop.run_realtime(self)
         return self.rc
-
-    def run_lockstep(self) -> None:
-        wait_s = float(self.cfg["graph.lockstep_cmd_timeout_s"])
-        self.k = 0
-        m = self.plant.reset()
-        w = self.watchdog
-        while self.running:
-            self.cmd = None
-            start = time.perf_counter()
-            self.stats.tick(start)
-            if not self.publish(m):
-                break
-            if w.tripped:  # valves centred; a command of any period means the controller is back
-                self.heard_cmd = False
-                self.pace_tripped(start)
-                self.housekeeping()
-                if self.heard_cmd and self.cmd is None:  # resume: sim time stands still until u_k comes
-                    self.await_command(time.perf_counter() + wait_s)
-            else:
-                self.await_command(start + wait_s)
-            if self.running or self.cmd is not None:  # a stop ends the wait: no trip
-                events = w.awaited(self.cmd is not None)
-                self.report_watchdog(events, time.perf_counter() - start)
-                if "disabled" in events:
-                    self.log.error(f"valve watchdog: no command for step {self.k} within {wait_s} s: "
-                                   "valves centred until commands resume")
-            if not self.running or self.k + 1 >= self.n_steps:
-                break
-            m = self.plant.step(self.cmd[0] if self.cmd is not None else np.zeros(6))
-            self.k += 1
-        self.wall_s = self.stats.periods.total
-
-    def pace_tripped(self, start: float) -> None:
-        """Tripped: step when the impedance node has answered m_k, at most ``TRIPPED_WAIT_S`` (the live
-        nodes stay in step, so a restarted one finds no backlog to work through); without an answer to
-        the previous period (impedance dead) at 1 ms of wall time per period. A u_k ends the wait."""
-        with_impedance = self.ref_ns >= self.k * self.dt_ns
-        want_ref = (self.k + self.ref_ahead) * self.dt_ns
-        deadline = start + (TRIPPED_WAIT_S if with_impedance else self.dt)
-        while self.running and self.cmd is None and (left := deadline - time.perf_counter()) > 0:
-            if with_impedance and self.ref_ns >= want_ref:
-                break
-            self.loop.spin_once(left)
-
-    def await_command(self, deadline: float) -> None:
-        """Lockstep: spin until u_k (stamped t_k) and the reference of period k+1 are in, or ``deadline``.
-
-        After a trip the restarted pipeline works through its backlog while sim time stands still here;
-        its commands for earlier periods are not taken (their stamps say so), so the loop closes on u_k
-        without delay (docs/decisions/0005).
-        """
-        want_ref = (self.k + self.ref_ahead) * self.dt_ns if self.k + 1 < self.n_steps else -1
-        while self.running and (self.cmd is None or self.ref_ns < want_ref) and time.perf_counter() < deadline:
-            self.loop.spin_once(min(0.1, max(0.0, deadline - time.perf_counter())))
-            self.housekeeping()
 
     def report_watchdog(self, events: list[str], age: float) -> None:
         """The watchdog's events: valves_enabled (latched) on a change of it, and the status on /diagnostics."""
@@ -236,60 +174,21 @@ class PlantNode(NodeAdapter):
                 self.send(T.VALVES_ENABLED, self.t_ns, self.watchdog.enabled)
             self.publish_diag([self.watchdog.status(age, self.k)])
 
-    def run_realtime(self) -> None:
-        """Publish m_k at t0 + k·dt; hold the newest command over the period (module docstring). Behind the wall
-        clock by whole periods (the process was descheduled, the machine is overloaded), it integrates the periods
-        it missed with the command in force and publishes the present one: the clock never stretches and no
-        backlog of periods is published flat out (docs/decisions/0023)."""
-        # Its inputs are polled, not in the wait set: the command is needed only when the period is stepped (the
-        # newest then is the one a wake-up at its arrival would have stored), and the reference not at all in
-        # realtime. One wake-up per period instead of one per arrival (three: deadline, command, reference).
-        self.loop.set_polled([T.VALVE_COMMAND, T.JOINT_REFERENCE])
-        self.k = 0
-        m = self.plant.reset()
-        t0 = time.perf_counter()
-        while self.running:
-            deadline = t0 + self.k * self.dt
-            while self.running and (now := time.perf_counter()) < deadline:
-                self.loop.spin_once(deadline - now)
-            now = time.perf_counter()
-            behind = min(int((now - deadline) / self.dt), self.n_steps - 1 - self.k)
-            if behind > 0:  # m_k .. m_{k+behind-1} are past: integrated, not published
-                m = self.catch_up(m, behind, now)
-            self.stats.tick(now)
-            if not self.publish(m) or self.k + 1 >= self.n_steps:
-                break
-            self.loop.poll()  # the newest command, then ZOH over [t_k, t_k+1]
-            m = self.plant.step(self.command_in_force(now))
-            self.k += 1
-            self.housekeeping()
-        self.wall_s = time.perf_counter() - t0
+    # --- the PlantHost of runtime/plant_loop.py --------------------------------------------------------------
+    def reset(self) -> Measurement:
+        return self.plant.reset()
 
-    def catch_up(self, m: Measurement, periods: int, now: float) -> Measurement:
-        """Integrate ``periods`` missed periods from m_k with the command in force (centred once stale), counted as
-        missed deadlines and ``skipped_periods``; every :data:`CATCH_UP_BLOCK` of them a pass of the wait set that
-        blocks (the real-time guard's budget is CPU without blocking) and takes a newer command."""
-        self.loop.spin_once(0.0)
+    def step(self, u: np.ndarray) -> Measurement:
+        return self.plant.step(u)
+
+    def spin_once(self, timeout_s: float) -> None:
+        self.loop.spin_once(timeout_s)
+
+    def poll(self) -> None:
         self.loop.poll()
-        for j in range(periods):
-            if j and j % CATCH_UP_BLOCK == 0:
-                self.loop.spin_once(1e-6)
-                self.loop.poll()
-            m = self.plant.step(self.command_in_force(now))
-            self.k += 1
-        self.stats.missed += periods
-        self.skipped += periods
-        return m
 
-    def command_in_force(self, now: float) -> np.ndarray:
-        """The command the valves hold over the next period: the realtime valve watchdog (runtime/plant.py) on the
-        newest command's age (DDS source time against the system clock); its changes reported."""
-        u, src = self.cmd if self.cmd is not None else (None, None)
-        age = ValveWatchdog.age(src, time.time_ns())
-        self.ages.append(age)
-        u, events = self.watchdog.command(u, age, now)
-        self.report_watchdog(events, age)
-        return u
+    def log_error(self, message: str) -> None:
+        self.log.error(message)
 
     def timing_status(self, final: dict | None = None):
         level, name, msg, hw, values = super().timing_status(final)

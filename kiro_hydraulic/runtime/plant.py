@@ -1,5 +1,5 @@
 """The plant's valve watchdogs, ROS-free: which command the valves hold over the next period, and when they are
-disabled. One per clock mode; the plant node (nodes/plant_node.py) owns the waiting, these own the policy, its
+disabled. One per clock mode; the plant's period loop (runtime/plant_loop.py) asks them, they own the policy, its
 counts and its /diagnostics status.
 
 :class:`ValveWatchdog` (realtime) takes, every period, the age [s] of the newest command the controller sent
