@@ -3,9 +3,11 @@ what the engine and the nodes do with it."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from kiro_hydraulic import topics as T
+from kiro_hydraulic.config import load_config
 from kiro_hydraulic.sim import engine
 
 
@@ -50,9 +52,35 @@ def test_the_period_writes_each_topic_once_with_its_publisher_and_reads_what_the
 
 
 def test_the_engine_steps_the_systems_in_the_period_order_with_the_reference_one_period_late():
-    assert engine.ORDER == tuple(s.system for s in T.PERIOD)
+    """The engine's loop, watched: the order its systems run in within a period is PERIOD's, and the reference its
+    inner loop gets in period k is the one its outer loop computed in period k − (write offset − read offset)."""
+    eng = engine.Engine(load_config("step_wall", overrides={"scenario.duration_s": 0.02}), "tank")
+    calls: list[str] = []
+    computed, used = [], []
+    command, reference, estimate, step = (eng.controller.command, eng.impedance.reference, eng.estimator.step,
+                                          eng.plant.step)
+
+    def spy_command(q, z1, p, w, ref, *a, **kw):
+        calls.append(T.CONTROLLER)
+        used.append(np.array(ref[0]))
+        return command(q, z1, p, w, ref, *a, **kw)
+
+    def spy_reference(*a, **kw):
+        calls.append(T.IMPEDANCE)
+        out = reference(*a, **kw)
+        computed.append(np.array(out[0][0]))
+        return out
+
+    eng.controller.command, eng.impedance.reference = spy_command, spy_reference
+    eng.estimator.step = lambda *a, **kw: (calls.append(T.ESTIMATOR), estimate(*a, **kw))[1]
+    eng.plant.step = lambda *a, **kw: (calls.append(T.PLANT), step(*a, **kw))[1]
+    eng.run()
+    period = [s.system for s in T.PERIOD][1:]  # the plant's publication of m_k is not a call here
+    assert calls[:len(period)] == period and calls[len(period):2 * len(period)] == period
     delay = T.write_offset(T.IMPEDANCE, T.JOINT_REFERENCE) - T.read_offset(T.CONTROLLER, T.JOINT_REFERENCE)
-    assert engine.REFERENCE_DELAY == delay == 1
+    assert delay == 1 and len(used) > 10
+    assert all(np.array_equal(used[k], computed[k - delay]) for k in range(delay, len(used)))
+    assert not all(np.array_equal(used[k], computed[k]) for k in range(len(used))), "the check can see the delay"
 
 
 def test_the_lockstep_plant_steps_on_the_reference_the_outer_loop_writes_in_its_period():

@@ -13,7 +13,7 @@ The controller uses the reference of the previous period because in the node gra
 loop runs beside the inner loop, not in front of it (it is off the 1 kHz critical path); r_{−1} is
 the initial configuration at rest. A lockstep ROS run therefore reproduces this engine number for
 number, and both write the same topics (``sink``). The order and the offsets are the graph's one description of a
-period, :data:`kiro_hydraulic.topics.PERIOD` (:data:`ORDER`).
+period, :data:`kiro_hydraulic.topics.PERIOD` (test_graph_period.py checks this loop against it).
 """
 
 from __future__ import annotations
@@ -33,12 +33,6 @@ from kiro_hydraulic.runtime.estimator import EstimatorSupervisor
 from kiro_hydraulic.runtime.faults import MeasurementFaults
 from kiro_hydraulic.runtime.impedance import ImpedanceSupervisor
 from kiro_hydraulic.runtime.inputs import CheckedSensors
-
-ORDER = (T.PLANT, T.ESTIMATOR, T.CONTROLLER, T.IMPEDANCE, T.PLANT)
-"""The systems in the order :meth:`Engine.run` steps them in a period: that of ``topics.PERIOD``."""
-REFERENCE_DELAY = 1
-"""[periods] The reference the outer loop computes in period k is the inner loop's in period k + 1: the outer
-loop's write offset of joint_reference less the inner loop's read offset (``topics.PERIOD``)."""
 
 
 class Diverged(ConfigError):
